@@ -64,25 +64,172 @@ def register(sub, groups):
 
 # --- ldv process -----------------------------------------------------------------------------
 def _register_process(sub):
-    p = sub.add_parser("process", help="raw capture -> 50 Hz velocity track")
+    from .pipeline import SPECKLE_ESTIMATORS, TONE_ESTIMATORS
+
+    p = sub.add_parser("process", help="raw capture -> 50 Hz velocity track",
+                       description="Raw photodetector capture(s) of one drive -> velocity "
+                       "track (/track of formats.md). Several captures are joined in time "
+                       "order; a drive file's /ldv/captures/* are all processed.")
     p.add_argument("capture", nargs="+", help="capture file(s): .h5, .sigmf-meta or .npy")
     p.add_argument("-o", "--output", required=True, help="track file to write (HDF5)")
-    p.set_defaults(func=_not_yet)
+    p.add_argument("--rate", type=float, default=50.0, help="output rate, Hz (default 50)")
+    p.add_argument("--estimator", default="moment",
+                   choices=SPECKLE_ESTIMATORS + TONE_ESTIMATORS,
+                   help="line estimator (default moment; tone interpolators for bench tones)")
+    p.add_argument("--max-speed", type=float, default=40.0, help="max speed, m/s (default 40)")
+    p.add_argument("--min-speed", type=float, default=0.5, help="min speed, m/s (default 0.5)")
+    p.add_argument("--frequency-shift", type=float, default=None,
+                   help="acousto-optic frequency shift, Hz (default 0)")
+    p.add_argument("--calibration", default=None, help="calibration JSON (scale factor, "
+                   "scale error, frequency offset)")
+    p.add_argument("--nperseg", type=int, default=None, help="Welch segment, samples (auto)")
+    p.add_argument("--overlap", type=float, default=0.5, help="Welch overlap fraction")
+    p.add_argument("--min-snr", type=float, default=0.0, help="validity: min SNR, dB")
+    p.add_argument("--min-detection", type=float, default=8.0,
+                   help="validity: min line significance, noise sigmas")
+    p.add_argument("--workers", type=int, default=2, help="analysis threads (default 2)")
+    p.add_argument("--group", default=None, help="HDF5 group of the capture (default "
+                   "/capture, or every /ldv/captures/* of a drive file)")
+    p.set_defaults(func=_cmd_process)
+
+
+def _cmd_process(args):
+    from pathlib import Path
+
+    import h5py
+
+    from .atomic import atomic_path
+    from .ldv_params import load_calibration
+    from .pipeline import ProcessConfig, process_capture
+    from .track import write_track
+
+    out = Path(args.output).resolve()
+    for c in args.capture:
+        if Path(c).resolve() == out:
+            raise InputError("output would overwrite an input capture", path=args.output,
+                             field="--output")
+    cal = None if args.calibration is None else load_calibration(args.calibration)
+    cfg = ProcessConfig(rate_hz=args.rate, estimator=args.estimator,
+                        max_speed_mps=args.max_speed, min_speed_mps=args.min_speed,
+                        frequency_shift_hz=args.frequency_shift, calibration=cal,
+                        nperseg=args.nperseg, overlap=args.overlap, min_snr_db=args.min_snr,
+                        min_detection=args.min_detection, workers=args.workers)
+    # the bar only on a terminal: in logs and pipes tqdm's carriage returns are noise
+    track, diag = process_capture(args.capture, cfg, group=args.group,
+                                  progress=sys.stderr.isatty(), diagnostics=True)
+    with atomic_path(args.output) as tmp, h5py.File(tmp, "w") as f:
+        g = write_track(f, track)
+        g.create_dataset("detection", data=diag["detection"])
+        g.create_dataset("source", data=diag["source"])
+    n = len(track)
+    print(f"{args.output}: {n} frames, {int(track.valid.sum())} valid "
+          f"({100.0 * track.valid.mean() if n else 0.0:.1f} %)", file=sys.stderr)
 
 
 # --- ldv simulate capture --------------------------------------------------------------------
 def _register_simulate_capture(simulate):
-    p = simulate.add_parser("capture", help="simulate a raw photodetector capture")
-    p.add_argument("-o", "--output", required=True)
-    p.set_defaults(func=_not_yet)
+    p = simulate.add_parser(
+        "capture", help="simulate a raw photodetector capture (speckle, noise, truth)",
+        description="Simulate the detector signal of a heterodyne LDV over a rough road: "
+        "Gaussian speckle line of relative width --rel-width at f_D = 2 v cos(theta) / "
+        "wavelength, white noise at --snr-db (full band), optional RIN, 1/f noise, DC, "
+        "dropouts, frequency shift; int16 ADC. The truth goes into /truth (HDF5) or "
+        "NAME.truth.h5 (SigMF, npy). Times of --dropout and --speed-profile are seconds "
+        "since the first sample.")
+    p.add_argument("-o", "--output", required=True,
+                   help="capture to write: CAP.h5, NAME.sigmf-meta or NAME.npy")
+    p.add_argument("--format", choices=("hdf5", "sigmf", "npy"), default=None,
+                   help="default: from the file name")
+    p.add_argument("--duration", type=float, default=1.0, help="s (default 1)")
+    p.add_argument("--sample-rate", type=float, default=20e6, help="Hz (default 20e6)")
+    sp = p.add_mutually_exclusive_group()
+    sp.add_argument("--speed", type=float, default=None, help="constant speed, m/s (default 20)")
+    sp.add_argument("--speed-profile", default=None, metavar="FILE.csv|ramp:START:STOP",
+                    help="CSV of t_s,speed_mps (piecewise linear) or a linear ramp, m/s")
+    p.add_argument("--wavelength", type=float, default=1.55e-6, help="m (default 1.55e-6)")
+    p.add_argument("--beam-angle", type=float, default=80.0, help="deg (default 80)")
+    p.add_argument("--rel-width", type=float, default=0.005,
+                   help="line std / centre frequency (default 0.005)")
+    p.add_argument("--snr-db", type=float, default=-10.0,
+                   help="signal / white noise power over 0..fs/2, dB (default -10)")
+    p.add_argument("--shift-hz", type=float, default=0.0, help="frequency shift, Hz")
+    p.add_argument("--dropout", action="append", default=[], metavar="START:STOP",
+                   help="signal dropout interval, s (repeatable)")
+    p.add_argument("--dropout-rate", type=float, default=0.0,
+                   help="random dropouts per second (default 0)")
+    p.add_argument("--dropout-mean", type=float, default=0.02,
+                   help="mean random dropout length, s (default 0.02)")
+    p.add_argument("--dc", type=float, default=0.0, help="DC level, V")
+    p.add_argument("--rin-db-hz", type=float, default=None,
+                   help="laser RIN, dB/Hz (acts on --dc)")
+    p.add_argument("--flicker-corner", type=float, default=0.0,
+                   help="1/f noise corner frequency, Hz (0: off)")
+    p.add_argument("--full-scale", type=float, default=1.0, help="ADC full scale, V")
+    p.add_argument("--signal-rms", type=float, default=None,
+                   help="signal rms, V (default: total rms at full scale / 8)")
+    p.add_argument("--float32", action="store_true", help="store float32 volts, not int16")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--start-time", type=float, default=0.0,
+                   help="time of the first sample in the drive's time base, s")
+    p.add_argument("--truth-rate", type=float, default=10000.0, help="truth rate, Hz")
+    p.set_defaults(func=_simulate_capture)
+
+
+def _simulate_capture(args):
+    from .simulate import speed_profile_from_spec, write_simulated_capture
+
+    if args.speed_profile is not None:
+        speed = speed_profile_from_spec(args.speed_profile)
+    else:
+        speed = 20.0 if args.speed is None else args.speed
+    drops = []
+    for d in args.dropout:
+        try:
+            a, b = (float(x) for x in d.split(":"))
+        except ValueError:
+            raise InputError("expected START:STOP in seconds", field="--dropout",
+                             value=d) from None
+        drops.append((a, b))
+    info, truth = write_simulated_capture(
+        args.output, format=args.format, duration_s=args.duration,
+        sample_rate_hz=args.sample_rate, speed_mps=speed, wavelength_m=args.wavelength,
+        beam_angle_deg=args.beam_angle, rel_width=args.rel_width, snr_db=args.snr_db,
+        f_shift_hz=args.shift_hz, dropouts=drops, dropout_rate_hz=args.dropout_rate,
+        dropout_mean_s=args.dropout_mean, dc_v=args.dc, rin_db_hz=args.rin_db_hz,
+        flicker_corner_hz=args.flicker_corner, full_scale_v=args.full_scale,
+        signal_rms_v=args.signal_rms, quantize=not args.float32, seed=args.seed,
+        start_time_s=args.start_time, truth_rate_hz=args.truth_rate, progress=True)
+    fd = truth.f_doppler_hz
+    print(f"wrote {info.path} ({info.format}, {info.n_samples} samples at "
+          f"{info.sample_rate_hz:g} Hz, {info.duration_s:g} s); Doppler "
+          f"{fd.min():.6g}..{fd.max():.6g} Hz, {len(truth.dropout_intervals)} dropout(s), "
+          f"{truth.attrs['n_clipped']} clipped sample(s)")
 
 
 # --- ldv plot track --------------------------------------------------------------------------
 def _register_plot_track(plot):
     p = plot.add_parser("track", help="spectrogram with the track, velocity/SNR/width panels")
-    p.add_argument("track")
-    p.add_argument("-o", "--output", required=True)
-    p.set_defaults(func=_not_yet)
+    p.add_argument("track", help="track file (HDF5 with /track)")
+    p.add_argument("-o", "--output", required=True, help="figure to write (PNG)")
+    p.add_argument("--capture", default=None, help="capture to draw the spectrogram of")
+    p.add_argument("--group", default=None, help="HDF5 group of the capture")
+    p.add_argument("--track-group", default="track", help="group of the track (default track)")
+    p.set_defaults(func=_cmd_plot_track)
+
+
+def _cmd_plot_track(args):
+    from pathlib import Path
+
+    from .plot import capture_spectrogram, plot_track, save_figure
+    from .track import load_track
+
+    track = load_track(args.track, group=args.track_group)
+    spec = None
+    if args.capture is not None:
+        spec = capture_spectrogram(args.capture, group=args.group, track=track,
+                                   progress=sys.stderr.isatty())
+    fig = plot_track(track, spectrogram=spec, title=Path(args.track).name)
+    save_figure(fig, args.output)
 
 
 def _not_yet(args):

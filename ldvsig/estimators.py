@@ -1,0 +1,685 @@
+"""Line estimators: speckle Doppler lines on Welch PSDs, tones on one DFT.
+
+Speckle line (on an averaged periodogram, see :class:`ldvsig.spectrum.Welch`)
+-------------------------------------------------------------------------------
+``"moment"``
+    Noise-corrected spectral moments: centroid and width of ``P - floor`` in a
+    window of +-3 widths about the line, iterated (Zrnic, "Estimation of
+    spectral moments for weather echoes", IEEE Trans. Geosci. Electron. 17(4)
+    113-128, 1979, eq. 8-9; Frehlich & Yadlowsky, "Performance of mean-frequency
+    estimators for Doppler radar and lidar", J. Atmos. Oceanic Technol. 11(5)
+    1217-1230, 1994, sec. 3).  The truncation of the window and the window's
+    spectral kernel are corrected for.
+``"whittle"``
+    Maximum-likelihood fit of ``N + A exp(-(f - f0)^2 / (2 s^2))`` to the
+    averaged periodogram on a local band, using the gamma likelihood of a
+    K-average periodogram bin (each bin ``S chi2(2K) / 2K``): minimise
+    ``sum_k ln S_k + P_k / S_k`` (Whittle, "Estimation and information in
+    stationary time series", Ark. Mat. 2, 423-434, 1953, eq. 4.3; for averaged
+    periodograms Percival & Walden 1993, eq. 291).  Fisher scoring in
+    ``(f0, ln s, ln A, ln N)``; the covariance is the inverse Fisher
+    information ``K sum_k dS_k dS_k^T / S_k^2``, inflated by the window's bin
+    correlation factor.
+
+Tones (on the DFT of one frame)
+-------------------------------
+``"parabolic"`` (on ``|X|``), ``"gaussian"`` (parabola on ``ln |X|``),
+``"jacobsen"``, ``"quinn2"``, ``"macleod"``, ``"candan"``, ``"aboutanios"``;
+references in :func:`estimate_tone`.
+
+Bounds
+------
+:func:`tone_crb_hz` (Rife & Boorstyn 1974), :func:`centroid_limit_hz`
+(Frehlich & Yadlowsky 1994) and :func:`speckle_crb_hz` (Whittle information of
+a Gaussian line in white noise).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import scipy.fft
+import scipy.signal
+import scipy.special
+
+from .errors import InputError
+
+__all__ = ["LineEstimate", "estimate_line", "estimate_tone", "tone_crb_hz",
+           "centroid_limit_hz", "centroid_limit", "speckle_crb_hz", "ESTIMATORS",
+           "SPECKLE_ESTIMATORS", "TONE_ESTIMATORS"]
+
+SPECKLE_ESTIMATORS = ("moment", "whittle")
+TONE_ESTIMATORS = ("parabolic", "gaussian", "jacobsen", "quinn2", "macleod", "candan",
+                   "aboutanios")
+ESTIMATORS = SPECKLE_ESTIMATORS + TONE_ESTIMATORS
+
+_SQRT2PI = np.sqrt(2.0 * np.pi)
+
+
+@dataclasses.dataclass(frozen=True)
+class LineEstimate:
+    """A spectral line's estimate, one entry per frame (arrays of the frames' shape).
+
+    Attributes
+    ----------
+    f_hz : ndarray
+        Line frequency (centroid / fitted centre / tone frequency), Hz.
+    width_hz : ndarray
+        Line standard deviation (Gaussian sigma, window kernel removed), Hz;
+        0 for tones.
+    snr_db : ndarray
+        Spectral peak over noise floor, dB (the track's ``snr_db``): for lines
+        the fitted peak density over the floor density, for tones
+        ``eta = A^2 / (2 sigma^2)`` (per-sample SNR).
+    sigma_f_hz : ndarray
+        1-sigma uncertainty of ``f_hz``, Hz (NaN if ``n_averages`` unknown).
+    power : ndarray
+        Line power, V^2 (tones: ``A^2 / 2``).
+    ok : ndarray of bool
+        Estimate computed and the line detected; False means: do not use.
+    floor : ndarray
+        Noise floor density used or fitted, V^2/Hz.
+    n_iter : ndarray of int
+        Iterations used.
+    method : str
+        Estimator name.
+    """
+
+    f_hz: np.ndarray
+    width_hz: np.ndarray
+    snr_db: np.ndarray
+    sigma_f_hz: np.ndarray
+    power: np.ndarray
+    ok: np.ndarray
+    floor: np.ndarray
+    n_iter: np.ndarray
+    method: str = ""
+
+    def __getitem__(self, idx):
+        """The estimate of frame(s) ``idx``."""
+        vals = {f.name: getattr(self, f.name)[idx] for f in dataclasses.fields(self)
+                if f.name != "method"}
+        return LineEstimate(method=self.method, **vals)
+
+
+# ----------------------------------------------------------------------- bounds
+def tone_crb_hz(snr_linear_eta, n, fs):
+    """Cramer-Rao bound on the frequency of a real tone in white noise (1 sigma, Hz).
+
+    ``var(omega) >= 12 / (eta N (N^2 - 1))`` rad^2/sample^2 with
+    ``eta = A^2 / (2 sigma^2)`` (Rife & Boorstyn, "Single-tone parameter
+    estimation from discrete-time observations", IEEE Trans. Inf. Theory 20(5)
+    591-598, 1974, eq. 22); in Hz ``sigma_f = sqrt(var) fs / (2 pi)``.
+
+    Parameters
+    ----------
+    snr_linear_eta : float or array_like
+        eta = A^2 / (2 sigma^2), linear.
+    n : int
+        Number of samples.
+    fs : float
+        Sample rate, Hz.
+    """
+    eta = np.asarray(snr_linear_eta, dtype=float)
+    n = float(n)
+    with np.errstate(divide="ignore"):
+        return np.sqrt(12.0 / (eta * n * (n * n - 1.0))) * fs / (2.0 * np.pi)
+
+
+def centroid_limit_hz(sigma_f_hz, T_s, *, snr_peak=None, halfwidth=None):
+    """Standard deviation of the spectral-centroid frequency estimate, Hz.
+
+    With no noise and an unlimited window this is the speckle limit
+    ``sqrt(sigma_f / (4 sqrt(pi) T))`` of Frehlich & Yadlowsky (J. Atmos.
+    Oceanic Technol. 11, 1217, 1994, eq. 29 at high SNR).  For a finite peak
+    SNR ``r = S(f0) / N`` and a window of +-``halfwidth`` sigmas it is the same
+    periodogram calculation with the noise kept:
+    ``var = sigma / (2 pi r^2 T) int_{-a}^{a} u^2 (r e^{-u^2/2} + 1)^2 du``
+    (bins independent, resolution 1/T; reduces to the above for r, a -> inf).
+
+    Parameters
+    ----------
+    sigma_f_hz : float or array_like
+        Line standard deviation, Hz.
+    T_s : float
+        Observation time, s.
+    snr_peak : float, optional
+        Peak spectral density over noise density (linear); None = no noise.
+    halfwidth : float, optional
+        Window half-width in sigmas (default: unlimited, or 3 with noise).
+    """
+    sig = np.asarray(sigma_f_hz, dtype=float)
+    if snr_peak is None and halfwidth is None:
+        return np.sqrt(sig / (4.0 * np.sqrt(np.pi) * T_s))
+    a = 3.0 if halfwidth is None else float(halfwidth)
+    u = np.linspace(-a, a, 4001)
+    du = u[1] - u[0]
+    if snr_peak is None:
+        integrand = u ** 2 * np.exp(-u ** 2)
+        integral = np.sum(integrand) * du
+        return np.sqrt(sig / (2 * np.pi * T_s) * integral)
+    r = np.asarray(snr_peak, dtype=float)[..., None]
+    integral = np.sum(u ** 2 * (r * np.exp(-u ** 2 / 2) + 1) ** 2, axis=-1) * du
+    return np.sqrt(sig / (2 * np.pi * T_s) * integral / np.asarray(snr_peak, float) ** 2)
+
+
+centroid_limit = centroid_limit_hz
+
+
+def speckle_crb_hz(sigma_f_hz, T_s, snr_peak):
+    """Cramer-Rao bound on the centre of a Gaussian speckle line in white noise, Hz.
+
+    Whittle's asymptotic Fisher information of a Gaussian process with
+    one-sided spectrum ``S(f) + N``, ``S = r N exp(-(f - f0)^2 / (2 sigma^2))``,
+    observed for T seconds: ``I = T int (dS/df0)^2 / (S + N)^2 df``
+    (Whittle, Ark. Mat. 2, 1953; Zrnic, IEEE Trans. Aerosp. Electron. Syst.
+    13(4) 344-354, 1977, for the Doppler-spectrum case), i.e.
+    ``I = T / sigma int u^2 r^2 e^{-u^2} / (1 + r e^{-u^2/2})^2 du``.  It falls
+    below :func:`centroid_limit_hz` as r grows: the line's flanks carry the
+    information the centroid wastes.
+
+    Parameters
+    ----------
+    sigma_f_hz : float
+        Line standard deviation, Hz.
+    T_s : float
+        Observation time, s.
+    snr_peak : float or array_like
+        Peak density over noise density r, linear.
+    """
+    r = np.atleast_1d(np.asarray(snr_peak, dtype=float))
+    out = np.empty(r.shape)
+    for i, ri in enumerate(r.ravel()):
+        lim = np.sqrt(2 * np.log(max(ri, 1.0))) + 10.0
+        u = np.linspace(-lim, lim, 20001)
+        g = u ** 2 * ri ** 2 * np.exp(-u ** 2) / (1 + ri * np.exp(-u ** 2 / 2)) ** 2
+        info = T_s / sigma_f_hz * np.sum(g) * (u[1] - u[0])
+        out.flat[i] = 1.0 / np.sqrt(info)
+    return out.reshape(np.shape(snr_peak)) if np.ndim(snr_peak) else float(out[0])
+
+
+# ------------------------------------------------------------- speckle lines
+def _trunc_var_factor(a):
+    """Variance of a N(0,1) truncated to [-a, a]: ``1 - 2 a phi(a) / (2 Phi(a) - 1)``."""
+    a = np.maximum(a, 1e-3)
+    phi = np.exp(-a * a / 2) / _SQRT2PI
+    mass = scipy.special.erf(a / np.sqrt(2.0))
+    return 1.0 - 2.0 * a * phi / mass
+
+
+def _prep_band(freqs, band, lead):
+    nb = freqs.shape[0]
+    if band is None:
+        lo = np.full(lead, 1)
+        hi = np.full(lead, nb - 2)
+        return lo, hi
+    b = np.asarray(band, dtype=float)
+    if b.shape[-1:] != (2,):
+        raise InputError("band must be (lo_hz, hi_hz) or an array (..., 2)", field="band",
+                         value=band)
+    b = np.broadcast_to(b, lead + (2,))
+    df = freqs[1] - freqs[0]
+    lo = np.clip(np.ceil((b[..., 0] - freqs[0]) / df - 1e-9), 1, nb - 2).astype(int)
+    hi = np.clip(np.floor((b[..., 1] - freqs[0]) / df + 1e-9), 1, nb - 2).astype(int)
+    if np.any(hi - lo < 4):
+        raise InputError("band must span at least 5 bins", field="band", value=band)
+    return lo, hi
+
+
+def _window_sums(c0, c1, c2, lo, hi):
+    """Sums of q, k q, k^2 q over bins lo..hi (inclusive) from prefix sums."""
+    idx = np.arange(c0.shape[0])
+    a, b = lo, hi + 1
+    s0 = c0[idx, b] - c0[idx, a]
+    s1 = c1[idx, b] - c1[idx, a]
+    s2 = c2[idx, b] - c2[idx, a]
+    return s0, s1, s2
+
+
+def estimate_line(freqs_hz, psd, *, floor, method="moment", band=None, n_averages=None,
+                  bin_correlation=35.0 / 18.0, kernel_var_hz2=None, halfwidth=3.0,
+                  smooth_bins=5, n_iter=None, min_significance=5.0, init=None):
+    """Estimate a speckle (Gaussian) Doppler line on averaged periodograms.
+
+    Parameters
+    ----------
+    freqs_hz : array_like, shape (nbins,)
+        Evenly spaced bin frequencies, Hz (``Welch.freqs_hz``).
+    psd : array_like, shape (..., nbins)
+        One-sided PSDs, V^2/Hz (one frame per row).
+    floor : float or array_like, shape (...)
+        Noise floor density per frame, V^2/Hz (:func:`ldvsig.spectrum.noise_floor`).
+    method : {"moment", "whittle"}
+        Estimator (see the module docstring).
+    band : (lo_hz, hi_hz) or array (..., 2), optional
+        Search band per frame, Hz (default: all bins but DC and Nyquist).
+    n_averages : float, optional
+        Equivalent number of averages K = ``Welch.dof(n) / 2``; sigma_f_hz is
+        NaN without it.
+    bin_correlation : float, optional
+        Variance inflation of smooth functionals from correlated bins
+        (``Welch.bin_correlation``; 35/18 for Hann, nfft = nperseg).
+    kernel_var_hz2 : float, optional
+        Variance of the window's spectral kernel, Hz^2 (``Welch.kernel_var_hz2``;
+        default Hann: ``df^2 / 3``), removed from the width.
+    halfwidth : float, optional
+        Moment window half-width in line sigmas (default 3).
+    smooth_bins : int, optional
+        Boxcar length for the peak search, bins.
+    n_iter : int, optional
+        Iterations (default 4 moment, 12 Whittle).
+    min_significance : float, optional
+        ``ok`` requires the windowed line power to exceed this many standard
+        deviations of its noise.
+    init : LineEstimate, optional
+        Starting point for "whittle" (default: the moment estimate).
+
+    Returns
+    -------
+    LineEstimate
+        Arrays of shape ``psd.shape[:-1]``.
+
+    Notes
+    -----
+    Tip: ``estimate_line(w.freqs_hz, psd, floor=fl, **w.line_kwargs(n))`` for
+    a :class:`ldvsig.spectrum.Welch` ``w`` and frames of ``n`` samples.
+    """
+    if method not in SPECKLE_ESTIMATORS:
+        raise InputError(f"line estimator must be one of {SPECKLE_ESTIMATORS}",
+                         field="method", value=method)
+    freqs = np.asarray(freqs_hz, dtype=float)
+    p = np.asarray(psd)
+    if p.ndim == 0 or p.shape[-1] != freqs.shape[0] or freqs.ndim != 1:
+        raise InputError(f"psd must end with {freqs.shape[0]} bins", field="psd",
+                         value=p.shape)
+    if freqs.shape[0] < 8:
+        raise InputError("need at least 8 bins", field="freqs_hz", value=freqs.shape[0])
+    lead = p.shape[:-1]
+    p2 = p.reshape(-1, p.shape[-1]).astype(np.float64)
+    fl = np.broadcast_to(np.asarray(floor, dtype=float), lead).reshape(-1)
+    lo, hi = _prep_band(freqs, band, lead)
+    lo, hi = lo.reshape(-1), hi.reshape(-1)
+    df = freqs[1] - freqs[0]
+    kv = (df * df / 3.0 if kernel_var_hz2 is None else float(kernel_var_hz2)) / (df * df)
+    res = _moment(p2, fl, lo, hi, kv, halfwidth, smooth_bins, n_averages, bin_correlation,
+                  4 if n_iter is None or method == "whittle" else int(n_iter),
+                  min_significance)
+    if method == "whittle":
+        if init is not None:
+            mu0 = (np.asarray(init.f_hz, float).reshape(-1) - freqs[0]) / df
+            s0 = np.sqrt(np.asarray(init.width_hz, float).reshape(-1) ** 2 / df ** 2 + kv)
+            res = dict(res, mu=mu0, s_obs=s0)
+        res = _whittle(p2, fl, lo, hi, kv, res, n_averages, bin_correlation,
+                       12 if n_iter is None else int(n_iter))
+    mu, s_obs = res["mu"], res["s_obs"]
+    width = np.sqrt(np.maximum(s_obs ** 2 - kv, 0.0)) * df
+    peak = res["peak"]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        snr_db = 10 * np.log10(np.maximum(peak, 1e-300) / res["floor"])
+    ok = res["ok"] & np.isfinite(mu) & np.isfinite(width)
+    shape = lead
+
+    def r(a):
+        return np.asarray(a).reshape(shape)
+
+    return LineEstimate(f_hz=r(freqs[0] + mu * df), width_hz=r(width), snr_db=r(snr_db),
+                        sigma_f_hz=r(res["sigma_mu"] * df),
+                        power=r(peak * _SQRT2PI * s_obs * df), ok=r(ok),
+                        floor=r(res["floor"]), n_iter=r(res["n_iter"]), method=method)
+
+
+def _moment(p, fl, lo, hi, kv, halfwidth, smooth_bins, n_averages, bin_corr, n_iter, zmin):
+    nf, nb = p.shape
+    rows = np.arange(nf)
+    q = p - fl[:, None]
+    k = np.arange(nb, dtype=float)
+    # peak search on a boxcar-smoothed q within the band
+    L = max(1, int(smooth_bins))
+    cs = np.concatenate([np.zeros((nf, 1)), np.cumsum(q, axis=1)], axis=1)
+    half = L // 2
+    a = np.clip(np.arange(nb) - half, 0, nb)
+    b = np.clip(np.arange(nb) - half + L, 0, nb)
+    sm = (cs[:, b] - cs[:, a]) / (b - a)
+    inband = (k[None, :] >= lo[:, None]) & (k[None, :] <= hi[:, None])
+    sm = np.where(inband, sm, -np.inf)
+    kpk = np.argmax(sm, axis=1)
+    c0 = cs
+    c1 = np.concatenate([np.zeros((nf, 1)), np.cumsum(q * k, axis=1)], axis=1)
+    c2 = np.concatenate([np.zeros((nf, 1)), np.cumsum(q * k * k, axis=1)], axis=1)
+    mu = kpk.astype(float)
+    h = np.full(nf, max(3.0, 2.0 * L))
+    s_obs = np.full(nf, h[0] / halfwidth)
+    a_eff = np.full(nf, halfwidth)
+    for _ in range(n_iter):
+        wlo = np.clip(np.rint(mu - h), lo, hi).astype(int)
+        whi = np.clip(np.rint(mu + h), lo, hi).astype(int)
+        s0, s1, s2 = _window_sums(c0, c1, c2, wlo, whi)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            m1 = s1 / s0
+            var = s2 / s0 - m1 * m1
+        good = (s0 > 0) & (var > 0) & np.isfinite(m1)
+        mu = np.where(good, m1, mu)
+        # truncation of the observed (kernel-broadened) Gaussian by the window
+        half_w = 0.5 * (whi - wlo + 1)
+        s_new = np.sqrt(np.where(good, var, s_obs ** 2))
+        for _ in range(3):
+            a_eff = half_w / np.maximum(s_new, 1e-6)
+            s_new = np.sqrt(np.where(good, var, s_obs ** 2) / _trunc_var_factor(a_eff))
+        s_obs = np.where(good, s_new, s_obs)
+        h = np.maximum(halfwidth * s_obs, 2.0)
+    wlo = np.clip(np.rint(mu - h), lo, hi).astype(int)
+    whi = np.clip(np.rint(mu + h), lo, hi).astype(int)
+    s0, _, _ = _window_sums(c0, c1, c2, wlo, whi)
+    half_w = 0.5 * (whi - wlo + 1)
+    mass = scipy.special.erf(half_w / np.maximum(s_obs, 1e-6) / np.sqrt(2.0))
+    power_bins = s0 / np.maximum(mass, 1e-12)  # line power / df
+    peak = power_bins / (_SQRT2PI * s_obs)
+    nwin = whi - wlo + 1
+    kk = n_averages
+    if kk is None:
+        sigma_mu = np.full(nf, np.nan)
+        z = s0 / (fl * np.sqrt(nwin * bin_corr))  # K = 1: conservative
+    else:
+        # Var(centroid) = C/K sum (k - mu)^2 M_k^2 / S0^2, M = floor + model line
+        width_max = int(np.max(nwin)) if nf else 1
+        off = np.arange(width_max)[None, :]
+        kidx = wlo[:, None] + off
+        inwin = off < nwin[:, None]
+        model = fl[:, None] + peak[:, None] * np.exp(
+            -0.5 * ((kidx - mu[:, None]) / s_obs[:, None]) ** 2)
+        vs = np.where(inwin, (kidx - mu[:, None]) ** 2 * model ** 2, 0.0).sum(axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            sigma_mu = np.sqrt(bin_corr / kk * vs) / s0
+        z = s0 / (fl * np.sqrt(nwin * bin_corr / kk))
+    ok = (s0 > 0) & (z >= zmin) & np.isfinite(mu) & (fl > 0)
+    return {"mu": mu, "s_obs": s_obs, "peak": peak, "floor": fl.copy(), "sigma_mu": sigma_mu,
+            "ok": ok, "n_iter": np.full(nf, n_iter), "rows": rows}
+
+
+def _whittle(p, fl, lo, hi, kv, start, n_averages, bin_corr, n_iter, span=6.0):
+    """Fisher scoring of the gamma (Whittle) likelihood on a local band per frame."""
+    nf, nb = p.shape
+    mu = start["mu"].copy()
+    s = np.maximum(start["s_obs"], 0.5)
+    A = np.maximum(start["peak"], 1e-3 * fl)
+    N = fl.copy()
+    ok0 = start["ok"].copy()
+    hw = np.ceil(np.maximum(span * s, s + 8)).astype(int)
+    hw_max = int(np.max(hw)) if nf else 1
+    off = np.arange(-hw_max, hw_max + 1)[None, :]
+    kidx = np.rint(mu).astype(int)[:, None] + off
+    mask = (np.abs(off) <= hw[:, None]) & (kidx >= lo[:, None]) & (kidx <= hi[:, None])
+    kidx = np.clip(kidx, 0, nb - 1)
+    P = np.take_along_axis(p, kidx, axis=1)
+    kf = kidx.astype(float)
+    theta = np.stack([mu, np.log(s), np.log(A), np.log(N)], axis=1)
+    theta[~np.isfinite(theta)] = 0.0
+
+    def model(th):
+        e = np.exp(-0.5 * ((kf - th[:, :1]) / np.exp(th[:, 1:2])) ** 2)
+        line = np.exp(th[:, 2:3]) * e
+        return np.exp(th[:, 3:4]) + line, line
+
+    def nll(th):
+        S, _ = model(th)
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+            return np.where(mask, np.log(S) + P / S, 0.0).sum(axis=1)
+
+    def jac(th, line):
+        sg = np.exp(th[:, 1:2])
+        u = (kf - th[:, :1]) / sg
+        return np.stack([line * u / sg, line * u * u, line,
+                         np.broadcast_to(np.exp(th[:, 3:4]), line.shape)], axis=2)
+
+    cur = nll(theta)
+    it = np.zeros(nf, dtype=int)
+    active = ok0 & np.isfinite(cur)
+    eye = np.eye(4) * 1e-12
+    for _ in range(n_iter):
+        if not active.any():
+            break
+        S, line = model(theta)
+        J = jac(theta, line) * mask[:, :, None]
+        w = 1.0 / (S * S)
+        g = np.einsum("fm,fmi->fi", (S - P) * w, J)
+        F = np.einsum("fm,fmi,fmj->fij", w, J, J) + eye
+        try:
+            step = -np.linalg.solve(F, g[:, :, None])[:, :, 0]
+        except np.linalg.LinAlgError:
+            break
+        step[~active] = 0.0
+        step[:, 0] = np.clip(step[:, 0], -2.0, 2.0)
+        step[:, 1:] = np.clip(step[:, 1:], -1.0, 1.0)
+        lam = np.ones(nf)
+        new = theta + step
+        val = nll(new)
+        for _ in range(6):
+            worse = active & ~(val <= cur)
+            if not worse.any():
+                break
+            lam[worse] *= 0.5
+            new[worse] = theta[worse] + lam[worse, None] * step[worse]
+            val[worse] = nll(new)[worse]
+        accept = active & (val <= cur)
+        small = np.abs(step[:, 0] * lam) < 1e-5
+        theta[accept] = new[accept]
+        cur[accept] = val[accept]
+        it[active] += 1
+        active &= ~small & accept
+    S, line = model(theta)
+    J = jac(theta, line) * mask[:, :, None]
+    F = np.einsum("fm,fmi,fmj->fij", 1.0 / (S * S), J, J) + eye
+    if n_averages is None:
+        sigma_mu = np.full(nf, np.nan)
+    else:
+        with np.errstate(invalid="ignore"):
+            cov = np.linalg.inv(F) * (bin_corr / float(n_averages))
+            sigma_mu = np.sqrt(np.abs(cov[:, 0, 0]))
+    mu, s, A, N = theta[:, 0], np.exp(theta[:, 1]), np.exp(theta[:, 2]), np.exp(theta[:, 3])
+    inside = (mu >= lo) & (mu <= hi)
+    ok = ok0 & inside & np.isfinite(cur) & (s < hw_max)
+    return {"mu": mu, "s_obs": s, "peak": A, "floor": N, "sigma_mu": sigma_mu, "ok": ok,
+            "n_iter": it}
+
+
+# ---------------------------------------------------------------------- tones
+def _dirichlet(nu, n):
+    """``D(nu) = sum_{m<n} e^{2 pi j nu m / n}`` (bins), with ``D(0) = n``."""
+    nu = np.asarray(nu, dtype=float)
+    s = np.sin(np.pi * nu / n)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratio = np.where(np.abs(s) < 1e-12, n * np.cos(np.pi * nu) / np.cos(np.pi * nu / n),
+                         np.sin(np.pi * nu) / s)
+    return np.exp(1j * np.pi * nu * (n - 1) / n) * ratio
+
+
+def _dtft(x, kappa):
+    """DFT of rows of x at fractional bins kappa (one per row), direct O(n) sum."""
+    n = x.shape[-1]
+    m = np.arange(n)
+    ph = np.exp(-2j * np.pi * kappa[:, None] * m[None, :] / n)
+    return np.einsum("fm,fm->f", x, ph)
+
+
+def _tau(x):
+    # Quinn (1997), eq. after (13)
+    r = np.sqrt(2.0 / 3.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return 0.25 * np.log(3 * x * x + 6 * x + 1) - np.sqrt(6) / 24 * np.log(
+            (x + 1 - r) / (x + 1 + r))
+
+
+def _am_iterate(x, kap, n_iter):
+    """Aboutanios-Mulgrew iterations from fractional bins kap, real-tone image removed.
+
+    ``kap += Re[(X_{+} + X_{-}) / (X_{+} - X_{-})] / 2`` with ``X_{+-}`` the DFT at
+    ``kap +- 1/2`` (Aboutanios & Mulgrew 2005, eq. 8-9), each first cleared of the
+    image ``conj(a) D(-kap - (kap +- 1/2))`` of the negative-frequency component, ``a``
+    solved from ``X(kap) = a n + conj(a) D(-2 kap)`` (D the Dirichlet kernel).
+    """
+    n = x.shape[-1]
+    half = np.exp(-1j * np.pi * np.arange(n) / n)  # shifts the DFT by +1/2 bin
+    for _ in range(n_iter):
+        ph = np.exp(-2j * np.pi * kap[:, None] * np.arange(n)[None, :] / n) * x
+        x0 = ph.sum(axis=1)
+        xp = ph @ half
+        xm = ph @ np.conj(half)
+        dd = _dirichlet(-2 * kap, n)
+        amp = (x0 - dd * np.conj(x0) / n) / (n - np.abs(dd) ** 2 / n)
+        xp = xp - np.conj(amp) * _dirichlet(-2 * kap - 0.5, n)
+        xm = xm - np.conj(amp) * _dirichlet(-2 * kap + 0.5, n)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            step = 0.5 * np.real((xp + xm) / (xp - xm))
+        kap = kap + np.where(np.isfinite(step), np.clip(step, -1.0, 1.0), 0.0)
+    return kap
+
+
+def _tone_fit(x, kap):
+    """Least squares ``d + c cos + s sin`` at fractional bins kap: power, noise variance."""
+    n = x.shape[-1]
+    m = np.arange(n)
+    ph = 2 * np.pi * kap[:, None] * m[None, :] / n
+    basis = np.stack([np.ones_like(ph), np.cos(ph), np.sin(ph)], axis=1)  # (f, 3, n)
+    gram = np.einsum("fin,fjn->fij", basis, basis)
+    rhs = np.einsum("fin,fn->fi", basis, x)
+    coef = np.linalg.solve(gram, rhs[:, :, None])[:, :, 0]
+    resid = (x * x).sum(1) - (coef * rhs).sum(1)
+    power = 0.5 * (coef[:, 1] ** 2 + coef[:, 2] ** 2)
+    sig2 = np.maximum(resid / max(n - 4, 1), 1e-30 * np.maximum(power, 1e-300))
+    return power, sig2
+
+
+def estimate_tone(x, fs, *, method, band=None, window=None, n_iter=2):
+    """Frequency of a real tone in white noise by interpolating one DFT.
+
+    Parameters
+    ----------
+    x : array_like, shape (..., n)
+        Samples, V (one frame per row).
+    fs : float
+        Sample rate, Hz.
+    method : str
+        One of :data:`TONE_ESTIMATORS` (``k`` = peak bin, ``X`` the DFT,
+        ``delta`` the offset from ``k`` in bins):
+
+        ``"parabolic"``  parabola through ``|X_{k-1}|, |X_k|, |X_{k+1}|``:
+            ``delta = (a - c) / (2 (a - 2b + c))`` (Smith & Serra, "PARSHL",
+            Proc. ICMC 1987; default Hann window);
+        ``"gaussian"``  the same on ``ln |X|`` (Gasior & Gonzalez, "Improving
+            FFT frequency measurement resolution by parabolic and Gaussian
+            spectrum interpolation", AIP Conf. Proc. 732, 276, 2004, eq. 6;
+            default Hann window);
+        ``"jacobsen"``  ``Re[(X_{k-1} - X_{k+1}) / (2 X_k - X_{k-1} - X_{k+1})]``
+            (Jacobsen & Kootsookos, "Fast, accurate frequency estimators",
+            IEEE Signal Process. Mag. 24(3) 123-125, 2007, eq. 4);
+        ``"candan"``  Jacobsen times ``tan(pi/n) / (pi/n)`` (Candan, "A method
+            for fine resolution frequency estimation from three DFT samples",
+            IEEE Signal Process. Lett. 18(6) 351-354, 2011, eq. 9);
+        ``"quinn2"``  Quinn's second estimator (Quinn, "Estimation of frequency,
+            amplitude, and phase from the DFT of a time series", IEEE Trans.
+            Signal Process. 45(3) 814-817, 1997, eq. 11-13);
+        ``"macleod"``  three-point estimator of Macleod ("Fast nearly ML
+            estimation of the parameters of real or complex single tones or
+            resolved multiple tones", IEEE Trans. Signal Process. 46(1)
+            141-148, 1998, eq. 8-9);
+        ``"aboutanios"``  Aboutanios & Mulgrew, "Iterative frequency estimation
+            by interpolation on Fourier coefficients", IEEE Trans. Signal
+            Process. 53(4) 1237-1242, 2005, eq. 8-9: ``n_iter`` passes of
+            ``delta += Re[(X_{+1/2} + X_{-1/2}) / (X_{+1/2} - X_{-1/2})] / 2``
+            with the coefficients at +-1/2 bin from the estimate; the
+            negative-frequency image of the real tone is subtracted from them
+            (its amplitude from the coefficient at the estimate).
+    band : (lo_hz, hi_hz), optional
+        Peak search band, Hz (default: all bins but DC and Nyquist).
+    window : str or None, optional
+        Window before the DFT (``scipy.signal.get_window`` name); default Hann
+        for "parabolic" and "gaussian", rectangular for the others (they are
+        derived for it).
+    n_iter : int, optional
+        Iterations of "aboutanios" (default 2).
+
+    Returns
+    -------
+    LineEstimate
+        ``f_hz``; ``snr_db`` = eta = A^2 / (2 sigma^2) estimated from the tone's
+        amplitude and the residual; ``sigma_f_hz`` = :func:`tone_crb_hz` at that
+        eta; ``power`` = A^2 / 2 (V^2); ``floor`` = 2 sigma^2 / fs (V^2/Hz);
+        ``width_hz`` = 0.
+    """
+    if method not in TONE_ESTIMATORS:
+        raise InputError(f"tone estimator must be one of {TONE_ESTIMATORS}", field="method",
+                         value=method)
+    fs = float(fs)
+    xa = np.asarray(x, dtype=float)
+    if xa.ndim == 0 or xa.shape[-1] < 8:
+        raise InputError("need at least 8 samples per frame", field="x", value=np.shape(x))
+    lead = xa.shape[:-1]
+    n = xa.shape[-1]
+    x2 = xa.reshape(-1, n)
+    nf = x2.shape[0]
+    if window is None and method in ("parabolic", "gaussian"):
+        window = "hann"
+    if window is not None and window != "boxcar":
+        w = scipy.signal.get_window(window, n, fftbins=True)
+    else:
+        w = None
+    # a rectangular DFT's offset only touches bin 0; a window spreads it, so remove it first
+    xw = (x2 - x2.mean(axis=1, keepdims=True)) * w if w is not None else x2
+    X = scipy.fft.rfft(xw, axis=-1)
+    nb = X.shape[1]
+    freqs = np.arange(nb) * fs / n
+    lo, hi = _prep_band(freqs, band, (nf,))
+    mag2 = X.real ** 2 + X.imag ** 2
+    kk = np.arange(nb)[None, :]
+    mag2 = np.where((kk >= lo[:, None]) & (kk <= hi[:, None]), mag2, -1.0)
+    k = np.argmax(mag2, axis=1)
+    k = np.clip(k, 1, nb - 2)
+    rows = np.arange(nf)
+    Xm, X0, Xp = X[rows, k - 1], X[rows, k], X[rows, k + 1]
+    it = np.ones(nf, dtype=int)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if method in ("parabolic", "gaussian"):
+            a, b, c = np.abs(Xm), np.abs(X0), np.abs(Xp)
+            if method == "gaussian":
+                a, b, c = np.log(a), np.log(b), np.log(c)
+            delta = 0.5 * (a - c) / (a - 2 * b + c)
+        elif method in ("jacobsen", "candan"):
+            delta = np.real((Xm - Xp) / (2 * X0 - Xm - Xp))
+            if method == "candan":
+                delta = delta * np.tan(np.pi / n) / (np.pi / n)
+        elif method == "quinn2":
+            d0 = (X0.real ** 2 + X0.imag ** 2)
+            ap = (Xp.real * X0.real + Xp.imag * X0.imag) / d0
+            am = (Xm.real * X0.real + Xm.imag * X0.imag) / d0
+            dp = -ap / (1 - ap)
+            dm = am / (1 - am)
+            delta = 0.5 * (dp + dm) + _tau(dp * dp) - _tau(dm * dm)
+        elif method == "macleod":
+            r0 = X0.real ** 2 + X0.imag ** 2
+            rm = Xm.real * X0.real + Xm.imag * X0.imag
+            rp = Xp.real * X0.real + Xp.imag * X0.imag
+            d = (rm - rp) / (2 * r0 + rm + rp)
+            delta = np.where(np.abs(d) < 1e-12, d,
+                             (np.sqrt(1 + 8 * d * d) - 1) / (4 * np.where(d == 0, 1, d)))
+        else:  # aboutanios
+            kap = _am_iterate(xw, k.astype(float), int(n_iter))
+            delta = kap - k
+            it[:] = int(n_iter)
+    delta = np.where(np.isfinite(delta), np.clip(delta, -1.0, 1.0), 0.0)
+    kap = k + delta
+    f_hz = kap * fs / n
+    # amplitude and noise: least-squares fit of cos and sin at the estimate (exact
+    # for a real tone, no image or leakage error), residual variance with 3 dof used
+    # (at an A-M-refined frequency, so a method's bias does not pose as noise)
+    kap_fit = kap if method == "aboutanios" else _am_iterate(x2, kap, 2)
+    power, sig2 = _tone_fit(x2, kap_fit)
+    eta = power / sig2
+    ok = np.isfinite(f_hz) & (eta > 0) & (k > 0) & (k < nb - 1)
+
+    def r(v):
+        return np.asarray(v).reshape(lead)
+
+    return LineEstimate(f_hz=r(f_hz), width_hz=r(np.zeros(nf)), snr_db=r(10 * np.log10(eta)),
+                        sigma_f_hz=r(tone_crb_hz(eta, n, fs)), power=r(power), ok=r(ok),
+                        floor=r(2 * sig2 / fs), n_iter=r(it), method=method)

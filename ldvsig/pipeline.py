@@ -1,0 +1,756 @@
+"""The signal pipeline: raw photodetector captures -> velocity track (``ldv process``).
+
+Per output frame (``rate_hz``, 50 Hz by default) of ``frame_len = round(fs /
+rate_hz)`` samples:
+
+1. Welch-averaged, windowed real FFT (:class:`ldvsig.spectrum.Welch`: pyfftw
+   plans made once, float32, mean removed per segment).  DC and low-frequency
+   removal and the band-pass are done in the frequency domain: every later
+   step only looks at the bins of the Doppler band (the band of speeds
+   ``min_speed_mps..max_speed_mps``, shifted by the acousto-optic frequency
+   shift), which is what zeroing the bins outside the band would do, at no cost.
+2. Noise floor: median of the band's bins corrected for the gamma median bias
+   (:func:`ldvsig.spectrum.noise_floor`).
+3. Coarse full-band peak: a matched filter whose width follows the expected
+   speckle line width (``expected_rel_width`` times frequency), expressed as a
+   significance in noise sigmas (excess power over the floor divided by its
+   standard deviation, using the Welch equivalent degrees of freedom and the
+   window's bin correlation).
+4. The line's estimate around that peak by the selected estimator
+   (:data:`ldvsig.estimators.ESTIMATORS`): the noise-corrected spectral moment
+   (iterated in a window of +-``line_sigmas`` line widths), the Whittle
+   maximum-likelihood fit, or a tone peak interpolator on the frame's samples;
+   the line's significance over the floor (noise sigmas) is computed within
+   +-2 line widths.
+5. Tracking (:mod:`ldvsig.tracking`): a sequential pass choosing and
+   validating the line per frame.
+
+Steps 1-4 are :func:`analyse_frames`, a pure function of a block of whole
+frames, run in parallel on ``workers`` threads (the FFT and numba kernels
+release the GIL).  Captures are streamed in chunks of whole frames, so memory
+stays bounded whatever the capture's length.
+
+The speed along the LDV's forward axis is ``v = k f_D`` with the Doppler
+frequency ``f_D = f - f_shift - f_offset`` and the scale factor
+``k = wavelength / (2 cos theta)`` (``formats.md``), or the calibrated one
+(:class:`ldvsig.ldv_params.Calibration`: ``scale_factor_mps_per_hz``, else
+``k0 / (1 + scale_error)``; ``frequency_offset_hz`` is ``f_offset``).
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import dataclasses
+import math
+import os
+from collections import deque
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+from .ldv_params import Calibration, nominal_scale_factor
+from .track import Track
+from .tracking import FrameCandidates, FrequencyTracker
+
+__all__ = ["ProcessConfig", "FrameResults", "analyse_frames", "doppler_band",
+           "auto_nperseg", "plan_capture", "process_capture", "SPECKLE_ESTIMATORS",
+           "TONE_ESTIMATORS"]
+
+SPECKLE_ESTIMATORS = ("moment", "whittle")
+TONE_ESTIMATORS = ("parabolic", "gaussian", "jacobsen", "quinn2", "macleod", "candan",
+                   "aboutanios")
+
+
+@dataclasses.dataclass(frozen=True)
+class ProcessConfig:
+    """Settings of the signal pipeline (SI units; frequencies in Hz).
+
+    Attributes
+    ----------
+    rate_hz : float
+        Output frame rate, Hz (frame length ``round(fs / rate_hz)`` samples).
+    estimator : str
+        Line estimator: ``"moment"`` (noise-corrected spectral moment, default),
+        ``"whittle"`` (maximum-likelihood line + floor fit) or a tone
+        interpolator (``"parabolic"``, ``"gaussian"``, ``"jacobsen"``, ``"quinn2"``,
+        ``"macleod"``, ``"candan"``, ``"aboutanios"``).
+    nperseg : int or None
+        Welch segment length, samples; None picks :func:`auto_nperseg`.
+    overlap : float
+        Welch segment overlap as a fraction of ``nperseg`` (0 <= overlap < 1).
+    window : str
+        Welch window (``scipy.signal.get_window`` name).
+    min_speed_mps, max_speed_mps : float
+        Speed range, m/s; sets the Doppler band and the aliasing check.
+    frequency_shift_hz : float or None
+        Acousto-optic frequency shift added to the Doppler frequency, Hz (None:
+        the capture's ``frequency_shift_hz`` attribute if present, else 0).
+    expected_rel_width : float
+        Expected rms width of the speckle line relative to its frequency (sets
+        the matched filter and ``auto_nperseg``).
+    min_snr_db : float
+        Validity: minimum spectral peak over noise floor, dB (not applied with the
+        tone estimators, whose ``snr_db`` is the per-sample tone SNR eta).
+    min_detection : float
+        Validity: minimum significance of the line's excess power, noise sigmas.
+    max_rel_width : float
+        Validity: maximum line rms width relative to its frequency.
+    max_jump_rel : float
+        Tracking gate: smallest allowed deviation from the prediction, relative.
+    gate_sigmas : float
+        Tracking gate in combined sigmas, when wider.
+    search_rel : float
+        Half-width of the line estimator's band around the coarse peak (and of
+        the predicted search band beyond the gate), relative to frequency.
+    line_sigmas : float
+        Half-width of the moment estimator's window, in line widths.
+    reacquire_after : int
+        Invalid frames after which the full band is searched again.
+    max_accel_mps2 : float
+        Largest acceleration expected, m/s^2 (widens the tracking gate while the
+        predictor has too few frames to estimate the acceleration itself).
+    workers : int
+        Threads analysing frames in parallel.
+    threads : int
+        FFTW threads per transform (keep 1 when ``workers`` > 1).
+    chunk_s : float
+        Streaming chunk length, s (whole frames).
+    calibration : Calibration or None
+        Calibrated scale factor / scale error / frequency offset.
+    """
+
+    rate_hz: float = 50.0
+    estimator: str = "moment"
+    nperseg: int | None = None
+    overlap: float = 0.5
+    window: str = "hann"
+    min_speed_mps: float = 0.5
+    max_speed_mps: float = 40.0
+    frequency_shift_hz: float | None = None
+    expected_rel_width: float = 0.005
+    min_snr_db: float = 0.0
+    min_detection: float = 8.0
+    max_rel_width: float = 0.03
+    max_jump_rel: float = 0.02
+    gate_sigmas: float = 6.0
+    search_rel: float = 0.03
+    line_sigmas: float = 3.0
+    reacquire_after: int = 5
+    max_accel_mps2: float = 15.0
+    workers: int = 2
+    threads: int = 1
+    chunk_s: float = 0.5
+    calibration: Calibration | None = None
+
+    def __post_init__(self):
+        def bad(field, msg):
+            raise InputError(msg, field=field, value=getattr(self, field))
+        if not (np.isfinite(self.rate_hz) and self.rate_hz > 0):
+            bad("rate_hz", "must be a positive number of Hz")
+        allowed = SPECKLE_ESTIMATORS + TONE_ESTIMATORS
+        if self.estimator not in allowed:
+            bad("estimator", f"must be one of {', '.join(allowed)}")
+        if self.nperseg is not None and int(self.nperseg) < 16:
+            bad("nperseg", "must be at least 16 samples")
+        if not 0 <= self.overlap < 1:
+            bad("overlap", "must be in [0, 1)")
+        if not (np.isfinite(self.min_speed_mps) and self.min_speed_mps >= 0):
+            bad("min_speed_mps", "must be >= 0 m/s")
+        if not (np.isfinite(self.max_speed_mps) and self.max_speed_mps > self.min_speed_mps):
+            bad("max_speed_mps", f"must exceed min_speed_mps={self.min_speed_mps}")
+        if self.frequency_shift_hz is not None and not np.isfinite(self.frequency_shift_hz):
+            bad("frequency_shift_hz", "must be finite")
+        for name in ("expected_rel_width", "max_rel_width", "max_jump_rel", "search_rel",
+                     "line_sigmas", "gate_sigmas", "chunk_s", "max_accel_mps2"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                bad(name, "must be positive")
+        if int(self.workers) < 1:
+            bad("workers", "must be at least 1")
+        if int(self.threads) < 1:
+            bad("threads", "must be at least 1")
+        if int(self.reacquire_after) < 1:
+            bad("reacquire_after", "must be at least 1")
+
+    def replace(self, **changes):
+        """A copy with ``changes`` applied."""
+        return dataclasses.replace(self, **changes)
+
+
+@dataclasses.dataclass(frozen=True)
+class FrameResults:
+    """Per-frame analysis of a block of frames (arrays shape (n,) unless noted).
+
+    Attributes
+    ----------
+    start_index : ndarray of int64
+        First sample of each frame (index into the block's capture).
+    f_hz, width_hz, sigma_f_hz : ndarray
+        Full-band candidate line: centre, rms width, 1-sigma centre uncertainty, Hz.
+    snr_db : ndarray
+        Spectral peak over noise floor, dB.
+    power : ndarray
+        Line power (estimator's units, V^2).
+    ok : ndarray of bool
+        Estimator converged.
+    detection : ndarray
+        Significance of the line's excess power over the floor, noise sigmas.
+    peak_hz, peak_detection : ndarray
+        Coarse matched-filter peak of the Doppler band (Hz) and its significance.
+    floor : ndarray
+        Noise floor, V^2/Hz.
+    psd : ndarray, shape (n, nbins) or None
+        Welch PSDs (V^2/Hz), kept on request (for re-estimation in a band).
+    spectrogram : ndarray, shape (n, spectrogram_bins) or None
+        PSD averaged into ``spectrogram_bins`` equal bins over 0..fs/2, V^2/Hz.
+    freqs_hz : ndarray, shape (nbins,)
+        Bin frequencies of ``psd``, Hz.
+    n_averages : float
+        Equivalent number of averaged periodograms (Welch dof / 2).
+    """
+
+    start_index: np.ndarray
+    f_hz: np.ndarray
+    width_hz: np.ndarray
+    sigma_f_hz: np.ndarray
+    snr_db: np.ndarray
+    power: np.ndarray
+    ok: np.ndarray
+    detection: np.ndarray
+    peak_hz: np.ndarray
+    peak_detection: np.ndarray
+    floor: np.ndarray
+    psd: np.ndarray | None
+    spectrogram: np.ndarray | None
+    freqs_hz: np.ndarray
+    n_averages: float
+
+    def __len__(self):
+        return len(self.start_index)
+
+
+# ---------------------------------------------------------------------------------------------
+def doppler_band(*, scale_mps_per_hz, min_speed_mps, max_speed_mps, frequency_shift_hz=0.0,
+                 frequency_offset_hz=0.0):
+    """Doppler band (lo_hz, hi_hz) of the speed range: ``f = v / k + f_shift + f_offset``.
+
+    Parameters
+    ----------
+    scale_mps_per_hz : float
+        Scale factor k, m/s per Hz.
+    min_speed_mps, max_speed_mps : float
+        Speed range, m/s (forward motion).
+    frequency_shift_hz, frequency_offset_hz : float
+        Acousto-optic shift and calibrated offset, Hz.
+    """
+    base = frequency_shift_hz + frequency_offset_hz
+    return (base + min_speed_mps / scale_mps_per_hz, base + max_speed_mps / scale_mps_per_hz)
+
+
+def auto_nperseg(fs, frame_len, band_hz, *, expected_rel_width=0.005):
+    """Welch segment length: bins about a fifth of the line width at mid band.
+
+    ``df = expected_rel_width * f_mid / 5`` with ``f_mid`` the middle of the
+    Doppler band, rounded to a power of two and clipped so that a frame holds at
+    least 16 segments (and ``nperseg`` is 256..65536).
+
+    Parameters
+    ----------
+    fs : float
+        Sample rate, Hz.
+    frame_len : int
+        Frame length, samples.
+    band_hz : (float, float)
+        Doppler band, Hz.
+    expected_rel_width : float
+        Expected relative rms line width.
+    """
+    f_mid = 0.5 * (band_hz[0] + band_hz[1])
+    df = max(expected_rel_width * f_mid / 5.0, fs / 65536)
+    n = 2 ** int(round(math.log2(fs / df)))
+    n_max = 2 ** int(math.floor(math.log2(max(frame_len / 16, 16))))
+    return int(min(max(n, 256), n_max, 65536))
+
+
+def _welch(fs, config, frame_len, band_hz):
+    from .spectrum import Welch
+
+    nperseg = config.nperseg or auto_nperseg(fs, frame_len, band_hz,
+                                             expected_rel_width=config.expected_rel_width)
+    if nperseg > frame_len:
+        raise InputError(f"Welch segment longer than a frame of {frame_len} samples",
+                         field="nperseg", value=nperseg)
+    noverlap = int(round(config.overlap * nperseg))
+    noverlap = min(noverlap, nperseg - 1)
+    return Welch(fs, nperseg=nperseg, noverlap=noverlap, window=config.window,
+                 threads=config.threads)
+
+
+def _estimate_band(band_hz, fs, config):
+    """Bins the estimators look at: the Doppler band widened by the line's width."""
+    lo, hi = band_hz
+    m = config.search_rel
+    return (max(lo * (1 - m), 0.0), min(hi * (1 + m), 0.999 * fs / 2))
+
+
+def _significance(psd_row, floor, i0, i1, k_eff, bin_corr):
+    """Excess power of bins [i0, i1) over ``floor`` in noise sigmas."""
+    m = i1 - i0
+    if m <= 0 or not floor > 0:
+        return 0.0
+    excess = float(np.mean(psd_row[i0:i1], dtype=np.float64)) / floor - 1.0
+    return excess * math.sqrt(m * k_eff / bin_corr)
+
+
+def _line(freqs, psd, floor, bands, config, lkw):
+    """Line estimates of PSD rows ``psd`` (n, nbins) in per-row ``bands`` (n, 2), Hz."""
+    from .estimators import estimate_line
+
+    return estimate_line(freqs, psd, floor=floor, method=config.estimator, band=bands,
+                         halfwidth=config.line_sigmas, **lkw)
+
+
+def _detections(f_hz, width_hz, freqs, psd, floor, k_eff, bin_corr):
+    """Significance (noise sigmas) of the excess power within +-2 widths of each line."""
+    df = freqs[1] - freqs[0]
+    nfr, nb = psd.shape
+    out = np.zeros(nfr)
+    good = np.isfinite(f_hz) & np.isfinite(width_hz) & (floor > 0)
+    if not good.any():
+        return out
+    half = np.maximum(2.0 * np.where(good, width_hz, 0.0), 1.5 * df)
+    fc = np.where(good, f_hz, 0.0)
+    i0 = np.clip(np.ceil((fc - half - freqs[0]) / df), 0, nb).astype(np.int64)
+    i1 = np.clip(np.floor((fc + half - freqs[0]) / df) + 1, 0, nb).astype(np.int64)
+    rows = np.flatnonzero(good & (i1 > i0))
+    for k in rows:  # short slices; a cumsum over all bins would cost more
+        m = i1[k] - i0[k]
+        excess = float(np.mean(psd[k, i0[k]:i1[k]], dtype=np.float64)) / floor[k] - 1.0
+        out[k] = excess * math.sqrt(m * k_eff / bin_corr)
+    return out
+
+
+def analyse_frames(block, fs, config, *, band_hz, welch=None, keep_psd=False,
+                   spectrogram_bins=0, start_index=0):
+    """Analyse a block of whole frames: Welch PSD, noise floor, full-band line candidate.
+
+    A pure function of the samples (no state), so blocks can be analysed in
+    parallel.
+
+    Parameters
+    ----------
+    block : array_like, shape (n_samples,) or (nframes, frame_len)
+        Samples (V, or ADC counts), a whole number of frames; a 1-D block is
+        cut into frames of ``round(fs / config.rate_hz)`` samples.
+    fs : float
+        Sample rate, Hz.
+    config : ProcessConfig
+        Pipeline settings.
+    band_hz : (float, float)
+        Doppler band in which lines are searched, Hz.
+    welch : ldvsig.spectrum.Welch, optional
+        A prepared Welch instance (plans are kept per thread); made if None.
+    keep_psd : bool
+        Keep the PSDs in the result (for band re-estimation by the tracker).
+    spectrogram_bins : int
+        If > 0, also return the PSD averaged into this many frequency bins.
+    start_index : int
+        Sample index of the block's first sample (recorded per frame).
+
+    Returns
+    -------
+    FrameResults
+    """
+    x = np.asarray(block)
+    frame_len = int(round(fs / config.rate_hz))
+    if x.ndim == 1:
+        nfr = len(x) // frame_len
+        if nfr * frame_len != len(x):
+            raise InputError(f"block is not a whole number of {frame_len}-sample frames",
+                             field="block", value=len(x))
+        x = x.reshape(nfr, frame_len)
+    elif x.ndim != 2:
+        raise InputError("block must be 1-D or (nframes, frame_len)", field="block",
+                         value=x.shape)
+    nfr, frame_len = x.shape
+    if welch is None:
+        welch = _welch(fs, config, frame_len, band_hz)
+    psd = welch(x)
+    freqs = welch.freqs_hz
+    df = welch.df_hz
+    lkw = welch.line_kwargs(frame_len)
+    k_eff = float(lkw["n_averages"])
+    bin_corr = float(lkw["bin_correlation"])
+    lo_e, hi_e = _estimate_band(band_hz, fs, config)
+    i0 = int(np.searchsorted(freqs, lo_e))
+    i1 = int(np.searchsorted(freqs, hi_e, side="right"))
+    if i1 - i0 < 8:
+        raise InputError("Doppler band holds fewer than 8 spectral bins; raise nperseg",
+                         field="band_hz", value=(lo_e, hi_e))
+    from .spectrum import noise_floor
+
+    sub = psd[:, i0:i1]
+    floor = np.asarray(noise_floor(sub, method="median", band=slice(None), n_averages=k_eff),
+                       dtype=np.float64).reshape(nfr)
+    bad = ~(np.isfinite(floor) & (floor > 0))
+    # matched filter: box of about +-expected line width, significance in noise sigmas
+    fsub = freqs[i0:i1]
+    h = np.maximum(1, np.rint(config.expected_rel_width * fsub / df)).astype(np.int64)
+    idx = np.arange(i1 - i0)
+    a = np.clip(idx - h, 0, i1 - i0)
+    b = np.clip(idx + h + 1, 0, i1 - i0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        r = sub / np.where(bad, 1.0, floor)[:, None] - 1.0
+        cs = np.zeros((nfr, i1 - i0 + 1))
+        np.cumsum(r, axis=1, out=cs[:, 1:])
+        m = (b - a).astype(np.float64)
+        z = (cs[:, b] - cs[:, a]) / m * np.sqrt(m * k_eff / bin_corr)
+    z[~np.isfinite(z)] = -np.inf
+    ipk = np.argmax(z, axis=1)
+    peak_hz = fsub[ipk]
+    peak_det = z[np.arange(nfr), ipk]
+
+    half = config.search_rel * peak_hz + 3 * df
+    bands = np.stack([np.maximum(peak_hz - half, lo_e), np.minimum(peak_hz + half, hi_e)], -1)
+    floor_safe = np.where(bad, 1.0, floor)
+    if config.estimator in TONE_ESTIMATORS:
+        from .estimators import estimate_tone
+
+        cols = {k: np.full(nfr, np.nan) for k in ("f_hz", "width_hz", "sigma_f_hz", "snr_db",
+                                                   "power")}
+        ok = np.zeros(nfr, dtype=bool)
+        for k in np.flatnonzero(~bad):
+            est = estimate_tone(x[k], fs, method=config.estimator, band=tuple(bands[k]))
+            for key in cols:
+                cols[key][k] = float(np.asarray(getattr(est, key)))
+            ok[k] = bool(np.asarray(est.ok))
+    else:
+        psd_safe = np.where(bad[:, None], floor_safe[:, None], psd) if bad.any() else psd
+        est = _line(freqs, psd_safe, floor_safe, bands, config, lkw)
+        cols = {k: np.asarray(getattr(est, k), dtype=np.float64).reshape(nfr)
+                for k in ("f_hz", "width_hz", "sigma_f_hz", "snr_db", "power")}
+        ok = np.asarray(est.ok, dtype=bool).reshape(nfr) & ~bad
+    det = _detections(cols["f_hz"], cols["width_hz"], freqs, psd, floor_safe, k_eff, bin_corr)
+    det[bad] = 0.0
+    out = dict(cols, detection=det)
+    spec = None
+    if spectrogram_bins:
+        nb = psd.shape[1] - 1
+        s = int(spectrogram_bins)
+        per = max(1, nb // s)
+        s = nb // per
+        spec = psd[:, : s * per].reshape(nfr, s, per).mean(axis=2).astype(np.float32)
+    return FrameResults(start_index=start_index + frame_len * np.arange(nfr, dtype=np.int64),
+                        ok=ok, peak_hz=peak_hz, peak_detection=peak_det, floor=floor,
+                        psd=psd if keep_psd else None, spectrogram=spec, freqs_hz=freqs,
+                        n_averages=k_eff, **out)
+
+
+# ---------------------------------------------------------------------------------------------
+def _as_paths(path_or_paths):
+    if isinstance(path_or_paths, (str, os.PathLike)):
+        return [path_or_paths]
+    paths = list(path_or_paths)
+    if not paths:
+        raise InputError("no capture given", field="captures", value=paths)
+    return paths
+
+
+def _scale(info, calibration):
+    k0 = nominal_scale_factor(info.wavelength_m, info.beam_angle_deg)
+    if calibration is None:
+        return k0, 0.0
+    if calibration.scale_factor_mps_per_hz is not None:
+        k = float(calibration.scale_factor_mps_per_hz)
+    else:
+        k = k0 / (1.0 + calibration.scale_error)
+    return k, float(calibration.frequency_offset_hz)
+
+
+def _shift_of(info, config):
+    if config.frequency_shift_hz is not None:
+        return float(config.frequency_shift_hz)
+    for name in ("frequency_shift_hz", "shift_hz"):
+        v = getattr(info, name, None)
+        if v is not None:
+            return float(v)
+    attrs = getattr(info, "attrs", None) or {}
+    v = attrs.get("frequency_shift_hz") if isinstance(attrs, dict) else None
+    return float(v) if v is not None else 0.0
+
+
+def _check_geometry(infos):
+    wl, th = infos[0].wavelength_m, infos[0].beam_angle_deg
+    for inf in infos[1:]:
+        if not (math.isclose(inf.wavelength_m, wl, rel_tol=1e-9)
+                and math.isclose(inf.beam_angle_deg, th, rel_tol=1e-9)):
+            raise InputError(f"captures of one track must share wavelength_m={wl} and "
+                             f"beam_angle_deg={th}", path=inf.path, field="wavelength_m",
+                             value=(inf.wavelength_m, inf.beam_angle_deg))
+    ordered = sorted(infos, key=lambda i: i.start_time_s)
+    for a, b in zip(ordered, ordered[1:], strict=False):
+        if b.start_time_s < a.start_time_s + a.n_samples / a.sample_rate_hz - 1e-9:
+            raise InputError(f"capture overlaps the previous one in time (which ends at "
+                             f"{a.start_time_s + a.n_samples / a.sample_rate_hz:.6f} s)",
+                             path=b.path, field="start_time_s", value=b.start_time_s)
+    return ordered
+
+
+def plan_capture(info, config):
+    """Frame length, Doppler band, scale and shift of one capture, with the input checks.
+
+    Returns
+    -------
+    dict
+        ``frame_len`` (samples), ``band_hz`` (Hz), ``scale`` (m/s per Hz),
+        ``shift_hz``, ``offset_hz``.
+
+    Raises
+    ------
+    InputError
+        If the capture is shorter than one frame, or the sample rate is too low
+        for ``max_speed_mps`` (the Doppler band would alias).
+    """
+    fs = float(info.sample_rate_hz)
+    k, offset = _scale(info, config.calibration)
+    shift = _shift_of(info, config)
+    band = doppler_band(scale_mps_per_hz=k, min_speed_mps=config.min_speed_mps,
+                        max_speed_mps=config.max_speed_mps, frequency_shift_hz=shift,
+                        frequency_offset_hz=offset)
+    # the line extends a few widths above the band edge; it must stay below Nyquist
+    need = 2.0 * band[1] * (1.0 + 3.0 * config.expected_rel_width)
+    if fs < need:
+        raise InputError(f"sample rate too low for max speed {config.max_speed_mps:g} m/s "
+                         f"(Doppler up to {band[1] / 1e6:.4g} MHz aliases; need at least "
+                         f"{need:.6g} Hz, or lower --max-speed)", path=info.path,
+                         field="sample_rate_hz", value=fs)
+    frame_len = int(round(fs / config.rate_hz))
+    if frame_len < 64:
+        raise InputError(f"frame of {frame_len} samples at rate {config.rate_hz} Hz is too "
+                         "short", path=info.path, field="sample_rate_hz", value=fs)
+    if info.n_samples < frame_len:
+        raise InputError(f"capture shorter than one frame ({frame_len} samples at "
+                         f"{config.rate_hz:g} Hz)", path=info.path, field="n_samples",
+                         value=int(info.n_samples))
+    return {"frame_len": frame_len, "band_hz": band, "scale": k, "shift_hz": shift,
+            "offset_hz": offset}
+
+
+def _frames_of(reader, frame_len, frames_per_chunk):
+    """Yield (start_index, (nframes, frame_len) array) of whole frames from a reader."""
+    chunk = frame_len * frames_per_chunk
+    carry = None
+    carry_start = 0
+    for start, arr in reader.iter_chunks(chunk):
+        arr = np.asarray(arr)
+        if carry is not None and len(carry):
+            arr = np.concatenate([carry, arr])
+            start = carry_start
+        nfr = len(arr) // frame_len
+        if nfr:
+            yield start, arr[: nfr * frame_len].reshape(nfr, frame_len)
+        carry = arr[nfr * frame_len:]
+        carry_start = start + nfr * frame_len
+
+
+def _reestimator(res, fs, config, band_est, lkw):
+    """``reestimate(k, lo, hi)`` for the tracker: the line of frame ``k`` within a band."""
+    freqs = res.freqs_hz
+    df = freqs[1] - freqs[0]
+
+    def reestimate(k, lo, hi):
+        if res.psd is None:
+            return None
+        lo, hi = max(lo, band_est[0]), min(hi, band_est[1])
+        if hi - lo < 6 * df or not res.floor[k] > 0:
+            return None
+        psd = res.psd[k:k + 1]
+        floor = res.floor[k:k + 1]
+        est = _line(freqs, psd, floor, np.array([[lo, hi]]), config, lkw)
+        f, w = np.asarray(est.f_hz).reshape(1), np.asarray(est.width_hz).reshape(1)
+        det = _detections(f, w, freqs, psd, floor, res.n_averages, lkw["bin_correlation"])
+        return (float(f[0]), float(np.asarray(est.sigma_f_hz).reshape(1)[0]), float(w[0]),
+                float(np.asarray(est.snr_db).reshape(1)[0]), float(det[0]),
+                bool(np.asarray(est.ok).reshape(1)[0]))
+
+    return reestimate
+
+
+def _capture_infos(paths, group):
+    """CaptureInfo of every capture to process (a drive file may hold several)."""
+    from .capture import capture_format, list_captures, open_capture
+
+    infos = []
+    for p in paths:
+        if group is None and capture_format(p) == "hdf5":
+            infos.extend(list_captures(p))
+        else:
+            with open_capture(p, group=group or "/capture") as rd:
+                infos.append(rd.info)
+    return infos
+
+
+def process_capture(path_or_paths, config=None, *, group=None, progress=False,
+                    diagnostics=False):
+    """Process one or several captures of a drive into a velocity track.
+
+    Captures are streamed in chunks of whole frames (``config.chunk_s``), analysed
+    on ``config.workers`` threads, then tracked in time order; several captures
+    are concatenated (in start-time order) into one track, a gap between them
+    producing no frames.
+
+    Parameters
+    ----------
+    path_or_paths : str, os.PathLike or sequence of them
+        Capture files (HDF5 ``/capture``, SigMF, ``.npy`` + JSON sidecar, or a
+        drive file's ``/ldv/captures/<name>`` group via ``group``).
+    config : ProcessConfig, optional
+        Pipeline settings (defaults: :class:`ProcessConfig()`).
+    group : str, optional
+        HDF5 group of the capture inside each file (e.g. ``"/ldv/captures/run1"``);
+        None: ``/capture``, or every ``/ldv/captures/*`` group of a drive file.
+    progress : bool
+        Show a tqdm progress bar on stderr.
+    diagnostics : bool
+        Also return a dict of per-frame diagnostics: ``source`` (tracking.SOURCE_*),
+        ``detection`` (line significance, sigmas), ``f_line_hz`` (candidate line
+        frequency, also for invalid frames).
+
+    Returns
+    -------
+    ldvsig.track.Track
+        One row per frame: ``t`` at frame centre in the drive's time base
+        (``start_time_s + (k + 0.5) frame_len / fs``), ``f_doppler_hz`` (Doppler
+        frequency, shift and calibrated offset removed), ``velocity_mps``,
+        ``valid``, ``snr_db``, ``width_hz``, ``velocity_sigma_mps``; invalid
+        frames have NaN frequency, velocity and sigma.
+
+    Raises
+    ------
+    InputError
+        Bad capture files (see :func:`ldvsig.capture.open_capture`), captures
+        shorter than a frame, a sample rate too low for the speed range,
+        non-finite samples, captures overlapping in time or of different geometry.
+    """
+    from .capture import open_capture
+    from .progress import progress_bar
+
+    config = ProcessConfig() if config is None else config
+    paths = _as_paths(path_or_paths)
+    infos = _check_geometry(_capture_infos(paths, group))
+    plans = [plan_capture(inf, config) for inf in infos]
+    tone = config.estimator in TONE_ESTIMATORS
+    tracker = FrequencyTracker(min_snr_db=-np.inf if tone else config.min_snr_db,
+                               min_detection=config.min_detection,
+                               max_rel_width=config.max_rel_width,
+                               max_jump_rel=config.max_jump_rel, gate_sigmas=config.gate_sigmas,
+                               search_rel=config.search_rel,
+                               reacquire_after=config.reacquire_after,
+                               max_gap_s=max(1.5, config.reacquire_after) / config.rate_hz,
+                               max_rate_hz_per_s=config.max_accel_mps2 / plans[0]["scale"],
+                               band_hz=None)
+    cols = {k: [] for k in ("t", "f", "sigma", "width", "snr", "valid", "source", "det")}
+    total = sum(int(inf.n_samples) // pl["frame_len"] for inf, pl in zip(infos, plans,
+                                                                          strict=True))
+    bar = progress_bar(total=total, desc="ldv process", unit="frame", enabled=progress)
+    workers = int(config.workers)
+    pool = concurrent.futures.ThreadPoolExecutor(max_workers=workers) if workers > 1 else None
+    nperseg_used = None
+    k_eff_used = None
+    try:
+        for inf, pl in zip(infos, plans, strict=True):
+            fs = float(inf.sample_rate_hz)
+            frame_len = pl["frame_len"]
+            band = pl["band_hz"]
+            band_est = _estimate_band(band, fs, config)
+            welch = _welch(fs, config, frame_len, band)
+            nperseg_used = welch.nperseg
+            lkw = welch.line_kwargs(frame_len)
+            k_eff_used = float(lkw["n_averages"])
+            tracker.band_hz = band
+            fpc = max(1, int(round(config.chunk_s * config.rate_hz)))
+
+            def work(start, frames, fs=fs, band=band, welch=welch, path=inf.path, inf=inf):
+                res = analyse_frames(frames, fs, config, band_hz=band, welch=welch,
+                                     keep_psd=True, start_index=start)
+                if not np.all(np.isfinite(res.floor)):
+                    k = int(np.argmax(~np.isfinite(res.floor)))
+                    raise InputError(f"non-finite samples in the frame starting at sample "
+                                     f"{int(res.start_index[k])}", path=path,
+                                     field=f"{(inf.group or '').rstrip('/')}/adc",
+                                     show_value=False)
+                return res
+
+            def consume(res, fs=fs, inf=inf, band_est=band_est, lkw=lkw, frame_len=frame_len):
+                t = inf.start_time_s + (res.start_index + 0.5 * frame_len) / fs
+                cand = FrameCandidates(t=t, f_hz=res.f_hz, sigma_f_hz=res.sigma_f_hz,
+                                       width_hz=res.width_hz, snr_db=res.snr_db,
+                                       detection=res.detection, ok=res.ok)
+                dec = tracker.update(cand, reestimate=None if tone else
+                                     _reestimator(res, fs, config, band_est, lkw))
+                cols["t"].append(t)
+                cols["f"].append(dec.f_hz)
+                cols["sigma"].append(dec.sigma_f_hz)
+                cols["width"].append(dec.width_hz)
+                cols["snr"].append(dec.snr_db)
+                cols["valid"].append(dec.valid)
+                cols["source"].append(dec.source)
+                cols["det"].append(dec.detection)
+                bar.update(len(res))
+
+            with open_capture(inf.path, group=inf.group or "/capture") as rd:
+                if pool is None:
+                    for start, frames in _frames_of(rd, frame_len, fpc):
+                        consume(work(start, frames))
+                else:
+                    pending = deque()
+                    for start, frames in _frames_of(rd, frame_len, fpc):
+                        pending.append(pool.submit(work, start, frames))
+                        while len(pending) > workers:
+                            consume(pending.popleft().result())
+                    while pending:
+                        consume(pending.popleft().result())
+    finally:
+        bar.close()
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+    def cat(key, dtype=float):
+        return np.concatenate(cols[key]).astype(dtype) if cols[key] else np.zeros(0, dtype)
+
+    t = cat("t")
+    valid = cat("valid", bool)
+    shift = plans[0]["shift_hz"]
+    offset = plans[0]["offset_hz"]
+    k = plans[0]["scale"]
+    f_line = cat("f")
+    f_d = np.where(valid, f_line - shift - offset, np.nan)
+    sigma_f = np.where(valid, cat("sigma"), np.nan)
+    info0 = infos[0]
+    cal = config.calibration
+    attrs = {
+        "frequency_shift_hz": float(shift),
+        "frequency_offset_hz": float(offset),
+        "scale_factor_mps_per_hz": float(k),
+        "nperseg": int(nperseg_used or 0),
+        "overlap": float(config.overlap),
+        "window": str(config.window),
+        "n_averages": float(k_eff_used or 0.0),
+        "min_speed_mps": float(config.min_speed_mps),
+        "max_speed_mps": float(config.max_speed_mps),
+        "sample_rate_hz": float(info0.sample_rate_hz),
+        "frame_len": int(plans[0]["frame_len"]),
+        "captures": "\n".join(str(Path(inf.path)) for inf in infos),
+        "calibration_source": "" if cal is None else f"{cal.method} {cal.source}".strip(),
+    }
+    rate = float(info0.sample_rate_hz) / plans[0]["frame_len"]
+    track = Track(t=t, velocity_mps=k * f_d, valid=valid, f_doppler_hz=f_d,
+                  snr_db=cat("snr"), width_hz=cat("width"), velocity_sigma_mps=k * sigma_f,
+                  rate_hz=rate, wavelength_m=float(info0.wavelength_m),
+                  beam_angle_deg=float(info0.beam_angle_deg), estimator=config.estimator,
+                  attrs=attrs)
+    if diagnostics:
+        return track, {"source": cat("source", np.int8), "detection": cat("det"),
+                       "f_line_hz": f_line}
+    return track

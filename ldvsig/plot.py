@@ -1,0 +1,226 @@
+"""Figures of the signal pipeline: spectrogram with the track, velocity / SNR / width panels.
+
+matplotlib is imported lazily inside the functions (Agg-safe, no screen).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+__all__ = ["Spectrogram", "capture_spectrogram", "plot_track", "save_figure"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Spectrogram:
+    """A decimated spectrogram of a capture.
+
+    Attributes
+    ----------
+    t : ndarray, shape (m,)
+        Column centre times in the drive's time base, s.
+    freqs_hz : ndarray, shape (k,)
+        Row centre frequencies, Hz.
+    psd : ndarray, shape (m, k)
+        Mean PSD of each cell, V^2/Hz.
+    """
+
+    t: np.ndarray
+    freqs_hz: np.ndarray
+    psd: np.ndarray
+
+
+def capture_spectrogram(path, *, group=None, rate_hz=None, nperseg=None, track=None,
+                        max_columns=1200, max_rows=400, fmax_hz=None, progress=False):
+    """Spectrogram of one capture (or all of a drive file), streamed and decimated.
+
+    Frames of ``fs / rate_hz`` samples are Welch-averaged (as in the pipeline),
+    then groups of frames are averaged into at most ``max_columns`` columns and
+    groups of bins into at most ``max_rows`` rows up to ``fmax_hz``; memory stays
+    bounded by one chunk plus the image.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Capture file (HDF5, SigMF, .npy) or drive file.
+    group : str, optional
+        HDF5 group of the capture (default: ``/capture`` or every
+        ``/ldv/captures/*``).
+    rate_hz : float, optional
+        Frame rate, Hz (default: the track's, else 50).
+    nperseg : int, optional
+        Welch segment length (default: the track's ``nperseg`` attribute, else
+        ``fs / 2000`` rounded to a power of two).
+    track : ldvsig.track.Track, optional
+        Track whose settings (rate, nperseg) and frequency range are reused.
+    max_columns, max_rows : int
+        Image size bounds.
+    fmax_hz : float, optional
+        Highest frequency shown, Hz (default: a margin above the track's highest
+        line frequency, else Nyquist).
+    progress : bool
+        tqdm progress bar on stderr.
+
+    Returns
+    -------
+    Spectrogram
+    """
+    from .capture import capture_format, list_captures, open_capture
+    from .progress import progress_bar
+    from .spectrum import Welch
+
+    if group is None and capture_format(path) == "hdf5":
+        infos = list_captures(path)
+    else:
+        with open_capture(path, group=group or "/capture") as rd:
+            infos = [rd.info]
+    if rate_hz is None:
+        rate_hz = track.rate_hz if track is not None and np.isfinite(track.rate_hz) else 50.0
+    fs = float(infos[0].sample_rate_hz)
+    frame_len = int(round(fs / rate_hz))
+    if nperseg is None and track is not None and "nperseg" in track.attrs:
+        nperseg = int(track.attrs["nperseg"]) or None
+    if nperseg is None:
+        nperseg = 2 ** int(round(math.log2(max(fs / 2000.0, 64))))
+    nperseg = int(min(nperseg, frame_len))
+    welch = Welch(fs, nperseg=nperseg)
+    if fmax_hz is None and track is not None and np.any(track.valid):
+        shift = float(track.attrs.get("frequency_shift_hz", 0.0)) + float(
+            track.attrs.get("frequency_offset_hz", 0.0))
+        fmax_hz = min(fs / 2, 1.5 * float(np.nanmax(track.f_doppler_hz[track.valid]) + shift))
+    fmax_hz = fs / 2 if fmax_hz is None else float(fmax_hz)
+    nb = int(np.searchsorted(welch.freqs_hz, fmax_hz, side="right"))
+    per_row = max(1, math.ceil(nb / max_rows))
+    rows = max(1, nb // per_row)
+    total_frames = sum(int(i.n_samples) // frame_len for i in infos)
+    per_col = max(1, math.ceil(total_frames / max_columns))
+    cols_t, cols_p = [], []
+    acc = np.zeros(rows)
+    acc_t = 0.0
+    acc_n = 0
+    bar = progress_bar(total=total_frames, desc="spectrogram", unit="frame", enabled=progress)
+    chunk_frames = max(1, int(round(0.5 * rate_hz)))
+    try:
+        for inf in infos:
+            with open_capture(inf.path, group=inf.group or "/capture") as rd:
+                nfr_total = int(inf.n_samples) // frame_len
+                for start, arr in rd.iter_chunks(frame_len * chunk_frames):
+                    nfr = min(len(arr) // frame_len, nfr_total - start // frame_len)
+                    if nfr <= 0:
+                        continue
+                    psd = welch(arr[: nfr * frame_len].reshape(nfr, frame_len))
+                    psd = psd[:, : rows * per_row].reshape(nfr, rows, per_row).mean(axis=2)
+                    for k in range(nfr):
+                        acc += psd[k]
+                        acc_t += inf.start_time_s + (start + (k + 0.5) * frame_len) / fs
+                        acc_n += 1
+                        if acc_n == per_col:
+                            cols_t.append(acc_t / acc_n)
+                            cols_p.append(acc / acc_n)
+                            acc = np.zeros(rows)
+                            acc_t, acc_n = 0.0, 0
+                    bar.update(nfr)
+            if acc_n:  # do not average across captures
+                cols_t.append(acc_t / acc_n)
+                cols_p.append(acc / acc_n)
+                acc = np.zeros(rows)
+                acc_t, acc_n = 0.0, 0
+    finally:
+        bar.close()
+    freqs = welch.freqs_hz[: rows * per_row].reshape(rows, per_row).mean(axis=1)
+    return Spectrogram(t=np.asarray(cols_t), freqs_hz=freqs,
+                       psd=np.asarray(cols_p).reshape(len(cols_t), rows))
+
+
+def plot_track(track, *, spectrogram=None, fig=None, title=None):
+    """Draw a velocity track: spectrogram with the track over it, velocity, SNR, width.
+
+    Parameters
+    ----------
+    track : ldvsig.track.Track
+        The track (invalid frames drawn as grey ticks at the bottom of the
+        velocity panel).
+    spectrogram : Spectrogram, optional
+        Capture spectrogram (:func:`capture_spectrogram`); without it only the
+        three panels are drawn.
+    fig : matplotlib.figure.Figure, optional
+        Figure to draw into (a new one if None).
+    title : str, optional
+        Figure title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from matplotlib.figure import Figure
+
+    n_panels = 4 if spectrogram is not None else 3
+    if fig is None:
+        fig = Figure(figsize=(10, 2.3 * n_panels + 0.6), layout="constrained")
+    axes = fig.subplots(n_panels, 1, sharex=True, squeeze=False)[:, 0]
+    t = track.t
+    valid = track.valid
+    shift = float(track.attrs.get("frequency_shift_hz", 0.0)) + float(
+        track.attrs.get("frequency_offset_hz", 0.0))
+    i = 0
+    if spectrogram is not None:
+        ax = axes[0]
+        p = np.asarray(spectrogram.psd, dtype=float)
+        with np.errstate(divide="ignore"):
+            img = 10 * np.log10(np.maximum(p, np.finfo(float).tiny))
+        finite = img[np.isfinite(img)]
+        vmin, vmax = (np.percentile(finite, [5, 99.9]) if finite.size else (0.0, 1.0))
+        tt = spectrogram.t
+        dt = np.median(np.diff(tt)) if len(tt) > 1 else 1.0 / max(track.rate_hz, 1e-9)
+        fq = spectrogram.freqs_hz
+        dfq = fq[1] - fq[0] if len(fq) > 1 else 1.0
+        extent = (tt[0] - dt / 2, tt[-1] + dt / 2, (fq[0] - dfq / 2) / 1e6,
+                  (fq[-1] + dfq / 2) / 1e6) if len(tt) else None
+        im = ax.imshow(img.T, origin="lower", aspect="auto", extent=extent, vmin=vmin,
+                       vmax=vmax, cmap="viridis", interpolation="nearest")
+        fig.colorbar(im, ax=ax, label="PSD, dB re V$^2$/Hz", pad=0.01)
+        f_line = np.where(valid, track.f_doppler_hz + shift, np.nan)
+        ax.plot(t, f_line / 1e6, ".", ms=2, color="tab:red", label="track")
+        ax.set_ylabel("frequency, MHz")
+        ax.legend(loc="upper right", fontsize=8)
+        i = 1
+    ax = axes[i]
+    v = np.where(valid, track.velocity_mps, np.nan)
+    ax.plot(t, v, "-", lw=0.8, color="tab:blue", label="velocity")
+    sig = np.where(valid, track.velocity_sigma_mps, np.nan)
+    if np.any(np.isfinite(sig)):
+        ax.fill_between(t, v - 3 * sig, v + 3 * sig, color="tab:blue", alpha=0.25, lw=0,
+                        label="+-3 sigma")
+    if np.any(~valid):
+        vv = v[np.isfinite(v)]
+        y0 = float(np.min(vv)) if vv.size else 0.0
+        ax.plot(t[~valid], np.full(int((~valid).sum()), y0), "|", color="0.5", ms=6,
+                label=f"invalid ({int((~valid).sum())})")
+    ax.set_ylabel("velocity, m/s")
+    ax.legend(loc="upper right", fontsize=8)
+    ax = axes[i + 1]
+    ax.plot(t, track.snr_db, ".", ms=2, color="0.6", label="all frames")
+    ax.plot(t[valid], track.snr_db[valid], ".", ms=2, color="tab:green", label="valid")
+    ax.set_ylabel("SNR, dB")
+    ax.legend(loc="upper right", fontsize=8)
+    ax = axes[i + 2]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rel = 100 * track.width_hz / np.abs(track.f_doppler_hz + shift)
+    ax.plot(t[valid], rel[valid], ".", ms=2, color="tab:purple")
+    ax.set_ylabel("width / f, %")
+    ax.set_xlabel("time, s")
+    est = track.estimator or "?"
+    fig.suptitle(title or f"velocity track ({est}, {track.rate_hz:g} Hz, "
+                 f"{100 * valid.mean() if len(valid) else 0:.1f} % valid)")
+    return fig
+
+
+def save_figure(fig, path, *, dpi=120):
+    """Write ``fig`` to ``path`` (PNG) atomically."""
+    from .atomic import atomic_path
+
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=dpi)
+    return path

@@ -1,0 +1,456 @@
+"""Welch-averaged windowed real FFTs (pyfftw plans made once) and noise floors.
+
+Scalings (names as in scipy.signal.welch and pyfar's ``normalization``):
+
+``"density"`` (default)
+    One-sided power spectral density in V^2/Hz:
+    ``P_k = c_k |X_k|^2 / (fs sum(w^2))`` averaged over segments, with
+    ``c_k = 2`` except at DC and Nyquist (``c_k = 1``).  A white noise of
+    variance s^2 reads ``2 s^2 / fs``; a band's power is ``sum(P) df``.
+    (Welch, IEEE Trans. Audio Electroacoust. 15(2) 70-73, 1967, eq. 2-3;
+    Heinzel, Ruediger & Schilling, "Spectrum and spectral density estimation
+    by the DFT", MPI Hannover 2002, eq. 24.)
+``"spectrum"``
+    One-sided power spectrum in V^2: ``P_k = c_k |X_k|^2 / (sum w)^2``; a
+    sinusoid of amplitude A centred on a bin reads ``A^2 / 2`` (Heinzel et al.
+    2002, eq. 23).
+
+The two differ by the equivalent noise bandwidth,
+``ENBW = fs sum(w^2) / (sum w)^2`` (Hz; Harris, Proc. IEEE 66(1) 51-83, 1978,
+eq. 11): ``spectrum = density * ENBW``.
+"""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import scipy.fft
+import scipy.signal
+import scipy.special
+
+from . import _kernels
+from .errors import InputError
+
+try:  # pragma: no cover - exercised where pyfftw is installed
+    import pyfftw
+except ImportError:  # pragma: no cover
+    pyfftw = None
+
+__all__ = ["Welch", "noise_floor", "band_mask", "bandpass_fd", "median_bias",
+           "HAVE_PYFFTW"]
+
+HAVE_PYFFTW = pyfftw is not None
+
+_BLOCK_BYTES = 1 << 18  # FFT input rows per block: about 256 KiB, stays in L2
+
+
+class Welch:
+    """Welch-averaged one-sided PSD of real samples, with FFT plans made once.
+
+    Segments of ``nperseg`` samples hop by ``nperseg - noverlap``; each has its
+    mean removed (scipy's ``detrend="constant"``), is windowed, zero padded to
+    ``nfft`` and real-FFTed; ``|X|^2`` is averaged over the segments of a frame
+    (Welch 1967).  The window multiply and mean removal are fused in one numba
+    pass into a preallocated, aligned buffer, transformed in blocks of rows
+    small enough to stay in cache by a pyfftw plan made at first use (scipy.fft
+    if pyfftw is missing); ``|X|^2`` is accumulated by a second numba pass.
+
+    Parameters
+    ----------
+    fs : float
+        Sample rate, Hz.
+    nperseg : int
+        Segment length, samples.
+    noverlap : int, optional
+        Overlap between segments, samples (default ``nperseg // 2``).
+    window : str, tuple or array_like, optional
+        Window (``scipy.signal.get_window`` name, periodic) or its samples.
+    nfft : int, optional
+        FFT length >= ``nperseg`` (default ``nperseg``).
+    threads : int, optional
+        FFTW threads per transform (default 1: parallelise over frames instead).
+    dtype : {numpy.float32, numpy.float64}, optional
+        Working precision (default float32); the PSD has this dtype.
+    scaling : {"density", "spectrum"}, optional
+        V^2/Hz or V^2 (see the module docstring).
+    planner_effort : str, optional
+        FFTW planner flag (default ``"FFTW_MEASURE"``: about 0.1 s per new
+        block shape, once per process thanks to FFTW wisdom).
+    use_pyfftw : bool, optional
+        False forces the scipy.fft path.
+
+    Notes
+    -----
+    An instance keeps its buffers and plans per thread (``threading.local``),
+    so one instance may be shared by threads; it pickles without them (for
+    process pools).  Calling it never changes the results of another call.
+    """
+
+    def __init__(self, fs, *, nperseg, noverlap=None, window="hann", nfft=None, threads=1,
+                 dtype=np.float32, scaling="density", planner_effort="FFTW_MEASURE",
+                 use_pyfftw=True):
+        fs = float(fs)
+        if not np.isfinite(fs) or fs <= 0:
+            raise InputError("sample rate must be a positive number of Hz", field="fs",
+                             value=fs)
+        nperseg = int(nperseg)
+        if nperseg < 2:
+            raise InputError("nperseg must be at least 2 samples", field="nperseg",
+                             value=nperseg)
+        noverlap = nperseg // 2 if noverlap is None else int(noverlap)
+        if not 0 <= noverlap < nperseg:
+            raise InputError(f"noverlap must be in [0, nperseg={nperseg})", field="noverlap",
+                             value=noverlap)
+        nfft = nperseg if nfft is None else int(nfft)
+        if nfft < nperseg:
+            raise InputError(f"nfft must be >= nperseg={nperseg}", field="nfft", value=nfft)
+        dtype = np.dtype(dtype)
+        if dtype not in (np.dtype(np.float32), np.dtype(np.float64)):
+            raise InputError("dtype must be float32 or float64", field="dtype", value=str(dtype))
+        if scaling not in ("density", "spectrum"):
+            raise InputError("scaling must be 'density' or 'spectrum'", field="scaling",
+                             value=scaling)
+        if isinstance(window, (str, tuple)):
+            win = scipy.signal.get_window(window, nperseg, fftbins=True)
+        else:
+            win = np.asarray(window, dtype=float)
+            if win.shape != (nperseg,):
+                raise InputError(f"window must have nperseg={nperseg} samples",
+                                 field="window", value=win.shape)
+        self.fs = fs
+        self.nperseg = nperseg
+        self.noverlap = noverlap
+        self.step = nperseg - noverlap
+        self.nfft = nfft
+        self.nbins = nfft // 2 + 1
+        self.threads = int(threads)
+        self.dtype = dtype
+        self.scaling = scaling
+        self.planner_effort = planner_effort
+        self.use_pyfftw = bool(use_pyfftw) and HAVE_PYFFTW
+        self.window_name = window if isinstance(window, (str, tuple)) else "custom"
+        self.window = win.astype(dtype)
+        self._win64 = win
+        s1, s2 = win.sum(), (win ** 2).sum()
+        self.freqs_hz = np.fft.rfftfreq(nfft, 1.0 / fs)
+        one_sided = np.full(self.nbins, 2.0)
+        one_sided[0] = 1.0
+        if nfft % 2 == 0:
+            one_sided[-1] = 1.0
+        norm = fs * s2 if scaling == "density" else s1 ** 2
+        self._scale = one_sided / norm
+        self.enbw_hz = float(fs * s2 / s1 ** 2)
+        self._block_rows = max(1, _BLOCK_BYTES // (nfft * dtype.itemsize))
+        self._local = threading.local()
+
+    # ------------------------------------------------------------------ info
+    @property
+    def df_hz(self):
+        """Bin spacing fs / nfft, Hz."""
+        return self.fs / self.nfft
+
+    def n_averages(self, n):
+        """Number of segments averaged for a frame of ``n`` samples."""
+        n = int(n)
+        if n < self.nperseg:
+            return 0
+        return 1 + (n - self.nperseg) // self.step
+
+    def dof(self, n):
+        """Equivalent degrees of freedom of the averaged PSD for ``n`` samples.
+
+        ``nu = 2 K / (1 + 2 sum_{m=1}^{K-1} (1 - m/K) rho(m)^2)`` with
+        ``rho(m) = sum_t w_t w_{t+mS} / sum_t w_t^2`` the window's overlap
+        correlation at hop ``S`` (Welch 1967, eq. 6-7; Percival & Walden,
+        "Spectral Analysis for Physical Applications", CUP 1993, eq. 292b).
+        Each bin (away from DC and Nyquist) is then ``S chi2(nu) / nu``, i.e.
+        gamma with shape ``nu / 2`` -- the ``n_averages`` the estimators want.
+        """
+        k = self.n_averages(n)
+        if k == 0:
+            return 0.0
+        w = self._win64
+        s2 = (w ** 2).sum()
+        total = 0.0
+        for m in range(1, k):
+            lag = m * self.step
+            if lag >= self.nperseg:
+                break
+            rho = (w[:-lag] * w[lag:]).sum() / s2
+            total += (1.0 - m / k) * rho ** 2
+        return 2.0 * k / (1.0 + 2.0 * total)
+
+    @property
+    def bin_correlation(self):
+        """Sum over lags l of the correlation of |X_k|^2 and |X_{k+l}|^2 (white noise).
+
+        ``sum_l |sum_n w_n^2 e^{-2 pi j l n / nfft}|^2 / (sum w^2)^2
+        = nfft sum(w^4) / (sum w^2)^2`` (Parseval); 35/18 for Hann with
+        ``nfft = nperseg``, 1 for a rectangular window.  A smooth linear
+        functional of the PSD has its naive (independent-bin) variance
+        multiplied by this factor (Percival & Walden 1993, sec. 6.6).
+        """
+        w = self._win64
+        return float(self.nfft * (w ** 4).sum() / (w ** 2).sum() ** 2)
+
+    @property
+    def kernel_var_hz2(self):
+        """Second central moment of the window's spectral kernel |W(f)|^2, Hz^2.
+
+        A line of variance s^2 reads ``s^2 + kernel_var_hz2`` in the PSD
+        (convolution adds variances).  Computed as
+        ``(fs / 2 pi)^2 sum(w'_n^2) / sum(w_n^2)`` with ``w'`` the window's
+        derivative from its spectrum (Hann: ``1 / (3 T^2)``, T = nperseg / fs).
+        """
+        w = self._win64
+        n = len(w)
+        wf = np.fft.fft(w)
+        nu = np.fft.fftfreq(n)  # cycles per sample
+        num = (np.abs(wf) ** 2 * nu ** 2).sum()
+        den = (np.abs(wf) ** 2).sum()
+        return float(num / den * self.fs ** 2)
+
+    def line_kwargs(self, n):
+        """Keyword arguments for :func:`ldvsig.estimators.estimate_line` for ``n`` samples."""
+        return {"n_averages": self.dof(n) / 2.0, "bin_correlation": self.bin_correlation,
+                "kernel_var_hz2": self.kernel_var_hz2}
+
+    # ------------------------------------------------------------- buffers
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state.pop("_local", None)
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._local = threading.local()
+
+    def _machine(self):
+        loc = self._local
+        m = getattr(loc, "machine", None)
+        if m is None:
+            rows, nfft = self._block_rows, self.nfft
+            cdtype = np.complex64 if self.dtype == np.float32 else np.complex128
+            if self.use_pyfftw:
+                inbuf = pyfftw.empty_aligned((rows, nfft), dtype=self.dtype)
+                outbuf = pyfftw.empty_aligned((rows, self.nbins), dtype=cdtype)
+                plan = pyfftw.FFTW(inbuf, outbuf, axes=(-1,), direction="FFTW_FORWARD",
+                                   flags=(self.planner_effort, "FFTW_DESTROY_INPUT"),
+                                   threads=self.threads)
+                inbuf[...] = 0
+            else:
+                inbuf = np.zeros((rows, nfft), dtype=self.dtype)
+                outbuf = np.empty((rows, self.nbins), dtype=cdtype)
+                plan = None
+            m = (inbuf, outbuf, plan)
+            loc.machine = m
+        return m
+
+    # ---------------------------------------------------------------- call
+    def __call__(self, x):
+        """Welch PSD of ``x`` along its last axis.
+
+        Parameters
+        ----------
+        x : array_like, shape (..., n)
+            Samples (V), ``n >= nperseg``; non-finite samples give NaN PSDs.
+
+        Returns
+        -------
+        psd : ndarray, shape (..., nfft // 2 + 1), ``self.dtype``
+            One-sided PSD (V^2/Hz for ``scaling="density"``, V^2 for
+            ``"spectrum"``) at :attr:`freqs_hz`.
+        """
+        x = np.asarray(x)
+        if x.ndim == 0:
+            raise InputError("samples must have at least one axis", field="x", value=x)
+        n = x.shape[-1]
+        if n < self.nperseg:
+            raise InputError(f"need at least nperseg={self.nperseg} samples per frame",
+                             field="x", value=n)
+        lead = x.shape[:-1]
+        x2 = np.ascontiguousarray(x.reshape(-1, n), dtype=self.dtype)
+        nframes = x2.shape[0]
+        nseg = self.n_averages(n)
+        acc = np.zeros((nframes, self.nbins))
+        inbuf, outbuf, plan = self._machine()
+        rows = self._block_rows
+        total = nframes * nseg
+        for r0 in range(0, total, rows):
+            nr = min(rows, total - r0)
+            _kernels.segment_fill(x2, r0, nr, nseg, self.step, self.window, inbuf)
+            if plan is not None:
+                plan.execute()
+            else:
+                outbuf[:nr] = scipy.fft.rfft(inbuf[:nr], axis=-1, workers=self.threads)
+            _kernels.accumulate_power(outbuf, r0, nr, nseg, acc)
+        acc *= self._scale / nseg
+        return acc.astype(self.dtype, copy=False).reshape(lead + (self.nbins,))
+
+
+def band_mask(freqs_hz, lo_hz=None, hi_hz=None):
+    """Boolean mask of the bins with ``lo_hz <= f <= hi_hz`` (None: unbounded).
+
+    Parameters
+    ----------
+    freqs_hz : array_like, shape (nbins,)
+        Bin frequencies, Hz.
+    lo_hz, hi_hz : float or None
+        Band edges, Hz.
+    """
+    f = np.asarray(freqs_hz, dtype=float)
+    m = np.ones(f.shape, dtype=bool)
+    if lo_hz is not None:
+        m &= f >= lo_hz
+    if hi_hz is not None:
+        m &= f <= hi_hz
+    return m
+
+
+def bandpass_fd(x, fs, lo_hz, hi_hz, *, taper_hz=None):
+    """Zero-phase band-pass in the frequency domain (one real FFT pair).
+
+    The gain is 1 inside ``[lo_hz, hi_hz]``, 0 outside ``[lo_hz - taper_hz,
+    hi_hz + taper_hz]``, raised-cosine between; DC is always removed.
+
+    Parameters
+    ----------
+    x : array_like, shape (..., n)
+        Samples, V.
+    fs : float
+        Sample rate, Hz.
+    lo_hz, hi_hz : float
+        Pass band, Hz.
+    taper_hz : float, optional
+        Transition width, Hz (default ``0.02 * (hi_hz - lo_hz)``).
+
+    Returns
+    -------
+    ndarray, shape (..., n)
+        Filtered samples (float32 for float32 input, else float64), V.
+    """
+    x = np.asarray(x)
+    if not 0 <= lo_hz < hi_hz:
+        raise InputError("band must satisfy 0 <= lo < hi", field="band", value=(lo_hz, hi_hz))
+    n = x.shape[-1]
+    f = np.fft.rfftfreq(n, 1.0 / fs)
+    taper = 0.02 * (hi_hz - lo_hz) if taper_hz is None else float(taper_hz)
+    g = np.zeros_like(f)
+    g[(f >= lo_hz) & (f <= hi_hz)] = 1.0
+    if taper > 0:
+        lo_t = (f < lo_hz) & (f > lo_hz - taper)
+        g[lo_t] = 0.5 * (1 + np.cos(np.pi * (lo_hz - f[lo_t]) / taper))
+        hi_t = (f > hi_hz) & (f < hi_hz + taper)
+        g[hi_t] = 0.5 * (1 + np.cos(np.pi * (f[hi_t] - hi_hz) / taper))
+    g[0] = 0.0
+    out = scipy.fft.irfft(scipy.fft.rfft(x, axis=-1) * g, n=n, axis=-1)
+    return out.astype(np.float32) if x.dtype == np.float32 else out
+
+
+def median_bias(n_averages):
+    """Median / mean of a K-average periodogram bin: ``gammaincinv(K, 1/2) / K``.
+
+    A bin of a K-average periodogram is ``S chi2(2K) / 2K`` = gamma(shape K,
+    scale S/K); its median is ``S gammaincinv(K, 0.5) / K`` -- ``ln 2 = 0.693``
+    for K = 1 and about ``1 - 1/(3K)`` for large K (Choi, Proc. AMS 121, 1994;
+    cf. Allen et al., "FINDCHIRP", Phys. Rev. D 85, 122006, 2012, App. B for the
+    same correction of median PSD estimates).  Non-integer K (the equivalent
+    K = dof / 2 of overlapped segments) is allowed.  ``None`` or inf -> 1.
+    """
+    if n_averages is None:
+        return 1.0
+    k = np.asarray(n_averages, dtype=float)
+    with np.errstate(invalid="ignore"):
+        out = np.where(np.isfinite(k), scipy.special.gammaincinv(np.where(np.isfinite(k), k, 1),
+                                                                  0.5) / np.where(
+            np.isfinite(k), k, 1), 1.0)
+    return float(out) if out.ndim == 0 else out
+
+
+def _band_select(psd, band, freqs_hz):
+    nb = psd.shape[-1]
+    if band is None:
+        m = np.ones(nb, dtype=bool)
+        m[0] = False  # DC (removed per segment)
+        m[-1] = False  # Nyquist (half the dof)
+        return m
+    if isinstance(band, slice):
+        m = np.zeros(nb, dtype=bool)
+        m[band] = True
+        return m
+    b = np.asarray(band)
+    if b.dtype == bool:
+        if b.shape != (nb,):
+            raise InputError(f"band mask must have {nb} bins", field="band", value=b.shape)
+        return b
+    if b.shape == (2,):
+        if freqs_hz is None:
+            raise InputError("a (lo, hi) band in Hz needs freqs_hz", field="band",
+                             value=tuple(b))
+        return band_mask(freqs_hz, b[0], b[1])
+    raise InputError("band must be None, a slice, a bool mask or (lo_hz, hi_hz)",
+                     field="band", value=band)
+
+
+def noise_floor(psd, *, band=None, method="median", n_averages=None, freqs_hz=None,
+                clip=None):
+    """Robust noise-floor level of each PSD frame (same units as ``psd``).
+
+    Parameters
+    ----------
+    psd : array_like, shape (..., nbins)
+        Averaged periodograms (e.g. from :class:`Welch`).
+    band : None, slice, bool mask (nbins,) or (lo_hz, hi_hz), optional
+        Bins to use (default: all but DC and Nyquist); a (lo, hi) pair needs
+        ``freqs_hz``.
+    method : {"median", "trimmed", "mean"}
+        ``"median"``: median over the band divided by the gamma median bias
+        :func:`median_bias` (robust to a line covering a few % of the band).
+        ``"trimmed"``: mean of the bins below ``clip`` times the median floor
+        (default clip: the gamma(K) 99.9 % quantile), corrected by the ratio
+        of the truncated to the full gamma mean,
+        ``P(K+1, c K) / P(K, c K)`` with P the regularised lower incomplete
+        gamma function -- excludes the line, lower variance than the median.
+        ``"mean"``: plain mean (unbiased on pure noise only).
+    n_averages : float, optional
+        Equivalent number of averages K (``Welch.dof(n) / 2``); None means K
+        large (no bias correction, wrong by ~1/(3K)).
+    freqs_hz : array_like, optional
+        Bin frequencies, Hz (needed for a band in Hz).
+    clip : float, optional
+        Threshold of ``"trimmed"`` as a multiple of the floor.
+
+    Returns
+    -------
+    floor : ndarray, shape (...)
+        Mean noise level per bin in the band (V^2/Hz for a density PSD).
+    """
+    p = np.asarray(psd)
+    if p.ndim == 0:
+        raise InputError("psd must have a bins axis", field="psd", value=p)
+    m = _band_select(p, band, freqs_hz)
+    if not m.any():
+        raise InputError("noise-floor band holds no bins", field="band", value=band)
+    sel = p[..., m].astype(np.float64)
+    if method == "mean":
+        return sel.mean(axis=-1)
+    bias = median_bias(n_averages)
+    med = np.median(sel, axis=-1) / bias
+    if method == "median":
+        return med
+    if method == "trimmed":
+        k = 1e6 if n_averages is None or not np.isfinite(n_averages) else float(n_averages)
+        if clip is None:
+            clip = scipy.special.gammaincinv(k, 0.999) / k
+        # E[X | X < c S] / S for X ~ gamma(K, S/K)
+        frac = scipy.special.gammainc(k + 1, clip * k) / scipy.special.gammainc(k, clip * k)
+        est = med
+        for _ in range(2):  # re-clip about the improved level
+            keep = sel <= clip * est[..., None]
+            cnt = keep.sum(axis=-1)
+            mean_kept = np.where(keep, sel, 0.0).sum(axis=-1) / np.maximum(cnt, 1)
+            est = np.where(cnt > 0, mean_kept / frac, med)
+        return est
+    raise InputError("method must be 'median', 'trimmed' or 'mean'", field="method",
+                     value=method)

@@ -1,0 +1,227 @@
+"""Line and tone estimators against analytic truth and the Cramer-Rao / speckle bounds."""
+
+import numpy as np
+import pytest
+
+from ldvsig.errors import InputError
+from ldvsig.estimators import (
+    ESTIMATORS,
+    SPECKLE_ESTIMATORS,
+    TONE_ESTIMATORS,
+    LineEstimate,
+    centroid_limit_hz,
+    estimate_line,
+    estimate_tone,
+    speckle_crb_hz,
+    tone_crb_hz,
+)
+from ldvsig.spectrum import Welch, noise_floor
+
+
+def speckle_frames(rng, nframes, n, fs, f0, sigma_hz, snr_db):
+    """Real Gaussian-line random process (unit power) plus white noise at a full-band SNR.
+
+    Complex white noise shaped by sqrt(S(f)) in the frequency domain: the
+    Gaussian spectrum S of a speckle Doppler line, Rayleigh fading included.
+    """
+    f = np.fft.rfftfreq(n, 1.0 / fs)
+    s = np.exp(-0.5 * ((f - f0) / sigma_hz) ** 2)
+    live = s > 1e-14  # only the line's bins need random numbers
+    z = np.zeros((nframes, f.size), complex)
+    z[:, live] = (rng.standard_normal((nframes, live.sum()))
+                  + 1j * rng.standard_normal((nframes, live.sum()))) * np.sqrt(s[live])
+    x = np.fft.irfft(z, n=n, axis=-1) / np.sqrt(4.0 * s.sum() / n ** 2)
+    noise = rng.standard_normal((nframes, n), dtype=np.float32) * np.float32(
+        10 ** (-snr_db / 20))
+    return (x + noise).astype(np.float32)
+
+
+def test_names():
+    assert set(ESTIMATORS) == set(SPECKLE_ESTIMATORS) | set(TONE_ESTIMATORS)
+    assert TONE_ESTIMATORS == ("parabolic", "gaussian", "jacobsen", "quinn2", "macleod",
+                               "candan", "aboutanios")
+
+
+# ------------------------------------------------------------------ bounds
+def test_bounds_formulas():
+    # Rife & Boorstyn: var(omega) = 12 / (eta N (N^2 - 1))
+    n, fs, eta = 1000, 1e6, 10.0
+    assert tone_crb_hz(eta, n, fs) == pytest.approx(
+        np.sqrt(12 / (eta * n * (n * n - 1))) * fs / (2 * np.pi))
+    # Frehlich & Yadlowsky: sqrt(sigma / (4 sqrt(pi) T)); the brief's example is 0.008 %
+    # of a 5 MHz line of 0.5 % width in 20 ms
+    lim = centroid_limit_hz(25e3, 0.02)
+    assert lim == pytest.approx(np.sqrt(25e3 / (4 * np.sqrt(np.pi) * 0.02)))
+    assert lim / 5e6 == pytest.approx(8.4e-5, rel=0.01)
+    # finite-SNR, windowed version -> noise-free limit as SNR and window grow
+    assert centroid_limit_hz(25e3, 0.02, snr_peak=1e6, halfwidth=8) == pytest.approx(lim,
+                                                                                    rel=1e-3)
+    assert centroid_limit_hz(25e3, 0.02, snr_peak=1.0) > 1.5 * lim
+    # speckle CRB: below the centroid limit at high SNR, r^-1 law at low SNR
+    crb = speckle_crb_hz(25e3, 0.02, np.array([1e-3, 10.0, 1e4]))
+    assert crb[2] < 0.5 * lim and crb[1] < centroid_limit_hz(25e3, 0.02, snr_peak=10.0)
+    low = np.sqrt(2 * 25e3 / (0.02 * 1e-6 * np.sqrt(np.pi)))
+    assert crb[0] == pytest.approx(low, rel=2e-3)
+
+
+# ------------------------------------------------------------------- tones
+def _hann_predicted_delta(delta, method):
+    """Closed-form interpolator output on a Hann-windowed tone, |W(v)| = |sinc v / (1 - v^2)|."""
+    def mag(v):
+        den = 1 - v * v
+        safe = np.where(np.abs(den) < 1e-9, 1.0, den)
+        return np.where(np.abs(den) < 1e-9, 0.5, np.abs(np.sinc(v) / safe))
+    a, b, c = mag(delta + 1), mag(delta), mag(delta - 1)
+    if method == "gaussian":
+        a, b, c = np.log(a), np.log(b), np.log(c)
+    return 0.5 * (a - c) / (a - 2 * b + c)
+
+
+@pytest.mark.parametrize("method", TONE_ESTIMATORS)
+def test_tones_noiseless_across_the_bin(method):
+    n, fs = 1024, 1.0e6
+    delta = np.linspace(-0.5, 0.5, 21)
+    kap = 213.0 + delta
+    t = np.arange(n)
+    x = 0.7 * np.cos(2 * np.pi * kap[:, None] * t / n + 0.3)
+    e = estimate_tone(x, fs, method=method)
+    got = e.f_hz * n / fs - 213.0
+    # each method's known bias: parabolic/gaussian on a Hann window follow the closed form of
+    # the window kernel; Quinn's and Macleod's large-N formulas err by O(1/N); Jacobsen is
+    # exact up to O(1/N^2) (Candan 2011), Candan and Aboutanios-Mulgrew are unbiased
+    pred = {"parabolic": _hann_predicted_delta(delta, "parabolic"),
+            "gaussian": _hann_predicted_delta(delta, "gaussian")}.get(method, delta)
+    tol = {"parabolic": 2e-3, "gaussian": 2e-3, "quinn2": 1.5 / n, "macleod": 1.5 / n,
+           "jacobsen": 2e-5, "candan": 1e-5, "aboutanios": 1e-5}[method]
+    np.testing.assert_allclose(got, pred, atol=tol)
+    if method == "parabolic":
+        assert np.max(np.abs(got - delta)) > 0.03  # a real, known bias
+    assert np.all(e.ok) and np.all(e.snr_db > 100)
+    assert np.allclose(e.power, 0.7 ** 2 / 2, rtol=1e-9)
+
+
+def test_tone_band_and_shapes():
+    n, fs = 512, 1.0e4
+    t = np.arange(n) / fs
+    x = np.cos(2 * np.pi * 1234.5 * t) + 2 * np.cos(2 * np.pi * 3000.0 * t)
+    e = estimate_tone(np.stack([x, x])[None], fs, method="candan", band=(1000, 2000))
+    assert e.f_hz.shape == (1, 2)
+    assert e.f_hz[0, 0] == pytest.approx(1234.5, abs=0.05)
+    assert estimate_tone(x, fs, method="candan").f_hz == pytest.approx(3000.0, abs=0.05)
+    assert isinstance(e[0, 1], LineEstimate) and e[0, 1].f_hz.shape == ()
+
+
+# RMS / CRB ceilings above threshold, rectangular window (Hann for parabolic/gaussian)
+_EFFICIENCY = {"aboutanios": 1.1, "quinn2": 1.3, "macleod": 1.3, "jacobsen": 1.7,
+               "candan": 1.7, "gaussian": 2.4}
+
+
+@pytest.mark.parametrize("snr_db", [0.0, 20.0])
+def test_tone_rms_against_crb(snr_db):
+    rng = np.random.default_rng(11)
+    n, fs, m = 512, 1.0, 1500
+    eta = 10 ** (snr_db / 10)
+    kap = 100.0 + rng.uniform(-0.5, 0.5, m)
+    t = np.arange(n)
+    x = (np.cos(2 * np.pi * kap[:, None] * t / n + rng.uniform(0, 2 * np.pi, (m, 1)))
+         + np.sqrt(1 / (2 * eta)) * rng.standard_normal((m, n)))
+    crb = tone_crb_hz(eta, n, fs)
+    for method, ceiling in _EFFICIENCY.items():
+        e = estimate_tone(x, fs, method=method)
+        ratio = np.sqrt(np.mean((e.f_hz - kap / n) ** 2)) / crb
+        if method == "gaussian" and snr_db > 10:
+            continue  # bias-limited at high SNR (see the noiseless test)
+        assert 0.95 < ratio < ceiling, (method, ratio)
+    # the reported SNR and sigma are the CRB at the estimated eta
+    e = estimate_tone(x, fs, method="aboutanios")
+    assert np.median(e.snr_db) == pytest.approx(snr_db, abs=0.2)
+    assert np.median(e.sigma_f_hz) == pytest.approx(crb, rel=0.05)
+
+
+# ---------------------------------------------------------------- speckle
+@pytest.fixture(scope="module")
+def speckle_case():
+    """300 frames of 20 ms at 2 MS/s: a 500 kHz line of 0.5 % width (sigma 2.5 kHz)."""
+    rng = np.random.default_rng(21)
+    fs, n, f0, sig = 2.0e6, 40_000, 500e3, 2500.0
+    w = Welch(fs, nperseg=2048)
+    out = {}
+    for snr_db in (20.0, -10.0):
+        x = speckle_frames(rng, 300, n, fs, f0, sig, snr_db)
+        p = w(x)
+        kw = w.line_kwargs(n)
+        fl = noise_floor(p, n_averages=kw["n_averages"])
+        out[snr_db] = (p, fl, kw)
+    return w, out, dict(fs=fs, n=n, f0=f0, sig=sig, T=n / fs)
+
+
+@pytest.mark.parametrize("snr_db", [20.0, -10.0])
+def test_moment_near_centroid_limit(speckle_case, snr_db):
+    w, data, c = speckle_case
+    p, fl, kw = data[snr_db]
+    e = estimate_line(w.freqs_hz, p, floor=fl, method="moment", **kw)
+    assert e.ok.all()
+    err = e.f_hz - c["f0"]
+    rms = np.sqrt(np.mean(err ** 2))
+    peak = 10 ** (np.median(e.snr_db) / 10)
+    limit = centroid_limit_hz(c["sig"], c["T"], snr_peak=peak)
+    assert abs(err.mean()) < 3 * rms / np.sqrt(len(err))
+    assert 0.85 * limit < rms < 1.25 * limit
+    assert np.mean(e.sigma_f_hz) == pytest.approx(rms, rel=0.2)
+    assert np.mean(e.width_hz) == pytest.approx(c["sig"], rel=0.02)
+    assert np.mean(e.power) == pytest.approx(1.0, rel=0.03)
+    # snr_db is the peak density over the floor: full-band SNR * (fs/2) / (sqrt(2 pi) sigma)
+    expect = 10 ** (snr_db / 10) * (c["fs"] / 2) / (np.sqrt(2 * np.pi) * c["sig"])
+    assert np.median(e.snr_db) == pytest.approx(10 * np.log10(expect), abs=0.3)
+
+
+@pytest.mark.parametrize("snr_db", [20.0, -10.0])
+def test_whittle_reaches_speckle_crb(speckle_case, snr_db):
+    w, data, c = speckle_case
+    p, fl, kw = data[snr_db]
+    e = estimate_line(w.freqs_hz, p, floor=fl, method="whittle", band=(3e5, 7e5), **kw)
+    assert e.ok.all()
+    err = e.f_hz - c["f0"]
+    rms = np.sqrt(np.mean(err ** 2))
+    crb = speckle_crb_hz(c["sig"], c["T"], 10 ** (np.median(e.snr_db) / 10))
+    assert abs(err.mean()) < 3 * rms / np.sqrt(len(err))
+    assert 0.9 * crb < rms < 1.25 * crb
+    assert np.mean(e.sigma_f_hz) == pytest.approx(rms, rel=0.2)
+    assert np.mean(e.width_hz) == pytest.approx(c["sig"], rel=0.02)
+    assert np.median(e.floor) == pytest.approx(np.median(fl), rel=0.02)
+    if snr_db > 0:  # ML beats the centroid's speckle limit at high SNR
+        assert rms < 0.6 * centroid_limit_hz(c["sig"], c["T"])
+
+
+def test_line_shapes_bands_and_noise_only():
+    rng = np.random.default_rng(31)
+    fs, n = 1.0e6, 16_384
+    w = Welch(fs, nperseg=1024)
+    x = speckle_frames(rng, 6, n, fs, 2.0e5, 3000.0, 10.0)
+    x[3:] = rng.standard_normal((3, n))  # noise only
+    p = w(x).reshape(2, 3, -1)
+    kw = w.line_kwargs(n)
+    fl = noise_floor(p, n_averages=kw["n_averages"])
+    for method in SPECKLE_ESTIMATORS:
+        e = estimate_line(w.freqs_hz, p, floor=fl, method=method, **kw)
+        assert e.f_hz.shape == (2, 3)
+        assert e.ok[0].all() and not e.ok[1].any()
+        np.testing.assert_allclose(e.f_hz[0], 2.0e5, atol=5 * e.sigma_f_hz[0].max())
+    # per-frame bands: a band without the line finds nothing
+    bands = np.array([[1.5e5, 2.5e5], [3e5, 4e5], [1.0e5, 3.0e5]])
+    e = estimate_line(w.freqs_hz, p[0], floor=fl[0], band=bands, **kw)
+    assert e.ok.tolist() == [True, False, True]
+    # without n_averages there is no sigma
+    assert np.isnan(estimate_line(w.freqs_hz, p[0], floor=fl[0]).sigma_f_hz).all()
+
+
+def test_bad_input():
+    f = np.arange(64) * 10.0
+    with pytest.raises(InputError, match="line estimator"):
+        estimate_line(f, np.ones(64), floor=1.0, method="jacobsen")
+    with pytest.raises(InputError, match="bins"):
+        estimate_line(f, np.ones(63), floor=1.0)
+    with pytest.raises(InputError, match="5 bins"):
+        estimate_line(f, np.ones(64), floor=1.0, band=(100, 120))
+    with pytest.raises(InputError, match="tone estimator"):
+        estimate_tone(np.ones(64), 1.0, method="moment")

@@ -1,0 +1,179 @@
+"""Welch PSD (against scipy.signal.welch), its kernels, statistics and noise floors."""
+
+import pickle
+import threading
+
+import numpy as np
+import pytest
+import scipy.signal
+import scipy.stats
+
+from ldvsig import _kernels
+from ldvsig.errors import InputError
+from ldvsig.spectrum import Welch, band_mask, bandpass_fd, median_bias, noise_floor
+
+
+@pytest.mark.parametrize("use_pyfftw", [True, False])
+@pytest.mark.parametrize(("nperseg", "noverlap", "nfft", "window", "n"), [
+    (256, None, None, "hann", 5000),
+    (200, 50, 256, "hamming", 4321),
+    (128, 0, 129, ("tukey", 0.25), 1000),
+])
+def test_welch_equals_scipy(use_pyfftw, nperseg, noverlap, nfft, window, n):
+    rng = np.random.default_rng(0)
+    x = (rng.standard_normal((2, 3, n)) + 0.5).astype(np.float32)
+    fs = 1.25e6
+    w = Welch(fs, nperseg=nperseg, noverlap=noverlap, nfft=nfft, window=window,
+              use_pyfftw=use_pyfftw)
+    p = w(x)
+    f, ps = scipy.signal.welch(x.astype(np.float64), fs, window=window, nperseg=nperseg,
+                               noverlap=noverlap, nfft=nfft)
+    assert p.shape == ps.shape and p.dtype == np.float32
+    np.testing.assert_allclose(w.freqs_hz, f, rtol=1e-12)
+    np.testing.assert_allclose(p, ps, rtol=2e-4, atol=1e-6 * ps.max())
+    assert w.n_averages(n) == 1 + (n - nperseg) // w.step
+
+
+def test_welch_float64_and_spectrum_scaling():
+    rng = np.random.default_rng(1)
+    x = rng.standard_normal(3000)
+    w = Welch(1000.0, nperseg=300, dtype=np.float64, scaling="spectrum", window="blackman")
+    _, ps = scipy.signal.welch(x, 1000.0, window="blackman", nperseg=300, scaling="spectrum")
+    p = w(x)
+    assert p.dtype == np.float64
+    np.testing.assert_allclose(p, ps, rtol=1e-10)
+    # a sinusoid centred on a bin reads A^2/2 in "spectrum" scaling (Heinzel et al. eq. 23)
+    t = np.arange(3000) / 1000.0
+    fk = w.freqs_hz[40]
+    p = w(2.0 * np.sin(2 * np.pi * fk * t))
+    assert p[40] == pytest.approx(2.0, rel=1e-6)
+
+
+def test_welch_threads_and_pickle_give_same_result():
+    rng = np.random.default_rng(2)
+    x = rng.standard_normal((4, 20000)).astype(np.float32)
+    w = Welch(1e6, nperseg=512)
+    ref = w(x)
+    out = {}
+
+    def run(i):
+        out[i] = w(x[i])
+
+    ts = [threading.Thread(target=run, args=(i,)) for i in range(4)]
+    for t in ts:
+        t.start()
+    for t in ts:
+        t.join()
+    for i in range(4):
+        np.testing.assert_array_equal(out[i], ref[i])
+    w2 = pickle.loads(pickle.dumps(w))
+    np.testing.assert_array_equal(w2(x), ref)
+
+
+def test_white_noise_level_enbw_and_dof():
+    rng = np.random.default_rng(3)
+    fs, s = 2.0e6, 0.3
+    x = (s * rng.standard_normal((40, 8192))).astype(np.float32)
+    w = Welch(fs, nperseg=256)
+    p = w(x)
+    # one-sided density of white noise: 2 s^2 / fs
+    assert p[:, 1:-1].mean() == pytest.approx(2 * s * s / fs, rel=0.01)
+    assert w.enbw_hz == pytest.approx(1.5 * fs / 256)  # Hann: 1.5 bins (Harris 1978)
+    assert w.bin_correlation == pytest.approx(35 / 18)
+    assert w.kernel_var_hz2 == pytest.approx((fs / 256) ** 2 / 3, rel=1e-6)
+    # dof: the variance of a bin is 2 S^2 / nu (Percival & Walden eq. 292b)
+    nu = w.dof(8192)
+    k = w.n_averages(8192)
+    assert k < nu < 2 * k
+    rel_var = np.var(p[:, 5:-5] / (2 * s * s / fs))
+    assert rel_var == pytest.approx(2 / nu, rel=0.08)
+    # no overlap: nu = 2 K exactly
+    assert Welch(fs, nperseg=256, noverlap=0).dof(8192) == pytest.approx(64.0)
+
+
+def test_kernels_equal_numpy():
+    rng = np.random.default_rng(4)
+    x = rng.standard_normal((3, 1000)).astype(np.float32)
+    nperseg, step, nfft = 128, 100, 160
+    nseg = 1 + (1000 - nperseg) // step
+    win = scipy.signal.get_window("hann", nperseg).astype(np.float32)
+    buf = np.full((7, nfft), 9.0, np.float32)
+    _kernels.segment_fill(x, 5, 7, nseg, step, win, buf)
+    for i in range(7):
+        r = 5 + i
+        f, s = divmod(r, nseg)
+        seg = x[f, s * step:s * step + nperseg].astype(np.float64)
+        np.testing.assert_allclose(buf[i, :nperseg], (seg - seg.mean()) * win, atol=2e-6)
+        assert np.all(buf[i, nperseg:] == 9.0)
+    spec = (rng.standard_normal((7, 81)) + 1j * rng.standard_normal((7, 81))).astype(
+        np.complex64)
+    out = np.zeros((3, 81))
+    _kernels.accumulate_power(spec, 5, 7, nseg, out)
+    ref = np.zeros((3, 81))
+    for i in range(7):
+        ref[(5 + i) // nseg] += np.abs(spec[i].astype(np.complex128)) ** 2
+    np.testing.assert_allclose(out, ref, rtol=1e-6)
+
+
+@pytest.mark.parametrize("k", [1, 3, 50, 200.5])
+def test_median_bias_is_gamma_median(k):
+    rng = np.random.default_rng(5)
+    g = rng.gamma(k, 1.0 / k, size=200_000)
+    assert median_bias(k) == pytest.approx(np.median(g), rel=0.01)
+    assert median_bias(1) == pytest.approx(np.log(2))
+
+
+@pytest.mark.parametrize("method", ["median", "trimmed", "mean"])
+def test_noise_floor_unbiased_on_white_noise(method):
+    rng = np.random.default_rng(6)
+    fs, s = 1.0e6, 1.0
+    x = (s * rng.standard_normal((60, 4096))).astype(np.float32)
+    w = Welch(fs, nperseg=128, noverlap=0)  # K = 32 independent averages
+    fl = noise_floor(w(x), method=method, n_averages=w.dof(4096) / 2)
+    assert fl.shape == (60,)
+    assert fl.mean() == pytest.approx(2 * s * s / fs, rel=0.01)
+    # without the median correction, the median is low by median_bias(32)
+    if method == "median":
+        raw = noise_floor(w(x), method="median")
+        assert raw.mean() / fl.mean() == pytest.approx(median_bias(32), rel=1e-9)
+
+
+def test_noise_floor_robust_to_a_line():
+    rng = np.random.default_rng(7)
+    fs = 1.0e6
+    t = np.arange(8192) / fs
+    x = rng.standard_normal((20, 8192)) + 3 * np.sin(2 * np.pi * 1.2e5 * t)
+    w = Welch(fs, nperseg=256)
+    p = w(x)
+    k = w.dof(8192) / 2
+    for method in ("median", "trimmed"):
+        fl = noise_floor(p, method=method, n_averages=k)
+        assert fl.mean() == pytest.approx(2 / fs, rel=0.03)
+    assert noise_floor(p, method="mean").mean() > 1.5 * 2 / fs
+    fl = noise_floor(p, band=(2e5, 4e5), freqs_hz=w.freqs_hz, n_averages=k)
+    assert fl.mean() == pytest.approx(2 / fs, rel=0.03)
+
+
+def test_band_helpers():
+    f = np.arange(11) * 10.0
+    assert band_mask(f, 20, 50).sum() == 4
+    fs = 1000.0
+    t = np.arange(2000) / fs
+    x = np.sin(2 * np.pi * 50 * t) + np.sin(2 * np.pi * 200 * t) + 1.0
+    y = bandpass_fd(x, fs, 150, 250)
+    np.testing.assert_allclose(y, np.sin(2 * np.pi * 200 * t), atol=1e-9)
+
+
+def test_bad_input():
+    with pytest.raises(InputError, match="nperseg"):
+        Welch(1e6, nperseg=1)
+    with pytest.raises(InputError, match="noverlap"):
+        Welch(1e6, nperseg=64, noverlap=64)
+    with pytest.raises(InputError, match="sample rate"):
+        Welch(-1, nperseg=64)
+    with pytest.raises(InputError, match="nperseg=64"):
+        Welch(1e6, nperseg=64)(np.zeros(10))
+    with pytest.raises(InputError, match="method"):
+        noise_floor(np.ones(10), method="mode")
+    with pytest.raises(InputError, match="freqs_hz"):
+        noise_floor(np.ones(10), band=(1, 2))
