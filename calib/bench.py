@@ -980,7 +980,8 @@ def load_bench_session(path, *, process_config=None, progress=False):
     ----------
     path : str or os.PathLike
     process_config : ldvsig.pipeline.ProcessConfig, optional, keyword-only
-        Pipeline settings for raw captures (default settings when None).
+        Pipeline settings for raw captures (default: the pipeline's defaults with
+        the speed range 0.5 min|v_ref| .. 1.25 max|v_ref|).
     progress : bool, keyword-only
 
     Returns
@@ -1025,7 +1026,7 @@ def load_bench_session(path, *, process_config=None, progress=False):
     _check_reference(t_ref, v_ref, str(path))
     if has_track:
         return BenchSession(t_ref, v_ref, track, str(path), False, truth)
-    track = _process_captures(path, process_config, progress)
+    track = _process_captures(path, process_config, progress, v_ref)
     return BenchSession(t_ref, v_ref, track, str(path), True, truth)
 
 
@@ -1039,16 +1040,21 @@ def _plain(v):
     return v
 
 
-def _process_captures(path, config, progress):
+def _process_captures(path, config, progress, v_ref):
     from ldvsig import pipeline
     from ldvsig.capture import list_captures
 
-    infos = list_captures(path)
-    if not infos:
-        raise InputError("no captures", path=path, field="/ldv/captures")
+    infos = list_captures(path)  # validates the captures (InputError on bad ones)
     if config is None:
-        config = pipeline.ProcessConfig()
-    return pipeline.process_capture(infos, config, progress=progress)
+        # the Doppler band from the reference's speed range (the bench knows it)
+        vmax = float(np.max(np.abs(v_ref)))
+        vmin = float(np.min(np.abs(v_ref)))
+        config = pipeline.ProcessConfig(min_speed_mps=0.5 * vmin, max_speed_mps=1.25 * vmax)
+    track = pipeline.process_capture(str(path), config, progress=progress)
+    if not math.isfinite(track.wavelength_m):
+        track = dataclasses.replace(track, wavelength_m=infos[0].wavelength_m,
+                                    beam_angle_deg=infos[0].beam_angle_deg)
+    return track
 
 
 def calibrate_bench_file(path, *, process_config=None, progress=False, **kwargs):

@@ -117,7 +117,7 @@ def _register_simulate_bench(simulate):
     p.add_argument("--frequency-offset", type=float, default=0.0, metavar="HZ",
                    help="frequency offset left in f_D, Hz (default 0)")
     p.add_argument("--duration", type=float, default=None,
-                   help="session length, s (default 60; raw: 8)")
+                   help="session length, s (default 60; raw: 10)")
     p.add_argument("--rate", type=float, default=50.0, help="LDV frame rate, Hz (track)")
     p.add_argument("--reference-rate", type=float, default=100.0, help="encoder rate, Hz")
     p.add_argument("--v-min", type=float, default=None, help="lowest speed, m/s")

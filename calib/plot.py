@@ -111,8 +111,8 @@ def plot_bench_residuals_time(result, *, ax=None):
     ax.axhline(0, color="k", lw=0.6)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("residual (mm/s)")
-    ax.set_title(f"residuals (rms {result.calibration.extra.get('residual_rms_mps', np.nan) * 1e3:.2f}"
-                 " mm/s)")
+    rms = result.calibration.extra.get("residual_rms_mps", np.nan)
+    ax.set_title(f"residuals (rms {rms * 1e3:.2f} mm/s)")
     return fig
 
 

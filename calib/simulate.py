@@ -34,7 +34,7 @@ PROFILES = ("plateaus", "ramp")
 
 #: Settings of raw sessions (kept small: 2 MS/s, a beam angle for which the Doppler
 #: band 0.1-0.9 MHz covers 0.4-3.6 m/s at 1550 nm).
-RAW_DEFAULTS = {"sample_rate_hz": 2.0e6, "beam_angle_deg": 80.0, "duration_s": 8.0,
+RAW_DEFAULTS = {"sample_rate_hz": 2.0e6, "beam_angle_deg": 80.0, "duration_s": 10.0,
                 "v_min_mps": 0.6, "v_max_mps": 3.0}
 
 
@@ -75,8 +75,8 @@ def bench_profile(*, profile="plateaus", duration_s=60.0, v_min_mps=1.0, v_max_m
     profile : {"plateaus", "ramp"}, keyword-only
         "plateaus": ``n_levels`` speeds from ``v_min`` to ``v_max`` and back
         down (2 n_levels - 1 plateaus), raised-cosine transitions of
-        ``transition_s``.  "ramp": ``n_ramps`` triangles between ``v_min`` and
-        ``v_max`` with smoothed corners.
+        ``transition_s`` (at most 0.4 of a plateau).  "ramp": ``n_ramps``
+        triangles between ``v_min`` and ``v_max`` with smoothed corners.
     duration_s : float, keyword-only
         Session length, s.
     v_min_mps, v_max_mps : float, keyword-only
@@ -100,6 +100,7 @@ def bench_profile(*, profile="plateaus", duration_s=60.0, v_min_mps=1.0, v_max_m
         up = np.linspace(v_min_mps, v_max_mps, int(n_levels))
         levels = np.concatenate([up, up[-2::-1]])
         hold = duration_s / levels.size
+        transition_s = min(transition_s, 0.4 * hold)
 
         def speed(t):
             t = np.asarray(t, float)
@@ -125,7 +126,6 @@ def bench_profile(*, profile="plateaus", duration_s=60.0, v_min_mps=1.0, v_max_m
         k = 9
         offs = (np.arange(k) - (k - 1) / 2) * corner / (k - 1)
         y = np.mean(tri(t[..., None] + offs), axis=-1)
-        # rescale: the smoothed triangle spans [c/4P .. 1 - c/4P] near corners
         return v_min_mps + (v_max_mps - v_min_mps) * y
     return speed
 
@@ -275,7 +275,7 @@ def _simulate_raw(path, *, progress=False, profile="plateaus", duration_s=None,
                   sample_rate_hz=None, scale_error=0.002, noise=None, delay_s=0.05,
                   dropouts=0.0, outliers=0.0, frequency_offset_hz=0.0, v_min_mps=None,
                   v_max_mps=None, wavelength_m=1.55e-6, beam_angle_deg=None, seed=1,
-                  reference_rate_hz=100.0, snr_db=None, rate_hz=None, n_levels=4,
+                  reference_rate_hz=100.0, snr_db=None, rate_hz=None, n_levels=3,
                   reference_noise_mps=0.0):
     from ldvsig import simulate as lsim
     from ldvsig.capture import CaptureWriter
@@ -321,7 +321,7 @@ def _simulate_raw(path, *, progress=False, profile="plateaus", duration_s=None,
     samples = np.asarray(samples)
     vpc = None
     if samples.dtype == np.int16:
-        vpc = getattr(sim_truth, "volts_per_count", None)
+        vpc = sim_truth.attrs.get("volts_per_count")
     with CaptureWriter(path, sample_rate_hz=fs, start_time_s=0.0, wavelength_m=wavelength_m,
                        beam_angle_deg=th, volts_per_count=vpc, format="hdf5",
                        group="/ldv/captures/cap0") as w:

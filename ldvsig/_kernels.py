@@ -10,6 +10,10 @@ segment_fill       overlapping segments -> mean-removed, windowed rows of a
                    preallocated FFT input buffer (the Welch "detrend='constant'"
                    step and the window multiply fused in one pass)
 accumulate_power   sum of |X|^2 over the segments of each frame
+
+Tone kernels (EST)
+------------------
+dtft_at            DFT of each frame at a few fractional bins (phasor recurrence)
 """
 
 from __future__ import annotations
@@ -17,17 +21,18 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["segment_fill", "accumulate_power"]
+__all__ = ["segment_fill", "accumulate_power", "dtft_at"]
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, fastmath=True)
 def segment_fill(x, r0, nrows, nseg, step, window, buf):
     """Fill ``buf[:nrows, :nperseg]`` with mean-removed, windowed segments.
 
     Row ``i`` of ``buf`` receives segment ``r = r0 + i`` of the flattened
     (frame, segment) index: frame ``r // nseg``, segment ``s = r % nseg``
     starting at sample ``s * step``.  Columns ``nperseg:`` (zero padding) are
-    left untouched.  The segment mean is accumulated in float64.
+    left untouched.  The segment mean is accumulated in float64 and applied in
+    the buffer's precision (keeps the loop in float32 SIMD lanes).
 
     Parameters
     ----------
@@ -43,19 +48,23 @@ def segment_fill(x, r0, nrows, nseg, step, window, buf):
         FFT input buffer, written in place.
     """
     nperseg = window.shape[0]
+    mean_buf = np.empty(1, dtype=buf.dtype)
     for i in range(nrows):
         r = r0 + i
         f = r // nseg
         start = (r - f * nseg) * step
+        seg = x[f, start:start + nperseg]
         acc = 0.0
         for j in range(nperseg):
-            acc += x[f, start + j]
-        mean = acc / nperseg
+            acc += seg[j]
+        mean_buf[0] = acc / nperseg
+        mean = mean_buf[0]
+        out = buf[i]
         for j in range(nperseg):
-            buf[i, j] = (x[f, start + j] - mean) * window[j]
+            out[j] = (seg[j] - mean) * window[j]
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, fastmath=True)
 def accumulate_power(spec, r0, nrows, nseg, out):
     """Add ``|spec[i]|^2`` to ``out[frame of row r0 + i]`` for ``i < nrows``.
 
@@ -76,6 +85,40 @@ def accumulate_power(spec, r0, nrows, nseg, out):
             out[f, b] += v.real * v.real + v.imag * v.imag
 
 
+@numba.njit(cache=True, nogil=True)
+def dtft_at(x, nu, out):
+    """``out[f, q] = sum_m x[f, m] exp(-2 pi j nu[f, q] m / n)`` (n = x.shape[1]).
+
+    The phasor is advanced by complex multiplication and reset exactly every
+    256 samples, so the rounding error stays near 256 ulp.
+
+    Parameters
+    ----------
+    x : ndarray, shape (nframes, n), float32 or float64
+        Samples.
+    nu : ndarray, shape (nframes, q), float64
+        Frequencies in DFT bins (cycles per n samples).
+    out : ndarray, shape (nframes, q), complex128
+        Result, written in place.
+    """
+    nf, n = x.shape
+    nq = nu.shape[1]
+    for f in range(nf):
+        for q in range(nq):
+            w = -2.0 * np.pi * nu[f, q] / n
+            step = complex(np.cos(w), np.sin(w))
+            acc = 0j
+            m0 = 0
+            while m0 < n:
+                z = complex(np.cos(w * m0), np.sin(w * m0))
+                m1 = min(m0 + 256, n)
+                for m in range(m0, m1):
+                    acc += x[f, m] * z
+                    z *= step
+                m0 = m1
+            out[f, q] = acc
+
+
 def _warm():  # pragma: no cover - convenience for benchmarks
     """Compile the kernels for float32 once (they are cached on disk)."""
     x = np.zeros((1, 8), np.float32)
@@ -86,9 +129,11 @@ def _warm():  # pragma: no cover - convenience for benchmarks
 
 # --- simulator kernels (SIM) -----------------------------------------------------------------
 # synth_speckle_block   speckle-modulated Doppler carrier of ldvsig.simulate, one block
-#                       (NumPy twin: ldvsig.simulate._synth_block_numpy, checked in
-#                       tests/test_simulate.py)
-__all__ += ["synth_speckle_block"]
+# add_noise_quantize    white noise + DC + int16 ADC with clipping (count returned)
+# ar1_bank              sum of AR(1) processes (the simulator's 1/f noise)
+# NumPy twins in ldvsig.simulate (_synth_block_numpy, _add_noise_quantize_numpy,
+# _ar1_bank_numpy), checked against these in tests/test_simulate.py.
+__all__ += ["synth_speckle_block", "add_noise_quantize"]
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
@@ -104,24 +149,80 @@ def synth_speckle_block(n, m, fs, k, x_c, v_c, phi_c, g_c, field, j0, inv_dx, w_
     rad/m).  The complex speckle ``field`` (grid step ``1 / inv_dx`` m, first
     point at grid index ``j0``) is interpolated at ``x`` with a Catmull-Rom
     cubic; the gain ``g_c`` is linear between control points.
+
+    The phase is quadratic in the sample index within a control interval, so
+    ``exp(j phase)`` is advanced by a second-order complex recursion (three
+    exponentials per interval, re-anchored exactly at every control point)
+    instead of a sine and cosine per sample.  Parallel over control intervals.
     """
     h = m / fs
-    for s in numba.prange(n):
-        i = s // m
-        tau = (s - i * m) / fs
+    n_int = (n + m - 1) // m
+    for i in numba.prange(n_int):
+        q_end = min(m, n - i * m)
         dv = v_c[i + 1] - v_c[i]
-        d = v_c[i] * tau + 0.5 * dv * tau * tau / h
-        x = x_c[i] + d
-        ph = phi_c[i] + k * d + psi0 + w_shift * s
-        u = x * inv_dx - j0
-        j = int(np.floor(u))
-        mu = u - j
-        mu2 = mu * mu
-        mu3 = mu2 * mu
-        w0 = 0.5 * (-mu + 2.0 * mu2 - mu3)
-        w1 = 0.5 * (2.0 - 5.0 * mu2 + 3.0 * mu3)
-        w2 = 0.5 * (mu + 4.0 * mu2 - 3.0 * mu3)
-        w3 = 0.5 * (-mu2 + mu3)
-        a = w0 * field[j - 1] + w1 * field[j] + w2 * field[j + 1] + w3 * field[j + 2]
-        g = g_c[i] + (g_c[i + 1] - g_c[i]) * tau / h
-        out[s] = amp * g * (a.real * np.cos(ph) - a.imag * np.sin(ph))
+        # phase(q) = A + B q + C q^2 for sample s = i m + q
+        a_ph = phi_c[i] + psi0 + w_shift * (i * m)
+        b_ph = k * v_c[i] / fs + w_shift
+        c_ph = 0.5 * k * dv / (h * fs * fs)
+        z = np.exp(1j * a_ph)
+        r = np.exp(1j * (b_ph + c_ph))
+        c2 = np.exp(1j * (2.0 * c_ph))
+        g0 = g_c[i]
+        dg = (g_c[i + 1] - g0) / m
+        for q in range(q_end):
+            tau = q / fs
+            x = x_c[i] + v_c[i] * tau + 0.5 * dv * tau * tau / h
+            u = x * inv_dx - j0
+            j = int(np.floor(u))
+            mu = u - j
+            mu2 = mu * mu
+            mu3 = mu2 * mu
+            w0 = 0.5 * (-mu + 2.0 * mu2 - mu3)
+            w1 = 0.5 * (2.0 - 5.0 * mu2 + 3.0 * mu3)
+            w2 = 0.5 * (mu + 4.0 * mu2 - 3.0 * mu3)
+            w3 = 0.5 * (-mu2 + mu3)
+            a = w0 * field[j - 1] + w1 * field[j] + w2 * field[j + 1] + w3 * field[j + 2]
+            out[i * m + q] = amp * (g0 + dg * q) * (a.real * z.real - a.imag * z.imag)
+            z = z * r
+            r = r * c2
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def add_noise_quantize(y, w, sigma, dc, inv_vpc, out):
+    """``out = clip(rint((y + sigma w + dc) inv_vpc), -32768, 32767)`` as int16.
+
+    Returns the number of samples that were clipped.  NumPy twin:
+    ``ldvsig.simulate._add_noise_quantize_numpy``.
+    """
+    n_clip = 0
+    for s in numba.prange(y.shape[0]):
+        q = np.rint((y[s] + sigma * w[s] + dc) * inv_vpc)
+        if q > 32767.0:
+            q = 32767.0
+            n_clip += 1
+        elif q < -32768.0:
+            q = -32768.0
+            n_clip += 1
+        out[s] = np.int16(q)
+    return n_clip
+
+
+__all__ += ["ar1_bank"]
+
+
+@numba.njit(cache=True, nogil=True)
+def ar1_bank(w, alpha, beta, state, out):
+    """Sum of first-order autoregressions driven by ``w``; the 1/f noise of the simulator.
+
+    ``y_q[j] = alpha[q] y_q[j-1] + beta[q] w[j, q]`` and ``out[j] = sum_q y_q[j]``
+    (float64 state; ``state`` holds ``y_q[-1]`` on entry and ``y_q[n-1]`` on exit).
+    NumPy twin: ``ldvsig.simulate._ar1_bank_numpy``.
+    """
+    n, nq = w.shape
+    for j in range(n):
+        acc = 0.0
+        for q in range(nq):
+            y = alpha[q] * state[q] + beta[q] * w[j, q]
+            state[q] = y
+            acc += y
+        out[j] = acc

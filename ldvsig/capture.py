@@ -30,6 +30,7 @@ import hashlib
 import json
 import math
 import os
+import warnings
 from pathlib import Path
 
 import h5py
@@ -497,10 +498,19 @@ def _sigmf_probe(path):
     meta_path, data_path = _sigmf_paths(path)
     meta = _read_json(meta_path, what="SigMF metadata")
     try:
-        sf = sigmf.SigMFFile(metadata=meta, skip_checksum=True)
-        sf.validate()
-    except (sigmf_error.SigMFError, ValueError, KeyError, TypeError) as e:
-        msg = " ".join(str(e).split())[:200]
+        import jsonschema
+
+        schema_errors = (jsonschema.exceptions.ValidationError,)
+    except ImportError:  # pragma: no cover - sigmf depends on jsonschema
+        schema_errors = ()
+    try:
+        with warnings.catch_warnings():
+            # be lenient on read: an undeclared ``ldv:`` namespace only warns in sigmf 1.x
+            warnings.simplefilter("ignore", DeprecationWarning)
+            sf = sigmf.SigMFFile(metadata=meta, skip_checksum=True)
+            sf.validate()
+    except (sigmf_error.SigMFError, ValueError, KeyError, TypeError, *schema_errors) as e:
+        msg = " ".join(str(e).split("\n\n")[0].split())[:200]
         raise InputError(f"invalid SigMF metadata: {msg}", path=meta_path) from None
     glob = meta.get("global", {})
     datatype = glob.get("core:datatype")

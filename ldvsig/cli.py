@@ -83,7 +83,10 @@ def _register_process(sub):
     p.add_argument("--calibration", default=None, help="calibration JSON (scale factor, "
                    "scale error, frequency offset)")
     p.add_argument("--nperseg", type=int, default=None, help="Welch segment, samples (auto)")
-    p.add_argument("--overlap", type=float, default=0.5, help="Welch overlap fraction")
+    p.add_argument("--overlap", type=float, default=None,
+                   help="Welch overlap fraction (default: 0.125 for moment, else 0.5)")
+    p.add_argument("--window", default=None, help="Welch window (default: tukey 0.25 for "
+                   "moment, else hann)")
     p.add_argument("--min-snr", type=float, default=0.0, help="validity: min SNR, dB")
     p.add_argument("--min-detection", type=float, default=8.0,
                    help="validity: min line significance, noise sigmas")
@@ -112,7 +115,8 @@ def _cmd_process(args):
     cfg = ProcessConfig(rate_hz=args.rate, estimator=args.estimator,
                         max_speed_mps=args.max_speed, min_speed_mps=args.min_speed,
                         frequency_shift_hz=args.frequency_shift, calibration=cal,
-                        nperseg=args.nperseg, overlap=args.overlap, min_snr_db=args.min_snr,
+                        nperseg=args.nperseg, overlap=args.overlap, window=args.window,
+                        min_snr_db=args.min_snr,
                         min_detection=args.min_detection, workers=args.workers)
     # the bar only on a terminal: in logs and pipes tqdm's carriage returns are noise
     track, diag = process_capture(args.capture, cfg, group=args.group,

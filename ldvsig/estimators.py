@@ -6,17 +6,17 @@ Speckle line (on an averaged periodogram, see :class:`ldvsig.spectrum.Welch`)
     Noise-corrected spectral moments: centroid and width of ``P - floor`` in a
     window of +-3 widths about the line, iterated (Zrnic, "Estimation of
     spectral moments for weather echoes", IEEE Trans. Geosci. Electron. 17(4)
-    113-128, 1979, eq. 8-9; Frehlich & Yadlowsky, "Performance of mean-frequency
+    113-128, 1979; Frehlich & Yadlowsky, "Performance of mean-frequency
     estimators for Doppler radar and lidar", J. Atmos. Oceanic Technol. 11(5)
-    1217-1230, 1994, sec. 3).  The truncation of the window and the window's
+    1217-1230, 1994).  The truncation of the window and the window's
     spectral kernel are corrected for.
 ``"whittle"``
     Maximum-likelihood fit of ``N + A exp(-(f - f0)^2 / (2 s^2))`` to the
     averaged periodogram on a local band, using the gamma likelihood of a
     K-average periodogram bin (each bin ``S chi2(2K) / 2K``): minimise
     ``sum_k ln S_k + P_k / S_k`` (Whittle, "Estimation and information in
-    stationary time series", Ark. Mat. 2, 423-434, 1953, eq. 4.3; for averaged
-    periodograms Percival & Walden 1993, eq. 291).  Fisher scoring in
+    stationary time series", Ark. Mat. 2, 423-434, 1953; the K-average
+    periodogram is gamma distributed, Percival & Walden 1993).  Fisher scoring in
     ``(f0, ln s, ln A, ln N)``; the covariance is the inverse Fisher
     information ``K sum_k dS_k dS_k^T / S_k^2``, inflated by the window's bin
     correlation factor.
@@ -40,9 +40,9 @@ import dataclasses
 
 import numpy as np
 import scipy.fft
-import scipy.signal
 import scipy.special
 
+from . import _kernels
 from .errors import InputError
 
 __all__ = ["LineEstimate", "estimate_line", "estimate_tone", "tone_crb_hz",
@@ -110,7 +110,7 @@ def tone_crb_hz(snr_linear_eta, n, fs):
     ``var(omega) >= 12 / (eta N (N^2 - 1))`` rad^2/sample^2 with
     ``eta = A^2 / (2 sigma^2)`` (Rife & Boorstyn, "Single-tone parameter
     estimation from discrete-time observations", IEEE Trans. Inf. Theory 20(5)
-    591-598, 1974, eq. 22); in Hz ``sigma_f = sqrt(var) fs / (2 pi)``.
+    591-598, 1974); in Hz ``sigma_f = sqrt(var) fs / (2 pi)``.
 
     Parameters
     ----------
@@ -132,7 +132,7 @@ def centroid_limit_hz(sigma_f_hz, T_s, *, snr_peak=None, halfwidth=None):
 
     With no noise and an unlimited window this is the speckle limit
     ``sqrt(sigma_f / (4 sqrt(pi) T))`` of Frehlich & Yadlowsky (J. Atmos.
-    Oceanic Technol. 11, 1217, 1994, eq. 29 at high SNR).  For a finite peak
+    Oceanic Technol. 11, 1217, 1994, high-SNR limit).  For a finite peak
     SNR ``r = S(f0) / N`` and a window of +-``halfwidth`` sigmas it is the same
     periodogram calculation with the noise kept:
     ``var = sigma / (2 pi r^2 T) int_{-a}^{a} u^2 (r e^{-u^2/2} + 1)^2 du``
@@ -173,8 +173,9 @@ def speckle_crb_hz(sigma_f_hz, T_s, snr_peak):
     Whittle's asymptotic Fisher information of a Gaussian process with
     one-sided spectrum ``S(f) + N``, ``S = r N exp(-(f - f0)^2 / (2 sigma^2))``,
     observed for T seconds: ``I = T int (dS/df0)^2 / (S + N)^2 df``
-    (Whittle, Ark. Mat. 2, 1953; Zrnic, IEEE Trans. Aerosp. Electron. Syst.
-    13(4) 344-354, 1977, for the Doppler-spectrum case), i.e.
+    (Whittle's asymptotic information, Ark. Mat. 2, 1953; the bound discussed for
+    Doppler lidar by Frehlich & Yadlowsky 1994 and Rye & Hardesty, IEEE Trans.
+    Geosci. Remote Sens. 31(1) 16-27, 1993), i.e.
     ``I = T / sigma int u^2 r^2 e^{-u^2} / (1 + r e^{-u^2/2})^2 du``.  It falls
     below :func:`centroid_limit_hz` as r grows: the line's flanks carry the
     information the centroid wastes.
@@ -209,22 +210,33 @@ def _trunc_var_factor(a):
 
 
 def _prep_band(freqs, band, lead):
+    """Band edges as inclusive bin indices per frame, and which frames' bands are usable.
+
+    A single band narrower than 5 bins is bad input; per-frame bands that narrow
+    (data-dependent) are widened to 5 bins and flagged, so their frames are not ok.
+    """
     nb = freqs.shape[0]
     if band is None:
-        lo = np.full(lead, 1)
-        hi = np.full(lead, nb - 2)
-        return lo, hi
+        return np.full(lead, 1), np.full(lead, nb - 2), np.ones(lead, dtype=bool)
     b = np.asarray(band, dtype=float)
     if b.shape[-1:] != (2,):
         raise InputError("band must be (lo_hz, hi_hz) or an array (..., 2)", field="band",
                          value=band)
+    single = b.ndim == 1
     b = np.broadcast_to(b, lead + (2,))
     df = freqs[1] - freqs[0]
-    lo = np.clip(np.ceil((b[..., 0] - freqs[0]) / df - 1e-9), 1, nb - 2).astype(int)
-    hi = np.clip(np.floor((b[..., 1] - freqs[0]) / df + 1e-9), 1, nb - 2).astype(int)
-    if np.any(hi - lo < 4):
-        raise InputError("band must span at least 5 bins", field="band", value=band)
-    return lo, hi
+    with np.errstate(invalid="ignore"):
+        lo = np.clip(np.ceil((b[..., 0] - freqs[0]) / df - 1e-9), 1, nb - 2)
+        hi = np.clip(np.floor((b[..., 1] - freqs[0]) / df + 1e-9), 1, nb - 2)
+    usable = np.isfinite(lo) & np.isfinite(hi) & (hi - lo >= 4)
+    if single and not np.all(usable):
+        raise InputError("band must span at least 5 bins", field="band", value=tuple(b.flat[:2]))
+    if not np.all(usable):
+        mid = np.where(np.isfinite(lo + hi), 0.5 * (lo + hi), nb / 2)
+        mid = np.clip(np.rint(mid), 3, nb - 4)
+        lo = np.where(usable, lo, mid - 2)
+        hi = np.where(usable, hi, mid + 2)
+    return lo.astype(int), hi.astype(int), usable
 
 
 def _window_sums(c0, c1, c2, lo, hi):
@@ -268,7 +280,7 @@ def estimate_line(freqs_hz, psd, *, floor, method="moment", band=None, n_average
     smooth_bins : int, optional
         Boxcar length for the peak search, bins.
     n_iter : int, optional
-        Iterations (default 4 moment, 12 Whittle).
+        Iterations (default 6 moment, 12 Whittle).
     min_significance : float, optional
         ``ok`` requires the windowed line power to exceed this many standard
         deviations of its noise.
@@ -298,12 +310,12 @@ def estimate_line(freqs_hz, psd, *, floor, method="moment", band=None, n_average
     lead = p.shape[:-1]
     p2 = p.reshape(-1, p.shape[-1]).astype(np.float64)
     fl = np.broadcast_to(np.asarray(floor, dtype=float), lead).reshape(-1)
-    lo, hi = _prep_band(freqs, band, lead)
-    lo, hi = lo.reshape(-1), hi.reshape(-1)
+    lo, hi, usable = _prep_band(freqs, band, lead)
+    lo, hi, usable = lo.reshape(-1), hi.reshape(-1), usable.reshape(-1)
     df = freqs[1] - freqs[0]
     kv = (df * df / 3.0 if kernel_var_hz2 is None else float(kernel_var_hz2)) / (df * df)
     res = _moment(p2, fl, lo, hi, kv, halfwidth, smooth_bins, n_averages, bin_correlation,
-                  4 if n_iter is None or method == "whittle" else int(n_iter),
+                  6 if n_iter is None or method == "whittle" else int(n_iter),
                   min_significance)
     if method == "whittle":
         if init is not None:
@@ -317,7 +329,7 @@ def estimate_line(freqs_hz, psd, *, floor, method="moment", band=None, n_average
     peak = res["peak"]
     with np.errstate(divide="ignore", invalid="ignore"):
         snr_db = 10 * np.log10(np.maximum(peak, 1e-300) / res["floor"])
-    ok = res["ok"] & np.isfinite(mu) & np.isfinite(width)
+    ok = res["ok"] & usable & np.isfinite(mu) & np.isfinite(width)
     shape = lead
 
     def r(a):
@@ -331,7 +343,6 @@ def estimate_line(freqs_hz, psd, *, floor, method="moment", band=None, n_average
 
 def _moment(p, fl, lo, hi, kv, halfwidth, smooth_bins, n_averages, bin_corr, n_iter, zmin):
     nf, nb = p.shape
-    rows = np.arange(nf)
     q = p - fl[:, None]
     k = np.arange(nb, dtype=float)
     # peak search on a boxcar-smoothed q within the band
@@ -350,7 +361,6 @@ def _moment(p, fl, lo, hi, kv, halfwidth, smooth_bins, n_averages, bin_corr, n_i
     mu = kpk.astype(float)
     h = np.full(nf, max(3.0, 2.0 * L))
     s_obs = np.full(nf, h[0] / halfwidth)
-    a_eff = np.full(nf, halfwidth)
     for _ in range(n_iter):
         wlo = np.clip(np.rint(mu - h), lo, hi).astype(int)
         whi = np.clip(np.rint(mu + h), lo, hi).astype(int)
@@ -358,15 +368,20 @@ def _moment(p, fl, lo, hi, kv, halfwidth, smooth_bins, n_averages, bin_corr, n_i
         with np.errstate(divide="ignore", invalid="ignore"):
             m1 = s1 / s0
             var = s2 / s0 - m1 * m1
-        good = (s0 > 0) & (var > 0) & np.isfinite(m1)
-        mu = np.where(good, m1, mu)
+        cen_ok = (s0 > 0) & np.isfinite(m1) & (m1 >= wlo) & (m1 <= whi)
+        good = cen_ok & (var > 0)
+        mu = np.where(cen_ok, m1, mu)
         # truncation of the observed (kernel-broadened) Gaussian by the window
         half_w = 0.5 * (whi - wlo + 1)
-        s_new = np.sqrt(np.where(good, var, s_obs ** 2))
+        v = np.where(good, var, 1.0)
+        s_new = np.sqrt(v)
         for _ in range(3):
             a_eff = half_w / np.maximum(s_new, 1e-6)
-            s_new = np.sqrt(np.where(good, var, s_obs ** 2) / _trunc_var_factor(a_eff))
-        s_obs = np.where(good, s_new, s_obs)
+            s_new = np.sqrt(v / _trunc_var_factor(a_eff))
+        # damped: a noisy variance must not open the window (more noise, wider still);
+        # no positive variance (noise dominates the window's flanks): shrink the window
+        s_new = np.clip(s_new, 0.5 * s_obs, 1.5 * s_obs)
+        s_obs = np.where(good, s_new, np.maximum(0.5 * s_obs, 0.5))
         h = np.maximum(halfwidth * s_obs, 2.0)
     wlo = np.clip(np.rint(mu - h), lo, hi).astype(int)
     whi = np.clip(np.rint(mu + h), lo, hi).astype(int)
@@ -392,9 +407,9 @@ def _moment(p, fl, lo, hi, kv, halfwidth, smooth_bins, n_averages, bin_corr, n_i
         with np.errstate(divide="ignore", invalid="ignore"):
             sigma_mu = np.sqrt(bin_corr / kk * vs) / s0
         z = s0 / (fl * np.sqrt(nwin * bin_corr / kk))
-    ok = (s0 > 0) & (z >= zmin) & np.isfinite(mu) & (fl > 0)
+    ok = good & (s0 > 0) & (z >= zmin) & np.isfinite(mu) & (fl > 0)
     return {"mu": mu, "s_obs": s_obs, "peak": peak, "floor": fl.copy(), "sigma_mu": sigma_mu,
-            "ok": ok, "n_iter": np.full(nf, n_iter), "rows": rows}
+            "ok": ok, "n_iter": np.full(nf, n_iter)}
 
 
 def _whittle(p, fl, lo, hi, kv, start, n_averages, bin_corr, n_iter, span=6.0):
@@ -494,16 +509,8 @@ def _dirichlet(nu, n):
     return np.exp(1j * np.pi * nu * (n - 1) / n) * ratio
 
 
-def _dtft(x, kappa):
-    """DFT of rows of x at fractional bins kappa (one per row), direct O(n) sum."""
-    n = x.shape[-1]
-    m = np.arange(n)
-    ph = np.exp(-2j * np.pi * kappa[:, None] * m[None, :] / n)
-    return np.einsum("fm,fm->f", x, ph)
-
-
 def _tau(x):
-    # Quinn (1997), eq. after (13)
+    # Quinn (1997): tau(x) of the second estimator
     r = np.sqrt(2.0 / 3.0)
     with np.errstate(invalid="ignore", divide="ignore"):
         return 0.25 * np.log(3 * x * x + 6 * x + 1) - np.sqrt(6) / 24 * np.log(
@@ -514,17 +521,15 @@ def _am_iterate(x, kap, n_iter):
     """Aboutanios-Mulgrew iterations from fractional bins kap, real-tone image removed.
 
     ``kap += Re[(X_{+} + X_{-}) / (X_{+} - X_{-})] / 2`` with ``X_{+-}`` the DFT at
-    ``kap +- 1/2`` (Aboutanios & Mulgrew 2005, eq. 8-9), each first cleared of the
+    ``kap +- 1/2`` (Aboutanios & Mulgrew 2005), each first cleared of the
     image ``conj(a) D(-kap - (kap +- 1/2))`` of the negative-frequency component, ``a``
     solved from ``X(kap) = a n + conj(a) D(-2 kap)`` (D the Dirichlet kernel).
     """
     n = x.shape[-1]
-    half = np.exp(-1j * np.pi * np.arange(n) / n)  # shifts the DFT by +1/2 bin
+    out = np.empty((x.shape[0], 3), complex)
     for _ in range(n_iter):
-        ph = np.exp(-2j * np.pi * kap[:, None] * np.arange(n)[None, :] / n) * x
-        x0 = ph.sum(axis=1)
-        xp = ph @ half
-        xm = ph @ np.conj(half)
+        _kernels.dtft_at(x, np.stack([kap, kap + 0.5, kap - 0.5], axis=1), out)
+        x0, xp, xm = out[:, 0], out[:, 1], out[:, 2]
         dd = _dirichlet(-2 * kap, n)
         amp = (x0 - dd * np.conj(x0) / n) / (n - np.abs(dd) ** 2 / n)
         xp = xp - np.conj(amp) * _dirichlet(-2 * kap - 0.5, n)
@@ -538,11 +543,20 @@ def _am_iterate(x, kap, n_iter):
 def _tone_fit(x, kap):
     """Least squares ``d + c cos + s sin`` at fractional bins kap: power, noise variance."""
     n = x.shape[-1]
-    m = np.arange(n)
-    ph = 2 * np.pi * kap[:, None] * m[None, :] / n
-    basis = np.stack([np.ones_like(ph), np.cos(ph), np.sin(ph)], axis=1)  # (f, 3, n)
-    gram = np.einsum("fin,fjn->fij", basis, basis)
-    rhs = np.einsum("fin,fn->fi", basis, x)
+    xk = np.empty((x.shape[0], 1), complex)
+    _kernels.dtft_at(x, kap[:, None], xk)
+    xk = xk[:, 0]
+    d1 = _dirichlet(kap, n)  # sum e^{j theta_m}
+    d2 = _dirichlet(2 * kap, n)
+    # Gram matrix of [1, cos, sin] from Dirichlet sums; rhs from the DFT at kap
+    gram = np.empty((x.shape[0], 3, 3))
+    gram[:, 0, 0] = n
+    gram[:, 0, 1] = gram[:, 1, 0] = d1.real
+    gram[:, 0, 2] = gram[:, 2, 0] = d1.imag
+    gram[:, 1, 1] = 0.5 * (n + d2.real)
+    gram[:, 2, 2] = 0.5 * (n - d2.real)
+    gram[:, 1, 2] = gram[:, 2, 1] = 0.5 * d2.imag
+    rhs = np.stack([x.sum(axis=1), xk.real, -xk.imag], axis=1)
     coef = np.linalg.solve(gram, rhs[:, :, None])[:, :, 0]
     resid = (x * x).sum(1) - (coef * rhs).sum(1)
     power = 0.5 * (coef[:, 1] ** 2 + coef[:, 2] ** 2)
@@ -568,28 +582,33 @@ def estimate_tone(x, fs, *, method, band=None, window=None, n_iter=2):
             Proc. ICMC 1987; default Hann window);
         ``"gaussian"``  the same on ``ln |X|`` (Gasior & Gonzalez, "Improving
             FFT frequency measurement resolution by parabolic and Gaussian
-            spectrum interpolation", AIP Conf. Proc. 732, 276, 2004, eq. 6;
+            spectrum interpolation", AIP Conf. Proc. 732, 276, 2004;
             default Hann window);
         ``"jacobsen"``  ``Re[(X_{k-1} - X_{k+1}) / (2 X_k - X_{k-1} - X_{k+1})]``
             (Jacobsen & Kootsookos, "Fast, accurate frequency estimators",
-            IEEE Signal Process. Mag. 24(3) 123-125, 2007, eq. 4);
+            IEEE Signal Process. Mag. 24(3) 123-125, 2007);
         ``"candan"``  Jacobsen times ``tan(pi/n) / (pi/n)`` (Candan, "A method
             for fine resolution frequency estimation from three DFT samples",
-            IEEE Signal Process. Lett. 18(6) 351-354, 2011, eq. 9);
+            IEEE Signal Process. Lett. 18(6) 351-354, 2011);
         ``"quinn2"``  Quinn's second estimator (Quinn, "Estimation of frequency,
             amplitude, and phase from the DFT of a time series", IEEE Trans.
-            Signal Process. 45(3) 814-817, 1997, eq. 11-13);
+            Signal Process. 45(3) 814-817, 1997);
         ``"macleod"``  three-point estimator of Macleod ("Fast nearly ML
             estimation of the parameters of real or complex single tones or
             resolved multiple tones", IEEE Trans. Signal Process. 46(1)
-            141-148, 1998, eq. 8-9);
+            141-148, 1998);
         ``"aboutanios"``  Aboutanios & Mulgrew, "Iterative frequency estimation
             by interpolation on Fourier coefficients", IEEE Trans. Signal
-            Process. 53(4) 1237-1242, 2005, eq. 8-9: ``n_iter`` passes of
+            Process. 53(4) 1237-1242, 2005: ``n_iter`` passes of
             ``delta += Re[(X_{+1/2} + X_{-1/2}) / (X_{+1/2} - X_{-1/2})] / 2``
             with the coefficients at +-1/2 bin from the estimate; the
             negative-frequency image of the real tone is subtracted from them
             (its amplitude from the coefficient at the estimate).
+
+        The three-bin formulas are derived for a complex tone; on a real tone the
+        negative-frequency image biases "quinn2" and "macleod" by O(1/k) bins
+        (k the peak bin: about 1e-3 bins at k = 200), which dominates their error
+        above about 30 dB at N = 1024; "jacobsen"/"candan" are nearly immune.
     band : (lo_hz, hi_hz), optional
         Peak search band, Hz (default: all bins but DC and Nyquist).
     window : str or None, optional
@@ -621,7 +640,9 @@ def estimate_tone(x, fs, *, method, band=None, window=None, n_iter=2):
     if window is None and method in ("parabolic", "gaussian"):
         window = "hann"
     if window is not None and window != "boxcar":
-        w = scipy.signal.get_window(window, n, fftbins=True)
+        from scipy.signal import get_window  # lazy: scipy.signal imports slowly
+
+        w = get_window(window, n, fftbins=True)
     else:
         w = None
     # a rectangular DFT's offset only touches bin 0; a window spreads it, so remove it first
@@ -629,7 +650,7 @@ def estimate_tone(x, fs, *, method, band=None, window=None, n_iter=2):
     X = scipy.fft.rfft(xw, axis=-1)
     nb = X.shape[1]
     freqs = np.arange(nb) * fs / n
-    lo, hi = _prep_band(freqs, band, (nf,))
+    lo, hi, usable = _prep_band(freqs, band, (nf,))
     mag2 = X.real ** 2 + X.imag ** 2
     kk = np.arange(nb)[None, :]
     mag2 = np.where((kk >= lo[:, None]) & (kk <= hi[:, None]), mag2, -1.0)
@@ -675,7 +696,7 @@ def estimate_tone(x, fs, *, method, band=None, window=None, n_iter=2):
     kap_fit = kap if method == "aboutanios" else _am_iterate(x2, kap, 2)
     power, sig2 = _tone_fit(x2, kap_fit)
     eta = power / sig2
-    ok = np.isfinite(f_hz) & (eta > 0) & (k > 0) & (k < nb - 1)
+    ok = usable & np.isfinite(f_hz) & (eta > 0) & (k > 0) & (k < nb - 1)
 
     def r(v):
         return np.asarray(v).reshape(lead)

@@ -54,7 +54,7 @@ from .track import Track
 from .tracking import FrameCandidates, FrequencyTracker
 
 __all__ = ["ProcessConfig", "FrameResults", "analyse_frames", "doppler_band",
-           "auto_nperseg", "plan_capture", "process_capture", "SPECKLE_ESTIMATORS",
+           "auto_nperseg", "window_samples", "plan_capture", "process_capture", "SPECKLE_ESTIMATORS",
            "TONE_ESTIMATORS"]
 
 SPECKLE_ESTIMATORS = ("moment", "whittle")
@@ -77,10 +77,13 @@ class ProcessConfig:
         ``"macleod"``, ``"candan"``, ``"aboutanios"``).
     nperseg : int or None
         Welch segment length, samples; None picks :func:`auto_nperseg`.
-    overlap : float
-        Welch segment overlap as a fraction of ``nperseg`` (0 <= overlap < 1).
-    window : str
-        Welch window (``scipy.signal.get_window`` name).
+    overlap : float or None
+        Welch segment overlap as a fraction of ``nperseg`` (0 <= overlap < 1);
+        None: the default of the window (see :meth:`welch_window`).
+    window : str, tuple or None
+        Welch window (``scipy.signal.get_window`` name or tuple); None: a
+        Tukey window (taper 0.25) with 12.5 % overlap for ``"moment"``, Hann with
+        50 % overlap otherwise (see :meth:`welch_window`).
     min_speed_mps, max_speed_mps : float
         Speed range, m/s; sets the Doppler band and the aliasing check.
     frequency_shift_hz : float or None
@@ -123,8 +126,8 @@ class ProcessConfig:
     rate_hz: float = 50.0
     estimator: str = "moment"
     nperseg: int | None = None
-    overlap: float = 0.5
-    window: str = "hann"
+    overlap: float | None = None
+    window: str | tuple | None = None
     min_speed_mps: float = 0.5
     max_speed_mps: float = 40.0
     frequency_shift_hz: float | None = None
@@ -153,7 +156,7 @@ class ProcessConfig:
             bad("estimator", f"must be one of {', '.join(allowed)}")
         if self.nperseg is not None and int(self.nperseg) < 16:
             bad("nperseg", "must be at least 16 samples")
-        if not 0 <= self.overlap < 1:
+        if self.overlap is not None and not 0 <= self.overlap < 1:
             bad("overlap", "must be in [0, 1)")
         if not (np.isfinite(self.min_speed_mps) and self.min_speed_mps >= 0):
             bad("min_speed_mps", "must be >= 0 m/s")
@@ -172,6 +175,23 @@ class ProcessConfig:
             bad("threads", "must be at least 1")
         if int(self.reacquire_after) < 1:
             bad("reacquire_after", "must be at least 1")
+
+    def welch_window(self):
+        """The Welch window and overlap fraction used: ``(window, overlap)``.
+
+        Defaults: for the moment estimator a Tukey window with taper fraction 0.25
+        and 12.5 % overlap (the tapers overlap, so every sample is used with nearly
+        full weight; the centroid's accuracy equals that of Hann with 50 % overlap
+        -- see ``benchmarks/speckle_accuracy.py`` -- for two thirds of the FFT
+        work); for the Whittle fit and the tone interpolators Hann with 50 %
+        overlap (the Whittle model assumes the compact Hann kernel: with the Tukey
+        window's higher sidelobes it loses accuracy on narrow lines at high SNR).
+        """
+        if self.window is None:
+            if self.estimator == "moment":
+                return ("tukey", 0.25), (0.125 if self.overlap is None else self.overlap)
+            return "hann", (0.5 if self.overlap is None else self.overlap)
+        return self.window, (0.5 if self.overlap is None else self.overlap)
 
     def replace(self, **changes):
         """A copy with ``changes`` applied."""
@@ -273,6 +293,50 @@ def auto_nperseg(fs, frame_len, band_hz, *, expected_rel_width=0.005):
     return int(min(max(n, 256), n_max, 65536))
 
 
+def window_samples(window, n):
+    """Periodic (DFT-even) window samples, as ``scipy.signal.get_window(window, n)``.
+
+    Hann (``"hann"``), rectangular (``"boxcar"``) and Tukey (``("tukey", alpha)``) are
+    computed here with NumPy (importing ``scipy.signal`` costs about a second at
+    start-up); other names are passed to ``scipy.signal.get_window``.
+
+    Parameters
+    ----------
+    window : str or tuple
+        Window name, or (name, parameter).
+    n : int
+        Number of samples.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+    """
+    name, arg = (window[0], window[1:]) if isinstance(window, tuple) else (window, ())
+    if name in ("hann", "hanning") and not arg:
+        return 0.5 - 0.5 * np.cos(2 * np.pi * np.arange(n) / n)
+    if name in ("boxcar", "rect", "rectangular", "ones") and not arg:
+        return np.ones(n)
+    if name == "tukey" and len(arg) <= 1:
+        alpha = float(arg[0]) if arg else 0.5
+        m = n + 1  # periodic: symmetric window of n + 1 samples without its last one
+        if alpha <= 0:
+            return np.ones(n)
+        if alpha >= 1:
+            return window_samples("hann", n)
+        k = np.arange(m)
+        width = int(np.floor(alpha * (m - 1) / 2.0))
+        w = np.ones(m)
+        k1 = k[: width + 1]
+        w[: width + 1] = 0.5 * (1 + np.cos(np.pi * (-1 + 2.0 * k1 / alpha / (m - 1))))
+        k3 = k[m - width - 1:]
+        w[m - width - 1:] = 0.5 * (1 + np.cos(np.pi * (-2.0 / alpha + 1 + 2.0 * k3 / alpha
+                                                       / (m - 1))))
+        return w[:n]
+    import scipy.signal
+
+    return scipy.signal.get_window(window, n, fftbins=True)
+
+
 def _welch(fs, config, frame_len, band_hz):
     from .spectrum import Welch
 
@@ -281,10 +345,11 @@ def _welch(fs, config, frame_len, band_hz):
     if nperseg > frame_len:
         raise InputError(f"Welch segment longer than a frame of {frame_len} samples",
                          field="nperseg", value=nperseg)
-    noverlap = int(round(config.overlap * nperseg))
+    window, overlap = config.welch_window()
+    noverlap = int(round(overlap * nperseg))
     noverlap = min(noverlap, nperseg - 1)
-    return Welch(fs, nperseg=nperseg, noverlap=noverlap, window=config.window,
-                 threads=config.threads)
+    return Welch(fs, nperseg=nperseg, noverlap=noverlap,
+                 window=window_samples(window, nperseg), threads=config.threads)
 
 
 def _estimate_band(band_hz, fs, config):
@@ -537,23 +602,6 @@ def plan_capture(info, config):
             "offset_hz": offset}
 
 
-def _frames_of(reader, frame_len, frames_per_chunk):
-    """Yield (start_index, (nframes, frame_len) array) of whole frames from a reader."""
-    chunk = frame_len * frames_per_chunk
-    carry = None
-    carry_start = 0
-    for start, arr in reader.iter_chunks(chunk):
-        arr = np.asarray(arr)
-        if carry is not None and len(carry):
-            arr = np.concatenate([carry, arr])
-            start = carry_start
-        nfr = len(arr) // frame_len
-        if nfr:
-            yield start, arr[: nfr * frame_len].reshape(nfr, frame_len)
-        carry = arr[nfr * frame_len:]
-        carry_start = start + nfr * frame_len
-
-
 def _reestimator(res, fs, config, band_est, lkw):
     """``reestimate(k, lo, hi)`` for the tracker: the line of frame ``k`` within a band."""
     freqs = res.freqs_hz
@@ -671,7 +719,13 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
             tracker.band_hz = band
             fpc = max(1, int(round(config.chunk_s * config.rate_hz)))
 
-            def work(start, frames, fs=fs, band=band, welch=welch, path=inf.path, inf=inf):
+            def work(rd, f0, nf, fs=fs, band=band, welch=welch, path=inf.path, inf=inf,
+                     frame_len=frame_len):
+                # read in the worker: the int16 -> float32 conversion happens once, inside
+                # the Welch pass, in parallel (the PSD is then in counts^2/Hz: the line
+                # estimates do not depend on the scale)
+                start = f0 * frame_len
+                frames = rd.read_raw(start, nf * frame_len).reshape(nf, frame_len)
                 res = analyse_frames(frames, fs, config, band_hz=band, welch=welch,
                                      keep_psd=True, start_index=start)
                 if not np.all(np.isfinite(res.floor)):
@@ -699,14 +753,16 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
                 cols["det"].append(dec.detection)
                 bar.update(len(res))
 
+            nframes = int(inf.n_samples) // frame_len
+            chunks = [(f0, min(fpc, nframes - f0)) for f0 in range(0, nframes, fpc)]
             with open_capture(inf.path, group=inf.group or "/capture") as rd:
                 if pool is None:
-                    for start, frames in _frames_of(rd, frame_len, fpc):
-                        consume(work(start, frames))
+                    for f0, nf in chunks:
+                        consume(work(rd, f0, nf))
                 else:
                     pending = deque()
-                    for start, frames in _frames_of(rd, frame_len, fpc):
-                        pending.append(pool.submit(work, start, frames))
+                    for f0, nf in chunks:
+                        pending.append(pool.submit(work, rd, f0, nf))
                         while len(pending) > workers:
                             consume(pending.popleft().result())
                     while pending:
@@ -734,8 +790,8 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
         "frequency_offset_hz": float(offset),
         "scale_factor_mps_per_hz": float(k),
         "nperseg": int(nperseg_used or 0),
-        "overlap": float(config.overlap),
-        "window": str(config.window),
+        "overlap": float(config.welch_window()[1]),
+        "window": str(config.welch_window()[0]),
         "n_averages": float(k_eff_used or 0.0),
         "min_speed_mps": float(config.min_speed_mps),
         "max_speed_mps": float(config.max_speed_mps),

@@ -70,6 +70,7 @@ import collections
 import dataclasses
 import json
 import math
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import h5py
@@ -86,6 +87,7 @@ __all__ = ["SimTruth", "FrameTruth", "simulate_capture", "write_simulated_captur
 BLOCK = 1 << 20            # samples per generation block (unit of the noise RNG streams)
 FIELD_BLOCK = 1 << 16      # speckle grid points per field block
 GRID_PER_L = 8             # speckle grid points per correlation length
+NOISE_PARTS = 2            # independent noise streams (threads) per block
 
 #: Default options of :func:`simulate_capture` (SI units).
 DEFAULTS = dict(wavelength_m=1.55e-6, beam_angle_deg=80.0, rel_width=0.005, snr_db=-10.0,
@@ -499,19 +501,21 @@ class _Plan:
 
     # speed/alias check at the truth instants (cheap, before generating anything)
     def check_alias(self, v):
-        fd = np.abs(doppler_hz(v, wavelength_m=self.wl, beam_angle_deg=self.theta))
-        f_hi = float(np.max(fd)) * (1 + 4 * self.rel) + self.f_shift
+        """Refuse speeds whose line (centre +- 4 sigma) leaves 0..Nyquist (aliasing)."""
+        fd = doppler_hz(v, wavelength_m=self.wl, beam_angle_deg=self.theta)
+        line = fd + self.f_shift if self.f_shift > 0 else np.abs(fd)
+        spread = 4 * self.rel * np.abs(fd)
+        i_hi = int(np.argmax(line + spread))
+        f_hi = float(line[i_hi] + spread[i_hi])
         if f_hi >= self.fs / 2:
-            vmax = float(np.max(np.abs(v)))
-            raise InputError(f"sample rate too low: speed {vmax:.6g} m/s puts the Doppler line "
-                             f"at up to {f_hi:.6g} Hz, above Nyquist {self.fs / 2:.6g} Hz",
-                             field="sample_rate_hz", value=self.fs)
+            raise InputError(f"sample rate too low: speed {float(v[i_hi]):.6g} m/s puts the "
+                             f"Doppler line at up to {f_hi:.6g} Hz, above Nyquist "
+                             f"{self.fs / 2:.6g} Hz", field="sample_rate_hz", value=self.fs)
         if self.f_shift > 0:
-            f_lo = float(np.min(doppler_hz(v, wavelength_m=self.wl,
-                                           beam_angle_deg=self.theta)))
-            if f_lo + self.f_shift - 4 * self.rel * abs(f_lo) <= 0:
+            i_lo = int(np.argmin(line - spread))
+            if line[i_lo] - spread[i_lo] <= 0:
                 raise InputError(f"frequency shift {self.f_shift:.6g} Hz too small for the "
-                                 f"reverse speed {float(np.min(v)):.6g} m/s (line crosses 0 Hz)",
+                                 f"reverse speed {float(v[i_lo]):.6g} m/s (line crosses 0 Hz)",
                                  field="f_shift_hz", value=self.f_shift)
 
     def gain(self, t):
@@ -555,58 +559,110 @@ class _Plan:
 
 # --- 1/f noise -------------------------------------------------------------------------------
 class _Flicker:
-    """1/f noise of one-sided PSD ``N_w f_c / f`` (V^2/Hz) from f_min up, streamed.
+    """1/f noise of one-sided PSD ``N_w f_c / f`` (V^2/Hz) from ``f_min`` up, streamed.
 
-    A sum of Ornstein-Uhlenbeck processes (Lorentzians) with corners f_k
-    log-spaced by Delta = ln(10)/3: sum_k S0_k / (1 + (f/f_k)^2) with
-    S0_k = C / f_k approximates (pi/2) C / (Delta f) (Keshner 1982), so each
-    process has the variance N_w f_c Delta.  Generated on a grid decimated by
-    ``dec`` and linearly interpolated.
+    A sum of Ornstein-Uhlenbeck processes (Lorentzians) with corners ``f_k``
+    log-spaced by Delta = ln(10)/3 (3 per decade): sum_k S0_k / (1 + (f/f_k)^2)
+    with S0_k = C / f_k approximates (pi/2) C / (Delta f) (Keshner, Proc. IEEE
+    70(3), 1982, sec. IV), so each process has the variance ``N_w f_c Delta``;
+    exact AR(1) discretisation.  Multirate: the process with corner ``f_k`` runs
+    at the lowest rate ``fs / dec`` (dec = dec0 * 64^j) that still samples it at
+    >= 256 f_k, and is linearly interpolated to the ADC rate; the top rate
+    ``fs / dec0`` >= 256 f_c.  The model PSD (:meth:`model_psd`) is within 3 %
+    of ``N_w f_c / f`` from 30 f_min to 10 f_c and rolls off above ~30 f_c,
+    where the 1/f noise is below 3 % of the white floor.
     """
 
     def __init__(self, plan):
         self.plan = plan
         fs = plan.fs
-        dec = 2 ** math.floor(math.log2(max(fs / (64 * plan.fc), 1.0)))
-        self.dec = int(min(dec, 1024))
-        fp = fs / self.dec
+        dec0 = int(min(2 ** math.floor(math.log2(max(fs / (256 * plan.fc), 1.0))), 1024))
+        fp0 = fs / dec0
         n_w = plan.noise_rms ** 2 / (fs / 2)                    # white one-sided PSD, V^2/Hz
         delta = math.log(10) / 3
-        f_hi = fp / 4
-        nk = max(1, int(math.floor(math.log(f_hi / plan.f_min) / delta)) + 1)
-        self.fk = plan.f_min * np.exp(delta * np.arange(nk))
-        self.alpha = np.exp(-2 * np.pi * self.fk / fp)
+        nk = max(1, int(math.floor(math.log(fp0 / 2 / plan.f_min) / delta)) + 1)
+        fk = plan.f_min * np.exp(delta * np.arange(nk))
         self.sigma = math.sqrt(n_w * plan.fc * delta)
-        self.beta = self.sigma * np.sqrt(1 - self.alpha ** 2)
         rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(plan.seed,
                                                                          spawn_key=(2, 0))))
-        self.state = rng.standard_normal(nk) * self.sigma        # stationary start
-        self.last = float(self.state.sum())
+        state0 = rng.standard_normal(nk) * self.sigma          # stationary start
+        tier_of = np.zeros(nk, dtype=int)
+        for q in range(nk):
+            j = 0
+            while dec0 * 64 ** (j + 1) <= BLOCK and fs / (dec0 * 64 ** (j + 1)) >= 256 * fk[q]:
+                j += 1
+            tier_of[q] = j
+        self.tiers = []
+        for j in sorted(set(tier_of.tolist())):
+            sel = tier_of == j
+            dec = dec0 * 64 ** j
+            alpha = np.exp(-2 * np.pi * fk[sel] / (fs / dec))
+            self.tiers.append(dict(j=j, dec=dec, fk=fk[sel], alpha=alpha,
+                                   beta=self.sigma * np.sqrt(1 - alpha ** 2),
+                                   state=state0[sel].copy(), last=float(state0[sel].sum())))
+        self.fk = fk
 
-    def block(self, b, n):
-        from scipy.signal import lfilter
+    def model_psd(self, f):
+        """One-sided PSD of the synthesised 1/f noise at the ADC rate, V^2/Hz.
 
-        npk = -(-n // self.dec)                                  # pink samples after 0
-        rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(
-            self.plan.seed, spawn_key=(2, b + 1))))
-        w = rng.standard_normal((self.fk.size, npk))
-        tot = np.zeros(npk)
-        for q in range(self.fk.size):
-            y, zf = lfilter([self.beta[q]], [1.0, -self.alpha[q]], w[q],
-                            zi=[self.alpha[q] * self.state[q]])
-            self.state[q] = y[-1]
-            tot += y
-        grid = np.concatenate([[self.last], tot])
-        s = np.arange(n) / self.dec
-        out = np.interp(s, np.arange(grid.size), grid)
-        if n % self.dec == 0:
-            self.last = float(tot[-1])
+        Each tier's AR(1) spectrum at its own rate r times sinc^4(f / r), the
+        response of linear interpolation (images included).
+        """
+        f = np.asarray(f, float)
+        out = np.zeros_like(f)
+        for t in self.tiers:
+            r = self.plan.fs / t["dec"]
+            z = np.exp(-2j * np.pi * f / r)
+            a, b = t["alpha"][:, None], t["beta"][:, None]
+            s_d = np.sum(b ** 2 * 2 / r / np.abs(1 - a * z) ** 2, axis=0)
+            out += s_d * (np.sinc(f / r) ** 4 if t["dec"] > 1 else 1.0)
+        return out
+
+    def block(self, b, n, *, use_numba=True):
+        out = np.zeros(n, dtype=np.float64)
+        for t in self.tiers:
+            dec = t["dec"]
+            npk = -(-n // dec)                              # values at dec, 2 dec, ...
+            rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(
+                self.plan.seed, spawn_key=(2, t["j"] + 1, b))))
+            w = rng.standard_normal((npk, t["fk"].size), dtype=np.float32)
+            tot = _ar1_bank(w, t["alpha"], t["beta"], t["state"], use_numba=use_numba)
+            if dec == 1:
+                out[0] += t["last"]
+                out[1:] += tot[:-1]
+            else:
+                grid = np.concatenate([[t["last"]], tot])
+                out += np.interp(np.arange(n) / dec, np.arange(grid.size), grid)
+            t["last"] = float(tot[-1])
         return out.astype(np.float32)
+
+
+def _ar1_bank_numpy(w, alpha, beta, state):
+    """NumPy twin of :func:`ldvsig._kernels.ar1_bank` (updates ``state``)."""
+    from scipy.signal import lfilter
+
+    tot = np.zeros(w.shape[0])
+    for q in range(alpha.size):
+        y, _ = lfilter([beta[q]], [1.0, -alpha[q]], w[:, q].astype(np.float64),
+                       zi=[alpha[q] * state[q]])
+        state[q] = y[-1]
+        tot += y
+    return tot
+
+
+def _ar1_bank(w, alpha, beta, state, *, use_numba=True):
+    if not use_numba:
+        return _ar1_bank_numpy(w, alpha, beta, state)
+    from ._kernels import ar1_bank
+
+    out = np.empty(w.shape[0])
+    ar1_bank(w, alpha, beta, state, out)
+    return out
 
 
 # --- the generator ---------------------------------------------------------------------------
 def _generate(plan, *, progress=False, use_numba=True):
-    """Yield (start_index, samples, truth_part) block by block."""
+    """Yield (start_index, final samples, clipped count, truth part) block by block."""
     from .progress import progress_bar
 
     fs, m, k = plan.fs, plan.m, plan.k
@@ -620,6 +676,7 @@ def _generate(plan, *, progress=False, use_numba=True):
     nblocks = -(-plan.n // BLOCK)
     bar = progress_bar(total=plan.n, desc="simulate", unit="S", enabled=progress,
                        unit_scale=True)
+    pool = ThreadPoolExecutor(max_workers=NOISE_PARTS)
     try:
         for b in range(nblocks):
             s0 = b * BLOCK
@@ -642,18 +699,10 @@ def _generate(plan, *, progress=False, use_numba=True):
             psi0 = 2 * math.pi * ((plan.f_shift * s0 / fs) % 1.0)
             y = _synth_block(n, m, fs, k, x_c, v_c, phi_c, g_c, fld, float(j_lo), inv_dx,
                              w_shift, psi0, amp, use_numba=use_numba)
-            # noise
-            if plan.noise_rms > 0 or plan.rin_rms > 0:
-                rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(
-                    plan.seed, spawn_key=(1, b))))
-                sw = math.sqrt(plan.noise_rms ** 2 + plan.rin_rms ** 2)
-                noise = rng.standard_normal(n, dtype=np.float32)
-                noise *= np.float32(sw)
-                y += noise
             if flick is not None:
-                y += flick.block(b, n)
-            if plan.dc:
-                y += np.float32(plan.dc)
+                y += flick.block(b, n, use_numba=use_numba)
+            # white (shot + thermal + RIN) noise, DC, ADC
+            q, clipped = _finish_block(plan, b, y, pool, use_numba=use_numba)
             # truth instants inside this block
             j_a = int(math.ceil(s0 / fs * plan.truth_rate - 1e-9))
             j_b = min(n_tr, int(math.ceil((s0 + n) / fs * plan.truth_rate - 1e-9)))
@@ -664,7 +713,7 @@ def _generate(plan, *, progress=False, use_numba=True):
             dv = v_c[i + 1] - v_c[i]
             v_t = v_c[i] + dv * tau / plan.h
             x_t = x_c[i] + v_c[i] * tau + 0.5 * dv * tau * tau / plan.h
-            yield s0, y, (tt, v_t, x_t)
+            yield s0, q, clipped, (tt, v_t, x_t)
             # carry the state at the next block's first control point
             if n == BLOCK:
                 last = BLOCK // m
@@ -673,15 +722,51 @@ def _generate(plan, *, progress=False, use_numba=True):
             bar.update(n)
     finally:
         bar.close()
+        pool.shutdown()
 
 
-def _quantize(y, plan):
-    if not plan.quantize:
-        return y, 0
-    q = np.rint(y / np.float32(plan.vpc))
+def _white_noise(seed, b, n, pool):
+    """Unit float32 Gaussian noise of block ``b``, drawn in NOISE_PARTS threads.
+
+    Part ``p`` of the block comes from ``SeedSequence(seed, spawn_key=(1, b, p))``
+    (numpy's generators release the GIL while filling), so the noise does not
+    depend on the number of threads.
+    """
+    out = np.empty(n, dtype=np.float32)
+    edges = [n * p // NOISE_PARTS for p in range(NOISE_PARTS + 1)]
+
+    def fill(p):
+        rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(
+            seed, spawn_key=(1, b, p))))
+        rng.standard_normal(edges[p + 1] - edges[p], dtype=np.float32,
+                            out=out[edges[p]:edges[p + 1]])
+
+    list(pool.map(fill, range(NOISE_PARTS)))
+    return out
+
+
+def _add_noise_quantize_numpy(y, w, sigma, dc, inv_vpc):
+    """NumPy twin of :func:`ldvsig._kernels.add_noise_quantize`: (int16 counts, n clipped)."""
+    q = np.rint((y.astype(np.float64) + sigma * w.astype(np.float64) + dc) * inv_vpc)
     clipped = int(np.count_nonzero((q < -32768) | (q > 32767)))
-    np.clip(q, -32768, 32767, out=q)
-    return q.astype(np.int16), clipped
+    return np.clip(q, -32768, 32767).astype(np.int16), clipped
+
+
+def _finish_block(plan, b, y, pool, *, use_numba=True):
+    """Add white noise (shot + thermal + RIN) and DC; quantise to int16 or keep float32 V."""
+    n = y.size
+    sigma = math.sqrt(plan.noise_rms ** 2 + plan.rin_rms ** 2)
+    w = _white_noise(plan.seed, b, n, pool) if sigma > 0 else np.zeros(n, np.float32)
+    if not plan.quantize:
+        return (y + np.float32(sigma) * w + np.float32(plan.dc)).astype(np.float32), 0
+    inv = 1.0 / plan.vpc
+    if not use_numba:
+        return _add_noise_quantize_numpy(y, w, sigma, plan.dc, inv)
+    from ._kernels import add_noise_quantize
+
+    out = np.empty(n, dtype=np.int16)
+    clipped = add_noise_quantize(y, w, sigma, plan.dc, inv, out)
+    return out, int(clipped)
 
 
 def _make_truth(plan, parts, n_clipped):
@@ -791,9 +876,8 @@ def simulate_capture(*, duration_s, sample_rate_hz, speed_mps, progress=False, _
     out = np.empty(plan.n, dtype=np.int16 if plan.quantize else np.float32)
     parts = []
     clipped = 0
-    for s0, y, tr in _generate(plan, progress=progress, use_numba=_use_numba):
-        q, c = _quantize(y, plan)
-        out[s0:s0 + y.size] = q
+    for s0, q, c, tr in _generate(plan, progress=progress, use_numba=_use_numba):
+        out[s0:s0 + q.size] = q
         clipped += c
         parts.append(tr)
     return out, _make_truth(plan, parts, clipped)
@@ -901,8 +985,7 @@ def write_simulated_capture(path, *, duration_s, sample_rate_hz, speed_mps, form
                        wavelength_m=plan.wl, beam_angle_deg=plan.theta,
                        volts_per_count=plan.vpc, format=fmt,
                        dtype="int16" if plan.quantize else "float32", attrs=extra) as w:
-        for _s0, y, tr in _generate(plan, progress=progress):
-            q, c = _quantize(y, plan)
+        for _s0, q, c, tr in _generate(plan, progress=progress):
             w.append(q)
             clipped += c
             parts.append(tr)
@@ -941,6 +1024,19 @@ def _x_at(truth, t):
     return np.where(before, x[0] + v[0] * d_lo + 0.5 * acc_lo * d_lo ** 2, out)
 
 
+def _v_at(truth, t):
+    """Speed at times ``t``: linear between truth samples, linearly extrapolated, m/s."""
+    tt, v = truth.t, truth.speed_mps
+    t = np.asarray(t, float)
+    if tt.size == 1:
+        return np.full(t.shape, v[0])
+    out = np.interp(t, tt, v)
+    hi, lo = t > tt[-1], t < tt[0]
+    out[hi] = v[-1] + (v[-1] - v[-2]) / (tt[-1] - tt[-2]) * (t[hi] - tt[-1])
+    out[lo] = v[0] + (v[1] - v[0]) / (tt[1] - tt[0]) * (t[lo] - tt[0])
+    return out
+
+
 def frame_truth(truth, *, rate_hz, start_time_s=None, duration_s=None) -> FrameTruth:
     """Truth averaged over consecutive frames of ``1 / rate_hz`` seconds.
 
@@ -974,7 +1070,7 @@ def frame_truth(truth, *, rate_hz, start_time_s=None, duration_s=None) -> FrameT
     v_mean = np.diff(x) * rate
     wl, th = float(a["wavelength_m"]), float(a["beam_angle_deg"])
     fd = doppler_hz(v_mean, wavelength_m=wl, beam_angle_deg=th)
-    v_edges = np.interp(edges, truth.t, truth.speed_mps)
+    v_edges = _v_at(truth, edges)
     chirp = np.diff(doppler_hz(v_edges, wavelength_m=wl, beam_angle_deg=th))
     ta, tb = edges[:-1], edges[1:]
     frac = np.zeros(nf)

@@ -7,17 +7,17 @@ Scalings (names as in scipy.signal.welch and pyfar's ``normalization``):
     ``P_k = c_k |X_k|^2 / (fs sum(w^2))`` averaged over segments, with
     ``c_k = 2`` except at DC and Nyquist (``c_k = 1``).  A white noise of
     variance s^2 reads ``2 s^2 / fs``; a band's power is ``sum(P) df``.
-    (Welch, IEEE Trans. Audio Electroacoust. 15(2) 70-73, 1967, eq. 2-3;
+    (Welch, IEEE Trans. Audio Electroacoust. 15(2) 70-73, 1967;
     Heinzel, Ruediger & Schilling, "Spectrum and spectral density estimation
-    by the DFT", MPI Hannover 2002, eq. 24.)
+    by the DFT", MPI Hannover 2002, PSD normalisation.)
 ``"spectrum"``
     One-sided power spectrum in V^2: ``P_k = c_k |X_k|^2 / (sum w)^2``; a
     sinusoid of amplitude A centred on a bin reads ``A^2 / 2`` (Heinzel et al.
-    2002, eq. 23).
+    2002, PS normalisation).
 
 The two differ by the equivalent noise bandwidth,
 ``ENBW = fs sum(w^2) / (sum w)^2`` (Hz; Harris, Proc. IEEE 66(1) 51-83, 1978,
-eq. 11): ``spectrum = density * ENBW``.
+ENBW definition): ``spectrum = density * ENBW``.
 """
 
 from __future__ import annotations
@@ -26,7 +26,6 @@ import threading
 
 import numpy as np
 import scipy.fft
-import scipy.signal
 import scipy.special
 
 from . import _kernels
@@ -112,7 +111,9 @@ class Welch:
             raise InputError("scaling must be 'density' or 'spectrum'", field="scaling",
                              value=scaling)
         if isinstance(window, (str, tuple)):
-            win = scipy.signal.get_window(window, nperseg, fftbins=True)
+            from scipy.signal import get_window  # lazy: scipy.signal imports slowly
+
+            win = get_window(window, nperseg, fftbins=True)
         else:
             win = np.asarray(window, dtype=float)
             if win.shape != (nperseg,):
@@ -162,8 +163,9 @@ class Welch:
 
         ``nu = 2 K / (1 + 2 sum_{m=1}^{K-1} (1 - m/K) rho(m)^2)`` with
         ``rho(m) = sum_t w_t w_{t+mS} / sum_t w_t^2`` the window's overlap
-        correlation at hop ``S`` (Welch 1967, eq. 6-7; Percival & Walden,
-        "Spectral Analysis for Physical Applications", CUP 1993, eq. 292b).
+        correlation at hop ``S`` (Welch 1967; Percival & Walden,
+        "Spectral Analysis for Physical Applications", CUP 1993, WOSA
+        equivalent degrees of freedom).
         Each bin (away from DC and Nyquist) is then ``S chi2(nu) / nu``, i.e.
         gamma with shape ``nu / 2`` -- the ``n_averages`` the estimators want.
         """
@@ -189,7 +191,7 @@ class Welch:
         = nfft sum(w^4) / (sum w^2)^2`` (Parseval); 35/18 for Hann with
         ``nfft = nperseg``, 1 for a rectangular window.  A smooth linear
         functional of the PSD has its naive (independent-bin) variance
-        multiplied by this factor (Percival & Walden 1993, sec. 6.6).
+        multiplied by this factor (Parseval on the window's squared spectrum).
         """
         w = self._win64
         return float(self.nfft * (w ** 4).sum() / (w ** 2).sum() ** 2)
@@ -354,7 +356,7 @@ def median_bias(n_averages):
     A bin of a K-average periodogram is ``S chi2(2K) / 2K`` = gamma(shape K,
     scale S/K); its median is ``S gammaincinv(K, 0.5) / K`` -- ``ln 2 = 0.693``
     for K = 1 and about ``1 - 1/(3K)`` for large K (Choi, Proc. AMS 121, 1994;
-    cf. Allen et al., "FINDCHIRP", Phys. Rev. D 85, 122006, 2012, App. B for the
+    cf. Allen et al., "FINDCHIRP", Phys. Rev. D 85, 122006, 2012, for the
     same correction of median PSD estimates).  Non-integer K (the equivalent
     K = dof / 2 of overlapped segments) is allowed.  ``None`` or inf -> 1.
     """

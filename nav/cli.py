@@ -27,18 +27,108 @@ def register(sub, groups):
 
 # --- ldv navigate ----------------------------------------------------------------------------
 def _register_navigate(sub):
-    p = sub.add_parser("navigate", help="navigate a drive (pure INS or SINS/LDV)")
-    p.add_argument("drive")
-    p.add_argument("-o", "--output", required=True)
-    p.set_defaults(func=_not_yet)
+    p = sub.add_parser(
+        "navigate", help="navigate a drive (pure INS or SINS/LDV)",
+        description="Align on the initial stand-still (coarse + ZUPT fine alignment) or in "
+        "motion, then navigate: pure INS (--mode ins) or with LDV velocity aiding, online "
+        "LDV calibration and ZUPT at stops (--mode ins+ldv). Reads only /imu, /ldv and "
+        "/init of the drive; writes the spec's /nav.")
+    p.add_argument("drive", help="drive file (HDF5, spec layout)")
+    p.add_argument("-o", "--output", required=True, help="navigation result file (HDF5 /nav)")
+    p.add_argument("--mode", choices=("ins", "ins+ldv"), default="ins+ldv")
+    p.add_argument("--filter", choices=("paper14", "extended18"), default="extended18",
+                   help="the paper's 14 error states or 18 with the vertical channel and LDV "
+                   "mount pitch (default)")
+    p.add_argument("--ldv-update", choices=("velocity", "displacement"), default="velocity")
+    p.add_argument("--update-interval", type=float, default=1.0,
+                   help="update/output epoch, s (default 1)")
+    p.add_argument("--predict-dt", type=float, default=0.1, help="prediction step, s (0.1)")
+    p.add_argument("--displacement-interval", type=float, default=5.0,
+                   help="displacement-increment interval, s (default 5)")
+    p.add_argument("--gate", type=float, default=0.9999,
+                   help="chi-square gate probability (default 0.9999)")
+    p.add_argument("--smooth", action="store_true",
+                   help="RTS smoothing: /nav smoothed, /nav_filtered the forward filter")
+    p.add_argument("--in-motion", dest="in_motion", action="store_true", default=None,
+                   help="in-motion alignment (default: automatic when static_s < 30 s)")
+    p.add_argument("--static-alignment", dest="in_motion", action="store_false",
+                   help="never align in motion")
+    p.add_argument("--vertical", choices=("hold", "damped", "free"), default=None,
+                   help="strapdown vertical channel (default: free for extended18 with LDV, "
+                   "else hold)")
+    p.add_argument("--calibration", default=None, metavar="CAL.json",
+                   help="LDV calibration replacing the nominal scale and mount")
+    p.add_argument("--imu-spec", default="paper", metavar="PRESET",
+                   help="IMU datasheet the filter is tuned for (nav.imu_model presets; "
+                   "default paper = the seed's sensors)")
+    p.add_argument("--ldv-cross-psd", type=float, default=None,
+                   help="PSD of velocity off the LDV axis, (m/s)^2 s")
+    p.set_defaults(func=_cmd_navigate)
+
+
+def _cmd_navigate(args):
+    from nav.imu_model import PRESETS, imu_preset
+    from nav.navigate import NavOptions, navigate_file, tuning_from_imu_spec
+
+    if args.imu_spec not in PRESETS:
+        raise InputError(f"unknown IMU preset, expected one of {sorted(PRESETS)}",
+                         field="--imu-spec", value=args.imu_spec)
+    kw = {}
+    if args.ldv_cross_psd is not None:
+        kw["ldv_cross_psd"] = args.ldv_cross_psd
+    opts = NavOptions(mode=args.mode, layout=args.filter, ldv_update=args.ldv_update,
+                      update_interval_s=args.update_interval, predict_dt_s=args.predict_dt,
+                      displacement_interval_s=args.displacement_interval,
+                      gate_probability=args.gate, smooth=args.smooth, in_motion=args.in_motion,
+                      vertical=args.vertical,
+                      tuning=tuning_from_imu_spec(imu_preset(args.imu_spec)), **kw)
+    run = navigate_file(args.drive, args.output, options=opts,
+                        calibration_path=args.calibration, progress=sys.stderr.isatty())
+    r = run.smoothed if run.smoothed is not None else run.result
+    a = run.alignment
+    print(f"{args.mode} ({args.filter}): {r.n} epochs, {r.duration_s:.0f} s, filter "
+          f"{run.stats['filter_seconds']:.2f} s")
+    if "alignment_euler_deg" in a:
+        e = a["alignment_euler_deg"]
+        print(f"alignment: pitch {e[0]:.4f} roll {e[1]:.4f} heading {e[2]:.4f} deg, heading "
+              f"sigma {a.get('alignment_heading_sigma_deg', float('nan')):.4f} deg")
+    if r.ldv_scale_error is not None:
+        print(f"LDV: scale error {r.ldv_scale_error[-1]:.6f} +- "
+              f"{r.ldv_scale_error_sigma[-1]:.6f}, mount yaw "
+              f"{r.ldv_mount_yaw_rad[-1] * 206264.8:.2f} +- "
+              f"{r.ldv_mount_yaw_rad_sigma[-1] * 206264.8:.2f} arcsec")
+    for kind, c in run.stats["gates"].items():
+        print(f"{kind}: {c['accepted']} accepted, {c['rejected']} rejected")
+    print(f"written {args.output}")
 
 
 # --- ldv report ------------------------------------------------------------------------------
 def _register_report(sub):
-    p = sub.add_parser("report", help="figures and a summary of a navigation result")
-    p.add_argument("nav")
-    p.add_argument("-o", "--output", required=True)
-    p.set_defaults(func=_not_yet)
+    p = sub.add_parser(
+        "report", help="figures and a summary of a navigation result",
+        description="Figures (PNG) and a markdown summary of one or several navigation "
+        "results (spec /nav): map against the reference (/truth, else /gnss), horizontal "
+        "error, attitude (and its error vs truth), LDV calibration estimates, summary table.")
+    p.add_argument("nav", nargs="+", help="navigation result file(s) to overlay")
+    p.add_argument("--drive", default=None, help="drive file with the reference (/truth, /gnss)")
+    p.add_argument("-o", "--output", required=True, help="output folder (replaced atomically)")
+    p.add_argument("--label", action="append", default=None,
+                   help="legend label per result, in order (repeatable; default: the mode)")
+    p.add_argument("--dpi", type=int, default=110, help="PNG resolution (default 110)")
+    p.set_defaults(func=_cmd_report)
+
+
+def _cmd_report(args):
+    from nav.report import make_report
+
+    summaries = make_report(args.nav, args.output, drive_path=args.drive, labels=args.label,
+                            dpi=args.dpi, progress=sys.stderr.isatty())
+    for s in summaries:
+        err = "" if s.max_error_m is None else (
+            f", max {s.max_error_m:.2f} m, final {s.final_error_m:.2f} m "
+            f"({s.final_error_pct:.3f} % of {s.distance_m / 1e3:.2f} km)")
+        print(f"{s.label}: {s.duration_s:.0f} s{err}")
+    print(f"report written to {args.output}")
 
 
 # --- ldv simulate drive ----------------------------------------------------------------------
@@ -155,6 +245,10 @@ def _simulate_drive(args):
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise InputError("must be positive", field="--duration", value=args.duration)
     overrides = _parse_imu_set(args.imu_set)
+    from pathlib import Path
+    if Path(args.output).is_dir():
+        raise InputError("is a folder, expected a drive file name", path=args.output,
+                         field="-o/--output")
     try:
         drive = write_simulated_drive(
             args.output, progress=True, scenario=args.scenario, imu=args.imu,
@@ -173,6 +267,9 @@ def _simulate_drive(args):
         if isinstance(e, InputError):
             raise
         raise InputError(str(e)) from None
+    except OSError as e:
+        raise InputError(f"cannot write the drive file ({e.__class__.__name__}: "
+                         f"{e.strerror or e})", path=args.output, field="-o/--output") from None
     n = len(drive.imu_t)
     print(f"{args.output}: scenario {drive.attrs['scenario']}, {drive.attrs['duration_s']:g} s, "
           f"{n} IMU samples at {args.imu_rate:g} Hz ({args.imu}), {len(drive.ldv_track)} LDV "
@@ -189,9 +286,39 @@ def _register_calibrate_road(calibrate):
 
 # --- ldv demo --------------------------------------------------------------------------------
 def _register_demo(sub):
-    p = sub.add_parser("demo", help="simulate, process, calibrate and navigate a short raw drive")
-    p.add_argument("-o", "--output", required=True)
-    p.set_defaults(func=_not_yet)
+    p = sub.add_parser(
+        "demo", help="simulate, process, calibrate and navigate a short raw drive",
+        description="The workbench end to end (nav.demo): simulate a short drive whose LDV "
+        "recorded raw photodetector samples, process them into the velocity track, "
+        "calibrate the LDV, navigate (pure INS and SINS/LDV) and write a report folder "
+        "(markdown + PNG). Prints a summary and the report path; progress on stderr.")
+    p.add_argument("-o", "--output", required=True, help="output folder (replaced when done)")
+    p.add_argument("--quick", action="store_true",
+                   help="reduced run: a 58 s drive at 1 MS/s (for tests)")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="truncate the demo drive at S seconds (> 60: past the stand-still)")
+    p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
+    p.add_argument("--keep-raw", action="store_true",
+                   help="keep the raw drive and its captures in OUTPUT/raw (about 0.8 GB)")
+    p.set_defaults(func=_cmd_demo)
+
+
+def _cmd_demo(args):
+    import dataclasses
+    import math
+
+    from .demo import DEMO, QUICK, run_demo, summary_text
+
+    settings = QUICK if args.quick else DEMO
+    if args.duration is not None:
+        static = 30.0 if args.quick else 60.0
+        if not (math.isfinite(args.duration) and args.duration > static + 5.0):
+            raise InputError(f"must exceed the {static:g} s stand-still by at least 5 s",
+                             field="--duration", value=args.duration)
+        settings = dataclasses.replace(settings, duration_s=args.duration)
+    result = run_demo(args.output, settings=settings, seed=args.seed, keep_raw=args.keep_raw,
+                      progress=True)
+    print(summary_text(result))
 
 
 def _not_yet(args):

@@ -17,8 +17,9 @@ Layout::
 IMU gaps and their repair
 -------------------------
 The nominal IMU interval is the median of ``diff(t)``.  An interval longer than
-1.5 nominal intervals is a *gap*.  Gaps of at most ``max_bridge_s`` (default
-0.05 s, i.e. 10 samples at 200 Hz) are repaired when ``repair_gaps=True`` and
+1.5 nominal intervals is a *gap*.  Gaps (the interval between the two samples
+around it) of at most ``max_bridge_s`` (default 0.05 s, i.e. 9 missing samples
+at 200 Hz) are repaired when ``repair_gaps=True`` and
 each repair is reported as one line in ``Drive.repairs``:
 
 * If the increment after the gap is as large as the gap is long (its
@@ -221,7 +222,7 @@ def _bridge_gaps(t, dtheta, dvel, path, *, repair, max_bridge_s):
             why = ("gap repair is off" if not repair
                    else f"longer than the {max_bridge_s} s that can be bridged")
             raise InputError(f"IMU gap of {d[g]:.6g} s ({d[g] / nominal:.1f} nominal intervals) "
-                             f"after t = {t[g]!r} at index {g + 1}; {why}", path=path,
+                             f"after t = {float(t[g]):.9g} at index {g + 1}; {why}", path=path,
                              field="/imu/t", value=float(t[g + 1]))
     ok = np.ones(len(d), bool)
     ok[gaps] = False
@@ -466,7 +467,9 @@ def write_drive(path, drive, *, extra=None, compression=None):
     drive : Drive
         What to write.  ``ldv_track`` goes to /ldv as a track with the
         ``ldv_nominal`` attributes; ``truth`` (dict of arrays) to /truth with
-        ``truth_attrs``; None parts are left out.
+        ``truth_attrs``; None parts are left out.  Raw captures
+        (``ldv_captures``) are *not* copied: write them with ``extra``
+        (e.g. ``ldvsig.capture.write_capture_group`` or ``link_capture``).
     extra : callable, optional
         ``extra(h5file)`` is called with the open (temporary) file before it is
         closed, to add groups such as /ldv/captures (raw-ADC drives).

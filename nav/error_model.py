@@ -31,7 +31,7 @@ Navigation Systems", 2nd ed. 2013, eqs. 14.64-14.71 with ``delta psi = -phi``)::
     dlam' =  dv_E sec L / (R_N + h) + v_E sec L tan L dL / (R_N + h)
              - v_E sec L dh / (R_N + h)^2
     dh'   =  dv_U
-    d_g   = [0, 0, -dg/dh dh] ~ [0, 0, 2 g dh / R]   (normal gravity's height gradient)
+    d_g   = [0, 0, -dg/dh dh - dg/dL dL]   (normal gravity's height and latitude gradients)
 
 with ``d_omega_ie = [0, -Omega sin L dL, Omega cos L dL]`` and ``d_omega_en`` the
 differential of the transport rate.  The matrix is assembled from these block formulas
@@ -73,6 +73,16 @@ class StateLayout:
     name: str
     keep: tuple
 
+    def __post_init__(self):
+        k = np.asarray(self.keep)
+        object.__setattr__(self, "_labels", tuple(FULL_LABELS[i] for i in self.keep))
+        object.__setattr__(self, "_pos", {lab: i for i, lab in enumerate(self._labels)})
+        object.__setattr__(self, "sel_rows", k[:, None])
+        object.__setattr__(self, "sel_cols", k[None, :])
+        full = np.full(len(FULL_LABELS), -1)
+        full[k] = np.arange(len(k))
+        object.__setattr__(self, "full_index", full)
+
     @property
     def n(self):
         """Number of states."""
@@ -81,7 +91,7 @@ class StateLayout:
     @property
     def labels(self):
         """State labels in order."""
-        return tuple(FULL_LABELS[i] for i in self.keep)
+        return self._labels
 
     @property
     def vertical(self):
@@ -90,8 +100,7 @@ class StateLayout:
 
     def index(self, label):
         """Position of state ``label`` in this layout, or None if not carried."""
-        lab = self.labels
-        return lab.index(label) if label in lab else None
+        return self._pos.get(label)
 
     def indices(self, *labels):
         """Positions of the states ``labels`` that this layout carries (list of int)."""
@@ -112,72 +121,111 @@ def layout_for(name):
     raise ValueError(f"unknown filter layout {name!r}; expected 'paper14' or 'extended18'")
 
 
-def _skew(v):
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-
-
 def system_matrix(lat, h, vel_n, mat_nb, f_n, *, layout=EXTENDED18):
     """Continuous-time error-state matrix F (the paper's eq. 5, generalised).
 
+    Vectorised: with a leading axis of k epochs on every input, returns (k, n, n).
+
     Parameters
     ----------
-    lat : float
+    lat : float or ndarray (k,)
         Latitude (rad).
-    h : float
+    h : float or ndarray (k,)
         Height (m).
-    vel_n : array_like, shape (3,)
+    vel_n : array_like, shape (3,) or (k, 3)
         Velocity over the earth, ENU (m/s).
-    mat_nb : array_like, shape (3, 3)
+    mat_nb : array_like, shape (3, 3) or (k, 3, 3)
         Body-to-navigation DCM C_b^n.
-    f_n : array_like, shape (3,)
+    f_n : array_like, shape (3,) or (k, 3)
         Specific force in n (m/s^2), e.g. ``C_b^n dvel / dt``.
     layout : StateLayout
         States carried (default the full 18).
 
     Returns
     -------
-    ndarray, shape (layout.n, layout.n)
+    ndarray, shape (layout.n, layout.n) or (k, layout.n, layout.n)
         F such that ``dx/dt = F x`` (units: those of the states per second).
     """
-    ve, vn, vu = float(vel_n[0]), float(vel_n[1]), float(vel_n[2])
+    scalar = np.ndim(lat) == 0
+    lat = np.atleast_1d(np.asarray(lat, dtype=float))
+    k = lat.shape[0]
+    h = np.broadcast_to(np.asarray(h, dtype=float), (k,))
+    v = np.asarray(vel_n, dtype=float).reshape(k, 3)
+    c = np.asarray(mat_nb, dtype=float).reshape(k, 3, 3)
+    f = np.asarray(f_n, dtype=float).reshape(k, 3)
+    ve, vn, vu = v[:, 0], v[:, 1], v[:, 2]
     r_m, r_n = radii(lat)
-    rm, rn = float(r_m) + h, float(r_n) + h
+    rm, rn = r_m + h, r_n + h
     sl, cl = np.sin(lat), np.cos(lat)
     tl, secl = sl / cl, 1.0 / cl
-    w_ie = np.array([0.0, OMEGA_IE * cl, OMEGA_IE * sl])
-    w_en = np.array([-vn / rm, ve / rn, ve * tl / rn])
-    w_in = w_ie + w_en
-    v = np.array([ve, vn, vu])
-    c = np.asarray(mat_nb, dtype=float)
-    # d_omega_ie and d_omega_en as linear maps of (dv, dpos=[dL, dlam, dh])
-    die_dp = np.zeros((3, 3))
-    die_dp[1, 0] = -OMEGA_IE * sl
-    die_dp[2, 0] = OMEGA_IE * cl
-    den_dv = np.array([[0.0, -1.0 / rm, 0.0], [1.0 / rn, 0.0, 0.0], [tl / rn, 0.0, 0.0]])
-    den_dp = np.array([[0.0, 0.0, vn / rm**2],
-                       [0.0, 0.0, -ve / rn**2],
-                       [ve * secl**2 / rn, 0.0, -ve * tl / rn**2]])
+    wie_n, wie_u = OMEGA_IE * cl, OMEGA_IE * sl
+    wen_e, wen_n, wen_u = -vn / rm, ve / rn, ve * tl / rn
     # height gradient of normal gravity (positive feedback of the vertical channel)
-    dg_dh = float(gravity(lat, h - 0.5) - gravity(lat, h + 0.5))
-    big = np.zeros((18, 18))
-    a, vv, p, eg, ea = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), slice(12, 15)
-    big[a, a] = -_skew(w_in)
-    big[a, vv] = den_dv
-    big[a, p] = die_dp + den_dp
-    big[a, eg] = -c
-    big[vv, a] = _skew(np.asarray(f_n, dtype=float))
-    big[vv, vv] = -_skew(2.0 * w_ie + w_en) + _skew(v) @ den_dv
-    big[vv, p] = _skew(v) @ (2.0 * die_dp + den_dp)
-    big[5, 8] += dg_dh
-    big[vv, ea] = c
-    big[6, 4] = 1.0 / rm
-    big[6, 8] = -vn / rm**2
-    big[7, 3] = secl / rn
-    big[7, 6] = ve * secl * tl / rn
-    big[7, 8] = -ve * secl / rn**2
-    big[8, 5] = 1.0
-    k = np.asarray(layout.keep)
-    return big[np.ix_(k, k)]
+    dg_dh = gravity(lat, h - 0.5) - gravity(lat, h + 0.5)
+    big = np.zeros((k, 18, 18))
+    # --- attitude rows: -[w_in x] phi + d_omega_in - C eps
+    wie = (0.0, wie_n, wie_u)
+    w_in = (wen_e, wie_n + wen_n, wie_u + wen_u)
+    _neg_skew_into(big, 0, 0, w_in)
+    big[:, 0, 4] = -1.0 / rm
+    big[:, 1, 3] = 1.0 / rn
+    big[:, 2, 3] = tl / rn
+    # d_omega_ie (dL) + d_omega_en (dL, dh)
+    big[:, 1, 6] = -OMEGA_IE * sl
+    big[:, 2, 6] = OMEGA_IE * cl + ve * secl**2 / rn
+    big[:, 0, 8] = vn / rm**2
+    big[:, 1, 8] = -ve / rn**2
+    big[:, 2, 8] = -ve * tl / rn**2
+    big[:, 0:3, 9:12] = -c
+    # --- velocity rows
+    # [f x] phi
+    big[:, 3, 1], big[:, 3, 2] = -f[:, 2], f[:, 1]
+    big[:, 4, 0], big[:, 4, 2] = f[:, 2], -f[:, 0]
+    big[:, 5, 0], big[:, 5, 1] = -f[:, 1], f[:, 0]
+    # -[(2 w_ie + w_en) x] dv  +  [v x] d_omega_en/d(dv) dv
+    _neg_skew_into(big, 3, 3, (wen_e, 2 * wie[1] + wen_n, 2 * wie[2] + wen_u))
+    den_dv = np.zeros((k, 3, 3))
+    den_dv[:, 0, 1] = -1.0 / rm
+    den_dv[:, 1, 0] = 1.0 / rn
+    den_dv[:, 2, 0] = tl / rn
+    vx = np.zeros((k, 3, 3))
+    vx[:, 0, 1], vx[:, 0, 2] = -vu, vn
+    vx[:, 1, 0], vx[:, 1, 2] = vu, -ve
+    vx[:, 2, 0], vx[:, 2, 1] = -vn, ve
+    big[:, 3:6, 3:6] += vx @ den_dv
+    # [v x] (2 d_omega_ie + d_omega_en) w.r.t. position
+    dp = np.zeros((k, 3, 3))
+    dp[:, 1, 0] = -2.0 * OMEGA_IE * sl
+    dp[:, 2, 0] = 2.0 * OMEGA_IE * cl + ve * secl**2 / rn
+    dp[:, 0, 2] = vn / rm**2
+    dp[:, 1, 2] = -ve / rn**2
+    dp[:, 2, 2] = -ve * tl / rn**2
+    big[:, 3:6, 6:9] = vx @ dp
+    big[:, 5, 8] += dg_dh
+    # latitude dependence of normal gravity (Somigliana)
+    big[:, 5, 6] += (gravity(lat - 5e-7, h) - gravity(lat + 5e-7, h)) / 1e-6
+    big[:, 3:6, 12:15] = c
+    # --- position rows
+    big[:, 6, 4] = 1.0 / rm
+    big[:, 6, 8] = -vn / rm**2
+    big[:, 7, 3] = secl / rn
+    big[:, 7, 6] = ve * secl * tl / rn
+    big[:, 7, 8] = -ve * secl / rn**2
+    big[:, 8, 5] = 1.0
+    if layout.n != 18:
+        big = big[:, layout.sel_rows, layout.sel_cols]
+    return big[0] if scalar else big
+
+
+def _neg_skew_into(big, r, c, w):
+    """big[:, r:r+3, c:c+3] = -[w x] for the components (wx, wy, wz) (arrays or floats)."""
+    wx, wy, wz = w
+    big[:, r, c + 1] = wz
+    big[:, r, c + 2] = -wy
+    big[:, r + 1, c] = -wz
+    big[:, r + 1, c + 2] = wx
+    big[:, r + 2, c] = wy
+    big[:, r + 2, c + 1] = -wx
 
 
 def process_noise_density(*, layout, arw_radps_rthz, vrw_mps_rthz, gyro_bias_rw, accel_bias_rw,
@@ -219,17 +267,25 @@ def process_noise_density(*, layout, arw_radps_rthz, vrw_mps_rthz, gyro_bias_rw,
 def discretize(f_mat, qc_diag, dt):
     """Transition matrix and discrete process noise over ``dt`` (s).
 
-    ``Phi = I + F dt + (F dt)^2 / 2`` (second-order Taylor series) and the trapezoidal
-    ``Q = (Phi Qc Phi^T + Qc) dt / 2`` (Groves 2013, eqs. 3.34 and 3.46).
+    ``Phi = I + F dt + (F dt)^2 / 2`` (second-order Taylor series) and
+    ``Q = Qc dt + (F Qc + Qc F^T) dt^2 / 2 + F Qc F^T dt^3 / 3`` (the power series of
+    the exact integral to the terms that matter, Groves 2013, eqs. 3.34 and 3.46; the
+    dt^3 term gives position states their integrated velocity noise).  Vectorised over
+    a leading axis of ``f_mat`` (k, n, n) with ``dt`` of shape (k,).
 
     Returns
     -------
-    phi, q : ndarray, shape (n, n)
+    phi, q : ndarray, shape (n, n) or (k, n, n)
     """
-    n = f_mat.shape[0]
-    fdt = f_mat * dt
-    phi = np.eye(n) + fdt + 0.5 * (fdt @ fdt)
+    n = f_mat.shape[-1]
+    dt = np.asarray(dt, dtype=float)
+    d = dt[..., None, None]
+    fdt = f_mat * d
+    phi = fdt + 0.5 * (fdt @ fdt)
+    diag = np.arange(n)
+    phi[..., diag, diag] += 1.0
     fq = f_mat * qc_diag                      # F Qc (Qc diagonal)
-    qd = (0.5 * dt * dt) * (fq + fq.T) + (dt**3 / 3.0) * (fq @ f_mat.T)
-    qd[np.diag_indices(n)] += qc_diag * dt
+    qd = (0.5 * d * d) * (fq + np.swapaxes(fq, -1, -2)) \
+        + (d**3 / 3.0) * (fq @ np.swapaxes(f_mat, -1, -2))
+    qd[..., diag, diag] += qc_diag * d[..., 0]
     return phi, qd

@@ -57,20 +57,18 @@ def chi2_threshold(probability, dof):
 def guard_covariance(p, *, floor=0.0):
     """Symmetrise ``p`` and keep its diagonal non-negative (returns a new array).
 
-    Negative or tiny diagonal entries (round-off after many updates) are raised to
-    ``floor``; off-diagonal entries are clipped so every 2x2 correlation stays in [-1, 1],
-    which keeps the matrix usable by the gate and the smoother.
+    Negative diagonal entries (round-off after many updates) are raised to ``floor``
+    and their row and column zeroed, so the matrix stays usable by the gate and the
+    smoother.
     """
     p = 0.5 * (p + p.T)
-    d = np.diagonal(p).copy()
+    d = np.diagonal(p)
     bad = d < floor
     if np.any(bad):
-        d[bad] = floor
-        p[np.diag_indices_from(p)] = d
-    sd = np.sqrt(np.maximum(d, 0.0))
-    lim = np.outer(sd, sd)
-    np.clip(p, -lim, lim, out=p)
-    p[np.diag_indices_from(p)] = d
+        p[bad, :] = 0.0
+        p[:, bad] = 0.0
+        i = np.flatnonzero(bad)
+        p[i, i] = floor
     return p
 
 
@@ -293,13 +291,14 @@ class ErrorStateFilter:
         self.accel_bias = np.zeros(3)
         self.ldv_scale, self.ldv_yaw, self.ldv_pitch = (float(v) for v in ldv_params)
         self._qc = tuning.qc(layout)
+        self.last_f = np.zeros((layout.n, layout.n))
 
     @property
     def n(self):
         """Number of error states (without accumulators)."""
         return self.layout.n
 
-    def integrate(self, imu_t, dtheta, dvel):
+    def integrate(self, imu_t, dtheta, dvel, dt):
         """Integrate a block of IMU samples (bias-compensated) into the nominal state.
 
         Parameters
@@ -308,58 +307,76 @@ class ErrorStateFilter:
             End times of the samples (s), after ``self.nav.t``.
         dtheta, dvel : ndarray, shape (k, 3)
             Raw increments (rad, m/s); the bias estimates are removed here.
+        dt : ndarray, shape (k,)
+            Sample intervals (s).
 
         Returns
         -------
-        nav.strapdown.StrapdownHistory
+        hist : nav.strapdown.StrapdownHistory
             The strapdown history (every sample) of the block.
+        dvel_c : ndarray, shape (k, 3)
+            The compensated velocity increments (m/s).
         """
         from .strapdown import integrate
 
-        dt = np.diff(imu_t, prepend=self.nav.t)
-        dth = dtheta - np.outer(dt, self.gyro_bias)
-        dv = dvel - np.outer(dt, self.accel_bias)
-        self.nav, hist = integrate(self.nav, dth, dv, t=imu_t, vertical=self.vertical)
-        return hist
+        dth = dtheta - dt[:, None] * self.gyro_bias
+        dv = dvel - dt[:, None] * self.accel_bias
+        self.nav, hist = integrate(self.nav, dth, dv, dt=dt, vertical=self.vertical)
+        return hist, dv
 
-    def propagate(self, hist, *, aux_h=None):
-        """Propagate the error state and covariance over the block just integrated.
+    def propagate(self, lat, h, vel_n, mat_nb, f_n, dt, *, aux_h=None):
+        """Propagate the error state and covariance over k consecutive sub-steps.
 
         Parameters
         ----------
-        hist : nav.strapdown.StrapdownHistory
-            From :meth:`integrate` (its mean specific force and duration are used).
-        aux_h : ndarray, shape (n_aux, n), optional
-            Sum over the block of ``H_v(t_j) dt_j`` (the accumulators' rate matrix);
-            None: accumulators unchanged.
+        lat, h : ndarray, shape (k,)
+            Nominal latitude (rad) and height (m) at the end of each sub-step.
+        vel_n : ndarray, shape (k, 3)
+            Nominal velocity (m/s).
+        mat_nb : ndarray, shape (k, 3, 3)
+            Nominal attitude.
+        f_n : ndarray, shape (k, 3)
+            Mean specific force in n over each sub-step (m/s^2).
+        dt : ndarray, shape (k,)
+            Sub-step lengths (s).
+        aux_h : ndarray, shape (k, n_aux, n), optional
+            Per sub-step, the sum of ``H_v(t_j) dt_j`` over the LDV frames in it (the
+            accumulators' rate matrix); None: accumulators unchanged.
 
         Returns
         -------
         phi : ndarray, shape (n + n_aux, n + n_aux)
-            Transition matrix of the block.
+            Transition matrix over all k sub-steps.
         """
         from .error_model import discretize, system_matrix
-        from .rotations import quat_to_mat
 
-        c = quat_to_mat(self.nav.quat_nb)
-        f_mat = system_matrix(self.nav.lat, self.nav.h, self.nav.vel_n, c, hist.f_n_mean,
-                              layout=self.layout)
-        phi, q = discretize(f_mat, self._qc, hist.duration_s)
+        f_mat = system_matrix(lat, h, vel_n, mat_nb, f_n, layout=self.layout)
+        self.last_f = f_mat[-1]
+        phi, q = discretize(f_mat, self._qc, dt)
+        k = len(dt)
         if self.n_aux:
             n, m = self.n, self.n_aux
-            pa = np.eye(n + m)
-            pa[:n, :n] = phi
-            qa = np.zeros((n + m, n + m))
-            qa[:n, :n] = q
+            pa = np.zeros((k, n + m, n + m))
+            pa[:, :n, :n] = phi
+            pa[:, n:, n:] = np.eye(m)
+            qa = np.zeros((k, n + m, n + m))
+            qa[:, :n, :n] = q
             if aux_h is not None:
-                pa[n:, :n] = aux_h @ phi
+                pa[:, n:, :n] = aux_h @ phi
                 hq = aux_h @ q
-                qa[n:, :n] = hq
-                qa[:n, n:] = hq.T
-                qa[n:, n:] = hq @ aux_h.T
+                qa[:, n:, :n] = hq
+                qa[:, :n, n:] = np.swapaxes(hq, 1, 2)
+                qa[:, n:, n:] = hq @ np.swapaxes(aux_h, 1, 2)
             phi, q = pa, qa
-        self.x, self.p = predict(self.x, self.p, phi, q)
-        return phi
+        x, p = self.x, self.p
+        total = phi[0]
+        for j in range(k):
+            x = phi[j] @ x
+            p = phi[j] @ p @ phi[j].T + q[j]
+            if j:
+                total = phi[j] @ total
+        self.x, self.p = x, 0.5 * (p + p.T)
+        return total
 
     def pad(self, h):
         """Extend a measurement matrix over the error states to the accumulators (zeros)."""
@@ -445,21 +462,13 @@ def correct_nominal(layout, dx, *, lat, lon, h, vel_n, quat_nb, gyro_bias, accel
     from .rotations import quat_from_rotvec, quat_mul, quat_normalize
 
     dx = np.atleast_2d(dx)
-    n = dx.shape[0]
-
-    def take(*labels):
-        out = np.zeros((n, len(labels)))
-        for k, lab in enumerate(labels):
-            i = layout.index(lab)
-            if i is not None:
-                out[:, k] = dx[:, i]
-        return out
-
-    phi = take("phi_E", "phi_N", "phi_U")
+    full = np.zeros((dx.shape[0], 18))
+    have = layout.full_index >= 0
+    full[:, have] = dx[:, layout.full_index[have]]
+    phi = full[:, 0:3]
     q = quat_normalize(quat_mul(quat_from_rotvec(phi), quat_nb))
-    pos = take("dL", "dlambda", "dh")
+    pos = full[:, 6:9]
     return {"lat": lat - pos[:, 0], "lon": lon - pos[:, 1], "h": h - pos[:, 2],
-            "vel_n": vel_n - take("dv_E", "dv_N", "dv_U"), "quat_nb": q,
-            "gyro_bias": gyro_bias + take("eps_x", "eps_y", "eps_z"),
-            "accel_bias": accel_bias + take("nabla_x", "nabla_y", "nabla_z"),
-            "ldv": ldv - take("ldv_dK", "ldv_dyaw", "ldv_dpitch")}
+            "vel_n": vel_n - full[:, 3:6], "quat_nb": q,
+            "gyro_bias": gyro_bias + full[:, 9:12], "accel_bias": accel_bias + full[:, 12:15],
+            "ldv": ldv - full[:, 15:18]}

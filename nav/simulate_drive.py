@@ -63,7 +63,7 @@ from .rotations import mat_nb_to_euler
 from .trajectory import scenario as make_scenario
 
 __all__ = ["simulate_drive", "write_simulated_drive", "ldv_speed_profile", "simulate_ldv_track",
-           "simulate_gnss", "trajectory_of", "DEFAULTS"]
+           "simulate_gnss", "trajectory_of", "ldv_reading_of", "DEFAULTS"]
 
 #: Defaults of :func:`simulate_drive` for the LDV and GNSS.
 DEFAULTS = dict(ldv_rate_hz=50.0, ldv_noise=0.001, ldv_noise_floor_mps=0.002,
@@ -338,3 +338,32 @@ def trajectory_of(drive):
     start = (init["lat_deg"], init["lon_deg"], init["height_m"])
     return make_scenario(str(a["scenario"]), seed=int(a["seed"]), start=start,
                          duration_s=float(a["duration_s"]))
+
+
+def ldv_reading_of(drive):
+    """The noise-free LDV reading of a simulated drive as a function of time (raw-ADC hook).
+
+    Parameters
+    ----------
+    drive : nav.drive.Drive
+        A simulated drive loaded with ``parts="all"`` (needs /truth attrs and /init).
+
+    Returns
+    -------
+    speed_fn : callable
+        ``speed_fn(t)`` -> (1 + true scale error) * s(t), m/s, for any times t (s): the
+        speed an LDV with the drive's *nominal* wavelength and beam angle reports, i.e.
+        what ``ldvsig.simulate.simulate_capture(speed_mps=speed_fn, ...)`` should turn into
+        Doppler frequencies f = 2 v cos(theta) / wavelength.
+    truth : dict
+        ``scale_error``, ``mount_yaw_rad``, ``mount_pitch_rad`` (true minus nominal) and the
+        nominal ``wavelength_m``, ``beam_angle_deg``.
+    """
+    traj = trajectory_of(drive)
+    ta = drive.truth_attrs
+    e = float(ta["ldv_scale_error"])
+    truth = {"scale_error": e, "mount_yaw_rad": float(ta["ldv_mount_yaw_rad"]),
+             "mount_pitch_rad": float(ta["ldv_mount_pitch_rad"]),
+             "wavelength_m": float(drive.ldv_nominal.get("wavelength_m", float("nan"))),
+             "beam_angle_deg": float(drive.ldv_nominal.get("beam_angle_deg", float("nan")))}
+    return (lambda t: ldv_speed_profile(traj, t, scale_error=e)), truth

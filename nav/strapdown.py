@@ -60,7 +60,7 @@ from nav import _kernels, earth
 from nav import rotations as rot
 
 __all__ = ["NavState", "StrapdownHistory", "initial_state", "integrate",
-           "integrate_reference", "VERTICAL_MODES"]
+           "integrate_reference", "velocity_increment_b", "VERTICAL_MODES"]
 
 VERTICAL_MODES = {"free": _kernels.VERTICAL_FREE, "hold": _kernels.VERTICAL_HOLD,
                   "damped": _kernels.VERTICAL_DAMPED}
@@ -135,8 +135,9 @@ class NavState:
     @classmethod
     def from_packed(cls, s):
         """Inverse of :meth:`packed`."""
-        return cls(float(s[0]), float(s[1]), float(s[2]), float(s[3]), s[4:7].copy(),
-                   s[7:11].copy(), s[11:14].copy(), s[14:17].copy(), float(s[17]))
+        s = np.array(s, dtype=float)  # own copy; the fields are views of it
+        return cls(float(s[0]), float(s[1]), float(s[2]), float(s[3]), s[4:7], s[7:11],
+                   s[11:14], s[14:17], float(s[17]))
 
 
 def initial_state(*, lat, lon, h, t=0.0, vel_n=(0.0, 0.0, 0.0), mat_nb=None, quat_nb=None,
@@ -270,9 +271,24 @@ def _prepare(state, dtheta, dvel, dt, t):
 
 def _history(h, sums):
     dur = float(sums[9])
-    inv = 1.0 / dur if dur > 0 else 0.0
+    m = sums[:9] * (1.0 / dur if dur > 0 else 0.0)
     return StrapdownHistory(h[:, 0], h[:, 1], h[:, 2], h[:, 3], h[:, 4:7], h[:, 7:11],
-                            sums[0:3] * inv, sums[3:6] * inv, sums[6:9] * inv, dur)
+                            m[0:3], m[3:6], m[6:9], dur)
+
+
+def velocity_increment_b(dtheta_prev, dtheta, dvel_prev, dvel, *, sculling=True):
+    """Specific-force velocity increment in the body frame at the start of the interval.
+
+    ``dv_sf^b = dvel + 1/2 dtheta x dvel + 1/12 (dtheta_prev x dvel + dvel_prev x dtheta)``
+    (rotation compensation and two-sample sculling; Savage, JGCD 21(2), 1998, eqs. 18, 56).
+    Vectorised over (..., 3); the reference of the kernel's inlined formula.
+    """
+    dtheta = np.asarray(dtheta, dtype=float)
+    dvel = np.asarray(dvel, dtype=float)
+    out = dvel + 0.5 * np.cross(dtheta, dvel)
+    if sculling:
+        out = out + (np.cross(dtheta_prev, dvel) + np.cross(dvel_prev, dtheta)) / 12.0
+    return out
 
 
 def integrate(state, dtheta, dvel, dt=None, *, t=None, vertical="hold", vertical_tau_s=100.0,
@@ -310,7 +326,9 @@ def integrate(state, dtheta, dvel, dt=None, *, t=None, vertical="hold", vertical
     out, hist, sums = _kernels.strapdown_kernel(state.packed(), dtheta, dvel, dts, vmode,
                                                 k1, k2, bool(coning), bool(sculling),
                                                 int(decimate))
-    return NavState.from_packed(out), _history(hist, sums)
+    # ``out`` is a fresh array owned by this call: the state's fields can be views of it
+    return NavState(float(out[0]), float(out[1]), float(out[2]), float(out[3]), out[4:7],
+                    out[7:11], out[11:14], out[14:17], float(out[17])), _history(hist, sums)
 
 
 def integrate_reference(state, dtheta, dvel, dt=None, *, t=None, vertical="hold",
@@ -323,7 +341,6 @@ def integrate_reference(state, dtheta, dvel, dt=None, *, t=None, vertical="hold"
     dtheta, dvel, dts = _prepare(state, dtheta, dvel, dt, t)
     vmode, k1, k2 = _vertical_gains(vertical, vertical_tau_s, state.lat, state.h_ref)
     c_con = 1.0 / 12.0 if coning else 0.0
-    c_scu = 1.0 / 12.0 if sculling else 0.0
     tt, lat, lon, h = state.t, state.lat, state.lon, state.h
     v = state.vel_n.copy()
     c_nb = rot.quat_to_mat(state.quat_nb)
@@ -342,7 +359,7 @@ def integrate_reference(state, dtheta, dvel, dt=None, *, t=None, vertical="hold"
         zeta = (w_ie + w_en) * d
         g_n = earth.gravity_n(lat, h)
         phi = th + c_con * np.cross(tp, th)
-        dvb = dv + 0.5 * np.cross(th, dv) + c_scu * (np.cross(tp, dv) + np.cross(vp, th))
+        dvb = velocity_increment_b(tp, th, vp, dv, sculling=sculling)
         dvn = c_nb @ dvb
         dvn = dvn - 0.5 * np.cross(zeta, dvn)
         v1 = v + dvn + (g_n - np.cross(2.0 * w_ie + w_en, v)) * d

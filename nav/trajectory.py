@@ -79,7 +79,9 @@ def shape_ds(u):
 
 
 def shape_i(u):
-    """Integral of S: I(u) = u^2/2 + (cos(2 pi u) - 1)/(4 pi^2) on [0, 1]; 0 before, u - 1/2 after."""
+    """Integral of S: I(u) = u^2/2 + (cos(2 pi u) - 1)/(4 pi^2) on [0, 1].
+
+    0 before the step, u - 1/2 after it."""
     u = np.asarray(u, dtype=float)
     uc = np.clip(u, 0.0, 1.0)
     inner = 0.5 * uc * uc + (np.cos(_TWO_PI * uc) - 1.0) / (_TWO_PI * _TWO_PI)

@@ -9,8 +9,14 @@ import h5py
 import numpy as np
 import pytest
 
-from ldvsig.capture import (CaptureWriter, link_capture, list_captures, open_capture,
-                            write_capture, write_capture_group)
+from ldvsig.capture import (
+    CaptureWriter,
+    link_capture,
+    list_captures,
+    open_capture,
+    write_capture,
+    write_capture_group,
+)
 from ldvsig.errors import InputError
 
 ATTRS = dict(sample_rate_hz=2e6, start_time_s=12.5, wavelength_m=1.55e-6, beam_angle_deg=80.0)
@@ -312,10 +318,15 @@ def test_sigmf_bad_inputs(tmp_path):
     with pytest.raises(InputError, match=r"r\.sigmf-meta: ldv:wavelength_m: missing attribute"):
         open_capture(tmp_path / "r.sigmf-meta")
     m = json.loads(json.dumps(meta))
-    m["global"]["core:extensions"] = []
+    m["global"]["core:sample_rate"] = "fast"
     put(m)
-    with pytest.raises(InputError, match=r"invalid SigMF metadata: .*undeclared"):
+    with pytest.raises(InputError, match=r"invalid SigMF metadata: 'fast' is not of type"):
         open_capture(tmp_path / "r.sigmf-meta")
+    m = json.loads(json.dumps(meta))
+    m["global"]["core:extensions"] = []          # undeclared ldv: namespace: read leniently
+    put(m)
+    with open_capture(tmp_path / "r.sigmf-meta") as r:
+        assert r.info.wavelength_m == 1.55e-6
     (tmp_path / "r.sigmf-meta").write_text("{not json")
     with pytest.raises(InputError, match="not valid JSON"):
         open_capture(tmp_path / "r.sigmf-meta")

@@ -25,7 +25,7 @@ def _rates(c, v, lat, h, w_b, f_b):
     w_ie = np.array([0, OMEGA_IE * np.cos(lat), OMEGA_IE * np.sin(lat)])
     w_en = np.array([-v[1] / rm, v[0] / rn, v[0] * np.tan(lat) / rn])
     cdot = c @ _skew(w_b) - _skew(w_ie + w_en) @ c
-    vdot = c @ f_b - np.cross(2 * w_ie + w_en, v) + np.array([0, 0, -gravity(LAT0, h)])
+    vdot = c @ f_b - np.cross(2 * w_ie + w_en, v) + np.array([0, 0, -gravity(lat, h)])
     pdot = np.array([v[1] / rm, v[0] / (rn * np.cos(lat)), v[2]])
     return cdot, vdot, pdot
 

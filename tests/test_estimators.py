@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from ldvsig import _kernels
 from ldvsig.errors import InputError
 from ldvsig.estimators import (
     ESTIMATORS,
@@ -65,6 +66,21 @@ def test_bounds_formulas():
 
 
 # ------------------------------------------------------------------- tones
+def test_dtft_kernel_equals_numpy():
+    rng = np.random.default_rng(3)
+    for dtype in (np.float64, np.float32):
+        x = rng.standard_normal((3, 3001)).astype(dtype)
+        nu = np.array([[0.0, 10.25, 1500.5], [3.7, -2.2, 700.0], [1234.56, 0.5, 2999.9]])
+        out = np.empty((3, 3), complex)
+        _kernels.dtft_at(x, nu, out)
+        m = np.arange(3001)
+        ref = np.einsum("fm,fqm->fq", x.astype(float),
+                        np.exp(-2j * np.pi * nu[:, :, None] * m / 3001))
+        np.testing.assert_allclose(out, ref, rtol=1e-10, atol=1e-9)
+    # integer bins agree with the FFT
+    np.testing.assert_allclose(out[1, 2], np.fft.rfft(x[1].astype(float))[700], rtol=1e-9)
+
+
 def _hann_predicted_delta(delta, method):
     """Closed-form interpolator output on a Hann-windowed tone, |W(v)| = |sinc v / (1 - v^2)|."""
     def mag(v):
@@ -87,8 +103,9 @@ def test_tones_noiseless_across_the_bin(method):
     e = estimate_tone(x, fs, method=method)
     got = e.f_hz * n / fs - 213.0
     # each method's known bias: parabolic/gaussian on a Hann window follow the closed form of
-    # the window kernel; Quinn's and Macleod's large-N formulas err by O(1/N); Jacobsen is
-    # exact up to O(1/N^2) (Candan 2011), Candan and Aboutanios-Mulgrew are unbiased
+    # the window kernel; Quinn's and Macleod's complex-tone formulas feel the real tone's
+    # negative-frequency image, O(1/k) bins at peak bin k; Jacobsen is exact up to O(1/N^2)
+    # (Candan 2011); Candan and Aboutanios-Mulgrew (image removed) are unbiased
     pred = {"parabolic": _hann_predicted_delta(delta, "parabolic"),
             "gaussian": _hann_predicted_delta(delta, "gaussian")}.get(method, delta)
     tol = {"parabolic": 2e-3, "gaussian": 2e-3, "quinn2": 1.5 / n, "macleod": 1.5 / n,
@@ -141,13 +158,13 @@ def test_tone_rms_against_crb(snr_db):
 # ---------------------------------------------------------------- speckle
 @pytest.fixture(scope="module")
 def speckle_case():
-    """300 frames of 20 ms at 2 MS/s: a 500 kHz line of 0.5 % width (sigma 2.5 kHz)."""
+    """200 frames of 20 ms at 2 MS/s: a 500 kHz line of 0.5 % width (sigma 2.5 kHz)."""
     rng = np.random.default_rng(21)
     fs, n, f0, sig = 2.0e6, 40_000, 500e3, 2500.0
     w = Welch(fs, nperseg=2048)
     out = {}
     for snr_db in (20.0, -10.0):
-        x = speckle_frames(rng, 300, n, fs, f0, sig, snr_db)
+        x = speckle_frames(rng, 200, n, fs, f0, sig, snr_db)
         p = w(x)
         kw = w.line_kwargs(n)
         fl = noise_floor(p, n_averages=kw["n_averages"])
@@ -211,6 +228,10 @@ def test_line_shapes_bands_and_noise_only():
     bands = np.array([[1.5e5, 2.5e5], [3e5, 4e5], [1.0e5, 3.0e5]])
     e = estimate_line(w.freqs_hz, p[0], floor=fl[0], band=bands, **kw)
     assert e.ok.tolist() == [True, False, True]
+    # a per-frame band too narrow (data-dependent) flags its frame instead of raising
+    bands[0] = [2.0e5, 2.0e5 + 2 * w.df_hz]
+    e = estimate_line(w.freqs_hz, p[0], floor=fl[0], band=bands, **kw)
+    assert e.ok.tolist() == [False, False, True]
     # without n_averages there is no sigma
     assert np.isnan(estimate_line(w.freqs_hz, p[0], floor=fl[0]).sigma_f_hz).all()
 
@@ -225,3 +246,32 @@ def test_bad_input():
         estimate_line(f, np.ones(64), floor=1.0, band=(100, 120))
     with pytest.raises(InputError, match="tone estimator"):
         estimate_tone(np.ones(64), 1.0, method="moment")
+
+
+def test_on_the_speckle_simulator():
+    """SIM's faithful simulator (speckle field of surface position): both estimators at
+    their bounds, widths at the simulated 0.5 %, sigma_f_hz calibrated."""
+    from ldvsig.simulate import frame_truth, simulate_capture
+
+    fs, n = 2.0e6, 40_000
+    x, truth = simulate_capture(duration_s=1.6, sample_rate_hz=fs, speed_mps=2.2, snr_db=10.0,
+                                seed=5, quantize=False)
+    ft = frame_truth(truth, rate_hz=fs / n)
+    frames = x[: len(ft.t) * n].reshape(-1, n)
+    w = Welch(fs, nperseg=2048)
+    p = w(frames)
+    kw = w.line_kwargs(n)
+    fl = noise_floor(p, n_averages=kw["n_averages"])
+    sig = float(np.mean(ft.width_hz))
+    assert sig == pytest.approx(0.005 * np.mean(ft.f_line_hz))
+    for method in SPECKLE_ESTIMATORS:
+        e = estimate_line(w.freqs_hz, p, floor=fl, method=method, band=(2e5, 8e5), **kw)
+        assert e.ok.all()
+        err = e.f_hz - ft.f_line_hz
+        rms = np.sqrt(np.mean(err ** 2))
+        peak = 10 ** (np.median(e.snr_db) / 10)
+        bound = (centroid_limit_hz(sig, n / fs, snr_peak=peak) if method == "moment"
+                 else speckle_crb_hz(sig, n / fs, peak))
+        assert 0.75 * bound < rms < 1.35 * bound, (method, rms, bound)
+        assert np.mean(e.sigma_f_hz) == pytest.approx(rms, rel=0.3)
+        assert np.mean(e.width_hz) == pytest.approx(sig, rel=0.02)

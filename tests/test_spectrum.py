@@ -70,6 +70,19 @@ def test_welch_threads_and_pickle_give_same_result():
     np.testing.assert_array_equal(w2(x), ref)
 
 
+def test_welch_int16_strided_and_nan_input():
+    rng = np.random.default_rng(8)
+    counts = rng.integers(-2000, 2000, size=(3, 6000)).astype(np.int16)
+    w = Welch(1e6, nperseg=256)
+    ref = w(counts.astype(np.float32))
+    np.testing.assert_array_equal(w(counts), ref)
+    np.testing.assert_array_equal(w(np.asfortranarray(counts)[::-1][::-1]), ref)
+    bad = counts.astype(np.float32)
+    bad[1, 100] = np.nan
+    p = w(bad)
+    assert np.isnan(p[1]).all() and np.isfinite(p[[0, 2]]).all()
+
+
 def test_white_noise_level_enbw_and_dof():
     rng = np.random.default_rng(3)
     fs, s = 2.0e6, 0.3

@@ -258,3 +258,59 @@ def test_ins_error_response_matches_error_equations(case):
         first = hist.t < 2 * np.pi / ws
         pred = nab[1] / ws**2 * (1 - np.cos(ws * hist.t[first]))
         assert np.max(np.abs(d[first, 1] - pred)) < 0.05 * np.max(pred)
+
+
+def test_error_free_turning_drive():
+    """Error-free sensors on the 16 min 'loop' scenario (steady 300 m radius turn at 10 m/s,
+    grades): horizontal error < 0.1 m (measured ~3 mm at 100 Hz) with the free vertical
+    channel (exact for perfect sensors over minutes).  Increments from DRIVESIM's analytic
+    trajectory (nav.imu_model.exact_increments, Gauss-Legendre over each interval)."""
+    from nav import imu_model, trajectory
+
+    traj = trajectory.scenario("loop")
+    fs = 100.0
+    t, dth, dv = imu_model.exact_increments(traj, fs)
+    k0 = traj.kinematics(np.array([0.0]))
+    lat, lon, h = (float(np.ravel(x)[0]) for x in traj.position(np.array([0.0])))
+    s0 = sd.initial_state(lat=lat, lon=lon, h=h, mat_nb=k0.mat_nv[0], vel_n=k0.vel_n[0])
+    _, hist = sd.integrate(s0, dth, dv, t=t, vertical="free", decimate=int(fs))
+    e = earth.enu_offset_m(traj.lla_deg(hist.t), hist.lla_deg)
+    assert np.max(np.hypot(e[:, 0], e[:, 1])) < 0.1
+    assert np.max(np.abs(e[:, 2])) < 0.1
+    k = traj.kinematics(hist.t)
+    np.testing.assert_allclose(hist.vel_n, k.vel_n, atol=1e-4)
+    att = rot.quat_to_mat(hist.quat_nb)
+    from nav.align import misalignment
+
+    assert np.max(np.abs(misalignment(att, k.mat_nv))) < np.radians(0.1 / 3600)  # 0.1 arcsec
+
+
+def test_sculling_removes_first_order_velocity_error():
+    """Rocking about body x, theta = A sin(W t), under gravity: a sculling motion (angle and
+    specific force along y in phase).  Exact per-interval increment in the start-of-interval
+    body frame: C(t_{k-1})^T [0, 0, g] dt.  Rotation compensation alone leaves the
+    first-order residual (theta'' dt^3 / 12) e_x x G, RMS A W^2 dt^2 g / (12 sqrt 2) per unit
+    time; the two-sample sculling term removes it (to O(dt^3))."""
+    amp, om, fs, g = np.radians(2.0), 2 * np.pi * 3.0, 100.0, 9.8
+    dt = 1 / fs
+    n = 1000
+
+    def cb(t):  # C_b^n of the rocking body (earth rate left out: pure kinematics)
+        return rot.rotvec_to_mat(np.stack([amp * np.sin(om * t), 0 * t, 0 * t], -1))
+
+    xg, wg = np.polynomial.legendre.leggauss(10)
+    ta = np.arange(-1, n) * dt
+    tq = ta[:, None] + (xg + 1) / 2 * dt
+    w_b = np.stack([amp * om * np.cos(om * tq), 0 * tq, 0 * tq], -1)
+    f_b = np.einsum("nqji,j->nqi", cb(tq), [0, 0, g])
+    dth = np.einsum("nqi,q->ni", w_b, wg / 2 * dt)
+    dv = np.einsum("nqi,q->ni", f_b, wg / 2 * dt)
+    c0 = cb(ta[1:])
+    exact = np.einsum("nji,j->ni", c0, [0, 0, g]) * dt
+    errs = {}
+    for scu in (False, True):
+        dvb = sd.velocity_increment_b(dth[:-1], dth[1:], dv[:-1], dv[1:], sculling=scu)
+        errs[scu] = np.sqrt(np.mean((dvb - exact)[:, 1] ** 2)) / dt  # body y, m/s^2
+    pred = amp * om**2 * dt**2 * g / (12 * np.sqrt(2))
+    assert errs[False] == pytest.approx(pred, rel=0.03)
+    assert errs[True] < errs[False] / 8

@@ -3,8 +3,14 @@
 import numpy as np
 import pytest
 
-from ldvsig.tracking import (SOURCE_FULL_BAND, SOURCE_NONE, SOURCE_PREDICTED_BAND,
-                             FrameCandidates, FrequencyTracker, quality_ok)
+from ldvsig.tracking import (
+    SOURCE_FULL_BAND,
+    SOURCE_NONE,
+    SOURCE_PREDICTED_BAND,
+    FrameCandidates,
+    FrequencyTracker,
+    quality_ok,
+)
 
 RATE = 50.0
 

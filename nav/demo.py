@@ -1,0 +1,444 @@
+"""``ldv demo``: the workbench's main job end to end, on a short simulated raw-ADC drive.
+
+Steps (each timed; progress on stderr):
+
+1. **Simulate** a drive with raw photodetector captures (:func:`nav.raw_ldv.
+   simulate_raw_drive`): the ``short`` scenario (60 s stand-still, 135 s of
+   driving with turns, grades and stops, top speed 15 m/s), the seed's sensors
+   (``paper`` IMU preset), GNSS at 5 m, the LDV at 1550 nm.  To keep the
+   simulation short on a small machine the demo's LDV looks steeply down the
+   road, theta = 87.5 deg, sampled at 2 MS/s: the Doppler line of the top
+   speed sits at 0.85 MHz, the same fraction of Nyquist as 3.4 MHz at 80 deg
+   and 10 MS/s, with a 0.5 % speckle line at -10 dB full-band SNR.
+2. **Process** the captures through the ``ldvsig`` pipeline (streamed) into the
+   50 Hz velocity track.
+3. **Calibrate**: road calibration against GNSS (``ldv calibrate road``) when
+   that part is installed, else a bench calibration of the same LDV (a
+   simulated bench session, ``calib.bench``).  The navigation never uses GNSS.
+4. **Navigate**: pure INS, SINS/LDV with the nominal LDV parameters, and
+   SINS/LDV starting from the calibration.
+5. **Report** (``report/``): spectrogram with the track, velocity, SNR and width
+   (``ldvsig.plot``), trajectory map against truth, horizontal errors,
+   attitude, scale and mount convergence (``nav.report``), ``summary.md``.
+
+The output folder appears only when complete (:func:`ldvsig.atomic.atomic_dir`).
+It holds ``drive.h5`` (the drive with its processed track in /ldv, plus GNSS and
+truth: ``ldv navigate DIR/drive.h5`` reproduces the runs), ``track.h5``,
+``calibration.json``, ``nav_*.h5``, ``report/`` and ``README.md``; the raw
+captures (about 0.8 GB) are kept only with ``keep_raw`` (in ``raw/``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ldvsig.errors import InputError
+
+__all__ = ["DemoSettings", "DEMO", "QUICK", "DemoResult", "quick_trajectory", "run_demo",
+           "summary_text"]
+
+
+@dataclasses.dataclass(frozen=True)
+class DemoSettings:
+    """What the demo simulates (SI units; angles in deg).
+
+    Attributes
+    ----------
+    scenario : str
+        Built-in scenario name, or ``"quick"`` (:func:`quick_trajectory`).
+    duration_s : float or None
+        Truncate the scenario, s.
+    sample_rate_hz, beam_angle_deg, capture_s : float
+        ADC rate (Hz), beam angle (deg), length of each capture file (s).
+    snr_db, rel_width : float
+        Full-band SNR (dB) and relative speckle line width of the captures.
+    imu : str
+        IMU preset.
+    gnss_sigma_m : float
+        GNSS 1-sigma per axis, m (for the road calibration and the report only).
+    ldv_scale_error, ldv_mount_yaw_deg, ldv_mount_pitch_deg : float
+        The LDV's true errors (dimensionless, deg).
+    """
+
+    scenario: str = "short"
+    duration_s: float | None = None
+    sample_rate_hz: float = 2e6
+    beam_angle_deg: float = 87.5
+    capture_s: float = 30.0
+    snr_db: float = -10.0
+    rel_width: float = 0.005
+    imu: str = "paper"
+    gnss_sigma_m: float = 5.0
+    ldv_scale_error: float = 0.002
+    ldv_mount_yaw_deg: float = 0.3
+    ldv_mount_pitch_deg: float = 0.2
+
+
+#: The demo's default settings (about 3 minutes of drive).
+DEMO = DemoSettings()
+#: A reduced demo for tests (58 s drive at 1 MS/s).
+QUICK = DemoSettings(scenario="quick", sample_rate_hz=1e6, beam_angle_deg=88.0, capture_s=20.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class DemoResult:
+    """What :func:`run_demo` produced.
+
+    Attributes
+    ----------
+    out_dir : pathlib.Path
+        The output folder.
+    settings : DemoSettings
+    summaries : dict
+        ``label -> nav.report.NavSummary`` of each navigation run.
+    calibration : ldvsig.ldv_params.Calibration or None
+    calibration_method : str
+    track_stats : dict
+        Frames, valid fraction, RMS relative velocity error against truth, median
+        reported relative sigma.
+    timings_s : dict
+        Wall time of each stage, s (and ``total``).
+    drive_s : float
+        Length of the simulated drive, s.
+    files : list of str
+        Files written, relative to ``out_dir``.
+    """
+
+    out_dir: Path
+    settings: DemoSettings
+    summaries: dict
+    calibration: object
+    calibration_method: str
+    track_stats: dict
+    timings_s: dict
+    drive_s: float
+    files: list
+
+
+def quick_trajectory(*, start=None):
+    """A 58 s trajectory for quick runs: 30 s stand-still, then up to 8 m/s, a turn, a stop.
+
+    Returns
+    -------
+    nav.trajectory.Trajectory
+    """
+    from .trajectory import DEFAULT_START, ScenarioBuilder
+
+    b = ScenarioBuilder(heading_deg=45.0, start=start or DEFAULT_START)
+    b.stand(30)
+    b.speed_to(8.0, accel_mps2=2.0)
+    b.turn(30.0, rate_dps=8.0, entry_s=2)
+    b.cruise(6)
+    b.speed_to(0.0, accel_mps2=2.0)
+    b.stand(2)
+    return b.build("quick")
+
+
+def _stage(timings, name, progress):
+    class _T:
+        def __enter__(self):
+            if progress:
+                print(f"ldv demo: {name} ...", file=sys.stderr, flush=True)
+            self.t = time.perf_counter()
+            return self
+
+        def __exit__(self, *exc):
+            timings[name] = time.perf_counter() - self.t
+            return False
+
+    return _T()
+
+
+def _track_stats(track, drive):
+    """Valid fraction and relative velocity error of a processed track against the truth."""
+    from .simulate_drive import ldv_speed_profile
+
+    stats = {"frames": int(len(track)), "valid_fraction": float(np.mean(track.valid))
+             if len(track) else 0.0}
+    traj = _traj_of(drive)
+    if traj is None:
+        return stats
+    x, w = np.polynomial.legendre.leggauss(8)
+    dt = 1.0 / track.rate_hz
+    nodes = (track.t - 0.5 * dt)[:, None] + 0.5 * dt * (1.0 + x[None, :])
+    e = float(drive.truth_attrs.get("ldv_scale_error", 0.0))
+    v_true = ldv_speed_profile(traj, nodes, scale_error=e) @ (0.5 * w)
+    ok = track.valid & (v_true > 1.0)
+    moving = v_true > 1.0
+    if np.any(ok):
+        rel = (track.velocity_mps[ok] - v_true[ok]) / v_true[ok]
+        stats["rms_rel_error"] = float(np.sqrt(np.mean(rel ** 2)))
+        stats["median_rel_sigma"] = float(np.median(track.velocity_sigma_mps[ok] / v_true[ok]))
+        stats["valid_while_moving"] = float(ok.sum() / max(moving.sum(), 1))
+    return stats
+
+
+def _traj_of(drive):
+    from .simulate_drive import trajectory_of
+
+    if drive.attrs.get("scenario") == "quick":
+        init = drive.init
+        traj = quick_trajectory(start=(init["lat_deg"], init["lon_deg"], init["height_m"]))
+        return traj
+    try:
+        return trajectory_of(drive)
+    except ValueError:
+        return None
+
+
+def _calibrate(drive, track, tmp, settings, seed, progress):
+    """Road calibration when available, else a bench calibration of the same LDV."""
+    try:  # CALIB's road calibration (needs GNSS; the navigation never uses it)
+        from . import road_calibration as road
+    except ImportError:
+        road = None
+    if road is not None and hasattr(road, "calibrate_road"):
+        try:
+            res = road.calibrate_road(drive, track=track, progress=progress) \
+                if _accepts(road.calibrate_road, "track") else \
+                road.calibrate_road(drive, progress=progress)
+            cal = getattr(res, "calibration", res)
+            return cal, "road (trajectory similarity against GNSS)", res
+        except (TypeError, AttributeError):  # pragma: no cover - API drift: fall back
+            pass
+    from calib.bench import calibrate_bench
+    from calib.simulate import simulate_bench
+
+    noise = max(float(np.nanmedian(track.velocity_sigma_mps[track.valid] /
+                                   np.abs(track.velocity_mps[track.valid])))
+                if np.any(track.valid) else 1e-3, 1e-4)
+    sim = simulate_bench(profile="plateaus", duration_s=120.0, scale_error=settings.ldv_scale_error,
+                         noise=noise, wavelength_m=1.55e-6,
+                         beam_angle_deg=settings.beam_angle_deg, seed=seed + 101,
+                         v_min_mps=1.0, v_max_mps=15.0)
+    res = calibrate_bench(sim.t_ref, sim.reference_mps, sim.track, seed=seed,
+                          source="ldv demo: simulated bench session")
+    return res.calibration, "bench (simulated wheel session of the same LDV)", res
+
+
+def _accepts(func, name):
+    import inspect
+
+    try:
+        return name in inspect.signature(func).parameters
+    except (TypeError, ValueError):  # pragma: no cover
+        return False
+
+
+def run_demo(out_dir, *, settings=None, quick=False, seed=1, keep_raw=False, progress=False):
+    """Simulate, process, calibrate, navigate and report a short raw-ADC drive.
+
+    Parameters
+    ----------
+    out_dir : str or os.PathLike
+        Output folder (replaced only when complete).
+    settings : DemoSettings, optional
+        Default :data:`DEMO` (or :data:`QUICK` with ``quick=True``).
+    quick : bool
+        Use the reduced settings (a 58 s drive at 1 MS/s) unless ``settings`` is given.
+    seed : int
+        Seed of every random stream.
+    keep_raw : bool
+        Keep the raw drive and its captures in ``raw/``.
+    progress : bool
+        Stage messages and progress bars on stderr.
+
+    Returns
+    -------
+    DemoResult
+    """
+    from ldvsig.atomic import atomic_dir
+    from ldvsig.ldv_params import save_calibration
+    from ldvsig.plot import capture_spectrogram, plot_track, save_figure
+    from ldvsig.track import save_track
+
+    from . import report as nav_report
+    from .drive import load_drive, write_drive
+    from .navigate import NavOptions, navigate
+    from .raw_ldv import simulate_raw_drive, track_from_captures, with_track
+    from .result import save_nav
+
+    s = settings or (QUICK if quick else DEMO)
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise InputError("exists and is not a folder", path=out_dir, field="--output")
+    timings = {}
+    t_all = time.perf_counter()
+    files = []
+    with atomic_dir(out_dir) as tmp:
+        tmp = Path(tmp)
+        raw_dir = tmp / "raw"
+        raw_dir.mkdir()
+        raw_path = raw_dir / "drive.h5"
+        with _stage(timings, "simulate", progress):
+            scen = quick_trajectory() if s.scenario == "quick" else s.scenario
+            simulate_raw_drive(raw_path, scenario=scen, duration_s=s.duration_s,
+                               sample_rate_hz=s.sample_rate_hz, capture_s=s.capture_s,
+                               rel_width=s.rel_width, snr_db=s.snr_db, seed=seed, imu=s.imu,
+                               beam_angle_deg=s.beam_angle_deg, gnss_sigma_m=s.gnss_sigma_m,
+                               ldv_scale_error=s.ldv_scale_error,
+                               ldv_mount_yaw_deg=s.ldv_mount_yaw_deg,
+                               ldv_mount_pitch_deg=s.ldv_mount_pitch_deg, progress=progress)
+            raw = load_drive(raw_path, parts="all")
+        with _stage(timings, "process", progress):
+            track = track_from_captures(raw, progress=progress)
+            save_track(tmp / "track.h5", track)
+            drive = with_track(raw, track)
+            write_drive(tmp / "drive.h5", dataclasses.replace(drive, path=None))
+            files += ["drive.h5", "track.h5"]
+        stats = _track_stats(track, raw)
+        with _stage(timings, "calibrate", progress):
+            cal, cal_method, _ = _calibrate(drive, track, tmp, s, seed, progress)
+            if cal is not None:
+                save_calibration(tmp / "calibration.json", cal)
+                files.append("calibration.json")
+        runs = [("ins", "pure INS", NavOptions(mode="ins"), None),
+                ("ldv", "SINS/LDV nominal", NavOptions(mode="ins+ldv"), None)]
+        if cal is not None:
+            runs.append(("ldv_cal", "SINS/LDV calibrated", NavOptions(mode="ins+ldv"), cal))
+        nav_paths, labels = [], []
+        with _stage(timings, "navigate", progress):
+            for key, label, opts, c in runs:
+                nr = navigate(drive, options=opts, calibration=c, progress=progress)
+                p = tmp / f"nav_{key}.h5"
+                save_nav(p, nr.result)
+                nav_paths.append(p)
+                labels.append(label)
+                files.append(p.name)
+        with _stage(timings, "report", progress):
+            rep = tmp / "report"
+            summaries = nav_report.make_report([str(p) for p in nav_paths], rep,
+                                               drive_path=str(tmp / "drive.h5"), labels=labels)
+            # spectrogram of the driving part of the record, with the track over it
+            t_move = float(raw.init["static_s"])
+            caps = [c for c in raw.ldv_captures if c.end_time_s > t_move + 1.0][:2] or \
+                raw.ldv_captures[-1:]
+            spec = _spectrogram(caps, track, capture_spectrogram)
+            sel = (track.t >= caps[0].start_time_s) & (track.t <= caps[-1].end_time_s)
+            fig = plot_track(_sub_track(track, sel), spectrogram=spec,
+                             title=f"LDV record {caps[0].start_time_s:g}-"
+                             f"{caps[-1].end_time_s:g} s: spectrogram and track")
+            save_figure(fig, rep / "spectrogram_track.png", dpi=100)
+            fig = plot_track(track, title="LDV velocity track (whole drive)")
+            save_figure(fig, rep / "velocity.png", dpi=100)
+            _publish_mode(rep)
+            files += [f"report/{f.name}" for f in sorted(rep.iterdir())]
+        if not keep_raw:
+            shutil.rmtree(raw_dir)
+        else:
+            files += ["raw/drive.h5", "raw/drive.ldv/"]
+        timings["total"] = time.perf_counter() - t_all
+        summ = dict(zip(labels, summaries, strict=True))
+        result = DemoResult(out_dir=out_dir, settings=s, summaries=summ, calibration=cal,
+                            calibration_method=cal_method, track_stats=stats,
+                            timings_s=dict(timings), drive_s=float(raw.imu_t[-1]),
+                            files=sorted(files))
+        (tmp / "README.md").write_text(_readme(result, raw))
+        _publish_mode(tmp)
+        result.files.insert(0, "README.md")
+    return result
+
+
+def _publish_mode(folder):
+    """Give a folder made by ``tempfile.mkdtemp`` (mode 0700) the usual umask mode."""
+    import os
+
+    mask = os.umask(0)
+    os.umask(mask)
+    os.chmod(folder, 0o777 & ~mask)
+
+
+def _sub_track(track, sel):
+    return dataclasses.replace(track, t=track.t[sel], velocity_mps=track.velocity_mps[sel],
+                               valid=track.valid[sel], f_doppler_hz=track.f_doppler_hz[sel],
+                               snr_db=track.snr_db[sel], width_hz=track.width_hz[sel],
+                               velocity_sigma_mps=track.velocity_sigma_mps[sel])
+
+
+def _spectrogram(caps, track, capture_spectrogram):
+    """Spectrogram over a few captures (columns joined in time order)."""
+    from ldvsig.plot import Spectrogram
+
+    parts = [capture_spectrogram(c.path, group=c.group, track=track, max_columns=400)
+             for c in caps]
+    return Spectrogram(t=np.concatenate([p.t for p in parts]), freqs_hz=parts[0].freqs_hz,
+                       psd=np.concatenate([p.psd for p in parts], axis=0))
+
+
+def _fmt(v, spec):
+    return "-" if v is None or not (isinstance(v, float | int) and math.isfinite(v)) \
+        else format(v, spec)
+
+
+def summary_text(result):
+    """A short plain-text summary of a demo run (what ``ldv demo`` prints)."""
+    s = result.settings
+    st = result.track_stats
+    lines = [f"ldv demo: {result.drive_s:.0f} s drive ({s.scenario}), raw LDV at "
+             f"{s.sample_rate_hz / 1e6:g} MS/s, theta {s.beam_angle_deg:g} deg, "
+             f"SNR {s.snr_db:g} dB",
+             f"  track: {st['frames']} frames, {100 * st.get('valid_while_moving', 0):.1f} % "
+             f"valid while moving, velocity error {100 * st.get('rms_rel_error', math.nan):.3f} "
+             f"% rms (reported sigma {100 * st.get('median_rel_sigma', math.nan):.3f} %)"]
+    cal = result.calibration
+    if cal is not None:
+        lines.append(f"  calibration ({result.calibration_method}): scale error "
+                     f"{1e6 * cal.scale_error:.0f} ppm (true {1e6 * s.ldv_scale_error:.0f})")
+    for label, sm in result.summaries.items():
+        lines.append(f"  {label:22s} max horizontal error {_fmt(sm.max_error_m, '8.2f')} m, "
+                     f"final {_fmt(sm.final_error_m, '8.2f')} m "
+                     f"({_fmt(sm.final_error_pct, '.3f')} % of {sm.distance_m:.0f} m)")
+    tm = result.timings_s
+    lines.append("  wall time " + ", ".join(f"{k} {v:.1f} s" for k, v in tm.items()))
+    lines.append(f"  report: {result.out_dir / 'README.md'}")
+    return "\n".join(lines)
+
+
+def _readme(result, raw):
+    s = result.settings
+    st = result.track_stats
+    rows = ["| run | max horizontal error (m) | RMS (m) | final (m) | final % of distance |",
+            "|---|---|---|---|---|"]
+    for label, sm in result.summaries.items():
+        rows.append(f"| {label} | {_fmt(sm.max_error_m, '.2f')} | {_fmt(sm.rms_error_m, '.2f')} "
+                    f"| {_fmt(sm.final_error_m, '.2f')} | {_fmt(sm.final_error_pct, '.3f')} |")
+    cal = result.calibration
+    cal_line = "none" if cal is None else (
+        f"{result.calibration_method}: scale error {1e6 * cal.scale_error:.0f} ppm"
+        + (f" +- {1e6 * cal.sigmas['scale_error']:.0f}" if "scale_error" in
+           (cal.sigmas or {}) else "")
+        + (f", mount yaw {cal.mount_yaw_deg * 3600:.0f} arcsec" if cal.mount_yaw_deg is not None
+           else "")
+        + f" (true: {1e6 * s.ldv_scale_error:.0f} ppm, yaw {s.ldv_mount_yaw_deg * 3600:.0f} "
+        f"arcsec)")
+    tm = ", ".join(f"{k} {v:.1f} s" for k, v in result.timings_s.items())
+    figs = [f for f in result.files if f.startswith("report/") and f.endswith(".png")]
+    md = [
+        "# ldv demo", "",
+        f"A {result.drive_s:.0f} s simulated drive (`{s.scenario}` scenario, `{s.imu}` IMU, "
+        f"GNSS {s.gnss_sigma_m:g} m) whose LDV recorded raw photodetector samples: "
+        f"{len(raw.ldv_captures)} capture files at {s.sample_rate_hz / 1e6:g} MS/s, 1550 nm, "
+        f"beam angle {s.beam_angle_deg:g} deg, speckle line {100 * s.rel_width:g} % wide, "
+        f"SNR {s.snr_db:g} dB over the full band.", "",
+        "## Steps", "",
+        "1. simulate the raw drive (`ldv simulate drive --raw`)",
+        f"2. process the captures into the 50 Hz track (`ldv process`): {st['frames']} frames, "
+        f"{100 * st.get('valid_while_moving', 0):.1f} % valid while moving, velocity error "
+        f"{100 * st.get('rms_rel_error', math.nan):.3f} % rms against the truth (reported "
+        f"sigma {100 * st.get('median_rel_sigma', math.nan):.3f} %)",
+        f"3. calibrate: {cal_line}",
+        "4. navigate (`ldv navigate`): pure INS, SINS/LDV from the nominal LDV parameters, "
+        "SINS/LDV from the calibration; the navigation reads only /imu, /ldv and /init",
+        "5. report (`ldv report`): [report/summary.md](report/summary.md)", "",
+        "## Results (horizontal position against the truth)", "", *rows, "",
+        f"Wall time: {tm}.", "",
+        "## Figures", "", *[f"![{Path(f).stem}]({f})" for f in figs], "",
+        "## Files", "", *[f"- `{f}`" for f in result.files], ""]
+    return "\n".join(md)

@@ -1,0 +1,931 @@
+"""The navigation driver: alignment, pure INS or SINS/LDV, and RTS smoothing.
+
+Sequence (``navigate``)
+-----------------------
+1. Coarse alignment (:func:`nav.align.coarse_align`) over the initial stand-still
+   ``/init@static_s``.
+2. Static fine alignment: the closed-loop error-state filter (:mod:`nav.filter`) runs
+   from the start of the stand-still with zero-velocity updates (ZUPT) at every epoch of
+   it; level converges to the accelerometer-bias limit and heading to the earth-rate
+   (gyrocompassing) limit ``eps_E / (Omega cos L)``.  The attitude, its 1-sigma and the
+   theoretical heading error (:func:`nav.align.predicted_alignment_errors` for the
+   filter's tuning) are reported in the ``/nav`` attributes (``alignment_*``).
+3. Navigation.  ``mode="ins"``: free inertial (vertical channel held, see
+   :mod:`nav.strapdown`), covariance still propagated (reported sigmas).
+   ``mode="ins+ldv"``: LDV velocity updates while moving (or displacement-increment
+   updates, ``ldv_update="displacement"``), ZUPT at stops.
+4. In-motion alignment (``in_motion=True``, automatic when ``static_s`` < 30 s):
+   level from the mean specific force corrected for the acceleration the LDV speed
+   implies; heading by a bank of filters with heading hypotheses spread over 360 deg
+   (each wide, 1-sigma = half the spacing), run on the first ``in_motion_select_s`` of
+   the drive and selected by their accumulated innovation log-likelihood (a
+   multiple-model / Gaussian-sum start, cf. Y. Bar-Shalom, X. R. Li, T. Kirubarajan,
+   "Estimation with Applications to Tracking and Navigation", Wiley 2001, sec. 11.6;
+   the heading then converges by velocity-aided gyrocompassing in the filter).
+
+Epochs and windows
+------------------
+The filter predicts every ``predict_dt_s`` (default 0.1 s: the strapdown integrates the
+IMU samples of each sub-step, then F, Phi and Q are formed) and updates every
+``update_interval_s`` (default 1 s, the epoch; the output /nav has one row per epoch).
+LDV velocity updates use the mean over the epoch of the per-frame residuals
+``v_INS(t_j) - C~(t_j) u s_j / (1 + K~)``, with the INS velocity and attitude
+interpolated to each 50 Hz frame time (so frame timing, not epoch timing, sets the
+alignment of the two sensors); the noise of the mean is the frame noise over the number
+of frames plus a cross-track term ``ldv_cross_psd / T``.  Frame noise comes from the
+track's ``velocity_sigma_mps`` where finite, else ``ldv_speed_sigma_rel * |v| +
+ldv_speed_sigma_floor_mps``.  Invalid frames are skipped.
+
+Stand-stills (ZUPT)
+-------------------
+Every epoch inside ``/init@static_s``, and in ``ins+ldv`` mode any later epoch where the
+IMU is still (per-axis standard deviation of the specific force < 0.05 m/s^2 and of
+the rate < 0.2 deg/s) *and* the LDV shows no speed above 0.1 m/s within 0.5 s of the
+epoch while its last valid speed before was below 0.5 m/s (so an LDV dropout at speed
+is never taken for a stop).
+
+LDV gaps and bad tracks
+-----------------------
+Epochs without valid LDV frames while moving coast on the INS (no update); the number
+of coasting epochs, the gaps longer than ``max_ldv_gap_s`` and the longest gap are in
+the ``/nav`` attributes (``ldv_coast_s``, ``ldv_long_gaps``, ``ldv_longest_gap_s``).  A
+track with no valid frame, or whose valid frames do not overlap the IMU time span,
+raises :class:`ldvsig.errors.InputError` in ``ins+ldv`` mode.  Raw captures
+(``/ldv/captures``) are not processed here: :func:`_ldv_track_for` is the single place
+where a track is obtained (it raises "run `ldv process` first").
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from ldvsig.errors import InputError
+from ldvsig.progress import progress_bar
+
+from . import aiding
+from . import rotations as rot
+from .align import coarse_align, predicted_alignment_errors
+from .earth import OMEGA_IE, radii
+from .error_model import layout_for
+from .filter import ErrorStateFilter, FilterTuning, GateCounter, chi2_threshold, correct_nominal
+from .result import NavResult
+from .smoother import rts_smooth
+from .strapdown import initial_state
+
+__all__ = ["NavOptions", "NavRun", "navigate", "tuning_from_imu_spec", "heading_floor_m"]
+
+_DEG = math.pi / 180.0
+_ZUPT, _LDV, _DISP = "zupt", "ldv_velocity", "ldv_displacement"
+
+
+@dataclasses.dataclass(frozen=True)
+class NavOptions:
+    """Options of :func:`navigate` (SI units unless the name says otherwise).
+
+    Attributes
+    ----------
+    mode : {"ins", "ins+ldv"}
+    layout : {"paper14", "extended18"}
+        The paper's 14 error states, or 18 with the vertical channel and mount pitch.
+    ldv_update : {"velocity", "displacement"}
+        Epoch-mean velocity residuals, or displacement increments over
+        ``displacement_interval_s`` (an integer number of epochs).
+    update_interval_s, predict_dt_s : float
+        Epoch (update and output) interval and prediction sub-step, s.
+    displacement_interval_s : float
+        Interval of the displacement-increment update, s.
+    gate_probability : float
+        Chi-square gate: innovations beyond this quantile are rejected.
+    zupt_sigma_mps : float
+        1-sigma of a zero-velocity update, m/s.
+    ldv_speed_sigma_rel, ldv_speed_sigma_floor_mps : float
+        Frame speed noise when the track carries no ``velocity_sigma_mps``.
+    ldv_cross_psd : float
+        Spectral density of the vehicle's velocity off the LDV axis, (m/s)^2 s.
+    vertical : str or None
+        Strapdown vertical channel ("hold", "damped", "free"); None: "hold" for the
+        14-state filter and pure INS, "free" (aided) for the 18-state filter with LDV.
+    in_motion : bool or None
+        Force (True) or forbid (False) in-motion alignment; None: when static_s < 30 s.
+    in_motion_hypotheses : int
+        Number of heading hypotheses of the in-motion alignment.
+    in_motion_select_s : float
+        Driving time after which the best hypothesis is kept, s.
+    max_ldv_gap_s : float
+        LDV gaps longer than this are reported, s.
+    smooth : bool
+        Also compute the RTS-smoothed solution.
+    tuning : FilterTuning
+    heading_sigma_deg : float or None
+        Initial heading 1-sigma after coarse alignment (None: the coarse alignment's
+        own figure, at least 0.5 deg).
+    """
+
+    mode: str = "ins+ldv"
+    layout: str = "extended18"
+    ldv_update: str = "velocity"
+    update_interval_s: float = 1.0
+    predict_dt_s: float = 0.1
+    displacement_interval_s: float = 5.0
+    gate_probability: float = 0.9999
+    zupt_sigma_mps: float = 0.005
+    ldv_speed_sigma_rel: float = 1e-3
+    ldv_speed_sigma_floor_mps: float = 2e-3
+    ldv_cross_psd: float = 1e-5
+    vertical: str | None = None
+    in_motion: bool | None = None
+    in_motion_hypotheses: int = 8
+    in_motion_select_s: float = 300.0
+    max_ldv_gap_s: float = 2.0
+    smooth: bool = False
+    tuning: FilterTuning = FilterTuning()
+    heading_sigma_deg: float | None = None
+
+    def __post_init__(self):
+        if self.mode not in ("ins", "ins+ldv"):
+            raise InputError("mode must be 'ins' or 'ins+ldv'", field="mode", value=self.mode)
+        if self.layout not in ("paper14", "extended18"):
+            raise InputError("filter must be 'paper14' or 'extended18'", field="filter",
+                             value=self.layout)
+        if self.ldv_update not in ("velocity", "displacement"):
+            raise InputError("ldv update must be 'velocity' or 'displacement'",
+                             field="ldv_update", value=self.ldv_update)
+        if not self.update_interval_s > 0 or not self.predict_dt_s > 0:
+            raise InputError("update and prediction intervals must be > 0",
+                             field="update_interval_s",
+                             value=(self.update_interval_s, self.predict_dt_s))
+        if self.predict_dt_s > self.update_interval_s:
+            raise InputError("prediction step longer than the update interval",
+                             field="predict_dt_s", value=self.predict_dt_s)
+        if not 0.0 < self.gate_probability < 1.0:
+            raise InputError("gate probability must lie in (0, 1)", field="gate",
+                             value=self.gate_probability)
+
+
+@dataclasses.dataclass(frozen=True)
+class NavRun:
+    """Result of :func:`navigate`.
+
+    Attributes
+    ----------
+    result : NavResult
+        The filtered solution (one row per epoch).
+    smoothed : NavResult or None
+        The RTS-smoothed solution (``options.smooth``).
+    alignment : dict
+        Alignment report (attitude, sigmas, theory).
+    stats : dict
+        Gate counts, coasting, timing.
+    """
+
+    result: NavResult
+    smoothed: NavResult | None
+    alignment: dict
+    stats: dict
+
+
+def tuning_from_imu_spec(spec, **overrides):
+    """A :class:`FilterTuning` from a DRIVESIM :class:`nav.imu_model.ImuSpec` datasheet.
+
+    Initial bias sigmas are the largest constant bias (or its sigma), never below
+    0.001 deg/h and 0.01 mg; noise densities never below small floors so that the
+    filter stays well conditioned on error-free data.
+    """
+    g_b = max(max(abs(x) for x in spec.gyro_bias_dph), spec.gyro_bias_sigma_dph, 1e-3)
+    a_b = max(max(abs(x) for x in spec.accel_bias_mg), spec.accel_bias_sigma_mg, 1e-2)
+    kw = dict(arw_deg_rt_h=max(spec.gyro_arw_dpsh, 2e-4),
+              vrw_mps_rt_h=max(spec.accel_vrw_mpspsh, 5e-4),
+              gyro_bias_deg_h=1.5 * g_b,
+              gyro_bias_instability_deg_h=max(spec.gyro_instability_dph, 1e-4),
+              gyro_bias_tau_s=spec.gyro_corr_s,
+              accel_bias_mg=1.5 * a_b,
+              accel_bias_instability_mg=max(spec.accel_instability_mg, 1e-3),
+              accel_bias_tau_s=spec.accel_corr_s)
+    kw.update(overrides)
+    return FilterTuning(**kw)
+
+
+def heading_floor_m(heading_error_rad, distance_m):
+    """Cross-track error floor of velocity aiding on a one-direction drive, m.
+
+    With velocity aiding in the body frame the heading error left by alignment is not
+    observable from the velocity (it rotates the INS and the projected LDV velocity
+    alike), so the position error grows as ``|heading error| * distance travelled``.
+    """
+    return abs(heading_error_rad) * distance_m
+
+
+# ------------------------------------------------------------------------------------------
+# LDV input
+# ------------------------------------------------------------------------------------------
+def _ldv_track_for(drive, *, options=None):
+    """The LDV velocity track to navigate with (the one place a track is obtained).
+
+    Returns the drive's track; raw captures raise :class:`InputError` (run
+    ``ldv process`` first).  The E2E engineer may extend this to process captures.
+    """
+    if drive.ldv_track is not None:
+        return drive.ldv_track
+    if drive.ldv_captures:
+        raise InputError("raw captures: run `ldv process` first", path=drive.path,
+                         field="/ldv/captures", value=len(drive.ldv_captures))
+    raise InputError("no LDV track in the drive", path=drive.path, field="/ldv")
+
+
+@dataclasses.dataclass(frozen=True)
+class _LdvFrames:
+    t: np.ndarray
+    speed: np.ndarray
+    sigma: np.ndarray
+    dt: float
+    gaps: dict
+
+
+def _ldv_frames(drive, track, options):
+    """Valid LDV frames inside the IMU span, per-frame sigma, and a gap report."""
+    t = track.t
+    ok = track.valid & np.isfinite(track.velocity_mps) & np.isfinite(t)
+    if not np.any(ok):
+        raise InputError("LDV track has no valid frames", path=drive.path, field="/ldv/valid",
+                         value=int(len(t)))
+    t0, t1 = drive.imu_t[0], drive.imu_t[-1]
+    inside = ok & (t > t0) & (t <= t1)
+    if not np.any(inside):
+        raise InputError(f"LDV valid frames ({t[ok][0]:.3f}..{t[ok][-1]:.3f} s) do not "
+                         f"overlap the IMU time span ({t0:.3f}..{t1:.3f} s)",
+                         path=drive.path, field="/ldv/t")
+    tv = t[inside]
+    v = track.velocity_mps[inside]
+    sig = track.velocity_sigma_mps[inside]
+    default = options.ldv_speed_sigma_rel * np.abs(v) + options.ldv_speed_sigma_floor_mps
+    sig = np.where(np.isfinite(sig) & (sig > 0), sig, default)
+    rate = track.rate_hz if np.isfinite(track.rate_hz) and track.rate_hz > 0 else None
+    dt = 1.0 / rate if rate else float(np.median(np.diff(t))) if len(t) > 1 else 0.02
+    d = np.diff(tv)
+    long_ = d > options.max_ldv_gap_s
+    gaps = {"ldv_valid_frames": int(inside.sum()), "ldv_frames": int(len(t)),
+            "ldv_frames_outside_imu": int((ok & ~inside).sum()),
+            "ldv_long_gaps": int(long_.sum()),
+            "ldv_longest_gap_s": float(d.max()) if len(d) else 0.0}
+    return _LdvFrames(tv, v, sig, float(dt), gaps)
+
+
+def _ldv_params(drive, track, calibration):
+    """Initial LDV scale error and mount angles (rad), nominal ones and their source."""
+    nom = drive.ldv_nominal or {}
+    yaw0 = nom.get("mount_yaw_deg", 0.0) * _DEG
+    pitch0 = nom.get("mount_pitch_deg", 0.0) * _DEG
+    k, yaw, pitch = 0.0, yaw0, pitch0
+    if calibration is not None:
+        k = float(calibration.scale_error)
+        if k == 0.0 and calibration.scale_factor_mps_per_hz:
+            from ldvsig.ldv_params import nominal_scale_factor
+
+            wl = nom.get("wavelength_m", track.wavelength_m if track is not None else np.nan)
+            th = nom.get("beam_angle_deg", track.beam_angle_deg if track is not None else np.nan)
+            k0 = nominal_scale_factor(wl, th)
+            if np.isfinite(k0):
+                k = k0 / calibration.scale_factor_mps_per_hz - 1.0
+        if calibration.mount_yaw_deg is not None:
+            yaw = calibration.mount_yaw_deg * _DEG
+        if calibration.mount_pitch_deg is not None:
+            pitch = calibration.mount_pitch_deg * _DEG
+    return (k, yaw, pitch), (yaw0, pitch0)
+
+
+# ------------------------------------------------------------------------------------------
+# stand-still detection
+# ------------------------------------------------------------------------------------------
+def _still_epochs(drive, bounds, frames, options, static_end, *, margin_s=2.0):
+    """Boolean per epoch: ZUPT at this epoch's end (see module docstring).
+
+    Inside the initial stand-still every epoch is still.  Later (``ins+ldv`` only) an
+    epoch is still when the IMU is still over it and it lies inside a stretch without
+    valid LDV frames, at least ``margin_s`` from both ends of the stretch, with the
+    last valid speed before and the first valid speed after the stretch below 0.5 m/s
+    (an LDV dropout at speed, or the slow crawl of a start below the LDV's minimum
+    speed, is never taken for a stop).
+    """
+    t = drive.imu_t
+    dt = drive.imu_dt
+    f_b = drive.dvel / dt[:, None]
+    w_b = drive.dtheta / dt[:, None]
+    idx = np.searchsorted(t, bounds, side="right")
+    n_ep = len(bounds) - 1
+    still = bounds[1:] <= static_end + 1e-9
+    if options.mode != "ins+ldv" or frames is None:
+        return still
+    ft, fs = frames.t, np.abs(frames.speed)
+    for e in np.flatnonzero(~still):
+        i0, i1 = idx[e], idx[e + 1]
+        if i1 - i0 < 3:
+            continue
+        a, b = np.searchsorted(ft, [bounds[e] - margin_s, bounds[e + 1] + margin_s])
+        if b > a:                       # valid LDV frames near: moving
+            continue
+        if a == 0 and bounds[e] - margin_s < static_end:
+            continue
+        if (a > 0 and fs[a - 1] > 0.5) or (b < len(ft) and fs[b] > 0.5):
+            continue
+        if a == 0 or b >= len(ft):
+            continue
+        if np.max(np.std(f_b[i0:i1], axis=0)) > 0.05:
+            continue
+        if np.max(np.std(w_b[i0:i1], axis=0)) > 0.2 * _DEG:
+            continue
+        still[e] = True
+    del n_ep
+    return still
+
+
+# ------------------------------------------------------------------------------------------
+def _interp_rows(tq, th, yh):
+    """Linear interpolation of the rows of ``yh`` (m, k) at times ``tq``."""
+    i = np.clip(np.searchsorted(th, tq, side="left"), 1, len(th) - 1)
+    w = ((tq - th[i - 1]) / (th[i] - th[i - 1]))[:, None]
+    return yh[i - 1] * (1.0 - w) + yh[i] * w
+
+
+def _coarse(drive, t_end, tuning, lat, h):
+    sel = drive.imu_t <= t_end
+    if sel.sum() < 10:
+        raise InputError("stand-still too short for coarse alignment", path=drive.path,
+                         field="/init@static_s", value=drive.static_s)
+    return coarse_align(drive.dtheta[sel], drive.dvel[sel], t=drive.imu_t[sel], lat=lat, h=h,
+                        gyro_bias_sigma_radps=tuning.gyro_bias_deg_h * _DEG / 3600.0,
+                        accel_bias_sigma_mps2=tuning.accel_bias_mg * 9.80665e-3,
+                        path=drive.path)
+
+
+def _in_motion_level(drive, frames, t_a, t_b, lat, h):
+    """Pitch and roll from the mean specific force minus the LDV-implied acceleration.
+
+    Over [t_a, t_b] the mean body specific force is ``f = C_n^b (a^n - g^n)``; with the
+    vehicle moving along body y, ``a^b ~ [0, ds/dt, 0]`` (plus the centripetal term
+    ``omega x v``), so ``f - a^b`` is the gravity reaction whose direction gives level.
+    """
+    sel = (drive.imu_t > t_a) & (drive.imu_t <= t_b)
+    dur = float(np.sum(drive.imu_dt[sel]))
+    f_b = drive.dvel[sel].sum(0) / dur
+    w_b = drive.dtheta[sel].sum(0) / dur
+    a, b = np.searchsorted(frames.t, [t_a, t_b])
+    s0 = float(np.mean(frames.speed[a:a + 5])) if b - a >= 10 else 0.0
+    s1 = float(np.mean(frames.speed[b - 5:b])) if b - a >= 10 else 0.0
+    s_mean = float(np.mean(frames.speed[a:b])) if b > a else 0.0
+    acc_b = np.array([0.0, (s1 - s0) / max(t_b - t_a, 1e-6), 0.0])
+    acc_b += np.cross(w_b, [0.0, s_mean, 0.0])
+    g_b = f_b - acc_b
+    g_b = g_b / np.linalg.norm(g_b)
+    # C_b^n maps g_b to [0, 0, 1]: pitch = asin(g_b_y), roll = -atan2(g_b_x, g_b_z)
+    pitch = math.asin(float(np.clip(g_b[1], -1, 1)))
+    roll = -math.atan2(float(g_b[0]), float(g_b[2]))
+    del lat, h
+    return pitch, roll, s_mean
+
+
+# ------------------------------------------------------------------------------------------
+class _Run:
+    """One filter pass over the drive (mutable bookkeeping of a single run)."""
+
+    def __init__(self, drive, options, frames, ldv_params, layout, filt, bounds, still,
+                 n_sub, store_smoother, t_motion_start=None):
+        self.drive = drive
+        self.o = options
+        self.frames = frames
+        self.layout = layout
+        self.f = filt
+        self.bounds = bounds
+        self.still = still
+        self.n_sub = n_sub
+        self.store = store_smoother
+        self.gates = GateCounter()
+        self.rows = {2: chi2_threshold(options.gate_probability, 2),
+                     3: chi2_threshold(options.gate_probability, 3)}
+        self.loglik = 0.0
+        self.coast_s = 0.0
+        self.t_motion_start = t_motion_start
+        self.out = {k: [] for k in ("t", "lat", "lon", "h", "vel", "quat", "gyro", "accel",
+                                    "ldv", "sig", "nis", "kind")}
+        self.sm = {k: [] for k in ("p_prior", "p_post", "phi", "corr", "x_post")}
+        self._phi_acc = None
+        self._reset_pending = False
+        self._disp_every = max(1, int(round(options.displacement_interval_s
+                                            / options.update_interval_s)))
+        self._disp = dict(z=None, r=None, n=0)
+        self.idx = np.searchsorted(drive.imu_t, bounds, side="right")
+        self.imu_dt = drive.imu_dt
+        self._record(None, None, np.nan, 0)
+
+    # -- bookkeeping ---------------------------------------------------------------------
+    def _record(self, p_prior, phi, nis, kind, corr=None):
+        f, nav = self.f, self.f.nav
+        o = self.out
+        o["t"].append(nav.t)
+        o["lat"].append(nav.lat)
+        o["lon"].append(nav.lon)
+        o["h"].append(nav.h)
+        o["vel"].append(nav.vel_n.copy())
+        o["quat"].append(nav.quat_nb.copy())
+        o["gyro"].append(f.gyro_bias.copy())
+        o["accel"].append(f.accel_bias.copy())
+        o["ldv"].append((f.ldv_scale, f.ldv_yaw, f.ldv_pitch))
+        o["sig"].append(np.sqrt(np.maximum(np.diag(f.p)[:f.n], 0.0)))
+        o["nis"].append(nis)
+        o["kind"].append(kind)
+        if self.store:
+            s = self.sm
+            n = len(f.x)
+            s["p_post"].append(f.p.copy())
+            s["p_prior"].append(f.p.copy() if p_prior is None else p_prior)
+            s["phi"].append(np.eye(n) if phi is None else phi)
+            s["corr"].append(np.zeros(n) if corr is None else corr)
+            s["x_post"].append(f.x.copy())
+
+    # -- one epoch ------------------------------------------------------------------------
+    def epoch(self, e):
+        """Predict over epoch ``e`` in sub-steps, then update (ZUPT / LDV) and feed back."""
+        d, f, o = self.drive, self.f, self.o
+        t_a, t_b = self.bounds[e], self.bounds[e + 1]
+        i0, i1 = self.idx[e], self.idx[e + 1]
+        phi_ep = None
+        if self.store:
+            phi_ep = np.eye(len(f.x))
+            if self._reset_pending:
+                phi_ep[f.n:, :] = 0.0
+        if self._reset_pending:
+            f.reset_aux()
+            self._reset_pending = False
+        use_ldv = o.mode == "ins+ldv" and self.frames is not None
+        moving_ldv = use_ldv and not self.still[e]
+        disp = o.ldv_update == "displacement" and use_ldv
+        fr = self.frames
+        ja, jb = (np.searchsorted(fr.t, [t_a, t_b], side="right") if use_ldv else (0, 0))
+        th = vh = qh = None
+        if i1 > i0:
+            t_start = f.nav.t
+            v_start, q_start = f.nav.vel_n.copy(), f.nav.quat_nb.copy()
+            hist, dvc = f.integrate(d.imu_t[i0:i1], d.dtheta[i0:i1], d.dvel[i0:i1],
+                                    self.imu_dt[i0:i1])
+            k = len(hist.t)
+            th = np.concatenate([[t_start], hist.t])
+            vh = np.vstack([v_start, hist.vel_n])
+            qh = np.vstack([q_start, hist.quat_nb])
+            c_all = rot.quat_to_mat(hist.quat_nb)
+            fn = np.einsum("kij,kj->ki", c_all, dvc)
+            sub_b = np.linspace(t_a, t_b, self.n_sub + 1)
+            cut = np.searchsorted(hist.t, sub_b[1:-1], side="right")
+            starts = np.concatenate([[0], cut])
+            ends = np.concatenate([cut, [k]])
+            keep = ends > starts
+            starts, ends = starts[keep], ends[keep]
+            last = ends - 1
+            t_prev = np.concatenate([[t_start], hist.t[last[:-1]]])
+            dts = hist.t[last] - t_prev
+            f_n = np.add.reduceat(fn, starts, axis=0) / dts[:, None]
+            aux_h = None
+            if disp and jb > ja:
+                aux_h = self._disp_accumulate(fr, ja, jb, th, vh, qh, hist.t[last])
+            phi = f.propagate(hist.lat[last], hist.h[last], hist.vel_n[last], c_all[last],
+                              f_n, dts, aux_h=aux_h)
+            if phi_ep is not None:
+                phi_ep = phi @ phi_ep
+        p_prior = f.p.copy() if self.store else None
+        x_prior = f.x.copy()
+        kind, nis = 0, np.nan
+        rows = aiding.horizontal_rows(self.layout)
+        if self.still[e]:
+            z, h, r = aiding.zupt_update(self.layout, f.nav.vel_n, sigma_mps=o.zupt_sigma_mps)
+            res = f.update(z, f.pad(h), r, gate=None)
+            self.gates.add(_ZUPT, res)
+            kind, nis = 1, res.nis
+        elif moving_ldv and not disp:
+            if jb - ja >= 3 and th is not None:
+                res = self._velocity_update(fr, ja, jb, th, vh, qh, len(rows))
+                kind, nis = (2 if res.accepted else 4), res.nis
+            else:
+                self.coast_s += t_b - t_a
+        elif disp and moving_ldv and (e + 1) % self._disp_every == 0:
+            if self._disp["n"] >= 3:
+                res = self._displacement_update(len(rows))
+                kind, nis = (3 if res.accepted else 4), res.nis
+            self._reset_pending = True
+            self._disp = dict(z=None, r=None, n=0)
+        if disp and moving_ldv and jb - ja == 0:
+            self.coast_s += t_b - t_a
+        corr = None
+        if kind in (1, 2, 3):
+            corr = f.x - x_prior
+            f.feedback()
+        self._record(p_prior, phi_ep, nis, kind, corr)
+
+    def _frames_state(self, fr, ja, jb, th, vh, qh):
+        tq = fr.t[ja:jb]
+        v_ins = _interp_rows(tq, th, vh)
+        q = _interp_rows(tq, th, qh)
+        q /= np.linalg.norm(q, axis=1, keepdims=True)
+        c = rot.quat_to_mat(q)
+        f = self.f
+        w, wy, wp, ax = aiding.ldv_velocity_frames(c, fr.speed[ja:jb], scale_error=f.ldv_scale,
+                                                    mount_yaw=f.ldv_yaw, mount_pitch=f.ldv_pitch)
+        return v_ins, w, wy, wp, ax
+
+    def _velocity_update(self, fr, ja, jb, th, vh, qh, m):
+        f, o = self.f, self.o
+        v_ins, w, wy, wp, ax = self._frames_state(fr, ja, jb, th, vh, qh)
+        window = max(fr.t[jb - 1] - fr.t[ja] + fr.dt, fr.dt)
+        z, h, r = aiding.ldv_velocity_update(
+            self.layout, v_ins, w, wy, wp, ax, fr.sigma[ja:jb], scale_error=f.ldv_scale,
+            cross_sigma_mps=math.sqrt(o.ldv_cross_psd / window))
+        # the residual is the mean over the window of H x(t_j); refer it to the epoch end:
+        # x(t_j) ~ (I - F (t_end - t_j)) x(t_end)
+        lag = float(th[-1] - np.mean(fr.t[ja:jb]))
+        h = h - lag * (h @ f.last_f)
+        res = f.update(z, f.pad(h), r, gate=self.rows[m])
+        self.gates.add(_LDV, res)
+        if np.isfinite(res.nis):
+            self.loglik -= 0.5 * (res.nis + math.log(max(np.linalg.det(res.s), 1e-300)))
+        return res
+
+    def _disp_accumulate(self, fr, ja, jb, th, vh, qh, sub_end):
+        """Accumulate the displacement residual and return the per-sub-step aux H (k, m, n)."""
+        v_ins, w, wy, wp, ax = self._frames_state(fr, ja, jb, th, vh, qh)
+        rows = aiding.horizontal_rows(self.layout)
+        dt = fr.dt
+        ks = len(sub_end)
+        which = np.minimum(np.searchsorted(sub_end, fr.t[ja:jb], side="left"), ks - 1)
+        f = self.f
+        aux = np.zeros((ks, len(rows), f.n))
+        iv = self.layout.indices("dv_E", "dv_N", "dv_U")
+        for j in np.unique(which):
+            sel = which == j
+            h = aiding.ldv_jacobian(self.layout, w[sel].sum(0) * dt, wy[sel].sum(0) * dt,
+                                    wp[sel].sum(0) * dt, scale_error=f.ldv_scale)
+            # the dv columns integrate to the time span covered by the frames
+            for r_, i in enumerate(iv):
+                h[r_, i] = sel.sum() * dt
+            aux[j] = h[rows]
+        n = jb - ja
+        zsum = (v_ins - w).sum(0) * dt
+        sig2 = fr.sigma[ja:jb] ** 2 * dt * dt
+        rr = (ax * sig2[:, None]).T @ ax
+        a = ax.mean(0)
+        rr += self.o.ldv_cross_psd * n * dt * (np.eye(3) - np.outer(a, a))
+        st = self._disp
+        st["z"] = zsum if st["z"] is None else st["z"] + zsum
+        st["r"] = rr if st["r"] is None else st["r"] + rr
+        st["n"] += n
+        return aux
+
+    def _displacement_update(self, m):
+        f = self.f
+        rows = aiding.horizontal_rows(self.layout)
+        st = self._disp
+        z = st["z"][rows]
+        r = st["r"][np.ix_(rows, rows)] + np.eye(m) * 1e-10
+        h = np.zeros((m, len(f.x)))
+        h[:, f.n:] = np.eye(m)
+        res = f.update(z, h, r, gate=self.rows[m])
+        self.gates.add(_DISP, res)
+        if np.isfinite(res.nis):
+            self.loglik -= 0.5 * (res.nis + math.log(max(np.linalg.det(res.s), 1e-300)))
+        return res
+
+    # -- outputs ----------------------------------------------------------------------------
+    def arrays(self):
+        o = self.out
+        return {"t": np.array(o["t"]), "lat": np.array(o["lat"]), "lon": np.array(o["lon"]),
+                "h": np.array(o["h"]), "vel_n": np.array(o["vel"]),
+                "quat_nb": np.array(o["quat"]), "gyro_bias": np.array(o["gyro"]),
+                "accel_bias": np.array(o["accel"]), "ldv": np.array(o["ldv"]),
+                "sig": np.array(o["sig"]), "nis": np.array(o["nis"]),
+                "kind": np.array(o["kind"], dtype=np.int8)}
+
+
+def _to_result(arr, layout, nominal_mount, options, *, sig=None, description="", attrs=None,
+               with_ldv=True):
+    """NavResult from the per-epoch arrays of a run (or a smoothed copy)."""
+    sig = arr["sig"] if sig is None else sig
+    lat, h = arr["lat"], arr["h"]
+    r_m, r_n = radii(lat)
+    lla = np.column_stack([np.degrees(lat), np.degrees(arr["lon"]), h])
+    att = np.degrees(rot.quat_nb_to_euler(arr["quat_nb"]))
+    extra = {}
+
+    def col(label):
+        i = layout.index(label)
+        return sig[:, i] if i is not None else np.full(len(lat), np.nan)
+
+    pos_sig = np.column_stack([col("dlambda") * (r_n + h) * np.cos(lat),
+                               col("dL") * (r_m + h), col("dh")])
+    extra["pos_sigma_m"] = pos_sig
+    extra["vel_sigma_mps"] = np.column_stack([col("dv_E"), col("dv_N"), col("dv_U")])
+    extra["att_sigma_deg"] = np.degrees(np.column_stack([col("phi_E"), col("phi_N"),
+                                                         col("phi_U")]))
+    extra["gyro_bias_sigma_radps"] = np.column_stack([col("eps_x"), col("eps_y"),
+                                                      col("eps_z")])
+    extra["accel_bias_sigma_mps2"] = np.column_stack([col("nabla_x"), col("nabla_y"),
+                                                      col("nabla_z")])
+    if "nis" in arr:
+        extra["update_nis"] = arr["nis"]
+        extra["update_kind"] = arr["kind"]
+    kw = {}
+    if with_ldv:
+        kw = dict(ldv_scale_error=arr["ldv"][:, 0], ldv_scale_error_sigma=col("ldv_dK"),
+                  ldv_mount_yaw_rad=arr["ldv"][:, 1] - nominal_mount[0],
+                  ldv_mount_yaw_rad_sigma=col("ldv_dyaw"))
+        if layout.index("ldv_dpitch") is not None:
+            kw.update(ldv_mount_pitch_rad=arr["ldv"][:, 2] - nominal_mount[1],
+                      ldv_mount_pitch_rad_sigma=col("ldv_dpitch"))
+    return NavResult(t=arr["t"], lla_deg=lla, vel_enu=arr["vel_n"], att_deg=att,
+                     gyro_bias_radps=arr["gyro_bias"], accel_bias_mps2=arr["accel_bias"],
+                     extra=extra, mode=options.mode, description=description,
+                     attrs=attrs or {}, **kw)
+
+
+def _smooth(run, arr):
+    """RTS smoothing of a closed-loop run about its stored corrected nominal."""
+    s = run.sm
+    p_post = np.array(s["p_post"])
+    p_prior = np.array(s["p_prior"])
+    phi = np.array(s["phi"])
+    corr = np.array(s["corr"])
+    x_post = np.array(s["x_post"])
+    x_prior = x_post - corr
+    res = rts_smooth(x_post, p_post, x_prior, p_prior, phi)
+    n = run.f.n
+    dx = res.x[:, :n]
+    out = correct_nominal(run.layout, dx, lat=arr["lat"], lon=arr["lon"], h=arr["h"],
+                          vel_n=arr["vel_n"], quat_nb=arr["quat_nb"],
+                          gyro_bias=arr["gyro_bias"], accel_bias=arr["accel_bias"],
+                          ldv=arr["ldv"])
+    sm = dict(arr)
+    sm.update(out)
+    sm["sig"] = np.sqrt(np.maximum(np.diagonal(res.p, axis1=1, axis2=2)[:, :n], 0.0))
+    sm.pop("nis", None)
+    sm.pop("kind", None)
+    return sm
+
+
+def navigate(drive, *, options=None, calibration=None, progress=False):
+    """Navigate a drive: align, then pure INS or SINS/LDV; optionally RTS-smooth.
+
+    Parameters
+    ----------
+    drive : nav.drive.Drive
+        A drive loaded with (at least) /imu, /ldv and /init; /gnss and /truth are
+        never used.
+    options : NavOptions, optional
+    calibration : ldvsig.ldv_params.Calibration, optional
+        Replaces the nominal LDV scale and mount angles as the filter's starting values.
+    progress : bool
+        Show a progress bar.
+
+    Returns
+    -------
+    NavRun
+
+    Raises
+    ------
+    InputError
+        Missing /init, too short a drive, a bad LDV track (see the module docstring).
+    """
+    import time
+
+    o = options or NavOptions()
+    tick = time.perf_counter()
+    if drive.init is None:
+        raise InputError("missing /init (start position and stand-still)", path=drive.path,
+                         field="/init")
+    if len(drive.imu_t) < 10:
+        raise InputError("too few IMU samples", path=drive.path, field="/imu/t",
+                         value=len(drive.imu_t))
+    layout = layout_for(o.layout)
+    lat0 = drive.init["lat_deg"] * _DEG
+    lon0 = drive.init["lon_deg"] * _DEG
+    h0 = drive.init["height_m"]
+    t0 = float(drive.imu_t[0])
+    static_s = float(drive.init["static_s"])
+    track = frames = None
+    if o.mode == "ins+ldv":
+        track = _ldv_track_for(drive, options=o)
+        frames = _ldv_frames(drive, track, o)
+    ldv0, nominal_mount = _ldv_params(drive, track, calibration)
+    in_motion = o.in_motion if o.in_motion is not None else static_s < 30.0
+    if in_motion and o.mode != "ins+ldv":
+        raise InputError("in-motion alignment needs the LDV (mode ins+ldv)", field="mode",
+                         value=o.mode)
+    vertical = o.vertical or ("free" if (layout.vertical and o.mode == "ins+ldv") else "hold")
+    if vertical == "free" and not layout.vertical:
+        raise InputError("a free vertical channel needs the extended18 filter",
+                         field="vertical", value=vertical)
+    # epochs
+    t_end = float(drive.imu_t[-1])
+    # epochs on whole multiples of the update interval (the first one may be shorter)
+    T = o.update_interval_s
+    k0 = math.floor(t0 / T + 1e-9) + 1
+    k1 = math.floor(t_end / T + 1e-9)
+    if k1 < k0:
+        raise InputError("drive shorter than one update interval", path=drive.path,
+                         field="/imu/t", value=t_end - t0)
+    bounds = np.concatenate([[t0], T * np.arange(k0, k1 + 1)])
+    if bounds[1] - bounds[0] < 0.5 * T and len(bounds) > 2:
+        bounds = np.delete(bounds, 1)
+    n_ep = len(bounds) - 1
+    n_sub = max(1, int(round(o.update_interval_s / o.predict_dt_s)))
+    static_end = t0 + (0.0 if in_motion else static_s)
+    still = _still_epochs(drive, bounds, frames, o, static_end)
+    tn = o.tuning
+    base_sig = {"dv_E": 0.05, "dv_N": 0.05, "dv_U": 0.05, "dL": 1.0 / 6.4e6,
+                "dlambda": 1.0 / 6.4e6, "dh": 1.0}
+    base_sig.update(tn.sensor_sigmas(layout))
+    n_aux = len(aiding.horizontal_rows(layout)) if (o.ldv_update == "displacement"
+                                                    and o.mode == "ins+ldv") else 0
+    align = {}
+    if not in_motion:
+        ca = _coarse(drive, t0 + static_s, tn, lat0, h0)
+        hsig = max(ca.phi_sigma[2], 0.5 * _DEG) if o.heading_sigma_deg is None \
+            else o.heading_sigma_deg * _DEG
+        sig0 = dict(base_sig, phi_E=max(ca.phi_sigma[0], 1e-4), phi_N=max(ca.phi_sigma[1], 1e-4),
+                    phi_U=hsig)
+        sig0.update(dv_E=0.01, dv_N=0.01, dv_U=0.01)
+        nav0 = initial_state(lat=lat0, lon=lon0, h=h0, t=t0, mat_nb=ca.mat_nb)
+        filt = ErrorStateFilter(layout, tn, nav0, sig0, ldv_params=ldv0, vertical=vertical,
+                                n_aux=n_aux)
+        run = _Run(drive, o, frames, ldv0, layout, filt, bounds, still, n_sub, o.smooth)
+        align["coarse_euler_deg"] = ca.euler_deg.tolist()
+        align["coarse_euler_sigma_deg"] = ca.euler_sigma_deg.tolist()
+        e_start = 0
+    else:
+        run, e_start, align = _in_motion_start(drive, o, frames, ldv0, layout, base_sig,
+                                               bounds, still, n_sub, vertical, n_aux,
+                                               lat0, lon0, h0, progress)
+    static_epochs = int(np.sum(bounds[1:] <= static_end + 1e-9))
+    bar = progress_bar(range(e_start, n_ep), total=n_ep - e_start, desc="navigate",
+                       unit="epoch", enabled=progress)
+    for e in bar:
+        run.epoch(e)
+        if e + 1 == static_epochs and not in_motion:
+            align.update(_alignment_report(run, lat0, h0, tn))
+    arr = run.arrays()
+    if not align.get("alignment_euler_deg") and not in_motion:
+        align.update(_alignment_report(run, lat0, h0, tn))
+    stats = {"gates": run.gates.summary(), "ldv_coast_s": run.coast_s,
+             "filter_seconds": time.perf_counter() - tick}
+    if frames is not None:
+        stats.update(frames.gaps)
+    desc = (f"closed-loop error-state Kalman filter ({layout.name}: {layout.n} states"
+            f"{' + ' + str(n_aux) + ' displacement accumulators' if n_aux else ''}), "
+            f"prediction {o.predict_dt_s:g} s, updates {o.update_interval_s:g} s, "
+            f"{'LDV ' + o.ldv_update + ' aiding, ' if o.mode == 'ins+ldv' else ''}"
+            f"ZUPT at stand-stills, chi2 gate p={o.gate_probability:g}, vertical {vertical}, "
+            f"{'in-motion' if in_motion else 'static'} alignment")
+    attrs = _attrs(o, layout, align, stats, vertical, in_motion, ldv0, calibration)
+    with_ldv = o.mode == "ins+ldv"
+    result = _to_result(arr, layout, nominal_mount, o, description=desc, attrs=attrs,
+                        with_ldv=with_ldv)
+    smoothed = None
+    if o.smooth:
+        sm = _smooth(run, arr)
+        attrs_s = dict(attrs, smoothed="RTS (closed-loop form, about the corrected nominal)")
+        smoothed = _to_result(sm, layout, nominal_mount, o, description=desc + "; RTS smoothed",
+                              attrs=attrs_s, with_ldv=with_ldv)
+    stats["total_seconds"] = time.perf_counter() - tick
+    return NavRun(result, smoothed, align, stats)
+
+
+def _alignment_report(run, lat, h, tuning):
+    f = run.f
+    eul = np.degrees(rot.quat_nb_to_euler(f.nav.quat_nb))
+    sig = np.array([f.sigma("phi_E"), f.sigma("phi_N"), f.sigma("phi_U")])
+    # theory: the heading error a gyro drift of the tuning's size leaves (east component
+    # of a body bias of that size on every axis, worst case over heading)
+    eps = tuning.gyro_bias_deg_h * _DEG / 3600.0 / 1.5
+    nab = tuning.accel_bias_mg * 9.80665e-3 / 1.5
+    theo = predicted_alignment_errors(np.array([eps, eps, eps]), np.array([nab, nab, nab]),
+                                      lat, h=h)
+    return {"alignment_t": float(f.nav.t), "alignment_euler_deg": eul.tolist(),
+            "alignment_phi_sigma_deg": np.degrees(sig).tolist(),
+            "alignment_heading_sigma_deg": float(np.degrees(sig[2])),
+            "alignment_theory_heading_error_deg": float(np.degrees(abs(theo.heading))),
+            "alignment_theory_level_error_deg": np.degrees(np.abs(theo.level)).tolist(),
+            "alignment_theory_note": "eps_E / (Omega cos L) and nabla / g for biases of the "
+                                     "filter tuning's size (nav.align.predicted_alignment_"
+                                     "errors)",
+            "earth_rate_heading_limit_deg": float(np.degrees(eps / (OMEGA_IE * math.cos(lat))))}
+
+
+def _attrs(o, layout, align, stats, vertical, in_motion, ldv0, calibration):
+    import json
+
+    a = {"filter": layout.name, "filter_states": ",".join(layout.labels),
+         "ldv_update": o.ldv_update if o.mode == "ins+ldv" else "none",
+         "update_interval_s": o.update_interval_s, "predict_dt_s": o.predict_dt_s,
+         "gate_probability": o.gate_probability, "vertical_channel": vertical,
+         "alignment": "in-motion" if in_motion else "static (coarse + ZUPT fine)",
+         "ldv_initial_scale_error": ldv0[0], "ldv_initial_mount_yaw_rad": ldv0[1],
+         "ldv_initial_mount_pitch_rad": ldv0[2],
+         "calibration_source": "" if calibration is None else str(calibration.source),
+         "tuning": json.dumps(dataclasses.asdict(o.tuning)),
+         "ldv_coast_s": stats["ldv_coast_s"], "filter_seconds": stats["filter_seconds"]}
+    for kind, c in stats["gates"].items():
+        a[f"gate_{kind}_accepted"] = c["accepted"]
+        a[f"gate_{kind}_rejected"] = c["rejected"]
+        a[f"gate_{kind}_mean_nis_per_dof"] = c["mean_nis_per_dof"]
+    for k in ("ldv_valid_frames", "ldv_frames", "ldv_frames_outside_imu", "ldv_long_gaps",
+              "ldv_longest_gap_s"):
+        if k in stats:
+            a[k] = stats[k]
+    for k, v in align.items():
+        a[k] = json.dumps(v) if isinstance(v, (list, dict)) else v
+    return a
+
+
+# ------------------------------------------------------------------------------------------
+def _in_motion_start(drive, o, frames, ldv0, layout, base_sig, bounds, still, n_sub, vertical,
+                     n_aux, lat0, lon0, h0, progress):
+    """Bank of heading hypotheses on the move; returns the selected run."""
+    # first epoch with LDV motion
+    moving = np.flatnonzero(~still)
+    if len(moving) == 0:
+        raise InputError("in-motion alignment: the vehicle never moves", path=drive.path,
+                         field="/ldv")
+    e0 = int(moving[0])
+    ta = bounds[e0]
+    tb = min(ta + 2.0, bounds[-1])
+    pitch, roll, s_mean = _in_motion_level(drive, frames, ta, tb, lat0, h0)
+    # state at ta: velocity from the LDV speed along the hypothesised heading
+    a = np.searchsorted(frames.t, ta)
+    s_a = float(frames.speed[a]) / (1.0 + ldv0[0]) if a < len(frames.t) else 0.0
+    n_h = max(1, int(o.in_motion_hypotheses))
+    spacing = 2 * math.pi / n_h
+    e_sel = min(len(bounds) - 1, e0 + int(round(o.in_motion_select_s / o.update_interval_s)))
+    runs = []
+    for k in range(n_h):
+        psi = k * spacing
+        c = rot.euler_to_mat_nb(pitch, roll, psi)
+        u, _, _ = aiding.mount_axis(ldv0[1], ldv0[2])
+        v_n = c @ (u * s_a)
+        nav0 = initial_state(lat=lat0, lon=lon0, h=h0, t=ta, mat_nb=c, vel_n=v_n)
+        sig0 = dict(base_sig, phi_E=2e-3, phi_N=2e-3, phi_U=0.5 * spacing,
+                    dv_E=0.2, dv_N=0.2, dv_U=0.2, dL=5.0 / 6.4e6, dlambda=5.0 / 6.4e6, dh=5.0)
+        filt = ErrorStateFilter(layout, o.tuning, nav0, sig0, ldv_params=ldv0,
+                                vertical=vertical, n_aux=n_aux)
+        runs.append(_Run(drive, o, frames, ldv0, layout, filt, bounds, still, n_sub, o.smooth,
+                         t_motion_start=ta))
+    bar = progress_bar(range(e0, e_sel), total=(e_sel - e0) * n_h, desc="in-motion alignment",
+                       unit="epoch", enabled=progress)
+    for e in range(e0, e_sel):
+        for r in runs:
+            r.epoch(e)
+        bar.update(n_h)
+    bar.close()
+    ll = np.array([r.loglik for r in runs])
+    best = int(np.argmax(ll))
+    run = runs[best]
+    f = run.f
+    eul = np.degrees(rot.quat_nb_to_euler(f.nav.quat_nb))
+    align = {"alignment": "in-motion", "in_motion_start_t": float(ta),
+             "in_motion_level_deg": [math.degrees(pitch), math.degrees(roll)],
+             "in_motion_hypotheses_deg": [math.degrees(k * spacing) for k in range(n_h)],
+             "in_motion_loglik": ll.tolist(), "in_motion_selected": best,
+             "alignment_t": float(f.nav.t), "alignment_euler_deg": eul.tolist(),
+             "alignment_heading_sigma_deg": math.degrees(f.sigma("phi_U"))}
+    del s_mean
+    return run, e_sel, align
+
+
+def navigate_file(drive_path, output, *, options=None, calibration_path=None, progress=False):
+    """Load a drive (only /imu, /ldv, /init), navigate, and write the spec's /nav atomically.
+
+    With ``options.smooth`` the file's ``/nav`` holds the RTS-smoothed solution and
+    ``/nav_filtered`` the forward filter's (both complete /nav layouts).
+
+    Returns
+    -------
+    NavRun
+    """
+    import h5py
+
+    from ldvsig.atomic import atomic_path
+    from ldvsig.ldv_params import load_calibration
+
+    from .drive import load_drive
+    from .result import write_nav
+
+    o = options or NavOptions()
+    parts = ("imu", "ldv", "init")
+    drive = load_drive(drive_path, parts=parts)
+    cal = load_calibration(calibration_path) if calibration_path else None
+    run = navigate(drive, options=o, calibration=cal, progress=progress)
+    with atomic_path(output) as tmp, h5py.File(tmp, "w") as f:
+        if run.smoothed is not None:
+            write_nav(f.create_group("nav"), run.smoothed)
+            write_nav(f.create_group("nav_filtered"), run.result)
+        else:
+            write_nav(f.create_group("nav"), run.result)
+        if drive.repairs:
+            f["nav"].attrs["drive_repairs"] = "\n".join(drive.repairs)
+    return run
