@@ -1,8 +1,9 @@
 """Speed of the capture simulator: 10 s at 20 MS/s (200 M int16 samples, 400 MB) to HDF5.
 
-Prints throughput (MS/s), the ratio to real time, and side by side the cost of
-the bare steps it cannot avoid (drawing one Gaussian per sample, writing the
-int16 file), plus the peak resident memory (bounded: the capture is streamed).
+Prints throughput (MS/s), the ratio to real time, the CPU time (all threads;
+wall/CPU shows how busy the machine was), and side by side the cost of the bare
+steps it cannot avoid (drawing one Gaussian per sample, writing the int16 file),
+plus the peak resident memory (bounded: the capture is streamed).
 
     python benchmarks/simulate_speed.py [--duration 10] [--sample-rate 20e6] [--format hdf5]
 """
@@ -38,6 +39,7 @@ def main(argv=None):
     fs, dur = args.sample_rate, args.duration
     n = int(round(fs * dur))
     ext = {"hdf5": "h5", "sigmf": "sigmf-meta", "npy": "npy"}[args.format]
+    load0 = f"{os.getloadavg()[0]:.1f}"
     with tempfile.TemporaryDirectory(dir=args.dir) as tmp:
         # warm-up: numba compilation (cached) and imports
         write_simulated_capture(Path(tmp) / f"warm.{ext}", duration_s=0.01, sample_rate_hz=fs,
@@ -52,11 +54,11 @@ def main(argv=None):
             kw = dict(duration_s=dur, sample_rate_hz=fs, speed_mps=20.0, snr_db=-10.0, seed=1)
             kw.update(extra)
             path = Path(tmp) / f"sim.{ext}"
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             info, _ = write_simulated_capture(path, **kw)
-            el = time.perf_counter() - t
+            el, cpu = time.perf_counter() - t, time.process_time() - c
             size = sum(p.stat().st_size for p in Path(tmp).glob("sim*"))
-            rows.append((name, el, size))
+            rows.append((name, el, cpu, size))
             for p in Path(tmp).glob("sim*"):
                 p.unlink()
         rss1 = _peak_rss_mib()
@@ -76,9 +78,12 @@ def main(argv=None):
         t_write = time.perf_counter() - t
     print(f"simulate {dur:g} s at {fs / 1e6:g} MS/s = {n / 1e6:.0f} M samples "
           f"({args.format}, int16), {os.cpu_count()} cores")
-    print(f"{'case':46s} {'time s':>8s} {'MS/s':>8s} {'x real time':>12s} {'file MB':>8s}")
-    for name, el, size in rows:
-        print(f"{name:46s} {el:8.2f} {n / el / 1e6:8.1f} {dur / el:12.2f} {size / 1e6:8.0f}")
+    print(f"load average before the run: {load0}; after: {os.getloadavg()[0]:.1f}")
+    print(f"{'case':46s} {'wall s':>8s} {'MS/s':>8s} {'x real time':>12s} {'CPU s':>8s} "
+          f"{'file MB':>8s}")
+    for name, el, cpu, size in rows:
+        print(f"{name:46s} {el:8.2f} {n / el / 1e6:8.1f} {dur / el:12.2f} {cpu:8.2f} "
+              f"{size / 1e6:8.0f}")
     print(f"{'bare: one float32 Gaussian per sample':46s} {t_noise:8.2f} {n / t_noise / 1e6:8.1f}"
           f" {dur / t_noise:12.2f}")
     print(f"{'bare: write the int16 file (fsync)':46s} {t_write:8.2f} {n / t_write / 1e6:8.1f}"

@@ -85,12 +85,13 @@ def accumulate_power(spec, r0, nrows, nseg, out):
             out[f, b] += v.real * v.real + v.imag * v.imag
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, fastmath=True)
 def dtft_at(x, nu, out):
     """``out[f, q] = sum_m x[f, m] exp(-2 pi j nu[f, q] m / n)`` (n = x.shape[1]).
 
-    The phasor is advanced by complex multiplication and reset exactly every
-    256 samples, so the rounding error stays near 256 ulp.
+    Four interleaved phasors (samples m, m+1, m+2, m+3, each advanced by the
+    4-sample rotation) break the multiply's dependency chain; they are reset
+    exactly every 512 samples, so the rounding error stays near 128 ulp.
 
     Parameters
     ----------
@@ -106,17 +107,34 @@ def dtft_at(x, nu, out):
     for f in range(nf):
         for q in range(nq):
             w = -2.0 * np.pi * nu[f, q] / n
-            step = complex(np.cos(w), np.sin(w))
-            acc = 0j
+            step4 = complex(np.cos(4.0 * w), np.sin(4.0 * w))
+            a0 = 0j
+            a1 = 0j
+            a2 = 0j
+            a3 = 0j
             m0 = 0
             while m0 < n:
-                z = complex(np.cos(w * m0), np.sin(w * m0))
-                m1 = min(m0 + 256, n)
-                for m in range(m0, m1):
-                    acc += x[f, m] * z
-                    z *= step
+                m1 = min(m0 + 512, n)
+                z0 = complex(np.cos(w * m0), np.sin(w * m0))
+                z1 = complex(np.cos(w * (m0 + 1)), np.sin(w * (m0 + 1)))
+                z2 = complex(np.cos(w * (m0 + 2)), np.sin(w * (m0 + 2)))
+                z3 = complex(np.cos(w * (m0 + 3)), np.sin(w * (m0 + 3)))
+                m = m0
+                while m + 3 < m1:
+                    a0 += x[f, m] * z0
+                    a1 += x[f, m + 1] * z1
+                    a2 += x[f, m + 2] * z2
+                    a3 += x[f, m + 3] * z3
+                    z0 *= step4
+                    z1 *= step4
+                    z2 *= step4
+                    z3 *= step4
+                    m += 4
+                while m < m1:  # tail of the last block
+                    a0 += x[f, m] * complex(np.cos(w * m), np.sin(w * m))
+                    m += 1
                 m0 = m1
-            out[f, q] = acc
+            out[f, q] = (a0 + a1) + (a2 + a3)
 
 
 def _warm():  # pragma: no cover - convenience for benchmarks

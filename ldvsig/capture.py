@@ -284,7 +284,7 @@ class CaptureReader:
             gives the sample index).
         """
         raw = self.read_raw(start, count)
-        out = raw.astype(np.float32, copy=not self._is_float or raw.base is not None)
+        out = raw.astype(np.float32, copy=not raw.flags.writeable or raw.base is not None)
         if self._scale is not None:
             out *= self._scale
         return out
@@ -462,13 +462,33 @@ def _open_hdf5(path, group):
     return CaptureReader(info, ds, closer)
 
 
-def _memmap(path, dtype, offset, n, *, field):
-    if n == 0:
-        raise InputError("empty capture (0 samples)", path=path, field=field)
-    try:
-        return np.memmap(path, dtype=dtype, mode="r", offset=offset, shape=(n,))
-    except (OSError, ValueError) as e:
-        raise InputError(f"cannot map samples ({e})", path=path, field=field) from None
+class _ChunkMap:
+    """Samples of a raw file, memory-mapped one chunk at a time.
+
+    Each read maps just the requested range and copies it out, so the resident
+    memory stays bounded by one chunk however long the file (a single mapping
+    of the whole file would keep every page touched resident while open).
+    """
+
+    def __init__(self, path, dtype, offset, n, *, field):
+        self.path, self.dtype, self.offset, self.n = Path(path), np.dtype(dtype), int(offset), n
+        if n == 0:
+            raise InputError("empty capture (0 samples)", path=path, field=field)
+        need = self.offset + n * self.dtype.itemsize
+        if self.path.stat().st_size < need:
+            raise InputError(f"file holds {self.path.stat().st_size} B, {need} B expected "
+                             f"(truncated?)", path=path, field=field)
+
+    def __getitem__(self, sl):
+        start, stop, _ = sl.indices(self.n)
+        count = max(stop - start, 0)
+        if count == 0:
+            return np.empty(0, self.dtype)
+        mm = np.memmap(self.path, dtype=self.dtype, mode="r",
+                       offset=self.offset + start * self.dtype.itemsize, shape=(count,))
+        out = np.array(mm)
+        del mm
+        return out
 
 
 def _read_json(path, *, what):
@@ -555,8 +575,8 @@ def _sigmf_probe(path):
 
 def _open_sigmf(path):
     info, data_path, dt, offset = _sigmf_probe(path)
-    mm = _memmap(data_path, dt, offset, info.n_samples, field="samples")
-    return CaptureReader(info, mm, lambda: None)
+    src = _ChunkMap(data_path, dt, offset, info.n_samples, field="samples")
+    return CaptureReader(info, src, lambda: None)
 
 
 def _npy_probe(path):
@@ -585,7 +605,9 @@ def _npy_probe(path):
 
 def _open_npy(path):
     info, arr = _npy_probe(path)
-    return CaptureReader(info, arr, lambda: None)
+    src = _ChunkMap(info.path, arr.dtype, arr.offset, info.n_samples, field="samples")
+    del arr
+    return CaptureReader(info, src, lambda: None)
 
 
 # --- several captures of one drive ------------------------------------------------------------

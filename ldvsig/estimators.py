@@ -556,9 +556,9 @@ def _tone_fit(x, kap):
     gram[:, 1, 1] = 0.5 * (n + d2.real)
     gram[:, 2, 2] = 0.5 * (n - d2.real)
     gram[:, 1, 2] = gram[:, 2, 1] = 0.5 * d2.imag
-    rhs = np.stack([x.sum(axis=1), xk.real, -xk.imag], axis=1)
+    rhs = np.stack([x.sum(axis=1, dtype=np.float64), xk.real, -xk.imag], axis=1)
     coef = np.linalg.solve(gram, rhs[:, :, None])[:, :, 0]
-    resid = (x * x).sum(1) - (coef * rhs).sum(1)
+    resid = np.einsum("fm,fm->f", x, x, dtype=np.float64) - (coef * rhs).sum(1)
     power = 0.5 * (coef[:, 1] ** 2 + coef[:, 2] ** 2)
     sig2 = np.maximum(resid / max(n - 4, 1), 1e-30 * np.maximum(power, 1e-300))
     return power, sig2
@@ -630,7 +630,9 @@ def estimate_tone(x, fs, *, method, band=None, window=None, n_iter=2):
         raise InputError(f"tone estimator must be one of {TONE_ESTIMATORS}", field="method",
                          value=method)
     fs = float(fs)
-    xa = np.asarray(x, dtype=float)
+    xa = np.asarray(x)
+    if xa.dtype != np.float32:  # float32 stays float32 (faster FFT); the rest -> float64
+        xa = xa.astype(np.float64)
     if xa.ndim == 0 or xa.shape[-1] < 8:
         raise InputError("need at least 8 samples per frame", field="x", value=np.shape(x))
     lead = xa.shape[:-1]
@@ -646,8 +648,8 @@ def estimate_tone(x, fs, *, method, band=None, window=None, n_iter=2):
     else:
         w = None
     # a rectangular DFT's offset only touches bin 0; a window spreads it, so remove it first
-    xw = (x2 - x2.mean(axis=1, keepdims=True)) * w if w is not None else x2
-    X = scipy.fft.rfft(xw, axis=-1)
+    xw = ((x2 - x2.mean(axis=1, keepdims=True)) * w).astype(x2.dtype) if w is not None else x2
+    X = scipy.fft.rfft(xw, axis=-1).astype(np.complex128)
     nb = X.shape[1]
     freqs = np.arange(nb) * fs / n
     lo, hi, usable = _prep_band(freqs, band, (nf,))
@@ -693,7 +695,8 @@ def estimate_tone(x, fs, *, method, band=None, window=None, n_iter=2):
     # amplitude and noise: least-squares fit of cos and sin at the estimate (exact
     # for a real tone, no image or leakage error), residual variance with 3 dof used
     # (at an A-M-refined frequency, so a method's bias does not pose as noise)
-    kap_fit = kap if method == "aboutanios" else _am_iterate(x2, kap, 2)
+    refine = {"aboutanios": 0, "parabolic": 2, "gaussian": 2}.get(method, 1)
+    kap_fit = _am_iterate(x2, kap, refine) if refine else kap
     power, sig2 = _tone_fit(x2, kap_fit)
     eta = power / sig2
     ok = usable & np.isfinite(f_hz) & (eta > 0) & (k > 0) & (k < nb - 1)

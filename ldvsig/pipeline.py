@@ -54,8 +54,8 @@ from .track import Track
 from .tracking import FrameCandidates, FrequencyTracker
 
 __all__ = ["ProcessConfig", "FrameResults", "analyse_frames", "doppler_band",
-           "auto_nperseg", "window_samples", "plan_capture", "process_capture", "SPECKLE_ESTIMATORS",
-           "TONE_ESTIMATORS"]
+           "auto_nperseg", "window_samples", "plan_capture", "process_capture",
+           "SPECKLE_ESTIMATORS", "TONE_ESTIMATORS"]
 
 SPECKLE_ESTIMATORS = ("moment", "whittle")
 TONE_ESTIMATORS = ("parabolic", "gaussian", "jacobsen", "quinn2", "macleod", "candan",
@@ -89,6 +89,9 @@ class ProcessConfig:
     frequency_shift_hz : float or None
         Acousto-optic frequency shift added to the Doppler frequency, Hz (None:
         the capture's ``frequency_shift_hz`` attribute if present, else 0).
+    reverse : bool or None
+        Also search reverse motion (line below the shift, negative velocity); None:
+        whenever there is a frequency shift.
     expected_rel_width : float
         Expected rms width of the speckle line relative to its frequency (sets
         the matched filter and ``auto_nperseg``).
@@ -131,6 +134,7 @@ class ProcessConfig:
     min_speed_mps: float = 0.5
     max_speed_mps: float = 40.0
     frequency_shift_hz: float | None = None
+    reverse: bool | None = None
     expected_rel_width: float = 0.005
     min_snr_db: float = 0.0
     min_detection: float = 8.0
@@ -396,8 +400,8 @@ def _detections(f_hz, width_hz, freqs, psd, floor, k_eff, bin_corr):
     return out
 
 
-def analyse_frames(block, fs, config, *, band_hz, welch=None, keep_psd=False,
-                   spectrogram_bins=0, start_index=0):
+def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, welch=None,
+                   keep_psd=False, spectrogram_bins=0, start_index=0):
     """Analyse a block of whole frames: Welch PSD, noise floor, full-band line candidate.
 
     A pure function of the samples (no state), so blocks can be analysed in
@@ -414,6 +418,13 @@ def analyse_frames(block, fs, config, *, band_hz, welch=None, keep_psd=False,
         Pipeline settings.
     band_hz : (float, float)
         Doppler band in which lines are searched, Hz.
+    hole_hz : (float, float), optional
+        Part of the band excluded from the search and the noise floor, Hz (speeds
+        below ``min_speed_mps`` around a frequency shift, where the shifter's own
+        carrier leaks).
+    zero_hz : float
+        Line frequency of zero speed (the frequency shift plus calibrated offset),
+        Hz: line widths scale with the distance from it.
     welch : ldvsig.spectrum.Welch, optional
         A prepared Welch instance (plans are kept per thread); made if None.
     keep_psd : bool
@@ -456,12 +467,16 @@ def analyse_frames(block, fs, config, *, band_hz, welch=None, keep_psd=False,
     from .spectrum import noise_floor
 
     sub = psd[:, i0:i1]
-    floor = np.asarray(noise_floor(sub, method="median", band=slice(None), n_averages=k_eff),
+    fsub = freqs[i0:i1]
+    keep = np.ones(i1 - i0, dtype=bool)
+    if hole_hz is not None:
+        keep = (fsub < hole_hz[0]) | (fsub > hole_hz[1])
+    floor = np.asarray(noise_floor(sub, method="median", band=keep, n_averages=k_eff),
                        dtype=np.float64).reshape(nfr)
     bad = ~(np.isfinite(floor) & (floor > 0))
     # matched filter: box of about +-expected line width, significance in noise sigmas
-    fsub = freqs[i0:i1]
-    h = np.maximum(1, np.rint(config.expected_rel_width * fsub / df)).astype(np.int64)
+    h = np.maximum(1, np.rint(config.expected_rel_width * np.abs(fsub - zero_hz) / df))
+    h = h.astype(np.int64)
     idx = np.arange(i1 - i0)
     a = np.clip(idx - h, 0, i1 - i0)
     b = np.clip(idx + h + 1, 0, i1 - i0)
@@ -472,11 +487,12 @@ def analyse_frames(block, fs, config, *, band_hz, welch=None, keep_psd=False,
         m = (b - a).astype(np.float64)
         z = (cs[:, b] - cs[:, a]) / m * np.sqrt(m * k_eff / bin_corr)
     z[~np.isfinite(z)] = -np.inf
+    z[:, ~keep] = -np.inf
     ipk = np.argmax(z, axis=1)
     peak_hz = fsub[ipk]
     peak_det = z[np.arange(nfr), ipk]
 
-    half = config.search_rel * peak_hz + 3 * df
+    half = config.search_rel * np.abs(peak_hz - zero_hz) + 3 * df
     bands = np.stack([np.maximum(peak_hz - half, lo_e), np.minimum(peak_hz + half, hi_e)], -1)
     floor_safe = np.where(bad, 1.0, floor)
     if config.estimator in TONE_ESTIMATORS:
@@ -568,8 +584,9 @@ def plan_capture(info, config):
     Returns
     -------
     dict
-        ``frame_len`` (samples), ``band_hz`` (Hz), ``scale`` (m/s per Hz),
-        ``shift_hz``, ``offset_hz``.
+        ``frame_len`` (samples), ``band_hz`` (Hz), ``hole_hz`` (excluded middle of the
+        band around the shift when reverse motion is searched, or None), ``scale``
+        (m/s per Hz), ``shift_hz``, ``offset_hz``.
 
     Raises
     ------
@@ -590,6 +607,18 @@ def plan_capture(info, config):
                          f"(Doppler up to {band[1] / 1e6:.4g} MHz aliases; need at least "
                          f"{need:.6g} Hz, or lower --max-speed)", path=info.path,
                          field="sample_rate_hz", value=fs)
+    hole = None
+    base = shift + offset
+    reverse = shift > 0 if config.reverse is None else bool(config.reverse)
+    if reverse:
+        if shift <= 0:
+            raise InputError("reverse motion needs a frequency shift (direction sense)",
+                             path=info.path, field="frequency_shift_hz", value=shift)
+        f_min = config.min_speed_mps / k
+        lo = max(base - config.max_speed_mps / k, f_min)
+        if lo < base - f_min:
+            hole = (base - f_min, base + f_min)
+            band = (lo, band[1])
     frame_len = int(round(fs / config.rate_hz))
     if frame_len < 64:
         raise InputError(f"frame of {frame_len} samples at rate {config.rate_hz} Hz is too "
@@ -598,8 +627,8 @@ def plan_capture(info, config):
         raise InputError(f"capture shorter than one frame ({frame_len} samples at "
                          f"{config.rate_hz:g} Hz)", path=info.path, field="n_samples",
                          value=int(info.n_samples))
-    return {"frame_len": frame_len, "band_hz": band, "scale": k, "shift_hz": shift,
-            "offset_hz": offset}
+    return {"frame_len": frame_len, "band_hz": band, "hole_hz": hole, "scale": k,
+            "shift_hz": shift, "offset_hz": offset}
 
 
 def _reestimator(res, fs, config, band_est, lkw):
@@ -711,23 +740,33 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
             fs = float(inf.sample_rate_hz)
             frame_len = pl["frame_len"]
             band = pl["band_hz"]
+            hole = pl["hole_hz"]
             band_est = _estimate_band(band, fs, config)
             welch = _welch(fs, config, frame_len, band)
             nperseg_used = welch.nperseg
             lkw = welch.line_kwargs(frame_len)
             k_eff_used = float(lkw["n_averages"])
             tracker.band_hz = band
+            tracker.hole_hz = hole
+            tracker.zero_hz = pl["shift_hz"] + pl["offset_hz"]
+            # the chirp of the largest acceleration over a frame (uniform spread: rms
+            # span / sqrt(12)) and two bins of resolution widen slow lines
+            chirp_hz = config.max_accel_mps2 / pl["scale"] * frame_len / fs
+            tracker.width_allowance_hz = chirp_hz / math.sqrt(12.0) + 2.0 * welch.df_hz
             fpc = max(1, int(round(config.chunk_s * config.rate_hz)))
 
-            def work(rd, f0, nf, fs=fs, band=band, welch=welch, path=inf.path, inf=inf,
-                     frame_len=frame_len):
+            zero = pl["shift_hz"] + pl["offset_hz"]
+
+            def work(rd, f0, nf, fs=fs, band=band, hole=hole, zero=zero, welch=welch,
+                     path=inf.path, inf=inf, frame_len=frame_len):
                 # read in the worker: the int16 -> float32 conversion happens once, inside
                 # the Welch pass, in parallel (the PSD is then in counts^2/Hz: the line
                 # estimates do not depend on the scale)
                 start = f0 * frame_len
                 frames = rd.read_raw(start, nf * frame_len).reshape(nf, frame_len)
-                res = analyse_frames(frames, fs, config, band_hz=band, welch=welch,
-                                     keep_psd=True, start_index=start)
+                res = analyse_frames(frames, fs, config, band_hz=band, hole_hz=hole,
+                                     zero_hz=zero, welch=welch, keep_psd=True,
+                                     start_index=start)
                 if not np.all(np.isfinite(res.floor)):
                     k = int(np.argmax(~np.isfinite(res.floor)))
                     raise InputError(f"non-finite samples in the frame starting at sample "

@@ -106,7 +106,7 @@ class TrackDecision:
 
 
 def quality_ok(f_hz, width_hz, snr_db, detection, ok, *, min_snr_db, min_detection,
-               max_rel_width, band_hz=None):
+               max_rel_width, band_hz=None, hole_hz=None, ref_hz=0.0, width_allowance_hz=0.0):
     """Per-frame quality tests of a line candidate (vectorised).
 
     Parameters
@@ -123,6 +123,14 @@ def quality_ok(f_hz, width_hz, snr_db, detection, ok, *, min_snr_db, min_detecti
         Thresholds: SNR (dB), significance (sigma), width / frequency (-).
     band_hz : (float, float), optional
         The line centre must lie inside this band, Hz.
+    hole_hz : (float, float), optional
+        ... and outside this one, Hz.
+    ref_hz : float
+        Frequency of zero speed (the frequency shift), Hz: the width is relative to
+        ``|f - ref_hz|``.
+    width_allowance_hz : float
+        Added to the width limit, Hz (the chirp of the largest acceleration within a
+        frame and the spectral resolution: at low speed they dominate the width).
 
     Returns
     -------
@@ -135,9 +143,11 @@ def quality_ok(f_hz, width_hz, snr_db, detection, ok, *, min_snr_db, min_detecti
                 & (f > 0) & (w >= 0)
                 & (np.asarray(snr_db, dtype=float) >= min_snr_db)
                 & (np.asarray(detection, dtype=float) >= min_detection)
-                & (w <= max_rel_width * np.abs(f)))
+                & (w <= max_rel_width * np.abs(f - ref_hz) + width_allowance_hz))
         if band_hz is not None:
             good &= (f >= band_hz[0]) & (f <= band_hz[1])
+        if hole_hz is not None:
+            good &= (f < hole_hz[0]) | (f > hole_hz[1])
     return good
 
 
@@ -229,12 +239,19 @@ class FrequencyTracker:
         its quadratic.
     band_hz : (float, float), optional
         Accepted line centres, Hz (the Doppler band).
+    hole_hz : (float, float), optional
+        Rejected line centres inside the band (slow speeds about a frequency shift), Hz.
+    zero_hz : float
+        Line frequency of zero speed (frequency shift), Hz: widths and the jump gate
+        are relative to the distance from it.
+    width_allowance_hz : float
+        Added to the width limit, Hz (see :func:`quality_ok`).
     """
 
     def __init__(self, *, min_snr_db=3.0, min_detection=8.0, max_rel_width=0.03,
                  max_jump_rel=0.02, gate_sigmas=6.0, search_rel=0.03, reacquire_after=5,
                  history=8, history_s=0.5, max_gap_s=0.2, max_rate_hz_per_s=0.0,
-                 band_hz=None):
+                 band_hz=None, hole_hz=None, zero_hz=0.0, width_allowance_hz=0.0):
         if reacquire_after < 1:
             raise ValueError(f"reacquire_after must be >= 1, got {reacquire_after!r}")
         self.min_snr_db = float(min_snr_db)
@@ -246,6 +263,9 @@ class FrequencyTracker:
         self.reacquire_after = int(reacquire_after)
         self.max_gap_s = float(max_gap_s)
         self.band_hz = None if band_hz is None else (float(band_hz[0]), float(band_hz[1]))
+        self.hole_hz = None if hole_hz is None else (float(hole_hz[0]), float(hole_hz[1]))
+        self.zero_hz = float(zero_hz)
+        self.width_allowance_hz = float(width_allowance_hz)
         self._pred = _Predictor(history, window_s=history_s,
                                 max_rate_hz_per_s=max_rate_hz_per_s)
         self._misses = 0
@@ -261,9 +281,12 @@ class FrequencyTracker:
         self._misses = 0
 
     def _quality(self, f, w, snr, det, ok):
+        ref = self.zero_hz
         return bool(quality_ok(f, w, snr, det, ok, min_snr_db=self.min_snr_db,
                                min_detection=self.min_detection,
-                               max_rel_width=self.max_rel_width, band_hz=self.band_hz))
+                               max_rel_width=self.max_rel_width, band_hz=self.band_hz,
+                               hole_hz=self.hole_hz, ref_hz=ref,
+                               width_allowance_hz=self.width_allowance_hz))
 
     def update(self, cand, reestimate=None):
         """Track one chunk of frames, in time order.
@@ -306,17 +329,17 @@ class FrequencyTracker:
                 f_p, s_p, extra = pred
                 s_c = c[1] if np.isfinite(c[1]) else 0.0
                 gate = max(self.gate_sigmas * math.hypot(s_c, s_p),
-                           self.max_jump_rel * abs(f_p)) + extra
+                           self.max_jump_rel * abs(f_p - self.zero_hz)) + extra
                 if good and abs(c[0] - f_p) <= gate:
                     chosen, src = c, SOURCE_FULL_BAND
                 elif reestimate is not None:
-                    half = gate + self.search_rel * abs(f_p)
+                    half = gate + self.search_rel * abs(f_p - self.zero_hz)
                     c2 = reestimate(k, f_p - half, f_p + half)
                     if c2 is not None:
                         c2 = tuple(float(v) for v in c2[:5]) + (bool(c2[5]),)
                         gate2 = max(self.gate_sigmas * math.hypot(
                             c2[1] if np.isfinite(c2[1]) else 0.0, s_p),
-                            self.max_jump_rel * abs(f_p)) + extra
+                            self.max_jump_rel * abs(f_p - self.zero_hz)) + extra
                         if (self._quality(c2[0], c2[2], c2[3], c2[4], c2[5])
                                 and abs(c2[0] - f_p) <= gate2):
                             chosen, src = c2, SOURCE_PREDICTED_BAND

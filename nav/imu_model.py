@@ -20,9 +20,10 @@ integral over (t_{k-1}, t_k]:
 
 (no rotation compensation: coning and sculling are the strapdown's job),
 computed by Gauss-Legendre quadrature with ``nodes`` points per interval from
-the analytic trajectory.  The trajectory is smooth (analytic) inside each
-interval when the segment boundaries lie on sample times (whole seconds in
-the built-in scenarios), so 4 nodes are exact to rounding.
+the analytic trajectory.  The trajectory is analytic between its segment
+boundaries (whole seconds in the built-in scenarios, so on sample times of any
+integer rate); an interval that contains a boundary is integrated piece by
+piece, so 4 nodes are exact to rounding at any sample rate.
 
 Error model (datasheet units)
 -----------------------------
@@ -115,8 +116,8 @@ def exact_increments(traj, rate_hz, *, mat_bv=None, duration_s=None, nodes=4, ch
     ----------
     traj : nav.trajectory.Trajectory
     rate_hz : float
-        IMU sample rate, Hz (100 to 1000 typical; an integer rate keeps the
-        scenarios' whole-second segment boundaries on sample times).
+        IMU sample rate, Hz (100 to 1000 typical; any rate: intervals that
+        contain a segment boundary are integrated piece by piece).
     mat_bv : array_like, shape (3, 3), optional
         C_v^b, vehicle to IMU body rotation (identity).
     duration_s : float, optional
@@ -141,7 +142,6 @@ def exact_increments(traj, rate_hz, *, mat_bv=None, duration_s=None, nodes=4, ch
         raise ValueError(f"rate_hz must be positive, got {rate_hz!r}")
     end = traj.duration_s if duration_s is None else float(duration_s)
     n = int(math.floor(end * rate_hz + 1e-9))
-    dt = 1.0 / rate_hz
     x, w = np.polynomial.legendre.leggauss(int(nodes))
     t_end = np.arange(1, n + 1) / rate_hz
     dtheta = np.empty((n, 3))
@@ -149,13 +149,54 @@ def exact_increments(traj, rate_hz, *, mat_bv=None, duration_s=None, nodes=4, ch
     starts = range(0, n, chunk)
     for i0 in progress_bar(starts, total=len(starts), desc="IMU increments", enabled=progress):
         i1 = min(i0 + chunk, n)
-        tk = t_end[i0:i1]
-        tn = (tk - 0.5 * dt)[:, None] + 0.5 * dt * x[None, :]
+        hi = t_end[i0:i1]
+        lo = t_end[i0 - 1:i1 - 1] if i0 > 0 else np.concatenate([[0.0], t_end[:i1 - 1]])
+        half = 0.5 * (hi - lo)  # the intervals as the float time stamps bound them
+        tn = (0.5 * (lo + hi))[:, None] + half[:, None] * x[None, :]
         om, f = body_rates(traj, tn, mat_bv=mat_bv)
-        wt = 0.5 * dt * w
-        dtheta[i0:i1] = np.einsum("knj,n->kj", om, wt)
-        dvel[i0:i1] = np.einsum("knj,n->kj", f, wt)
+        wt = half[:, None] * w[None, :]
+        dtheta[i0:i1] = np.einsum("knj,kn->kj", om, wt)
+        dvel[i0:i1] = np.einsum("knj,kn->kj", f, wt)
+    _split_at_breakpoints(traj, rate_hz, t_end, dtheta, dvel, x, w, mat_bv)
     return t_end, dtheta, dvel
+
+
+def _split_at_breakpoints(traj, rate_hz, t_end, dtheta, dvel, x, w, mat_bv):
+    """Redo the intervals that contain a segment boundary of the trajectory strictly inside
+    (where the profiles are only C2) as sums of Gauss-Legendre integrals over the smooth
+    pieces, so that the increments stay exact for any sample rate."""
+    n = len(t_end)
+    if n == 0:
+        return
+    bp = traj.breakpoints()
+    pos = bp * rate_hz
+    inside = (bp > 0) & (bp < t_end[-1]) & (np.abs(pos - np.round(pos)) > 1e-9 * np.maximum(
+        1.0, pos))
+    bp, pos = bp[inside], pos[inside]
+    if len(bp) == 0:
+        return
+    k = np.floor(pos).astype(np.int64)  # interval (k/rate, (k+1)/rate] = index k
+    owners, a_list, b_list = [], [], []
+    for kk in np.unique(k):
+        lo = t_end[kk - 1] if kk > 0 else 0.0
+        cuts = np.concatenate([[lo], np.sort(bp[k == kk]), [t_end[kk]]])
+        owners += [kk] * (len(cuts) - 1)
+        a_list.append(cuts[:-1])
+        b_list.append(cuts[1:])
+    a = np.concatenate(a_list)
+    b = np.concatenate(b_list)
+    owners = np.asarray(owners)
+    half = 0.5 * (b - a)
+    tn = (0.5 * (a + b))[:, None] + half[:, None] * x[None, :]
+    om, f = body_rates(traj, tn, mat_bv=mat_bv)
+    wt = half[:, None] * w[None, :]
+    i_om = np.einsum("knj,kn->kj", om, wt)
+    i_f = np.einsum("knj,kn->kj", f, wt)
+    redo = np.unique(owners)
+    dtheta[redo] = 0.0
+    dvel[redo] = 0.0
+    np.add.at(dtheta, owners, i_om)
+    np.add.at(dvel, owners, i_f)
 
 
 # ------------------------------------------------------------------------------------------

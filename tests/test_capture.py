@@ -346,11 +346,12 @@ def test_npy_missing_sidecar(tmp_path):
         open_capture(tmp_path / "a.npy")
 
 
-def test_large_capture_streams_in_bounded_memory(tmp_path):
+@pytest.mark.parametrize("fmt", list(FORMATS))
+def test_large_capture_streams_in_bounded_memory(tmp_path, fmt):
     """A 64 MiB capture read chunk by chunk: peak traced memory stays ~ one chunk."""
     import tracemalloc
 
-    path = tmp_path / "big.h5"
+    path = tmp_path / FORMATS[fmt]
     block = np.arange(1 << 20, dtype=np.int16)
     with CaptureWriter(path, volts_per_count=1e-3, **ATTRS) as w:
         for _ in range(32):

@@ -23,9 +23,16 @@ from ldvsig.track import load_track
 from nav.demo import quick_trajectory
 from nav.drive import load_drive
 from nav.navigate import NavOptions, navigate
-from nav.raw_ldv import (alias_speed_mps, auto_sample_rate, capture_folder, dropout_intervals,
-                         process_config_for, simulate_raw_drive, track_from_captures,
-                         with_track)
+from nav.raw_ldv import (
+    alias_speed_mps,
+    auto_sample_rate,
+    capture_folder,
+    dropout_intervals,
+    process_config_for,
+    simulate_raw_drive,
+    track_from_captures,
+    with_track,
+)
 from nav.simulate_drive import ldv_speed_profile
 
 FS = 1e6
@@ -126,7 +133,8 @@ def test_raw_track_against_truth(raw, raw_track):
     # stand-still: no Doppler line, no valid frame
     assert not np.any(tr.valid[v_true == 0.0])
     # dropouts of the drive's LDV: no valid frame inside one
-    drops = np.asarray(raw.truth_attrs["ldv_dropout_intervals"]).reshape(-1, 2)
+    truth_attrs = load_drive(raw.path, parts=("truth",)).truth_attrs
+    drops = np.asarray(truth_attrs["ldv_dropout_intervals"]).reshape(-1, 2)
     inside = np.zeros(len(tr), bool)
     for a, b in drops:
         inside |= (tr.t - 0.01 >= a) & (tr.t + 0.01 <= b)

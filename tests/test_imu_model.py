@@ -237,3 +237,28 @@ def test_mount_matrix_column_is_spec_axis():
     u = mount_matrix(yaw, pitch)[:, 1]
     np.testing.assert_allclose(u, [math.sin(yaw) * math.cos(pitch),
                                    math.cos(yaw) * math.cos(pitch), math.sin(pitch)])
+
+
+def test_non_integer_rate_intervals_split_at_segment_boundaries(short):
+    """At 333.3 Hz the whole-second segment boundaries fall inside intervals, where the
+    profiles are only C2: those intervals are integrated piece by piece (reference: 8-node
+    Gauss-Legendre on each smooth piece, computed here from body_rates)."""
+    rate = 333.3
+    t, dth, dv = exact_increments(short, rate)
+    bp = short.breakpoints()
+    bp = bp[(bp > 0) & (bp < t[-1])]
+    bp = bp[np.abs(bp * rate - np.round(bp * rate)) > 1e-6]  # not on a sample time
+    k = np.floor(bp * rate).astype(int)
+    assert len(k) > 10
+    x, w = np.polynomial.legendre.leggauss(8)
+
+    def gl(a, b):
+        om, f = body_rates(short, 0.5 * (a + b) + 0.5 * (b - a) * x)
+        return om.T @ w * 0.5 * (b - a), f.T @ w * 0.5 * (b - a)
+
+    for kk, b in zip(k, bp, strict=True):
+        lo, hi = t[kk - 1], t[kk]
+        assert lo < b < hi
+        (a1, v1), (a2, v2) = gl(lo, b), gl(b, hi)
+        np.testing.assert_allclose(dth[kk], a1 + a2, rtol=0, atol=1e-17)
+        np.testing.assert_allclose(dv[kk], v1 + v2, rtol=0, atol=1e-15)

@@ -216,12 +216,13 @@ def test_calibration_and_frequency_shift_applied(tmp_path):
         base.velocity_sigma_mps / K0))
     cal = Calibration(scale_error=0.02, frequency_offset_hz=1000.0)
     c = process_capture(path, cfg.replace(calibration=cal))
-    # (the Doppler band moves by the offset, so the estimator's bins differ slightly)
-    np.testing.assert_allclose(c.velocity_mps, (base.f_doppler_hz - 1000.0) * K0 / 1.02,
-                               rtol=1e-6)
+    # (the Doppler band moves by the offset, so the estimator's bins and the noise floor
+    # differ slightly: the same estimate to a small fraction of its sigma)
+    tol = 0.05 * base.velocity_sigma_mps
+    assert np.all(np.abs(c.velocity_mps - (base.f_doppler_hz - 1000.0) * K0 / 1.02) < tol)
     cal2 = Calibration(scale_factor_mps_per_hz=1.01 * K0)
     c2 = process_capture(path, cfg.replace(calibration=cal2))
-    np.testing.assert_allclose(c2.velocity_mps, 1.01 * base.velocity_mps, rtol=1e-6)
+    assert np.all(np.abs(c2.velocity_mps - 1.01 * base.velocity_mps) < tol)
 
 
 def test_bad_input(tmp_path, steady):
@@ -267,3 +268,23 @@ def test_window_samples_match_scipy():
         for n in (16, 17, 1000, 4096):
             np.testing.assert_allclose(window_samples(w, n),
                                        scipy.signal.get_window(w, n, fftbins=True), atol=1e-14)
+
+
+def test_reverse_motion_with_frequency_shift(tmp_path):
+    # forward 6 m/s -> reverse -6 m/s through standstill; the 300 kHz shift gives the sign
+    path = tmp_path / "rev.h5"
+    _, truth = write_simulated_capture(path, duration_s=1.0, sample_rate_hz=FS,
+                                       speed_mps=("ramp", 6.0, -6.0), f_shift_hz=300e3,
+                                       snr_db=-10.0, seed=9, **GEOM)
+    track = process_capture(path, ProcessConfig(frequency_shift_hz=300e3, max_speed_mps=25.0))
+    ft = frame_truth(truth, rate_hz=50.0)
+    _, z = _check_recovers_truth(track, ft)
+    moving = np.abs(ft.velocity_mps) > 1.0
+    assert track.valid[moving].mean() >= 0.95
+    assert not track.valid[np.abs(ft.velocity_mps) < 0.4].any()  # below min speed
+    v = track.valid
+    np.testing.assert_array_equal(np.sign(track.velocity_mps[v]), np.sign(ft.velocity_mps[v]))
+    # without reverse search the reverse half is never valid (and never wrongly signed)
+    fwd = process_capture(path, ProcessConfig(frequency_shift_hz=300e3, max_speed_mps=25.0,
+                                              reverse=False))
+    assert not fwd.valid[ft.velocity_mps < 0].any()
