@@ -239,14 +239,32 @@ def _prep_band(freqs, band, lead):
     return lo.astype(int), hi.astype(int), usable
 
 
-def _window_sums(c0, c1, c2, lo, hi):
-    """Sums of q, k q, k^2 q over bins lo..hi (inclusive) from prefix sums."""
-    idx = np.arange(c0.shape[0])
-    a, b = lo, hi + 1
-    s0 = c0[idx, b] - c0[idx, a]
-    s1 = c1[idx, b] - c1[idx, a]
-    s2 = c2[idx, b] - c2[idx, a]
-    return s0, s1, s2
+def _frac_window(lo, hi, mu, h):
+    """Continuous window [mu - h, mu + h] within bins lo..hi: edge bins, their weights.
+
+    Bin k covers [k - 1/2, k + 1/2); the window takes each bin with the fraction
+    of it inside, so the sums move continuously with mu and h (no bin flips).
+    """
+    A = np.clip(mu - h, lo - 0.5, hi + 0.5)
+    B = np.clip(mu + h, lo - 0.5, hi + 0.5)
+    B = np.maximum(B, A + 1e-9)
+    kl = np.clip(np.floor(A + 0.5), lo, hi).astype(int)
+    kh = np.clip(np.floor(B + 0.5), lo, hi).astype(int)
+    single = kl == kh
+    wl = np.where(single, B - A, kl + 0.5 - A)
+    wh = np.where(single, 0.0, B - (kh - 0.5))
+    return kl, kh, wl, wh, A, B
+
+
+def _window_sums(q, cs, kl, kh, wl, wh):
+    """Weighted sums ``sum_k w_k k^j q_k`` (j = 0, 1, 2) over a fractional window."""
+    idx = np.arange(q.shape[0])
+    out = []
+    ql, qh = q[idx, kl], q[idx, kh]
+    for j, c in enumerate(cs):
+        inner = np.where(kh > kl, c[idx, kh] - c[idx, np.minimum(kl + 1, kh)], 0.0)
+        out.append(inner + wl * kl.astype(float) ** j * ql + wh * kh.astype(float) ** j * qh)
+    return out
 
 
 def estimate_line(freqs_hz, psd, *, floor, method="moment", band=None, n_averages=None,
@@ -361,18 +379,19 @@ def _moment(p, fl, lo, hi, kv, halfwidth, smooth_bins, n_averages, bin_corr, n_i
     mu = kpk.astype(float)
     h = np.full(nf, max(3.0, 2.0 * L))
     s_obs = np.full(nf, h[0] / halfwidth)
+    cs = (c0, c1, c2)
+    good = np.zeros(nf, dtype=bool)
     for _ in range(n_iter):
-        wlo = np.clip(np.rint(mu - h), lo, hi).astype(int)
-        whi = np.clip(np.rint(mu + h), lo, hi).astype(int)
-        s0, s1, s2 = _window_sums(c0, c1, c2, wlo, whi)
+        kl, kh, wl, wh, A, B = _frac_window(lo, hi, mu, h)
+        s0, s1, s2 = _window_sums(q, cs, kl, kh, wl, wh)
         with np.errstate(divide="ignore", invalid="ignore"):
             m1 = s1 / s0
             var = s2 / s0 - m1 * m1
-        cen_ok = (s0 > 0) & np.isfinite(m1) & (m1 >= wlo) & (m1 <= whi)
+        cen_ok = (s0 > 0) & np.isfinite(m1) & (m1 >= A) & (m1 <= B)
         good = cen_ok & (var > 0)
         mu = np.where(cen_ok, m1, mu)
         # truncation of the observed (kernel-broadened) Gaussian by the window
-        half_w = 0.5 * (whi - wlo + 1)
+        half_w = 0.5 * (B - A)
         v = np.where(good, var, 1.0)
         s_new = np.sqrt(v)
         for _ in range(3):
@@ -383,30 +402,33 @@ def _moment(p, fl, lo, hi, kv, halfwidth, smooth_bins, n_averages, bin_corr, n_i
         s_new = np.clip(s_new, 0.5 * s_obs, 1.5 * s_obs)
         s_obs = np.where(good, s_new, np.maximum(0.5 * s_obs, 0.5))
         h = np.maximum(halfwidth * s_obs, 2.0)
-    wlo = np.clip(np.rint(mu - h), lo, hi).astype(int)
-    whi = np.clip(np.rint(mu + h), lo, hi).astype(int)
-    s0, _, _ = _window_sums(c0, c1, c2, wlo, whi)
-    half_w = 0.5 * (whi - wlo + 1)
-    mass = scipy.special.erf(half_w / np.maximum(s_obs, 1e-6) / np.sqrt(2.0))
+    kl, kh, wl, wh, A, B = _frac_window(lo, hi, mu, h)
+    s0 = _window_sums(q, (c0,), kl, kh, wl, wh)[0]
+    mass = 0.5 * (scipy.special.erf((B - mu) / np.maximum(s_obs, 1e-6) / np.sqrt(2.0))
+                  + scipy.special.erf((mu - A) / np.maximum(s_obs, 1e-6) / np.sqrt(2.0)))
     power_bins = s0 / np.maximum(mass, 1e-12)  # line power / df
     peak = power_bins / (_SQRT2PI * s_obs)
-    nwin = whi - wlo + 1
+    # per-bin weights of the final window (1 inside, fractions at the edges)
+    nwin = kh - kl + 1
+    width_max = int(np.max(nwin)) if nf else 1
+    off = np.arange(width_max)[None, :]
+    kidx = kl[:, None] + off
+    wts = np.where(off < nwin[:, None], 1.0, 0.0)
+    wts[:, 0] = wl
+    wts[np.arange(nf), nwin - 1] = np.where(nwin > 1, wh, wl)
+    sw2 = (wts ** 2).sum(axis=1)
     kk = n_averages
     if kk is None:
         sigma_mu = np.full(nf, np.nan)
-        z = s0 / (fl * np.sqrt(nwin * bin_corr))  # K = 1: conservative
+        z = s0 / (fl * np.sqrt(sw2 * bin_corr))  # K = 1: conservative
     else:
-        # Var(centroid) = C/K sum (k - mu)^2 M_k^2 / S0^2, M = floor + model line
-        width_max = int(np.max(nwin)) if nf else 1
-        off = np.arange(width_max)[None, :]
-        kidx = wlo[:, None] + off
-        inwin = off < nwin[:, None]
+        # Var(centroid) = C/K sum w_k^2 (k - mu)^2 M_k^2 / S0^2, M = floor + model line
         model = fl[:, None] + peak[:, None] * np.exp(
             -0.5 * ((kidx - mu[:, None]) / s_obs[:, None]) ** 2)
-        vs = np.where(inwin, (kidx - mu[:, None]) ** 2 * model ** 2, 0.0).sum(axis=1)
+        vs = (wts ** 2 * (kidx - mu[:, None]) ** 2 * model ** 2).sum(axis=1)
         with np.errstate(divide="ignore", invalid="ignore"):
             sigma_mu = np.sqrt(bin_corr / kk * vs) / s0
-        z = s0 / (fl * np.sqrt(nwin * bin_corr / kk))
+        z = s0 / (fl * np.sqrt(sw2 * bin_corr / kk))
     ok = good & (s0 > 0) & (z >= zmin) & np.isfinite(mu) & (fl > 0)
     return {"mu": mu, "s_obs": s_obs, "peak": peak, "floor": fl.copy(), "sigma_mu": sigma_mu,
             "ok": ok, "n_iter": np.full(nf, n_iter)}

@@ -7,9 +7,10 @@ backscattered from the road moving through the measurement spot.  A rough
 surface (roughness >> wavelength) scatters a fully developed speckle field:
 the sum of many independent contributions, i.e. a complex *circular Gaussian*
 random field ``a(x)`` of the surface position ``x`` along the motion
-(Goodman, *Speckle Phenomena in Optics*, Roberts & Co., 2007, ch. 2-3;
-Drain, *The Laser Doppler Technique*, Wiley, 1980, ch. 4).  The AC detector
-current is then
+(Goodman, *Speckle Phenomena in Optics: Theory and Applications*, Roberts &
+Co., 2007, ch. 3, first-order statistics; Drain, *The Laser Doppler
+Technique*, Wiley, 1980, on signal statistics and transit-time broadening).
+The AC detector current is then
 
     s(t) = A g(t) Re{ a(x(t)) exp(j [4 pi cos(theta) x(t) / lambda + 2 pi f_s t]) }
 
@@ -25,14 +26,17 @@ field correlation ``E[a(x + dx) a*(x)] = exp(-dx^2 / (2 L^2))`` and constant
 speed ``v`` the envelope ``a(v t)`` has a Gaussian spectrum of standard
 deviation ``sigma_f = v / (2 pi L)``, so the Doppler line is Gaussian with the
 *relative* width ``sigma_f / f_D = lambda / (4 pi cos(theta) L)``: the line
-width scales with speed, the relative width is a property of the optics
-(spot size, transit time; Drain 1980, sec. 4.6 "ambiguity/transit-time
-broadening").  Given ``rel_width`` the simulator sets
+width scales with speed, the relative width is a property of the optics.
+Given ``rel_width`` the simulator sets
 
     L = lambda / (4 pi cos(theta) rel_width)                                (2)
 
-independent of speed.  ``|a|`` is Rayleigh distributed and the intensity
-``|a|^2`` exponential (Goodman 2007, eq. 3.8-3.11): the signal fades.  Road
+independent of speed.  (For a Gaussian spot whose field is exp(-r^2 / w^2) and
+a mode-matched reference, the heterodyne current is the overlap integral of
+exp(-2 r^2 / w^2) with a delta-correlated surface, whose correlation is
+exp(-dx^2 / w^2): L = w / sqrt(2); 0.5 % at 1550 nm and 80 deg is L = 142 um,
+w = 201 um.)  ``|a|`` is Rayleigh distributed and the intensity ``|a|^2``
+exponential with std/mean = 1 (Goodman 2007, ch. 3): the signal fades.  Road
 measurements of the NUDT LDV show a relative width of about 0.7 %.
 
 Implementation
@@ -54,14 +58,20 @@ Implementation
   white; the laser's intensity noise carried by the DC photocurrent); 1/f
   (flicker) noise of PSD ``N_w f_c / f`` with corner ``f_c`` where it equals
   the white floor ``N_w``, synthesised as a sum of Ornstein-Uhlenbeck
-  (Lorentzian) processes with log-spaced corners, 3 per decade, on a
-  decimated grid (Keshner, "1/f noise", Proc. IEEE 70(3) 212-218, 1982);
-  a DC level; int16 quantisation of a configurable full scale, with clipping.
+  (Lorentzian) processes with log-spaced corners, 3 per decade, multirate
+  (Keshner, "1/f noise", Proc. IEEE 70(3) 212-218, 1982); a DC level; int16
+  quantisation of a configurable full scale (default: total AC rms at
+  full scale / 8), with clipping (the count is in the truth).
+* Dropouts: the gain ``g`` falls to ``dropout_depth`` (default 0) with
+  raised-cosine fades of ``dropout_ramp_s`` inside each interval; given as
+  intervals or drawn as a Poisson process (rate, exponential lengths).
 * Samples are produced in blocks of 2^20 with per-block seeded noise streams,
   so a capture is the same whether made in memory or streamed to a file.
 
-The numba kernel ``synth_speckle_block`` lives in :mod:`ldvsig._kernels`; a
-plain NumPy twin (:func:`_synth_block_numpy`) checks it in the tests.
+The numba kernels (``synth_speckle_block``, ``add_noise_quantize``,
+``ar1_bank``) live in :mod:`ldvsig._kernels`; their plain NumPy twins here
+(``_synth_block_numpy``, ``_add_noise_quantize_numpy``, ``_ar1_bank_numpy``)
+check them in the tests.
 """
 
 from __future__ import annotations

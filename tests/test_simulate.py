@@ -129,7 +129,7 @@ def test_relative_width_range(rel):
 
 
 def test_fading_is_rayleigh():
-    """Envelope Rayleigh, intensity exponential (Goodman 2007, eq. 3.8-3.11)."""
+    """Envelope Rayleigh, intensity exponential (Goodman 2007, ch. 3)."""
     x, truth = _clean(2.0, duration=1.0, seed=2)
     env = np.abs(signal.hilbert(x.astype(float)))
     inten = env[5000:-5000] ** 2
