@@ -316,59 +316,69 @@ def segment_bounds(t_first, t_last, *, segment_s):
     return np.column_stack([edges[:-1], edges[1:]])
 
 
-def _fit_segment(t_e, mats, v, w, t_j, p_j, s_j, yaw, pitch, n_iter):
-    """Gauss-Newton similarity fit of one segment; returns (theta, cov, rms, dy, dp)."""
+def _fit_segment(t_e, mats, v, w, t_j, p_j, s_j, yaw, pitch, n_iter, with_pitch=True):
+    """Gauss-Newton similarity fit of one segment; returns (estimate (3,), sigma (3,), rms).
+
+    With ``with_pitch=False`` only the horizontal (E, N) positions enter and the pitch
+    correction is held at 0 (returned as NaN with NaN sigma).
+    """
     dy = dp = 0.0
     m = t_j.size
-    cov = None
+    ax_rows = 3 if with_pitch else 2
+    n_par = ax_rows + (3 if with_pitch else 2)
+    p_use = p_j[:, :ax_rows]
     for _ in range(n_iter):
         u = mount_axis(yaw + dy, pitch + dp)
         uy, up = mount_axis_derivatives(yaw + dy, pitch + dp)
         vw = (v * w)[:, None]
         cols = []
-        for axis in (u, uy, up):
+        for axis in ((u, uy, up) if with_pitch else (u, uy)):
             d = np.einsum("nij,j->ni", mats, axis) * vw
             c = np.vstack([np.zeros((1, 3)), np.cumsum(d, axis=0)])
-            cols.append(np.column_stack([np.interp(t_j, t_e, c[:, k]) for k in range(3)]))
-        a0, ay, ap = cols
-        # unknowns: p0 (3), kappa, kappa*ddy, kappa*ddp
-        jac = np.zeros((m, 3, 6))
-        jac[:, :, :3] = np.eye(3)
-        jac[:, :, 3] = a0
-        jac[:, :, 4] = ay
-        jac[:, :, 5] = ap
-        jw = (jac / s_j[:, None, None]).reshape(3 * m, 6)
-        yw = (p_j / s_j[:, None]).reshape(3 * m)
+            cols.append(np.column_stack([np.interp(t_j, t_e, c[:, k])
+                                         for k in range(ax_rows)]))
+        # unknowns: p0 (ax_rows), kappa, kappa*ddy[, kappa*ddp]
+        jac = np.zeros((m, ax_rows, n_par))
+        jac[:, :, :ax_rows] = np.eye(ax_rows)
+        for k, col in enumerate(cols):
+            jac[:, :, ax_rows + k] = col
+        jw = (jac / s_j[:, None, None]).reshape(ax_rows * m, n_par)
+        yw = (p_use / s_j[:, None]).reshape(ax_rows * m)
         theta, *_ = np.linalg.lstsq(jw, yw, rcond=None)
-        kappa = theta[3]
-        ddy, ddp = theta[4] / kappa, theta[5] / kappa
+        kappa = theta[ax_rows]
+        ddy = theta[ax_rows + 1] / kappa
+        ddp = theta[ax_rows + 2] / kappa if with_pitch else 0.0
         dy += ddy
         dp += ddp
         r = yw - jw @ theta
-        dof = max(3 * m - 6, 1)
+        dof = max(ax_rows * m - n_par, 1)
         chi2 = float(r @ r) / dof
         cov = np.linalg.inv(jw.T @ jw) * chi2
         if abs(ddy) < 1e-3 * _ARCSEC and abs(ddp) < 1e-3 * _ARCSEC:
             break
     # (kappa, kappa ddy, kappa ddp) -> (e, dy, dp); ddy, ddp ~ 0 at convergence
-    kappa = theta[3]
-    g = np.zeros((3, 3))
+    q = n_par - ax_rows
+    th = theta[ax_rows:]
+    kappa = th[0]
+    g = np.zeros((q, q))
     g[0, 0] = -1.0 / kappa ** 2
-    g[1, 0] = -theta[4] / kappa ** 2
-    g[1, 1] = 1.0 / kappa
-    g[2, 0] = -theta[5] / kappa ** 2
-    g[2, 2] = 1.0 / kappa
-    c3 = g @ cov[3:, 3:] @ g.T
-    resid = (p_j - (jac @ theta)) if m else np.empty((0, 3))
-    rms = float(np.sqrt(np.mean(np.sum(resid ** 2, axis=1)))) if m else float("nan")
-    return np.array([1.0 / kappa - 1.0, dy, dp]), np.sqrt(np.diag(c3)), rms
+    for k in range(1, q):
+        g[k, 0] = -th[k] / kappa ** 2
+        g[k, k] = 1.0 / kappa
+    cq = g @ cov[ax_rows:, ax_rows:] @ g.T
+    resid = p_use - jac @ theta
+    rms = float(np.sqrt(np.mean(np.sum(resid ** 2, axis=1))))
+    est = np.array([1.0 / kappa - 1.0, dy, dp if with_pitch else np.nan])
+    sig = np.full(3, np.nan)
+    sig[:q] = np.sqrt(np.diag(cq))
+    return est, sig, rms
 
 
 def analytic_road_calibration(t, speed_mps, mat_nb, t_ref, pos_ref_n, *, mount_yaw_rad=0.0,
                               mount_pitch_rad=0.0, valid=None, sigma_ref_m=2.5, segment_s=300.0,
                               min_distance_m=500.0, max_filled=0.2, t_start=None, t_end=None,
                               reject_k=3.5, n_iter=4, frame_s=None, method="analytic",
-                              progress=False):
+                              estimate_pitch=True, progress=False):
     """Analytic (trajectory-similarity) road calibration over segments.
 
     Parameters
@@ -405,6 +415,10 @@ def analytic_road_calibration(t, speed_mps, mat_nb, t_ref, pos_ref_n, *, mount_y
         LDV frame length, s (default: median spacing).
     method : str, keyword-only
         Label ("analytic" or "self").
+    estimate_pitch : bool, keyword-only
+        False: fit the horizontal positions only, for references without a usable
+        height (e.g. an INS with its vertical channel held); the pitch correction is
+        then 0 with NaN sigma.
     progress : bool, keyword-only
 
     Returns
@@ -474,13 +488,18 @@ def analytic_road_calibration(t, speed_mps, mat_nb, t_ref, pos_ref_n, *, mount_y
         inside = (tj >= seg_te[0]) & (tj <= seg_te[-1])
         est, s3, rms = _fit_segment(seg_te, mats[idx], vf[idx], w[idx], tj[inside],
                                     pos[jsel][inside], sig[jsel][inside], float(mount_yaw_rad),
-                                    float(mount_pitch_rad), int(n_iter))
+                                    float(mount_pitch_rad), int(n_iter),
+                                    with_pitch=bool(estimate_pitch))
         rows.append((a, b, dist, int(inside.sum()), est, s3, rms, filled, ""))
     if not rows:
         raise InputError("no segment to calibrate on", field="segment_s", value=segment_s)
     vals = np.array([r[4] for r in rows])
     sigs = np.array([r[5] for r in rows])
-    mean, s_int, s_ext, used = combine_estimates(vals, sigs, reject_k=reject_k)
+    q = 3 if estimate_pitch else 2
+    mean, s_int, s_ext, used = combine_estimates(vals[:, :q], sigs[:, :q], reject_k=reject_k)
+    if not estimate_pitch:
+        mean, s_int, s_ext = (np.append(a, np.nan) for a in (mean, s_int, s_ext))
+        mean[2] = 0.0
     reasons = [r[8] if r[8] else ("" if u else "outlier") for r, u in zip(rows, used,
                                                                          strict=True)]
     if not used.any():
@@ -498,9 +517,13 @@ def analytic_road_calibration(t, speed_mps, mat_nb, t_ref, pos_ref_n, *, mount_y
     ui = np.flatnonzero(used)
     conv, conv_s = [], []
     for k in range(1, ui.size + 1):
-        mk, sik, sek, _ = combine_estimates(vals[ui[:k]], sigs[ui[:k]], reject_k=np.inf)
+        mk, sik, sek, _ = combine_estimates(vals[ui[:k], :q], sigs[ui[:k], :q],
+                                            reject_k=np.inf)
+        sk = np.where(np.isfinite(sek), np.maximum(sik, sek), sik)
+        if not estimate_pitch:
+            mk, sk = np.append(mk, 0.0), np.append(sk, np.nan)
         conv.append(mk)
-        conv_s.append(np.where(np.isfinite(sek), np.maximum(sik, sek), sik))
+        conv_s.append(sk)
     return RoadResult(scale_error=float(mean[0]), dyaw_rad=float(mean[1]),
                       dpitch_rad=float(mean[2]), sigma_scale_error=float(sig_rep[0]),
                       sigma_dyaw_rad=float(sig_rep[1]), sigma_dpitch_rad=float(sig_rep[2]),

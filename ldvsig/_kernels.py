@@ -149,8 +149,9 @@ def _warm():  # pragma: no cover - convenience for benchmarks
 # synth_speckle_block   speckle-modulated Doppler carrier of ldvsig.simulate, one block
 # add_noise_quantize    white noise + DC + int16 ADC with clipping (count returned)
 # ar1_bank              sum of AR(1) processes (the simulator's 1/f noise)
+# interp_add            linear interpolation of a decimated sequence, accumulated
 # NumPy twins in ldvsig.simulate (_synth_block_numpy, _add_noise_quantize_numpy,
-# _ar1_bank_numpy), checked against these in tests/test_simulate.py.
+# _ar1_bank_numpy, _interp_add_numpy), checked against these in tests/test_simulate.py.
 __all__ += ["synth_speckle_block", "add_noise_quantize"]
 
 
@@ -244,3 +245,21 @@ def ar1_bank(w, alpha, beta, state, out):
             state[q] = y
             acc += y
         out[j] = acc
+
+
+__all__ += ["interp_add"]
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def interp_add(grid, dec, out):
+    """``out[s] += grid[i] + (grid[i + 1] - grid[i]) (s - i dec) / dec`` with ``i = s // dec``.
+
+    Linear interpolation of a sequence decimated by ``dec`` back to the full
+    rate, accumulated into float64 ``out``.  NumPy twin: ``np.interp`` on
+    ``arange(n) / dec`` (``ldvsig.simulate._interp_add_numpy``).
+    """
+    n = out.shape[0]
+    inv = 1.0 / dec
+    for s in numba.prange(n):
+        i = s // dec
+        out[s] += grid[i] + (grid[i + 1] - grid[i]) * ((s - i * dec) * inv)

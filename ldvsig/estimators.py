@@ -46,7 +46,8 @@ from . import _kernels
 from .errors import InputError
 
 __all__ = ["LineEstimate", "estimate_line", "estimate_tone", "tone_crb_hz",
-           "centroid_limit_hz", "centroid_limit", "speckle_crb_hz", "ESTIMATORS",
+           "centroid_limit_hz", "centroid_limit", "speckle_crb_hz", "chirp_sigma_hz",
+           "ESTIMATORS",
            "SPECKLE_ESTIMATORS", "TONE_ESTIMATORS"]
 
 SPECKLE_ESTIMATORS = ("moment", "whittle")
@@ -198,6 +199,40 @@ def speckle_crb_hz(sigma_f_hz, T_s, snr_peak):
         info = T_s / sigma_f_hz * np.sum(g) * (u[1] - u[0])
         out.flat[i] = 1.0 / np.sqrt(info)
     return out.reshape(np.shape(snr_peak)) if np.ndim(snr_peak) else float(out[0])
+
+
+def chirp_sigma_hz(chirp_hz, sigma_f_hz, T_s):
+    """Extra 1-sigma frequency error of a frame whose Doppler line chirps, Hz.
+
+    Under an acceleration the frame's spectrum is the sweep ``f(t)`` weighted by
+    the speckle intensity ``I(t) = |a(t)|^2``, so a spectral estimate measures
+    the intensity-weighted mean ``f(t_w)`` with ``t_w = int t I / int I``
+    instead of the frame mean: error ``c (t_w - T/2) / T`` for a chirp of ``c``
+    Hz across the frame.  For a fully developed speckle field with Gaussian
+    spectrum (standard deviation ``sigma_f``) the intensity correlation is
+    ``exp(-(2 pi sigma_f tau)^2)`` with integral ``1 / (2 sqrt(pi) sigma_f)``, so
+    for ``T >> 1 / sigma_f``
+
+        var = c^2 / (24 sqrt(pi) sigma_f T)         (capped at c^2 / 12).
+
+    (Derived here from the speckle statistics of Goodman, "Speckle Phenomena in
+    Optics", 2007, ch. 3; checked against ``ldvsig.simulate`` ramps.)  Add it in
+    quadrature to ``sigma_f_hz`` of :func:`estimate_line`, which assumes a
+    stationary line.
+
+    Parameters
+    ----------
+    chirp_hz : float or array_like
+        Doppler frequency change across the frame, Hz.
+    sigma_f_hz : float or array_like
+        Speckle line standard deviation (without the chirp), Hz.
+    T_s : float
+        Frame length, s.
+    """
+    c = np.asarray(chirp_hz, dtype=float)
+    sf = np.maximum(np.asarray(sigma_f_hz, dtype=float), 1e-300)
+    frac = np.minimum(1.0, 1.0 / (2.0 * np.sqrt(np.pi) * sf * T_s))
+    return np.sqrt(c * c / 12.0 * frac)
 
 
 # ------------------------------------------------------------- speckle lines

@@ -54,7 +54,7 @@ from .track import Track
 from .tracking import FrameCandidates, FrequencyTracker
 
 __all__ = ["ProcessConfig", "FrameResults", "analyse_frames", "doppler_band",
-           "auto_nperseg", "window_samples", "plan_capture", "process_capture",
+           "auto_nperseg", "window_samples", "plan_capture", "chirp_sigma_hz", "process_capture",
            "SPECKLE_ESTIMATORS", "TONE_ESTIMATORS"]
 
 SPECKLE_ESTIMATORS = ("moment", "whittle")
@@ -631,6 +631,48 @@ def plan_capture(info, config):
             "shift_hz": shift, "offset_hz": offset}
 
 
+def chirp_sigma_hz(t, f_hz, sigma_f_hz, width_hz, valid, *, frame_s):
+    """Frame sigma with the error of a chirp weighted by speckle fading added, Hz.
+
+    Under acceleration the Doppler frequency sweeps ``df = r T`` within a frame
+    (r in Hz/s).  The spectral centroid is then the *power-weighted* mean of the
+    instantaneous frequency, and the speckle intensity (exponential, correlation
+    time ``1 / (2 sqrt(pi) sigma_s)`` for a Gaussian line of rms width sigma_s)
+    weights the sweep unevenly: with ``N = 2 sqrt(pi) sigma_s T`` independent
+    speckle cells per frame, the centroid scatters about the time-mean frequency
+    by ``var = df^2 / (12 N)`` (variance of a uniform sweep, divided by N).  The
+    estimators' sigmas assume a stationary line, so this is added in quadrature.
+    The rate r is the local slope of the track (valid frames, ``np.gradient``),
+    the intrinsic width ``sigma_s^2 = width^2 - df^2 / 12``.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        Frame centre times, s.
+    f_hz, sigma_f_hz, width_hz : ndarray, shape (n,)
+        Line frequency, its sigma and the measured rms width, Hz.
+    valid : ndarray of bool, shape (n,)
+        Valid frames (others are returned unchanged).
+    frame_s : float
+        Frame length T, s.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+    """
+    out = np.array(sigma_f_hz, dtype=float, copy=True)
+    idx = np.flatnonzero(valid)
+    if len(idx) < 2:
+        return out
+    rate = np.gradient(np.asarray(f_hz, float)[idx], np.asarray(t, float)[idx])
+    sweep = rate * frame_s
+    w2 = np.asarray(width_hz, float)[idx] ** 2
+    sig_s = np.sqrt(np.maximum(w2 - sweep ** 2 / 12.0, 0.25 * w2))
+    n_cells = np.maximum(2.0 * math.sqrt(math.pi) * sig_s * frame_s, 1.0)
+    out[idx] = np.sqrt(out[idx] ** 2 + sweep ** 2 / (12.0 * n_cells))
+    return out
+
+
 def _reestimator(res, fs, config, band_est, lkw):
     """``reestimate(k, lo, hi)`` for the tracker: the line of frame ``k`` within a band."""
     freqs = res.freqs_hz
@@ -821,7 +863,11 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
     k = plans[0]["scale"]
     f_line = cat("f")
     f_d = np.where(valid, f_line - shift - offset, np.nan)
-    sigma_f = np.where(valid, cat("sigma"), np.nan)
+    frame_s = plans[0]["frame_len"] / float(infos[0].sample_rate_hz)
+    sigma_f = cat("sigma")
+    if not tone:  # a tone does not fade: no chirp x speckle term
+        sigma_f = chirp_sigma_hz(t, f_d, sigma_f, cat("width"), valid, frame_s=frame_s)
+    sigma_f = np.where(valid, sigma_f, np.nan)
     info0 = infos[0]
     cal = config.calibration
     attrs = {

@@ -203,6 +203,10 @@ def plot_track(track, *, spectrogram=None, fig=None, title=None):
     ax = axes[i + 1]
     ax.plot(t, track.snr_db, ".", ms=2, color="0.6", label="all frames")
     ax.plot(t[valid], track.snr_db[valid], ".", ms=2, color="tab:green", label="valid")
+    snr = track.snr_db[np.isfinite(track.snr_db)]
+    if snr.size:  # frames without a line can read thousands of dB below: clip the axis
+        lo = max(float(snr.min()), -20.0)
+        ax.set_ylim(lo - 1.0, max(float(snr.max()), lo + 1.0) + 1.0)
     ax.set_ylabel("SNR, dB")
     ax.legend(loc="upper right", fontsize=8)
     ax = axes[i + 2]

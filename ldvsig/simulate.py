@@ -628,23 +628,31 @@ class _Flicker:
             out += s_d * (np.sinc(f / r) ** 4 if t["dec"] > 1 else 1.0)
         return out
 
-    def block(self, b, n, *, use_numba=True):
+    def block(self, b, n, *, pool=None, use_numba=True):
         out = np.zeros(n, dtype=np.float64)
         for t in self.tiers:
             dec = t["dec"]
             npk = -(-n // dec)                              # values at dec, 2 dec, ...
-            rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(
-                self.plan.seed, spawn_key=(2, t["j"] + 1, b))))
-            w = rng.standard_normal((npk, t["fk"].size), dtype=np.float32)
+            w = _gaussian_rows(self.plan.seed, (2, t["j"] + 1, b), (npk, t["fk"].size), pool)
             tot = _ar1_bank(w, t["alpha"], t["beta"], t["state"], use_numba=use_numba)
             if dec == 1:
                 out[0] += t["last"]
                 out[1:] += tot[:-1]
             else:
                 grid = np.concatenate([[t["last"]], tot])
-                out += np.interp(np.arange(n) / dec, np.arange(grid.size), grid)
+                if use_numba:
+                    from ._kernels import interp_add
+
+                    interp_add(grid, dec, out)
+                else:
+                    _interp_add_numpy(grid, dec, out)
             t["last"] = float(tot[-1])
         return out.astype(np.float32)
+
+
+def _interp_add_numpy(grid, dec, out):
+    """NumPy twin of :func:`ldvsig._kernels.interp_add`."""
+    out += np.interp(np.arange(out.size) / dec, np.arange(grid.size), grid)
 
 
 def _ar1_bank_numpy(w, alpha, beta, state):
@@ -710,7 +718,7 @@ def _generate(plan, *, progress=False, use_numba=True):
             y = _synth_block(n, m, fs, k, x_c, v_c, phi_c, g_c, fld, float(j_lo), inv_dx,
                              w_shift, psi0, amp, use_numba=use_numba)
             if flick is not None:
-                y += flick.block(b, n, use_numba=use_numba)
+                y += flick.block(b, n, pool=pool, use_numba=use_numba)
             # white (shot + thermal + RIN) noise, DC, ADC
             q, clipped = _finish_block(plan, b, y, pool, use_numba=use_numba)
             # truth instants inside this block
@@ -735,24 +743,34 @@ def _generate(plan, *, progress=False, use_numba=True):
         pool.shutdown()
 
 
-def _white_noise(seed, b, n, pool):
-    """Unit float32 Gaussian noise of block ``b``, drawn in NOISE_PARTS threads.
+def _gaussian_rows(seed, key, shape, pool=None):
+    """Unit float32 Gaussian array of ``shape``, its rows drawn in NOISE_PARTS parts.
 
-    Part ``p`` of the block comes from ``SeedSequence(seed, spawn_key=(1, b, p))``
-    (numpy's generators release the GIL while filling), so the noise does not
-    depend on the number of threads.
+    Part ``p`` (a slice of rows) comes from ``SeedSequence(seed, spawn_key=key + (p,))``;
+    numpy's generators release the GIL while filling, so the parts run in the
+    threads of ``pool`` and the numbers do not depend on the number of threads.
     """
-    out = np.empty(n, dtype=np.float32)
+    out = np.empty(shape, dtype=np.float32)
+    n = shape[0]
     edges = [n * p // NOISE_PARTS for p in range(NOISE_PARTS + 1)]
 
     def fill(p):
         rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(
-            seed, spawn_key=(1, b, p))))
-        rng.standard_normal(edges[p + 1] - edges[p], dtype=np.float32,
+            seed, spawn_key=tuple(key) + (p,))))
+        rng.standard_normal(out[edges[p]:edges[p + 1]].shape, dtype=np.float32,
                             out=out[edges[p]:edges[p + 1]])
 
-    list(pool.map(fill, range(NOISE_PARTS)))
+    if pool is None:
+        for p in range(NOISE_PARTS):
+            fill(p)
+    else:
+        list(pool.map(fill, range(NOISE_PARTS)))
     return out
+
+
+def _white_noise(seed, b, n, pool=None):
+    """Unit float32 white Gaussian noise of sample block ``b`` (streams (1, b, part))."""
+    return _gaussian_rows(seed, (1, b), (n,), pool)
 
 
 def _add_noise_quantize_numpy(y, w, sigma, dc, inv_vpc):

@@ -65,6 +65,8 @@ class DemoSettings:
         GNSS 1-sigma per axis, m (for the road calibration and the report only).
     ldv_scale_error, ldv_mount_yaw_deg, ldv_mount_pitch_deg : float
         The LDV's true errors (dimensionless, deg).
+    workers : int
+        Capture files simulated in parallel processes.
     """
 
     scenario: str = "short"
@@ -79,12 +81,14 @@ class DemoSettings:
     ldv_scale_error: float = 0.002
     ldv_mount_yaw_deg: float = 0.3
     ldv_mount_pitch_deg: float = 0.2
+    workers: int = 2
 
 
 #: The demo's default settings (about 3 minutes of drive).
 DEMO = DemoSettings()
 #: A reduced demo for tests (58 s drive at 1 MS/s).
-QUICK = DemoSettings(scenario="quick", sample_rate_hz=1e6, beam_angle_deg=88.0, capture_s=20.0)
+QUICK = DemoSettings(scenario="quick", sample_rate_hz=1e6, beam_angle_deg=88.0, capture_s=20.0,
+                     workers=1)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -193,43 +197,38 @@ def _traj_of(drive):
         return None
 
 
-def _calibrate(drive, track, tmp, settings, seed, progress):
-    """Road calibration when available, else a bench calibration of the same LDV."""
+def _calibrate(drive, track, settings, seed, options, progress):
+    """Road calibration against GNSS when available, else a bench calibration of the LDV.
+
+    Returns (calibration, method description, road result or None).
+    """
     try:  # CALIB's road calibration (needs GNSS; the navigation never uses it)
-        from . import road_calibration as road
-    except ImportError:
-        road = None
-    if road is not None and hasattr(road, "calibrate_road"):
+        from .road_calibration import calibrate_road
+    except ImportError:  # pragma: no cover - that part not installed
+        calibrate_road = None
+    note = ""
+    if calibrate_road is not None and drive.gnss_t is not None:
+        t_drive = float(drive.imu_t[-1] - drive.imu_t[0]) - float(drive.init["static_s"])
         try:
-            res = road.calibrate_road(drive, track=track, progress=progress) \
-                if _accepts(road.calibrate_road, "track") else \
-                road.calibrate_road(drive, progress=progress)
-            cal = getattr(res, "calibration", res)
-            return cal, "road (trajectory similarity against GNSS)", res
-        except (TypeError, AttributeError):  # pragma: no cover - API drift: fall back
-            pass
+            res = calibrate_road(drive, method="filter", segment_s=max(t_drive, 10.0),
+                                 min_distance_m=100.0, options=options, progress=progress)
+            return res.calibration, ("road (analytic trajectory similarity, refined by the "
+                                     "filter with GNSS positions)"), res
+        except InputError as e:
+            note = f"; road calibration not possible: {e}"
     from calib.bench import calibrate_bench
     from calib.simulate import simulate_bench
 
     noise = max(float(np.nanmedian(track.velocity_sigma_mps[track.valid] /
                                    np.abs(track.velocity_mps[track.valid])))
                 if np.any(track.valid) else 1e-3, 1e-4)
-    sim = simulate_bench(profile="plateaus", duration_s=120.0, scale_error=settings.ldv_scale_error,
-                         noise=noise, wavelength_m=1.55e-6,
+    sim = simulate_bench(profile="plateaus", duration_s=120.0,
+                         scale_error=settings.ldv_scale_error, noise=noise, wavelength_m=1.55e-6,
                          beam_angle_deg=settings.beam_angle_deg, seed=seed + 101,
                          v_min_mps=1.0, v_max_mps=15.0)
     res = calibrate_bench(sim.t_ref, sim.reference_mps, sim.track, seed=seed,
                           source="ldv demo: simulated bench session")
-    return res.calibration, "bench (simulated wheel session of the same LDV)", res
-
-
-def _accepts(func, name):
-    import inspect
-
-    try:
-        return name in inspect.signature(func).parameters
-    except (TypeError, ValueError):  # pragma: no cover
-        return False
+    return res.calibration, "bench (simulated wheel session of the same LDV)" + note, None
 
 
 def run_demo(out_dir, *, settings=None, quick=False, seed=1, keep_raw=False, progress=False):
@@ -261,7 +260,8 @@ def run_demo(out_dir, *, settings=None, quick=False, seed=1, keep_raw=False, pro
 
     from . import report as nav_report
     from .drive import load_drive, write_drive
-    from .navigate import NavOptions, navigate
+    from .imu_model import imu_preset
+    from .navigate import NavOptions, navigate, tuning_from_imu_spec
     from .raw_ldv import simulate_raw_drive, track_from_captures, with_track
     from .result import save_nav
 
@@ -285,7 +285,8 @@ def run_demo(out_dir, *, settings=None, quick=False, seed=1, keep_raw=False, pro
                                beam_angle_deg=s.beam_angle_deg, gnss_sigma_m=s.gnss_sigma_m,
                                ldv_scale_error=s.ldv_scale_error,
                                ldv_mount_yaw_deg=s.ldv_mount_yaw_deg,
-                               ldv_mount_pitch_deg=s.ldv_mount_pitch_deg, progress=progress)
+                               ldv_mount_pitch_deg=s.ldv_mount_pitch_deg, workers=s.workers,
+                               progress=progress)
             raw = load_drive(raw_path, parts="all")
         with _stage(timings, "process", progress):
             track = track_from_captures(raw, progress=progress)
@@ -294,15 +295,18 @@ def run_demo(out_dir, *, settings=None, quick=False, seed=1, keep_raw=False, pro
             write_drive(tmp / "drive.h5", dataclasses.replace(drive, path=None))
             files += ["drive.h5", "track.h5"]
         stats = _track_stats(track, raw)
+        # the filter tuned for the IMU's datasheet, as `ldv navigate --imu-spec` does
+        tuning = tuning_from_imu_spec(imu_preset(s.imu))
         with _stage(timings, "calibrate", progress):
-            cal, cal_method, _ = _calibrate(drive, track, tmp, s, seed, progress)
-            if cal is not None:
-                save_calibration(tmp / "calibration.json", cal)
-                files.append("calibration.json")
-        runs = [("ins", "pure INS", NavOptions(mode="ins"), None),
-                ("ldv", "SINS/LDV nominal", NavOptions(mode="ins+ldv"), None)]
-        if cal is not None:
-            runs.append(("ldv_cal", "SINS/LDV calibrated", NavOptions(mode="ins+ldv"), cal))
+            cal, cal_method, road = _calibrate(drive, track, s, seed,
+                                               NavOptions(mode="ins+ldv", tuning=tuning),
+                                               progress)
+            save_calibration(tmp / "calibration.json", cal)
+            files.append("calibration.json")
+        runs = [("ins", "pure INS", NavOptions(mode="ins", tuning=tuning), None),
+                ("ldv", "SINS/LDV nominal", NavOptions(mode="ins+ldv", tuning=tuning), None),
+                ("ldv_cal", "SINS/LDV calibrated", NavOptions(mode="ins+ldv", tuning=tuning),
+                 cal)]
         nav_paths, labels = [], []
         with _stage(timings, "navigate", progress):
             for key, label, opts, c in runs:
@@ -328,6 +332,10 @@ def run_demo(out_dir, *, settings=None, quick=False, seed=1, keep_raw=False, pro
             save_figure(fig, rep / "spectrogram_track.png", dpi=100)
             fig = plot_track(track, title="LDV velocity track (whole drive)")
             save_figure(fig, rep / "velocity.png", dpi=100)
+            if road is not None:
+                from .road_calibration import save_road_plots
+
+                save_road_plots(road, rep)
             _publish_mode(rep)
             files += [f"report/{f.name}" for f in sorted(rep.iterdir())]
         if not keep_raw:
@@ -387,10 +395,8 @@ def summary_text(result):
              f"  track: {st['frames']} frames, {100 * st.get('valid_while_moving', 0):.1f} % "
              f"valid while moving, velocity error {100 * st.get('rms_rel_error', math.nan):.3f} "
              f"% rms (reported sigma {100 * st.get('median_rel_sigma', math.nan):.3f} %)"]
-    cal = result.calibration
-    if cal is not None:
-        lines.append(f"  calibration ({result.calibration_method}): scale error "
-                     f"{1e6 * cal.scale_error:.0f} ppm (true {1e6 * s.ldv_scale_error:.0f})")
+    if result.calibration is not None:
+        lines.append(f"  calibration: {_cal_text(result)}")
     for label, sm in result.summaries.items():
         lines.append(f"  {label:22s} max horizontal error {_fmt(sm.max_error_m, '8.2f')} m, "
                      f"final {_fmt(sm.final_error_m, '8.2f')} m "
@@ -401,6 +407,25 @@ def summary_text(result):
     return "\n".join(lines)
 
 
+def _cal_text(result):
+    """One line: the calibration against the true values (scale ppm, mount arcsec)."""
+    cal, s = result.calibration, result.settings
+    sig = cal.sigmas or {}
+
+    def pm(key, scale, fmt):
+        return f" +- {format(sig[key] * scale, fmt)}" if key in sig else ""
+
+    out = (f"{result.calibration_method}: scale error {1e6 * cal.scale_error:.0f}"
+           f"{pm('scale_error', 1e6, '.0f')} ppm (true {1e6 * s.ldv_scale_error:.0f})")
+    for name, key, true in (("mount yaw", "mount_yaw_deg", s.ldv_mount_yaw_deg),
+                            ("mount pitch", "mount_pitch_deg", s.ldv_mount_pitch_deg)):
+        v = getattr(cal, key)
+        if v is not None:
+            out += (f", {name} {3600 * v:.0f}{pm(key, 3600, '.0f')} arcsec "
+                    f"(true {3600 * true:.0f})")
+    return out
+
+
 def _readme(result, raw):
     s = result.settings
     st = result.track_stats
@@ -409,17 +434,12 @@ def _readme(result, raw):
     for label, sm in result.summaries.items():
         rows.append(f"| {label} | {_fmt(sm.max_error_m, '.2f')} | {_fmt(sm.rms_error_m, '.2f')} "
                     f"| {_fmt(sm.final_error_m, '.2f')} | {_fmt(sm.final_error_pct, '.3f')} |")
-    cal = result.calibration
-    cal_line = "none" if cal is None else (
-        f"{result.calibration_method}: scale error {1e6 * cal.scale_error:.0f} ppm"
-        + (f" +- {1e6 * cal.sigmas['scale_error']:.0f}" if "scale_error" in
-           (cal.sigmas or {}) else "")
-        + (f", mount yaw {cal.mount_yaw_deg * 3600:.0f} arcsec" if cal.mount_yaw_deg is not None
-           else "")
-        + f" (true: {1e6 * s.ldv_scale_error:.0f} ppm, yaw {s.ldv_mount_yaw_deg * 3600:.0f} "
-        f"arcsec)")
+    cal_line = "none" if result.calibration is None else _cal_text(result)
     tm = ", ".join(f"{k} {v:.1f} s" for k, v in result.timings_s.items())
-    figs = [f for f in result.files if f.startswith("report/") and f.endswith(".png")]
+    order = ("spectrogram_track", "velocity", "map", "horizontal_error", "ldv_calibration",
+             "road_convergence", "road_segments", "attitude", "attitude_error")
+    figs = sorted((f for f in result.files if f.startswith("report/") and f.endswith(".png")),
+                  key=lambda f: (order.index(Path(f).stem) if Path(f).stem in order else 99, f))
     md = [
         "# ldv demo", "",
         f"A {result.drive_s:.0f} s simulated drive (`{s.scenario}` scenario, `{s.imu}` IMU, "

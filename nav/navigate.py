@@ -131,7 +131,7 @@ class NavOptions:
     predict_dt_s: float = 0.1
     displacement_interval_s: float = 5.0
     gate_probability: float = 0.9999
-    zupt_sigma_mps: float = 0.005
+    zupt_sigma_mps: float = 0.001
     ldv_speed_sigma_rel: float = 1e-3
     ldv_speed_sigma_floor_mps: float = 2e-3
     ldv_cross_psd: float = 1e-5

@@ -55,8 +55,10 @@ import numpy as np
 
 from ldvsig.errors import InputError
 
-__all__ = ["RAW_DEFAULTS", "STANDARD_RATES_HZ", "alias_speed_mps", "auto_sample_rate",
+__all__ = ["RAW_DEFAULTS", "STANDARD_RATES_HZ", "LdvSpeed", "alias_speed_mps",
+           "auto_sample_rate",
            "dropout_intervals", "capture_folder", "write_raw_captures", "simulate_raw_drive",
+           "raw_drive_writer",
            "process_config_for", "check_captures", "track_from_captures", "with_track"]
 
 #: Defaults of the raw synthesis (SI units).
@@ -163,11 +165,57 @@ def _capture_seed(seed, i):
     return int(np.random.SeedSequence(int(seed), spawn_key=(0x1d5, i)).generate_state(1)[0])
 
 
+class LdvSpeed:
+    """The speed the LDV reads, ``(1 + e) s(t)``, as a picklable callable of drive time.
+
+    Parameters
+    ----------
+    traj : nav.trajectory.Trajectory
+    scale_error : float
+        True LDV scale error e.
+    """
+
+    def __init__(self, traj, scale_error=0.0):
+        self.traj = traj
+        self.scale_error = float(scale_error)
+
+    def __call__(self, t):
+        from .simulate_drive import ldv_speed_profile
+
+        return ldv_speed_profile(self.traj, t, scale_error=self.scale_error)
+
+
+class _Shifted:
+    """``speed(t + t0)``: a capture's speed profile in time since its first sample."""
+
+    def __init__(self, speed, t0):
+        self.speed, self.t0 = speed, float(t0)
+
+    def __call__(self, t):
+        return self.speed(np.asarray(t, float) + self.t0)
+
+
+def _worker_init(threads):
+    try:
+        import numba
+
+        numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+    except ImportError:  # pragma: no cover
+        pass
+
+
+def _write_one(path, kwargs):
+    from ldvsig.simulate import write_simulated_capture
+
+    info, _truth = write_simulated_capture(path, **kwargs)
+    return info
+
+
 def write_raw_captures(folder, speed, *, duration_s, sample_rate_hz, wavelength_m,
                        beam_angle_deg, capture_s=RAW_DEFAULTS["capture_s"],
                        rel_width=RAW_DEFAULTS["rel_width"], snr_db=RAW_DEFAULTS["snr_db"],
                        dropouts=(), seed=1, truth_rate_hz=RAW_DEFAULTS["truth_rate_hz"],
-                       progress=False):
+                       workers=1, progress=False):
     """Simulate the LDV's raw captures of ``[0, duration_s)`` into ``folder``, in time order.
 
     Parameters
@@ -193,6 +241,9 @@ def write_raw_captures(folder, speed, *, duration_s, sample_rate_hz, wavelength_
         Seed; capture ``i`` uses an independent child seed.
     truth_rate_hz : float
         Rate of each capture's /truth, Hz.
+    workers : int
+        Captures simulated at the same time, each in its own process (``speed`` must
+        then be picklable, e.g. :class:`LdvSpeed`); the files do not depend on it.
     progress : bool
         Progress bar on stderr.
 
@@ -201,8 +252,10 @@ def write_raw_captures(folder, speed, *, duration_s, sample_rate_hz, wavelength_
     list of (name, CaptureInfo)
         The captures written, in time order.
     """
+    import concurrent.futures
+    import multiprocessing
+
     from ldvsig.progress import progress_bar
-    from ldvsig.simulate import write_simulated_capture
 
     folder = Path(folder)
     capture_s = float(capture_s)
@@ -213,34 +266,51 @@ def write_raw_captures(folder, speed, *, duration_s, sample_rate_hz, wavelength_
     if n_total < 1:
         raise InputError("no samples to write", field="duration_s", value=duration_s)
     drops = np.asarray(dropouts, float).reshape(-1, 2)
-    out = []
+    jobs = []
+    for i, s0 in enumerate(range(0, n_total, n_per)):
+        n = min(n_per, n_total - s0)
+        t0 = s0 / sample_rate_hz
+        dur = n / sample_rate_hz
+        sel = (drops[:, 1] > t0) & (drops[:, 0] < t0 + dur)
+        local = [(max(a, t0) - t0, min(b, t0 + dur) - t0) for a, b in drops[sel]
+                 if min(b, t0 + dur) > max(a, t0)]
+        kw = dict(duration_s=dur, sample_rate_hz=sample_rate_hz, speed_mps=_Shifted(speed, t0),
+                  wavelength_m=wavelength_m, beam_angle_deg=beam_angle_deg,
+                  rel_width=rel_width, snr_db=snr_db, seed=_capture_seed(seed, i),
+                  start_time_s=t0, dropouts=local,
+                  truth_rate_hz=min(truth_rate_hz, sample_rate_hz))
+        jobs.append((f"capture_{i:03d}", folder / f"capture_{i:03d}.h5", kw))
+    workers = max(1, min(int(workers), len(jobs)))
+    out = {}
     bar = progress_bar(total=n_total / sample_rate_hz, desc="raw LDV captures", unit="s",
                        enabled=progress, bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} s "
                        "[{elapsed}<{remaining}]")
     try:
-        for i, s0 in enumerate(range(0, n_total, n_per)):
-            n = min(n_per, n_total - s0)
-            t0 = s0 / sample_rate_hz
-            dur = n / sample_rate_hz
-            sel = (drops[:, 1] > t0) & (drops[:, 0] < t0 + dur)
-            local = [(max(a, t0) - t0, min(b, t0 + dur) - t0) for a, b in drops[sel]
-                     if min(b, t0 + dur) > max(a, t0)]
-
-            def v_of(t, t0=t0):
-                return speed(np.asarray(t, float) + t0)
-
-            name = f"capture_{i:03d}"
-            info, _truth = write_simulated_capture(
-                folder / f"{name}.h5", duration_s=dur, sample_rate_hz=sample_rate_hz,
-                speed_mps=v_of, wavelength_m=wavelength_m, beam_angle_deg=beam_angle_deg,
-                rel_width=rel_width, snr_db=snr_db, seed=_capture_seed(seed, i),
-                start_time_s=t0, dropouts=local, truth_rate_hz=min(truth_rate_hz,
-                                                                   sample_rate_hz))
-            out.append((name, info))
-            bar.update(dur)
+        if workers == 1:
+            for name, path, kw in jobs:
+                out[name] = _write_one(path, kw)
+                bar.update(kw["duration_s"])
+        else:
+            # fresh interpreters (not fork: the parent may run numba / FFTW threads)
+            ctx = multiprocessing.get_context("spawn")
+            threads = max(1, (os.cpu_count() or 1) // workers)
+            with concurrent.futures.ProcessPoolExecutor(
+                    max_workers=workers, mp_context=ctx, initializer=_worker_init,
+                    initargs=(threads,)) as pool:
+                futs = {pool.submit(_write_one, path, kw): (name, kw) for name, path, kw
+                        in jobs}
+                try:
+                    for fut in concurrent.futures.as_completed(futs):
+                        name, kw = futs[fut]
+                        out[name] = fut.result()
+                        bar.update(kw["duration_s"])
+                except BaseException:
+                    for f in futs:
+                        f.cancel()
+                    raise
     finally:
         bar.close()
-    return out
+    return [(name, out[name]) for name, _, _ in jobs]
 
 
 def _link_captures(h5file, captures, rel_folder):
@@ -251,7 +321,8 @@ def _link_captures(h5file, captures, rel_folder):
 
 def simulate_raw_drive(path, *, scenario="short", sample_rate_hz=None,
                        capture_s=RAW_DEFAULTS["capture_s"], rel_width=RAW_DEFAULTS["rel_width"],
-                       snr_db=RAW_DEFAULTS["snr_db"], progress=False, **drive_kwargs):
+                       snr_db=RAW_DEFAULTS["snr_db"], workers=2, progress=False,
+                       **drive_kwargs):
     """Simulate a drive whose LDV record is raw captures, and write it atomically.
 
     The IMU, GNSS, /init and /truth are those of
@@ -271,6 +342,8 @@ def simulate_raw_drive(path, *, scenario="short", sample_rate_hz=None,
         Length of each capture file, s.
     rel_width, snr_db : float
         Speckle line relative width and full-band SNR, dB.
+    workers : int
+        Capture files simulated in parallel processes (the result does not depend on it).
     progress : bool
         Progress bars on stderr.
     **drive_kwargs
@@ -340,9 +413,7 @@ def simulate_raw_drive(path, *, scenario="short", sample_rate_hz=None,
                        np.zeros(0))
     folder = capture_folder(path)
 
-    def speed(t):
-        return ldv_speed_profile(traj, t, scale_error=scale_error)
-
+    speed = LdvSpeed(traj, scale_error)
     raw = dataclasses.replace(drive, ldv_track=None, attrs=attrs, truth_attrs=truth_attrs)
     with atomic_dir(folder) as tmp:
         mask = os.umask(0)
@@ -351,7 +422,7 @@ def simulate_raw_drive(path, *, scenario="short", sample_rate_hz=None,
         caps = write_raw_captures(tmp, speed, duration_s=traj.duration_s, sample_rate_hz=fs,
                                   wavelength_m=wl, beam_angle_deg=theta, capture_s=capture_s,
                                   rel_width=rel_width, snr_db=snr_db, dropouts=drops, seed=seed,
-                                  progress=progress)
+                                  workers=workers, progress=progress)
         # the links name the final folder (relative to the drive's folder), valid once the
         # folder is renamed just after the drive file is complete
         write_drive(path, raw, extra=lambda f: _link_captures(f, caps, folder.name))
@@ -362,6 +433,45 @@ def simulate_raw_drive(path, *, scenario="short", sample_rate_hz=None,
     except InputError:
         os.unlink(path)
         raise
+
+
+def raw_drive_writer(spec):
+    """The ``ldv simulate drive --raw [FS_HZ]`` writer: a drop-in for ``write_simulated_drive``.
+
+    Parameters
+    ----------
+    spec : str or float
+        ``"auto"`` (:func:`auto_sample_rate`) or the ADC sample rate, Hz.
+
+    Returns
+    -------
+    callable
+        ``writer(path, *, progress=False, **simulate_drive_kwargs) -> Drive`` writing the
+        raw drive (:func:`simulate_raw_drive`) and printing where its captures went.
+    """
+    if isinstance(spec, str) and spec.strip().lower() == "auto":
+        fs = None
+    else:
+        try:
+            fs = float(spec)
+        except (TypeError, ValueError):
+            raise InputError("expected a sample rate in Hz or 'auto'", field="--raw",
+                             value=spec) from None
+        if not (math.isfinite(fs) and fs > 0):
+            raise InputError("sample rate must be a positive number of Hz", field="--raw",
+                             value=spec)
+
+    def writer(path, *, progress=False, **kwargs):
+        drive = simulate_raw_drive(path, sample_rate_hz=fs, progress=progress, **kwargs)
+        caps = drive.ldv_captures
+        size = sum(Path(c.path).stat().st_size for c in caps)
+        print(f"{path}: raw LDV: {len(caps)} captures in {capture_folder(path)}/ "
+              f"({size / 2 ** 30:.2f} GiB), {caps[0].sample_rate_hz / 1e6:g} MS/s int16, "
+              f"{caps[0].wavelength_m * 1e9:g} nm, theta {caps[0].beam_angle_deg:g} deg; "
+              f"`ldv process` needs --max-speed {process_config_for(caps).max_speed_mps:g}")
+        return drive
+
+    return writer
 
 
 # --- processing ------------------------------------------------------------------------------

@@ -275,3 +275,32 @@ def test_on_the_speckle_simulator():
         assert 0.75 * bound < rms < 1.35 * bound, (method, rms, bound)
         assert np.mean(e.sigma_f_hz) == pytest.approx(rms, rel=0.3)
         assert np.mean(e.width_hz) == pytest.approx(sig, rel=0.02)
+
+
+def test_chirp_sigma_on_simulated_ramps():
+    """A 6 m/s^2 ramp at 89 deg: the line sweeps 2.7 kHz per 20 ms frame, 10 x its speckle
+    width; the centroid's error is the chirp term of chirp_sigma_hz, not the stationary
+    sigma."""
+    from ldvsig.estimators import chirp_sigma_hz
+    from ldvsig.simulate import frame_truth, simulate_capture
+
+    fs, n = 2.0e6, 40_000
+    w = Welch(fs, nperseg=2048)
+    kw = w.line_kwargs(n)
+    errs, pred, stat = [], [], []
+    for seed in range(3):
+        x, truth = simulate_capture(duration_s=0.5, sample_rate_hz=fs, speed_mps=("ramp", 4.0, 1.0),
+                                    f_shift_hz=300e3, snr_db=10.0, seed=seed, quantize=False,
+                                    beam_angle_deg=89.0)
+        ft = frame_truth(truth, rate_hz=fs / n)
+        p = w(x[: len(ft.t) * n].reshape(-1, n))
+        fl = noise_floor(p, n_averages=kw["n_averages"])
+        e = estimate_line(w.freqs_hz, p, floor=fl, band=(2e5, 5e5), **kw)
+        errs.append(e.f_hz - ft.f_line_hz)
+        pred.append(chirp_sigma_hz(ft.chirp_hz, ft.width_hz, n / fs))
+        stat.append(e.sigma_f_hz)
+    rms = np.sqrt(np.mean(np.concatenate(errs) ** 2))
+    total = np.sqrt(np.mean(np.concatenate(pred) ** 2 + np.concatenate(stat) ** 2))
+    assert rms > 1.5 * np.sqrt(np.mean(np.concatenate(stat) ** 2))  # stationary sigma: too small
+    assert 0.7 * total < rms < 1.3 * total
+    assert chirp_sigma_hz(1200.0, 1.0, 0.02) == pytest.approx(1200.0 / np.sqrt(12))

@@ -115,9 +115,10 @@ def test_acceleration_chirp_tracked(tmp_path):
                   volts_per_count=truth.attrs["volts_per_count"], **GEOM)
     track = process_capture(path, ProcessConfig())
     ft = frame_truth(truth, rate_hz=50.0)
-    _, z = _check_recovers_truth(track, ft, tol_sigmas=6.0)
+    _, z = _check_recovers_truth(track, ft)
     assert track.valid.all()
-    assert np.std(z) < 1.6
+    # honest sigma under acceleration: the chirp x speckle-fading term is included
+    assert 0.7 < np.std(z) < 1.4, np.std(z)
     assert np.all(np.diff(track.velocity_mps) > 0)
 
 

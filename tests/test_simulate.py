@@ -312,6 +312,17 @@ def test_flicker_noise_spectrum():
     np.testing.assert_allclose(sim._ar1_bank(w, al, be, s1),
                                sim._ar1_bank(w, al, be, s2, use_numba=False), rtol=1e-10)
     np.testing.assert_allclose(s1, s2, rtol=1e-10)
+    from ldvsig._kernels import interp_add
+
+    grid = np.random.default_rng(2).standard_normal(65)
+    o1, o2 = np.ones(64 * 16), np.ones(64 * 16)
+    interp_add(grid, 16, o1)
+    sim._interp_add_numpy(grid, 16, o2)
+    np.testing.assert_allclose(o1, o2, rtol=1e-12)
+    # the whole 1/f stage, numba against NumPy
+    f1 = sim._Flicker(plan).block(0, 5000)
+    f2 = sim._Flicker(plan).block(0, 5000, use_numba=False)
+    np.testing.assert_allclose(f1, f2, rtol=1e-5, atol=1e-7 * np.std(f2))
     white, _ = simulate_capture(**kw)
     pink, _ = simulate_capture(flicker_corner_hz=fc, **kw)
     f, p = signal.welch(pink.astype(float) - white, fs=FS, nperseg=1 << 16)

@@ -1,0 +1,186 @@
+"""The navigation driver on simulated drives: accuracy, LDV calibration, consistency, bad input,
+and the CLI."""
+
+import dataclasses
+
+import h5py
+import numpy as np
+import pytest
+from scipy.stats import chi2
+
+from ldvsig.errors import InputError
+from ldvsig.track import Track
+from nav.align import misalignment
+from nav.earth import enu_offset_m
+from nav.filter import FilterTuning
+from nav.imu_model import ImuSpec
+from nav.navigate import NavOptions, navigate
+from nav.rotations import euler_to_mat_nb
+from nav.simulate_drive import simulate_drive, write_simulated_drive
+
+SPEC = ImuSpec(name="test", gyro_bias_sigma_dph=0.01, gyro_arw_dpsh=0.002,
+               accel_bias_sigma_mg=0.1, accel_vrw_mpspsh=0.005)
+TUNING = FilterTuning(arw_deg_rt_h=0.002, vrw_mps_rt_h=0.005, gyro_bias_deg_h=0.01,
+                      gyro_bias_instability_deg_h=1e-5, accel_bias_mg=0.1,
+                      accel_bias_instability_mg=1e-5, ldv_scale_sigma=3e-3,
+                      ldv_yaw_sigma_deg=0.5, ldv_pitch_sigma_deg=0.5)
+
+
+def _truth_at(tr, t):
+    lla = np.column_stack([np.interp(t, tr["t"], tr["lla"][:, k]) for k in range(3)])
+    vel = np.column_stack([np.interp(t, tr["t"], tr["vel_enu"][:, k]) for k in range(3)])
+    return lla, vel
+
+
+@pytest.fixture(scope="module")
+def short_drive():
+    return simulate_drive("short", imu=SPEC, seed=11)
+
+
+@pytest.mark.parametrize("layout", ["paper14", "extended18"])
+def test_sins_ldv_short_drive_accuracy_and_calibration(short_drive, layout):
+    d = short_drive
+    run = navigate(d, options=NavOptions(mode="ins+ldv", layout=layout, tuning=TUNING,
+                                         smooth=True))
+    res = run.result
+    lla, _ = _truth_at(d.truth, res.t)
+    e = enu_offset_m(lla, res.lla_deg)
+    assert np.hypot(e[:, 0], e[:, 1]).max() < 1.0
+    ta = d.truth_attrs
+    dk = res.ldv_scale_error[-1] - ta["ldv_scale_error"]
+    dy = res.ldv_mount_yaw_rad[-1] - ta["ldv_mount_yaw_rad"]
+    assert abs(dk) < 4 * res.ldv_scale_error_sigma[-1] and abs(dk) < 2e-4
+    assert abs(dy) < 4 * res.ldv_mount_yaw_rad_sigma[-1] and abs(dy) < 2e-4
+    if layout == "extended18":
+        dp = res.ldv_mount_pitch_rad[-1] - ta["ldv_mount_pitch_rad"]
+        assert abs(dp) < 4 * res.ldv_mount_pitch_rad_sigma[-1]
+        assert np.abs(e[:, 2]).max() < 0.5          # height is aided
+    # the smoothed solution is at least as good and carries the same layout
+    es = enu_offset_m(_truth_at(d.truth, run.smoothed.t)[0], run.smoothed.lla_deg)
+    assert np.hypot(es[:, 0], es[:, 1]).max() <= np.hypot(e[:, 0], e[:, 1]).max() + 0.05
+    g = run.stats["gates"]
+    assert g["ldv_velocity"]["accepted"] > 100 and g["zupt"]["accepted"] >= 59
+
+
+def test_displacement_update_calibrates(short_drive):
+    d = short_drive
+    run = navigate(d, options=NavOptions(mode="ins+ldv", ldv_update="displacement",
+                                         displacement_interval_s=3.0, tuning=TUNING))
+    res = run.result
+    ta = d.truth_attrs
+    assert abs(res.ldv_scale_error[-1] - ta["ldv_scale_error"]) < 2e-4
+    assert abs(res.ldv_mount_yaw_rad[-1] - ta["ldv_mount_yaw_rad"]) < 2e-4
+    assert run.stats["gates"]["ldv_displacement"]["accepted"] >= 30
+
+
+def test_pure_ins_fine_alignment_matches_earth_rate_theory():
+    """Static fine alignment leaves the heading error -eps_E / (Omega cos L)."""
+    from nav.align import predicted_alignment_errors
+
+    spec = ImuSpec(name="bias", gyro_bias_dph=(0.02, -0.03, 0.01), accel_bias_mg=(0.1, 0.1, 0))
+    d = simulate_drive("paper", imu=spec, seed=1, duration_s=320.0)
+    run = navigate(d, options=NavOptions(mode="ins", tuning=dataclasses.replace(
+        TUNING, gyro_bias_deg_h=0.05, accel_bias_mg=0.2)))
+    a = run.alignment
+    k = np.argmin(np.abs(d.truth["t"] - a["alignment_t"]))
+    c_true = euler_to_mat_nb(*np.radians(d.truth["att_deg"][k]))
+    c_est = euler_to_mat_nb(*np.radians(a["alignment_euler_deg"]))
+    phi = misalignment(c_est, c_true)
+    theory = predicted_alignment_errors(np.radians(np.array(spec.gyro_bias_dph)) / 3600,
+                                        np.array(spec.accel_bias_mg) * 9.80665e-3,
+                                        np.radians(d.init["lat_deg"]), mat_nb=c_true)
+    # heading: the gyro term dominates; the filter reaches it within 15 %
+    assert phi[2] == pytest.approx(theory.heading, rel=0.15)
+    np.testing.assert_allclose(phi[:2], theory.level, atol=2e-5)
+    assert run.result.ldv_scale_error is None          # pure INS writes no LDV estimates
+
+
+def test_nees_monte_carlo_short_drives():
+    """NEES of level, horizontal velocity and the LDV states within chi-square bounds."""
+    n_runs = 20
+    nees = []
+    for seed in range(n_runs):
+        rng = np.random.default_rng(100 + seed)
+        d = simulate_drive("short", imu=SPEC, seed=seed, ldv_dropout_rate_hz=0.0,
+                           ldv_scale_error=rng.normal(0, 3e-3),
+                           ldv_mount_yaw_deg=rng.normal(0, 0.5),
+                           ldv_mount_pitch_deg=rng.normal(0, 0.5))
+        run = navigate(d, options=NavOptions(mode="ins+ldv", layout="paper14", tuning=TUNING,
+                                             ldv_cross_psd=1e-8))
+        r = run.result
+        k = np.argmin(np.abs(d.truth["t"] - r.t[-1]))
+        phi = misalignment(euler_to_mat_nb(*np.radians(r.att_deg[-1])),
+                           euler_to_mat_nb(*np.radians(d.truth["att_deg"][k])))
+        err = np.array([phi[0], phi[1], *(r.vel_enu[-1, :2] - d.truth["vel_enu"][k, :2]),
+                        r.ldv_scale_error[-1] - d.truth_attrs["ldv_scale_error"],
+                        r.ldv_mount_yaw_rad[-1] - d.truth_attrs["ldv_mount_yaw_rad"]])
+        sig = np.array([*np.radians(r.extra["att_sigma_deg"][-1, :2]),
+                        *r.extra["vel_sigma_mps"][-1, :2], r.ldv_scale_error_sigma[-1],
+                        r.ldv_mount_yaw_rad_sigma[-1]])
+        nees.append(np.sum((err / sig) ** 2))
+    dof = 6
+    lo, hi = chi2.ppf(0.005, n_runs * dof) / n_runs, chi2.ppf(0.995, n_runs * dof) / n_runs
+    assert lo < np.mean(nees) < hi
+
+
+def _with_track(drive, **changes):
+    tr = drive.ldv_track
+    kw = {f.name: getattr(tr, f.name) for f in dataclasses.fields(tr)}
+    kw.update(changes)
+    return dataclasses.replace(drive, ldv_track=Track(**kw))
+
+
+def test_bad_ldv_tracks(short_drive):
+    d = short_drive
+    o = NavOptions(mode="ins+ldv", tuning=TUNING)
+    with pytest.raises(InputError, match="no valid frames"):
+        navigate(_with_track(d, valid=np.zeros(len(d.ldv_track.t), bool)), options=o)
+    with pytest.raises(InputError, match="do not overlap"):
+        navigate(_with_track(d, t=d.ldv_track.t + 1e4), options=o)
+    with pytest.raises(InputError, match="run `ldv process` first"):
+        navigate(dataclasses.replace(d, ldv_track=None, ldv_captures=["x"]), options=o)
+    with pytest.raises(InputError, match="in-motion alignment needs the LDV"):
+        navigate(d, options=NavOptions(mode="ins", in_motion=True, tuning=TUNING))
+
+
+def test_long_ldv_gap_coasts_and_is_reported(short_drive):
+    d = short_drive
+    t = d.ldv_track.t
+    valid = d.ldv_track.valid & ~((t > 100) & (t < 115))
+    run = navigate(_with_track(d, valid=valid), options=NavOptions(mode="ins+ldv",
+                                                                   tuning=TUNING))
+    a = run.result.attrs
+    assert a["ldv_long_gaps"] >= 1 and a["ldv_longest_gap_s"] > 14.0
+    assert a["ldv_coast_s"] >= 14.0
+    lla, _ = _truth_at(d.truth, run.result.t)
+    e = enu_offset_m(lla, run.result.lla_deg)
+    assert np.hypot(e[:, 0], e[:, 1]).max() < 2.0
+
+
+def test_cli_navigate_writes_the_spec_nav(tmp_path):
+    from nav.cli import main
+
+    drive = tmp_path / "d.h5"
+    write_simulated_drive(drive, scenario="short", imu="paper-residual", seed=3)
+    out = tmp_path / "nav.h5"
+    with pytest.raises(SystemExit) as ex:
+        main(["navigate", str(drive), "-o", str(out), "--mode", "ins+ldv", "--smooth"])
+    assert ex.value.code == 0
+    with h5py.File(out, "r") as f:
+        g = f["nav"]
+        n = len(g["t"])
+        for name in ("lla", "vel_enu", "att_deg", "gyro_bias_radps", "accel_bias_mps2",
+                     "ldv_scale_error", "ldv_scale_error_sigma", "ldv_mount_yaw_rad",
+                     "ldv_mount_yaw_rad_sigma"):
+            assert g[name].shape[0] == n
+        assert g.attrs["mode"] == "ins+ldv" and "Kalman" in g.attrs["description"]
+        assert "nav_filtered" in f
+        assert np.all(np.diff(g["t"][()]) > 0) and np.median(np.diff(g["t"][()])) <= 1.0
+    # bad input: exit status 2, nothing written
+    bad = tmp_path / "bad.h5"
+    with h5py.File(bad, "w") as f:
+        f.create_dataset("x", data=1)
+    out2 = tmp_path / "nav2.h5"
+    with pytest.raises(SystemExit) as ex:
+        main(["navigate", str(bad), "-o", str(out2)])
+    assert ex.value.code == 2 and not out2.exists()
