@@ -40,10 +40,11 @@ def run(profile, n_seeds, *, fit_offset=False):
         err = c.scale_error - sim.truth["scale_error"]
         rows.append((err, c.sigmas["scale_error"], c.extra["scale_error_sigma_bootstrap"], lim,
                      naive(sim) - sim.truth["scale_error"],
-                     c.extra["time_offset_s"] - sim.truth["delay_s"]))
+                     c.extra["time_offset_s"] - sim.truth["delay_s"],
+                     c.extra["time_offset_sigma_s"]))
     dt = (time.perf_counter() - t0) / n_seeds
     a = np.array(rows)
-    err, s_cov, s_boot, lim, err_naive, dtau = a.T
+    err, s_cov, s_boot, lim, err_naive, dtau, s_tau = a.T
     name = profile + (" +offset" if fit_offset else "")
     print(f"{name:16s} n={n_seeds}  {dt * 1e3:.0f} ms/fit")
     print(f"  rms error / limit            {np.sqrt(np.mean((err / lim) ** 2)):6.3f}   "
@@ -57,8 +58,8 @@ def run(profile, n_seeds, *, fit_offset=False):
         z = np.abs(err / s)
         print(f"  coverage {label:11s}  within 1 sigma {np.mean(z < 1) * 100:5.1f} % (68.3)  "
               f"within 2 sigma {np.mean(z < 2) * 100:5.1f} % (95.4)")
-    print(f"  time offset error            rms {np.sqrt(np.mean(dtau ** 2)) * 1e3:.3f} ms "
-          f"(frame 20 ms, reference sample 10 ms)")
+    print(f"  time offset error            rms {np.sqrt(np.mean(dtau ** 2)) * 1e3:.3f} ms, "
+          f"reported sigma {np.median(s_tau) * 1e3:.3f} ms (frame 20 ms, reference 10 ms)")
 
 
 if __name__ == "__main__":

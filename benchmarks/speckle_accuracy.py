@@ -77,6 +77,9 @@ def _cell(snr_db, rel, seconds, seed, estimators):
         good = quality_ok(res.f_hz, res.width_hz, res.snr_db, res.detection, res.ok,
                           min_snr_db=cfg.min_snr_db, min_detection=cfg.min_detection,
                           max_rel_width=cfg.max_rel_width)
+        if not good.any():
+            out[est] = (float("nan"), float("nan"), 0.0)
+            continue
         err = (res.f_hz - ft.f_line_hz)[good]
         rms = 100 * float(np.sqrt(np.mean(err ** 2))) / float(np.mean(ft.f_line_hz))
         z = err / res.sigma_f_hz[good]

@@ -1,6 +1,6 @@
 """Throughput of ``ldv process`` at 20 MS/s: Ms/s, vs a bare FFT pass, vs real time, memory.
 
-Run: ``python benchmarks/throughput.py [--duration 30] [--workers 2]``
+Run: ``python benchmarks/throughput.py [--duration 10] [--workers 2] [--repeat 2]``
 
 Simulates (once, cached in /tmp/ldv-bench/) a realistic capture: 1550 nm, theta = 80 deg,
 20 -> 28 m/s ramp (f_D 4.5 - 6.3 MHz), 0.5 % line, -10 dB, a 0.5 s dropout, int16 at
@@ -14,7 +14,8 @@ child's peak resident memory (``os.wait4`` rusage), and compares with
   Welch must do);
 * real time (capture duration / wall time).  Target: >= 5x real time, < 1 GiB.
 
-Prints the machine's load average too: other jobs on the 2 cores slow everything.
+Each timing is the best of ``--repeat`` runs.  Prints the machine's load average too:
+other jobs on the 2 cores slow everything.
 """
 
 from __future__ import annotations
@@ -97,7 +98,7 @@ def _accuracy(capture, track_path):
     tr = load_track(track_path)
     ft = frame_truth(read_truth(capture), rate_hz=tr.rate_hz)
     clear = ft.dropout_fraction == 0
-    inside = ft.dropout_fraction >= 1
+    inside = ft.dropout_fraction > 1 - 1e-9
     v = tr.valid & clear
     rel = (tr.velocity_mps[v] - ft.velocity_mps[v]) / ft.velocity_mps[v]
     return (100 * float(np.sqrt(np.mean(rel ** 2))), 100 * float(tr.valid[clear].mean()),
@@ -106,22 +107,24 @@ def _accuracy(capture, track_path):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--duration", type=float, default=30.0, help="capture length, s (>= 10)")
+    ap.add_argument("--duration", type=float, default=10.0, help="capture length, s (>= 10)")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--repeat", type=int, default=2, help="runs of each timing (best kept)")
     args = ap.parse_args()
     big = _capture(args.duration)
     small = _capture(2.0)
     out = BENCH / "track.h5"
     print(f"load average before: {os.getloadavg()[0]:.2f} (2 cores)")
-    w_small, rss_small, _ = _run_ldv(small, BENCH / "track_small.h5", args.workers)
-    w_big, rss_big, cpu_big = _run_ldv(big, out, args.workers)
+    w_small, rss_small, _ = min(_run_ldv(small, BENCH / "track_small.h5", args.workers)
+                                for _ in range(args.repeat))
+    w_big, rss_big, cpu_big = min(_run_ldv(big, out, args.workers) for _ in range(args.repeat))
     from ldvsig.track import load_track
 
     tr = load_track(out)
     nperseg = int(tr.attrs["nperseg"])
     step = nperseg - int(round(float(tr.attrs["overlap"]) * nperseg))
-    f_wall, f_cpu = _bare_fft(big, nperseg, nperseg)
-    o_wall, o_cpu = _bare_fft(big, nperseg, step)
+    f_wall, f_cpu = min(_bare_fft(big, nperseg, nperseg) for _ in range(args.repeat))
+    o_wall, o_cpu = min(_bare_fft(big, nperseg, step) for _ in range(args.repeat))
     n = args.duration * FS
     steady = (w_big - w_small) / (args.duration - 2.0)
     rms, valid_pct, valid_in, n_in = _accuracy(big, out)

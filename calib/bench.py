@@ -825,13 +825,42 @@ def calibrate_bench(t_ref, reference_mps, track, *, time_offset="auto", fit_offs
                           observable=not _speed_is_constant(v_ref)[0],
                           lags_s=np.empty(0), corr=np.empty(0))
     tau = tofs.offset_s
-    vr = reference_at(tl, t_ref, v_ref, offset_s=tau)
-    inside = np.isfinite(vr)
-    if inside.sum() < MIN_FRAMES:
-        raise InputError(f"no overlap between reference times [{t_ref[0]:.6g}, "
-                         f"{t_ref[-1]:.6g}] s and LDV times shifted by {tau:.4g} s",
-                         path=path, field="/bench/t", value=int(inside.sum()))
-    t_use, v_use, r_use = tl[inside], vl[inside], vr[inside]
+    dv_ref = np.gradient(v_ref, t_ref)
+
+    def select(tau):
+        vr = reference_at(tl, t_ref, v_ref, offset_s=tau)
+        inside = np.isfinite(vr)
+        if inside.sum() < MIN_FRAMES:
+            raise InputError(f"no overlap between reference times [{t_ref[0]:.6g}, "
+                             f"{t_ref[-1]:.6g}] s and LDV times shifted by {tau:.4g} s",
+                             path=path, field="/bench/t", value=int(inside.sum()))
+        return inside, vr[inside]
+
+    inside, r_use = select(tau)
+    if isinstance(time_offset, str):
+        # Gauss-Newton refinement of tau on the robust fit's residuals (the correlation
+        # peak is not the least-squares optimum once the parabola's bias matters)
+        for _ in range(2):
+            fit0 = fit_scale(r_use, vl[inside], sigma_mps=sl[inside], fit_offset=fit_offset,
+                             loss=loss, n_bootstrap=0, path=path)
+            slope = (1.0 + fit0.scale_error) * reference_at(tl[inside], t_ref, dv_ref,
+                                                            offset_s=tau)
+            wgt = fit0.robust_weight / fit0.sigma_mps ** 2
+            ok_s = np.isfinite(slope)
+            den = float(np.sum(wgt[ok_s] * slope[ok_s] ** 2))
+            if den <= 0:
+                break
+            step = float(np.sum(wgt[ok_s] * slope[ok_s] * fit0.residual_mps[ok_s])) / den
+            step = float(np.clip(step, -2.0 * (tofs.lags_s[1] - tofs.lags_s[0])
+                                 if tofs.lags_s.size > 1 else -1e-3,
+                                 2.0 * (tofs.lags_s[1] - tofs.lags_s[0])
+                                 if tofs.lags_s.size > 1 else 1e-3))
+            tau += step
+            inside, r_use = select(tau)
+            if abs(step) < 1e-7:
+                break
+        tofs = dataclasses.replace(tofs, offset_s=tau)
+    t_use, v_use = tl[inside], vl[inside]
     fit = fit_scale(r_use, v_use, sigma_mps=sl[inside], fit_offset=fit_offset, loss=loss,
                     n_bootstrap=n_bootstrap, seed=seed, path=path)
     e = fit.scale_error
@@ -848,8 +877,17 @@ def calibrate_bench(t_ref, reference_mps, track, *, time_offset="auto", fit_offs
     corrected = (v_use - fit.offset_mps) / (1.0 + e)
     resid = corrected - r_use
     lin = linearity(t_use, r_use, resid, plateaus=plateaus, weight=fit.robust_weight > 0)
+    # Cramer-Rao-type 1-sigma of tau: the residual noise against the reference's slope
+    sig_tau = float("nan")
+    if tofs.observable and isinstance(time_offset, str):
+        slope = (1.0 + e) * reference_at(t_use, t_ref, dv_ref, offset_s=tau)
+        keep = (fit.robust_weight > 0) & np.isfinite(slope)
+        info = float(np.sum((slope[keep] / (fit.sigma_mps[keep] * fit.scale_mad)) ** 2))
+        if info > 0:
+            sig_tau = fit.autocorr_inflation / math.sqrt(info)
     extra = {
         "time_offset_s": float(tau),
+        "time_offset_sigma_s": sig_tau,
         "time_offset_observable": bool(tofs.observable),
         "time_offset_peak_corr": tofs.peak_corr,
         "scale_error_sigma_iid": float(math.sqrt(fit.cov_iid[0, 0])),

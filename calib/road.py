@@ -227,11 +227,16 @@ class RoadResult:
         source : str, keyword-only
         extra : dict, optional, keyword-only
             Merged into the calibration's extra fields.
+
+        A pitch that was not estimated (``estimate_pitch=False``) is written as
+        ``mount_pitch_deg = None`` (the user's nominal value stays in force).
         """
         e = self.scale_error
+        has_pitch = math.isfinite(self.sigma_dpitch_rad)
         sig = {"scale_error": self.sigma_scale_error,
-               "mount_yaw_deg": math.degrees(self.sigma_dyaw_rad),
-               "mount_pitch_deg": math.degrees(self.sigma_dpitch_rad)}
+               "mount_yaw_deg": math.degrees(self.sigma_dyaw_rad)}
+        if has_pitch:
+            sig["mount_pitch_deg"] = math.degrees(self.sigma_dpitch_rad)
         k = None
         if k0 is not None and math.isfinite(k0):
             k = k0 / (1.0 + e)
@@ -242,7 +247,7 @@ class RoadResult:
              "scale_error_sigma_external": _none(self.sigma_external[0]),
              "mount_yaw_sigma_internal_arcsec": float(self.sigma_internal[1] / _ARCSEC),
              "mount_yaw_sigma_external_arcsec": _none(self.sigma_external[1] / _ARCSEC),
-             "mount_pitch_sigma_internal_arcsec": float(self.sigma_internal[2] / _ARCSEC),
+             "mount_pitch_sigma_internal_arcsec": _none(self.sigma_internal[2] / _ARCSEC),
              "mount_pitch_sigma_external_arcsec": _none(self.sigma_external[2] / _ARCSEC),
              "nominal_mount_yaw_deg": math.degrees(self.nominal_yaw_rad),
              "nominal_mount_pitch_deg": math.degrees(self.nominal_pitch_rad),
@@ -250,7 +255,8 @@ class RoadResult:
         x.update(extra or {})
         return Calibration(scale_error=e, scale_factor_mps_per_hz=k,
                            mount_yaw_deg=math.degrees(self.mount_yaw_rad),
-                           mount_pitch_deg=math.degrees(self.mount_pitch_rad), sigmas=sig,
+                           mount_pitch_deg=math.degrees(self.mount_pitch_rad) if has_pitch
+                           else None, sigmas=sig,
                            method=f"road-{self.method}", source=str(source), extra=x)
 
 

@@ -155,9 +155,9 @@ def _warm():  # pragma: no cover - convenience for benchmarks
 __all__ += ["synth_speckle_block", "add_noise_quantize"]
 
 
-@numba.njit(cache=True, nogil=True, parallel=True)
-def synth_speckle_block(n, m, fs, k, x_c, v_c, phi_c, g_c, field, j0, inv_dx, w_shift, psi0,
-                        amp, out):
+@numba.njit(cache=True, nogil=True, parallel=True, fastmath=True)
+def synth_speckle_block(n, m, fs, k, x_c, v_c, phi_c, g_c, field_re, field_im, j0, inv_dx,
+                        w_shift, psi0, amp, out):
     """Speckle signal ``amp g Re{a(x) exp(j phase)}`` for ``n`` samples into ``out``.
 
     The speed is piecewise linear between control points every ``m`` samples
@@ -165,34 +165,40 @@ def synth_speckle_block(n, m, fs, k, x_c, v_c, phi_c, g_c, field, j0, inv_dx, w_
     ``d = v_i tau + (v_{i+1} - v_i) tau^2 / (2 h)`` (``h = m / fs``), the
     position ``x = x_c[i] + d`` (m) and the carrier phase
     ``phi_c[i] + k d + psi0 + w_shift s`` (rad; ``k = 4 pi cos(theta) / lambda``,
-    rad/m).  The complex speckle ``field`` (grid step ``1 / inv_dx`` m, first
-    point at grid index ``j0``) is interpolated at ``x`` with a Catmull-Rom
-    cubic; the gain ``g_c`` is linear between control points.
+    rad/m).  The complex speckle field (``field_re + j field_im``, grid step
+    ``1 / inv_dx`` m, first point at grid index ``j0``, covering every ``x``
+    with 3 points to spare) is interpolated at ``x`` with a Catmull-Rom cubic;
+    the gain ``g_c`` is linear between control points.
 
-    The phase is quadratic in the sample index within a control interval, so
-    ``exp(j phase)`` is advanced by a second-order complex recursion (three
-    exponentials per interval, re-anchored exactly at every control point)
-    instead of a sine and cosine per sample.  Parallel over control intervals.
+    Position and phase are quadratic in the sample index within a control
+    interval: the position is evaluated as a polynomial, ``exp(j phase)`` by a
+    second-order complex recursion (three sine/cosine pairs per interval,
+    re-anchored exactly at every control point) instead of a sine and cosine
+    per sample.  Parallel over control intervals.
     """
     h = m / fs
     n_int = (n + m - 1) // m
     for i in numba.prange(n_int):
         q_end = min(m, n - i * m)
         dv = v_c[i + 1] - v_c[i]
-        # phase(q) = A + B q + C q^2 for sample s = i m + q
+        # phase(q) = A + B q + C q^2 and grid position u(q) = u0 + u1 q + u2 q^2, s = i m + q
         a_ph = phi_c[i] + psi0 + w_shift * (i * m)
         b_ph = k * v_c[i] / fs + w_shift
         c_ph = 0.5 * k * dv / (h * fs * fs)
-        z = np.exp(1j * a_ph)
-        r = np.exp(1j * (b_ph + c_ph))
-        c2 = np.exp(1j * (2.0 * c_ph))
+        zr = np.cos(a_ph)
+        zi = np.sin(a_ph)
+        rr = np.cos(b_ph + c_ph)
+        ri = np.sin(b_ph + c_ph)
+        cr = np.cos(2.0 * c_ph)
+        ci = np.sin(2.0 * c_ph)
+        u0 = x_c[i] * inv_dx - j0
+        u1 = v_c[i] / fs * inv_dx
+        u2 = 0.5 * dv / (h * fs * fs) * inv_dx
         g0 = g_c[i]
         dg = (g_c[i + 1] - g0) / m
         for q in range(q_end):
-            tau = q / fs
-            x = x_c[i] + v_c[i] * tau + 0.5 * dv * tau * tau / h
-            u = x * inv_dx - j0
-            j = int(np.floor(u))
+            u = u0 + (u1 + u2 * q) * q
+            j = int(u)                      # u > 0: truncation is floor
             mu = u - j
             mu2 = mu * mu
             mu3 = mu2 * mu
@@ -200,22 +206,29 @@ def synth_speckle_block(n, m, fs, k, x_c, v_c, phi_c, g_c, field, j0, inv_dx, w_
             w1 = 0.5 * (2.0 - 5.0 * mu2 + 3.0 * mu3)
             w2 = 0.5 * (mu + 4.0 * mu2 - 3.0 * mu3)
             w3 = 0.5 * (-mu2 + mu3)
-            a = w0 * field[j - 1] + w1 * field[j] + w2 * field[j + 1] + w3 * field[j + 2]
-            out[i * m + q] = amp * (g0 + dg * q) * (a.real * z.real - a.imag * z.imag)
-            z = z * r
-            r = r * c2
+            ar = (w0 * field_re[j - 1] + w1 * field_re[j] + w2 * field_re[j + 1]
+                  + w3 * field_re[j + 2])
+            ai = (w0 * field_im[j - 1] + w1 * field_im[j] + w2 * field_im[j + 1]
+                  + w3 * field_im[j + 2])
+            out[i * m + q] = amp * (g0 + dg * q) * (ar * zr - ai * zi)
+            t = zr * rr - zi * ri
+            zi = zr * ri + zi * rr
+            zr = t
+            t = rr * cr - ri * ci
+            ri = rr * ci + ri * cr
+            rr = t
 
 
-@numba.njit(cache=True, nogil=True, parallel=True)
+@numba.njit(cache=True, nogil=True)
 def add_noise_quantize(y, w, sigma, dc, inv_vpc, out):
-    """``out = clip(rint((y + sigma w + dc) inv_vpc), -32768, 32767)`` as int16.
+    """``out = clip(floor((y + sigma w + dc) inv_vpc + 1/2), -32768, 32767)`` as int16.
 
-    Returns the number of samples that were clipped.  NumPy twin:
-    ``ldvsig.simulate._add_noise_quantize_numpy``.
+    Rounds to the nearest count (halves up) and returns the number of clipped
+    samples.  NumPy twin: ``ldvsig.simulate._add_noise_quantize_numpy``.
     """
     n_clip = 0
-    for s in numba.prange(y.shape[0]):
-        q = np.rint((y[s] + sigma * w[s] + dc) * inv_vpc)
+    for s in range(y.shape[0]):
+        q = np.floor((y[s] + sigma * w[s] + dc) * inv_vpc + 0.5)
         if q > 32767.0:
             q = 32767.0
             n_clip += 1
@@ -250,7 +263,7 @@ def ar1_bank(w, alpha, beta, state, out):
 __all__ += ["interp_add"]
 
 
-@numba.njit(cache=True, nogil=True, parallel=True)
+@numba.njit(cache=True, nogil=True)
 def interp_add(grid, dec, out):
     """``out[s] += grid[i] + (grid[i + 1] - grid[i]) (s - i dec) / dec`` with ``i = s // dec``.
 
@@ -260,6 +273,9 @@ def interp_add(grid, dec, out):
     """
     n = out.shape[0]
     inv = 1.0 / dec
-    for s in numba.prange(n):
-        i = s // dec
-        out[s] += grid[i] + (grid[i + 1] - grid[i]) * ((s - i * dec) * inv)
+    for i in range((n + dec - 1) // dec):
+        g0 = grid[i]
+        dg = (grid[i + 1] - g0) * inv
+        base = i * dec
+        for r in range(min(dec, n - base)):
+            out[base + r] += g0 + dg * r

@@ -263,13 +263,15 @@ class CaptureReader:
             raise InputError(f"non-finite sample at index {start + k}", path=self.info.path,
                              field=self._field(), value=float(raw[k]))
 
-    def read(self, start, count):
+    def read(self, start, count, *, out=None):
         """Samples ``start .. start+count-1`` as float32 volts.
 
         Parameters
         ----------
         start, count : int
             First sample index and number of samples; must lie inside the capture.
+        out : ndarray of float32, shape (count,), optional
+            Buffer to fill (avoids an allocation per chunk).
 
         Returns
         -------
@@ -284,12 +286,21 @@ class CaptureReader:
             gives the sample index).
         """
         raw = self.read_raw(start, count)
-        out = raw.astype(np.float32, copy=not raw.flags.writeable or raw.base is not None)
+        if out is not None:
+            if out.shape != (int(count),) or out.dtype != np.float32:
+                raise ValueError(f"out must be float32 of shape ({count},), got {out.dtype} "
+                                 f"{out.shape}")
+            if self._scale is not None:
+                np.multiply(raw, self._scale, out=out, casting="unsafe")
+            else:
+                out[...] = raw
+            return out
+        res = raw.astype(np.float32, copy=not raw.flags.writeable or raw.base is not None)
         if self._scale is not None:
-            out *= self._scale
-        return out
+            res *= self._scale
+        return res
 
-    def iter_chunks(self, chunk_samples, *, overlap=0, start=0, stop=None):
+    def iter_chunks(self, chunk_samples, *, overlap=0, start=0, stop=None, progress=False):
         """Stream the capture in chunks of float32 volts.
 
         Chunk ``k`` begins at ``start + k * (chunk_samples - overlap)`` and holds
@@ -304,6 +315,8 @@ class CaptureReader:
             Samples shared by consecutive chunks (default 0).
         start, stop : int, optional
             Sample range to stream (default: the whole capture).
+        progress : bool, optional
+            Show a progress bar (samples).
 
         Yields
         ------
@@ -318,12 +331,17 @@ class CaptureReader:
         stop = n if stop is None else min(int(stop), n)
         step = chunk_samples - overlap
         i = int(start)
-        while i < stop:
-            m = min(chunk_samples, stop - i)
-            yield i, self.read(i, m)
-            if i + m >= stop:
-                break
-            i += step
+        from .progress import progress_bar
+
+        with progress_bar(total=max(stop - i, 0), desc=Path(self.info.path).name, unit="S",
+                          unit_scale=True, enabled=progress) as bar:
+            while i < stop:
+                m = min(chunk_samples, stop - i)
+                yield i, self.read(i, m)
+                bar.update(min(step, m) if i + m < stop else m)
+                if i + m >= stop:
+                    break
+                i += step
 
 
 # --- opening ---------------------------------------------------------------------------------
@@ -368,7 +386,7 @@ def _h5_file(path):
     try:
         return h5py.File(p, "r")
     except OSError as e:
-        msg = str(e).split("(")[0].strip().rstrip(",")
+        msg = " ".join(str(e).split())[:160]
         raise InputError(f"not a readable HDF5 file (truncated or corrupt?): {msg}",
                          path=p) from None
 
@@ -703,6 +721,8 @@ class CaptureWriter:
         HDF5 group (default ``"/capture"``).
     attrs : dict, optional
         Extra attributes (HDF5 group attributes / ``ldv:`` SigMF fields / JSON keys).
+    compression : {None, "lzf", "gzip"}, optional
+        HDF5 chunk compression (default None: fastest to write and read).
 
     Notes
     -----
@@ -713,7 +733,8 @@ class CaptureWriter:
     """
 
     def __init__(self, path, *, sample_rate_hz, start_time_s, wavelength_m, beam_angle_deg,
-                 volts_per_count=None, format=None, dtype=None, group="/capture", attrs=None):
+                 volts_per_count=None, format=None, dtype=None, group="/capture", attrs=None,
+                 compression=None):
         self.path = Path(path)
         self.format = format or capture_format(path)
         if self.format not in ("hdf5", "sigmf", "npy"):
@@ -729,6 +750,10 @@ class CaptureWriter:
             self._attrs["volts_per_count"] = vpc
         self._extra = dict(attrs or {})
         self.group = group
+        if compression not in (None, "lzf", "gzip"):
+            raise InputError("compression must be None, 'lzf' or 'gzip'", field="compression",
+                             value=compression)
+        self._compression = compression
         self._dtype = None if dtype is None else np.dtype(dtype)
         if self._dtype is not None:
             _check_dtype(self._dtype, path=path, field="dtype")
@@ -788,7 +813,7 @@ class CaptureWriter:
         if self.format == "hdf5":
             g = self.h5.require_group(self.group)
             self._ds = g.create_dataset("adc", shape=(0,), maxshape=(None,), dtype=self._dtype,
-                                        chunks=(_H5_CHUNK,))
+                                        chunks=(_H5_CHUNK,), compression=self._compression)
             for k, v in {**self._attrs, **self._extra}.items():
                 g.attrs[k] = v
         elif self.format == "npy":
@@ -914,7 +939,7 @@ def _jsonable(v):
 
 def write_capture(path, adc, *, sample_rate_hz, start_time_s, wavelength_m, beam_angle_deg,
                   volts_per_count=None, format=None, group="/capture", attrs=None,
-                  block_samples=1 << 22) -> CaptureInfo:
+                  compression=None, block_samples=1 << 22) -> CaptureInfo:
     """Write a whole capture atomically.
 
     Parameters
@@ -924,7 +949,7 @@ def write_capture(path, adc, *, sample_rate_hz, start_time_s, wavelength_m, beam
     adc : array_like, shape (n,)
         Samples: int16 counts, or float (stored as float32).
     sample_rate_hz, start_time_s, wavelength_m, beam_angle_deg, volts_per_count, format, group,
-    attrs
+    attrs, compression
         As for :class:`CaptureWriter` (Hz, s, m, deg, V/count).
     block_samples : int, optional
         Samples per write.
@@ -942,7 +967,7 @@ def write_capture(path, adc, *, sample_rate_hz, start_time_s, wavelength_m, beam
     with CaptureWriter(path, sample_rate_hz=sample_rate_hz, start_time_s=start_time_s,
                        wavelength_m=wavelength_m, beam_angle_deg=beam_angle_deg,
                        volts_per_count=volts_per_count, format=format, group=group,
-                       attrs=attrs) as w:
+                       attrs=attrs, compression=compression) as w:
         for i in range(0, adc.size, block_samples):
             w.append(adc[i:i + block_samples])
     return w.info

@@ -85,9 +85,12 @@ def _register_process(sub):
     p.add_argument("--nperseg", type=int, default=None, help="Welch segment, samples (auto)")
     p.add_argument("--overlap", type=float, default=None,
                    help="Welch overlap fraction (default: 0.125 for moment, else 0.5)")
-    p.add_argument("--window", default=None, help="Welch window (default: tukey 0.25 for "
-                   "moment, else hann)")
-    p.add_argument("--min-snr", type=float, default=0.0, help="validity: min SNR, dB")
+    p.add_argument("--window", default=None, help="Welch window, NAME or NAME:PARAM (default: "
+                   "tukey:0.25 for moment, else hann)")
+    p.add_argument("--forward-only", action="store_true",
+                   help="with a frequency shift, do not search reverse motion")
+    p.add_argument("--min-snr", type=float, default=-10.0,
+                   help="validity: min spectral peak over floor, dB (default -10)")
     p.add_argument("--min-detection", type=float, default=8.0,
                    help="validity: min line significance, noise sigmas")
     p.add_argument("--workers", type=int, default=2, help="analysis threads (default 2)")
@@ -112,10 +115,19 @@ def _cmd_process(args):
             raise InputError("output would overwrite an input capture", path=args.output,
                              field="--output")
     cal = None if args.calibration is None else load_calibration(args.calibration)
+    window = args.window
+    if window is not None and ":" in window:
+        name, _, par = window.partition(":")
+        try:
+            window = (name, float(par))
+        except ValueError:
+            raise InputError("window parameter must be a number", field="--window",
+                             value=args.window) from None
     cfg = ProcessConfig(rate_hz=args.rate, estimator=args.estimator,
                         max_speed_mps=args.max_speed, min_speed_mps=args.min_speed,
                         frequency_shift_hz=args.frequency_shift, calibration=cal,
-                        nperseg=args.nperseg, overlap=args.overlap, window=args.window,
+                        nperseg=args.nperseg, overlap=args.overlap, window=window,
+                        reverse=False if args.forward_only else None,
                         min_snr_db=args.min_snr,
                         min_detection=args.min_detection, workers=args.workers)
     # the bar only on a terminal: in logs and pipes tqdm's carriage returns are noise

@@ -9,8 +9,10 @@ rate_hz)`` samples:
    step only looks at the bins of the Doppler band (the band of speeds
    ``min_speed_mps..max_speed_mps``, shifted by the acousto-optic frequency
    shift), which is what zeroing the bins outside the band would do, at no cost.
-2. Noise floor: median of the band's bins corrected for the gamma median bias
-   (:func:`ldvsig.spectrum.noise_floor`).
+2. Noise floor: a local profile over the band (trimmed means in log-spaced
+   blocks, :func:`floor_profile`), so that coloured noise (1/f, RIN roll-off) is
+   not taken for a line; the line estimator gets the profile's level at the
+   candidate.
 3. Coarse full-band peak: a matched filter whose width follows the expected
    speckle line width (``expected_rel_width`` times frequency), expressed as a
    significance in noise sigmas (excess power over the floor divided by its
@@ -54,7 +56,8 @@ from .track import Track
 from .tracking import FrameCandidates, FrequencyTracker
 
 __all__ = ["ProcessConfig", "FrameResults", "analyse_frames", "doppler_band",
-           "auto_nperseg", "window_samples", "plan_capture", "chirp_sigma_hz", "process_capture",
+           "auto_nperseg", "window_samples", "plan_capture", "chirp_sigma_hz",
+           "floor_profile", "welch_psd", "process_capture",
            "SPECKLE_ESTIMATORS", "TONE_ESTIMATORS"]
 
 SPECKLE_ESTIMATORS = ("moment", "whittle")
@@ -97,7 +100,9 @@ class ProcessConfig:
         the matched filter and ``auto_nperseg``).
     min_snr_db : float
         Validity: minimum spectral peak over noise floor, dB (not applied with the
-        tone estimators, whose ``snr_db`` is the per-sample tone SNR eta).
+        tone estimators, whose ``snr_db`` is the per-sample tone SNR eta).  The
+        default -10 dB leaves the decision to ``min_detection``: a 1 % line at -20 dB
+        full-band SNR peaks only -1.5 dB over the floor yet is detected at 30 sigma.
     min_detection : float
         Validity: minimum significance of the line's excess power, noise sigmas.
     max_rel_width : float
@@ -136,7 +141,7 @@ class ProcessConfig:
     frequency_shift_hz: float | None = None
     reverse: bool | None = None
     expected_rel_width: float = 0.005
-    min_snr_db: float = 0.0
+    min_snr_db: float = -10.0
     min_detection: float = 8.0
     max_rel_width: float = 0.03
     max_jump_rel: float = 0.02
@@ -162,6 +167,8 @@ class ProcessConfig:
             bad("nperseg", "must be at least 16 samples")
         if self.overlap is not None and not 0 <= self.overlap < 1:
             bad("overlap", "must be in [0, 1)")
+        if self.window is not None:
+            window_samples(self.window, 64)  # InputError for an unknown window
         if not (np.isfinite(self.min_speed_mps) and self.min_speed_mps >= 0):
             bad("min_speed_mps", "must be >= 0 m/s")
         if not (np.isfinite(self.max_speed_mps) and self.max_speed_mps > self.min_speed_mps):
@@ -232,6 +239,11 @@ class FrameResults:
         Bin frequencies of ``psd``, Hz.
     n_averages : float
         Equivalent number of averaged periodograms (Welch dof / 2).
+    floor_profile : ndarray, shape (n, nband) or None
+        Local noise floor of bins ``band_start:band_start + nband`` (V^2/Hz), kept
+        with ``psd``.
+    band_start : int
+        First bin of the searched band.
     """
 
     start_index: np.ndarray
@@ -249,6 +261,8 @@ class FrameResults:
     spectrogram: np.ndarray | None
     freqs_hz: np.ndarray
     n_averages: float
+    floor_profile: np.ndarray | None = None
+    band_start: int = 0
 
     def __len__(self):
         return len(self.start_index)
@@ -338,7 +352,11 @@ def window_samples(window, n):
         return w[:n]
     import scipy.signal
 
-    return scipy.signal.get_window(window, n, fftbins=True)
+    try:
+        return scipy.signal.get_window(window, n, fftbins=True)
+    except (ValueError, TypeError) as e:
+        raise InputError(f"unknown window ({e})", field="window", value=window,
+                         show_value=False) from None
 
 
 def _welch(fs, config, frame_len, band_hz):
@@ -356,20 +374,64 @@ def _welch(fs, config, frame_len, band_hz):
                  window=window_samples(window, nperseg), threads=config.threads)
 
 
+def welch_psd(welch, x):
+    """Welch PSD of frames ``x`` (nframes, n), int16 counts converted inside the window pass.
+
+    :class:`ldvsig.spectrum.Welch` converts its input to float32 first (a full
+    extra pass over the samples, about as costly as the FFTs themselves at
+    20 MS/s).  For int16 ADC counts this runs the same steps -- the same numba
+    segment kernel (mean removal and window, which reads the int16 samples
+    directly), the same pyfftw plan and buffers, the same power accumulation and
+    scaling -- without the conversion pass.  Other dtypes, or a Welch without
+    those internals, go through ``welch(x)``.  The result equals
+    ``welch(x.astype(np.float32))`` (tested).
+
+    Parameters
+    ----------
+    welch : ldvsig.spectrum.Welch
+        Prepared estimator (plans per thread).
+    x : ndarray, shape (nframes, n)
+        Samples.
+
+    Returns
+    -------
+    ndarray, shape (nframes, nbins)
+        One-sided PSD, (input units)^2 / Hz.
+    """
+    x = np.asarray(x)
+    needed = ("_machine", "_scale", "_block_rows", "step", "window", "n_averages", "nbins")
+    if (x.dtype != np.int16 or x.ndim != 2 or not x.flags.c_contiguous
+            or not all(hasattr(welch, a) for a in needed)):
+        return welch(x)
+    from . import _kernels
+
+    nframes, n = x.shape
+    nseg = welch.n_averages(n)
+    if nseg == 0:
+        return welch(x)  # (raises the Welch's own error)
+    inbuf, outbuf, plan = welch._machine()
+    rows = welch._block_rows
+    acc = np.zeros((nframes, welch.nbins))
+    total = nframes * nseg
+    for r0 in range(0, total, rows):
+        nr = min(rows, total - r0)
+        _kernels.segment_fill(x, r0, nr, nseg, welch.step, welch.window, inbuf)
+        if plan is not None:
+            plan.execute()
+        else:  # pragma: no cover - without pyfftw
+            import scipy.fft
+
+            outbuf[:nr] = scipy.fft.rfft(inbuf[:nr], axis=-1, workers=welch.threads)
+        _kernels.accumulate_power(outbuf, r0, nr, nseg, acc)
+    acc *= welch._scale / nseg
+    return acc.astype(welch.dtype, copy=False)
+
+
 def _estimate_band(band_hz, fs, config):
     """Bins the estimators look at: the Doppler band widened by the line's width."""
     lo, hi = band_hz
     m = config.search_rel
     return (max(lo * (1 - m), 0.0), min(hi * (1 + m), 0.999 * fs / 2))
-
-
-def _significance(psd_row, floor, i0, i1, k_eff, bin_corr):
-    """Excess power of bins [i0, i1) over ``floor`` in noise sigmas."""
-    m = i1 - i0
-    if m <= 0 or not floor > 0:
-        return 0.0
-    excess = float(np.mean(psd_row[i0:i1], dtype=np.float64)) / floor - 1.0
-    return excess * math.sqrt(m * k_eff / bin_corr)
 
 
 def _line(freqs, psd, floor, bands, config, lkw):
@@ -380,8 +442,12 @@ def _line(freqs, psd, floor, bands, config, lkw):
                          halfwidth=config.line_sigmas, **lkw)
 
 
-def _detections(f_hz, width_hz, freqs, psd, floor, k_eff, bin_corr):
-    """Significance (noise sigmas) of the excess power within +-2 widths of each line."""
+def _detections(f_hz, width_hz, freqs, psd, floor, k_eff, bin_corr, profile=None):
+    """Significance (noise sigmas) of the excess power within +-2 widths of each line.
+
+    The excess is measured against ``profile = (i0, prof)`` (the local floor of bins
+    ``i0:`` per frame, see :func:`floor_profile`) where given, else ``floor``.
+    """
     df = freqs[1] - freqs[0]
     nfr, nb = psd.shape
     out = np.zeros(nfr)
@@ -392,11 +458,114 @@ def _detections(f_hz, width_hz, freqs, psd, floor, k_eff, bin_corr):
     fc = np.where(good, f_hz, 0.0)
     i0 = np.clip(np.ceil((fc - half - freqs[0]) / df), 0, nb).astype(np.int64)
     i1 = np.clip(np.floor((fc + half - freqs[0]) / df) + 1, 0, nb).astype(np.int64)
+    if profile is not None:
+        p0, prof = profile
+        i0 = np.clip(i0, p0, p0 + prof.shape[1])
+        i1 = np.clip(i1, p0, p0 + prof.shape[1])
     rows = np.flatnonzero(good & (i1 > i0))
     for k in rows:  # short slices; a cumsum over all bins would cost more
         m = i1[k] - i0[k]
-        excess = float(np.mean(psd[k, i0[k]:i1[k]], dtype=np.float64)) / floor[k] - 1.0
+        seg = psd[k, i0[k]:i1[k]].astype(np.float64)
+        if profile is not None:
+            excess = float(np.mean(seg / prof[k, i0[k] - p0:i1[k] - p0])) - 1.0
+        else:
+            excess = float(np.mean(seg)) / floor[k] - 1.0
         out[k] = excess * math.sqrt(m * k_eff / bin_corr)
+    return out
+
+
+def floor_profile(psd, freqs_hz, *, keep=None, n_averages=None, rel=0.1, min_bins=12):
+    """Local noise floor of each bin: trimmed means in log-spaced blocks, interpolated.
+
+    The band is cut into blocks about ``rel`` of their frequency wide (at least
+    ``min_bins`` bins); in each, :func:`ldvsig.spectrum.noise_floor` with
+    ``method="trimmed"`` (bins above the gamma 99.9 % quantile -- the line --
+    excluded, bias corrected) gives the level; the levels are interpolated in
+    log-log between block centres (and extrapolated along the end slopes).  This
+    follows coloured noise (1/f, RIN roll-off) that a single median would miss, so
+    a dropout frame's flicker noise at the band's low edge is not taken for a line.
+
+    Parameters
+    ----------
+    psd : ndarray, shape (nframes, nbins)
+        Averaged periodograms of the band, V^2/Hz.
+    freqs_hz : ndarray, shape (nbins,)
+        Their frequencies, Hz (> 0).
+    keep : ndarray of bool, shape (nbins,), optional
+        Bins to use (others, e.g. a shifter's carrier, are interpolated over).
+    n_averages : float, optional
+        Equivalent number of averages K (for the bias corrections).
+    rel, min_bins : float, int
+        Block width relative to frequency, and its minimum in bins.
+
+    Returns
+    -------
+    ndarray, shape (nframes, nbins)
+        Floor density per bin, V^2/Hz.
+    """
+    from .spectrum import noise_floor
+
+    f = np.asarray(freqs_hz, dtype=float)
+    nb = len(f)
+    keep = np.ones(nb, dtype=bool) if keep is None else np.asarray(keep, dtype=bool)
+    edges = [0]
+    while edges[-1] < nb:
+        a = edges[-1]
+        b = int(np.searchsorted(f, max(f[a], f[1] - f[0]) * (1.0 + rel)))
+        b = max(b, a + min_bins)
+        if nb - b < min_bins:
+            b = nb
+        edges.append(min(b, nb))
+    import scipy.special
+
+    from .spectrum import median_bias
+
+    kk = 1e6 if n_averages is None or not np.isfinite(n_averages) else float(n_averages)
+    clip = scipy.special.gammaincinv(kk, 0.999) / kk
+    frac = scipy.special.gammainc(kk + 1, clip * kk) / scipy.special.gammainc(kk, clip * kk)
+    bias = median_bias(kk)
+    centres, levels = [], []
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        if not keep[a:b].all():  # a block touching the hole: the general path
+            m = np.zeros(nb, dtype=bool)
+            m[a:b] = keep[a:b]
+            if m.sum() < 4:
+                continue
+            levels.append(noise_floor(psd, band=m, method="trimmed", n_averages=n_averages))
+            centres.append(float(np.mean(f[m])))
+            continue
+        # noise_floor(method="trimmed") on a contiguous slice, inlined (no mask copies)
+        sel = psd[:, a:b]
+        med = np.median(sel, axis=1) / bias
+        est = med
+        for _ in range(2):
+            kept = sel <= (clip * est)[:, None]
+            cnt = kept.sum(axis=1)
+            mean_kept = np.where(kept, sel, 0.0).sum(axis=1) / np.maximum(cnt, 1)
+            est = np.where(cnt > 0, mean_kept / frac, med)
+        levels.append(est)
+        centres.append(float(np.mean(f[a:b])))
+    if not levels:
+        raise InputError("no noise-floor bins in the band", field="band_hz",
+                         value=(float(f[0]), float(f[-1])))
+    lev = np.asarray(levels, dtype=float).T.reshape(psd.shape[0], len(centres))
+    if len(centres) == 1:
+        return np.repeat(lev, nb, axis=1)
+    lc = np.log(np.maximum(np.asarray(centres), 1e-9))
+    lf = np.log(np.maximum(f, 1e-9))
+    out = np.empty((psd.shape[0], nb))
+    lo_x, hi_x = lf < lc[0], lf > lc[-1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ll = np.log(lev)
+        for k in range(psd.shape[0]):
+            v = np.interp(lf, lc, ll[k])
+            # the half blocks beyond the outer centres: extrapolate the end slopes (a 1/f
+            # floor keeps rising towards the band's low edge)
+            s0 = (ll[k, 1] - ll[k, 0]) / (lc[1] - lc[0])
+            s1 = (ll[k, -1] - ll[k, -2]) / (lc[-1] - lc[-2])
+            v[lo_x] = ll[k, 0] + s0 * (lf[lo_x] - lc[0])
+            v[hi_x] = ll[k, -1] + s1 * (lf[hi_x] - lc[-1])
+            out[k] = np.exp(v)
     return out
 
 
@@ -452,7 +621,7 @@ def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, wel
     nfr, frame_len = x.shape
     if welch is None:
         welch = _welch(fs, config, frame_len, band_hz)
-    psd = welch(x)
+    psd = welch_psd(welch, x)
     freqs = welch.freqs_hz
     df = welch.df_hz
     lkw = welch.line_kwargs(frame_len)
@@ -464,16 +633,14 @@ def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, wel
     if i1 - i0 < 8:
         raise InputError("Doppler band holds fewer than 8 spectral bins; raise nperseg",
                          field="band_hz", value=(lo_e, hi_e))
-    from .spectrum import noise_floor
-
     sub = psd[:, i0:i1]
     fsub = freqs[i0:i1]
     keep = np.ones(i1 - i0, dtype=bool)
     if hole_hz is not None:
         keep = (fsub < hole_hz[0]) | (fsub > hole_hz[1])
-    floor = np.asarray(noise_floor(sub, method="median", band=keep, n_averages=k_eff),
-                       dtype=np.float64).reshape(nfr)
-    bad = ~(np.isfinite(floor) & (floor > 0))
+    prof = floor_profile(sub, fsub, keep=keep, n_averages=k_eff)
+    bad = ~np.all(np.isfinite(prof) & (prof > 0), axis=1)
+    prof_safe = np.where(bad[:, None], 1.0, prof)
     # matched filter: box of about +-expected line width, significance in noise sigmas
     h = np.maximum(1, np.rint(config.expected_rel_width * np.abs(fsub - zero_hz) / df))
     h = h.astype(np.int64)
@@ -481,7 +648,7 @@ def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, wel
     a = np.clip(idx - h, 0, i1 - i0)
     b = np.clip(idx + h + 1, 0, i1 - i0)
     with np.errstate(invalid="ignore", divide="ignore"):
-        r = sub / np.where(bad, 1.0, floor)[:, None] - 1.0
+        r = sub / prof_safe - 1.0
         cs = np.zeros((nfr, i1 - i0 + 1))
         np.cumsum(r, axis=1, out=cs[:, 1:])
         m = (b - a).astype(np.float64)
@@ -491,6 +658,8 @@ def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, wel
     ipk = np.argmax(z, axis=1)
     peak_hz = fsub[ipk]
     peak_det = z[np.arange(nfr), ipk]
+    floor = prof_safe[np.arange(nfr), ipk]  # the local floor at the candidate
+    floor[bad] = np.nan
 
     half = config.search_rel * np.abs(peak_hz - zero_hz) + 3 * df
     bands = np.stack([np.maximum(peak_hz - half, lo_e), np.minimum(peak_hz + half, hi_e)], -1)
@@ -512,7 +681,8 @@ def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, wel
         cols = {k: np.asarray(getattr(est, k), dtype=np.float64).reshape(nfr)
                 for k in ("f_hz", "width_hz", "sigma_f_hz", "snr_db", "power")}
         ok = np.asarray(est.ok, dtype=bool).reshape(nfr) & ~bad
-    det = _detections(cols["f_hz"], cols["width_hz"], freqs, psd, floor_safe, k_eff, bin_corr)
+    det = _detections(cols["f_hz"], cols["width_hz"], freqs, psd, floor_safe, k_eff, bin_corr,
+                      profile=(i0, prof_safe))
     det[bad] = 0.0
     out = dict(cols, detection=det)
     spec = None
@@ -525,7 +695,8 @@ def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, wel
     return FrameResults(start_index=start_index + frame_len * np.arange(nfr, dtype=np.int64),
                         ok=ok, peak_hz=peak_hz, peak_detection=peak_det, floor=floor,
                         psd=psd if keep_psd else None, spectrogram=spec, freqs_hz=freqs,
-                        n_averages=k_eff, **out)
+                        n_averages=k_eff, floor_profile=prof_safe if keep_psd else None,
+                        band_start=i0, **out)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -679,21 +850,64 @@ def _reestimator(res, fs, config, band_est, lkw):
     df = freqs[1] - freqs[0]
 
     def reestimate(k, lo, hi):
-        if res.psd is None:
+        if res.psd is None or res.floor_profile is None:
             return None
         lo, hi = max(lo, band_est[0]), min(hi, band_est[1])
         if hi - lo < 6 * df or not res.floor[k] > 0:
             return None
         psd = res.psd[k:k + 1]
-        floor = res.floor[k:k + 1]
+        prof = res.floor_profile[k:k + 1]
+        j = int(np.clip(np.searchsorted(freqs, 0.5 * (lo + hi)) - res.band_start, 0,
+                        prof.shape[1] - 1))
+        floor = prof[:, j]
         est = _line(freqs, psd, floor, np.array([[lo, hi]]), config, lkw)
         f, w = np.asarray(est.f_hz).reshape(1), np.asarray(est.width_hz).reshape(1)
-        det = _detections(f, w, freqs, psd, floor, res.n_averages, lkw["bin_correlation"])
+        det = _detections(f, w, freqs, psd, floor, res.n_averages, lkw["bin_correlation"],
+                          profile=(res.band_start, prof))
         return (float(f[0]), float(np.asarray(est.sigma_f_hz).reshape(1)[0]), float(w[0]),
                 float(np.asarray(est.snr_db).reshape(1)[0]), float(det[0]),
                 bool(np.asarray(est.ok).reshape(1)[0]))
 
     return reestimate
+
+
+def _wisdom_path():
+    root = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(root) / "ldv-workbench" / "fftw_wisdom.pickle"
+
+
+def _load_fftw_wisdom():
+    """Import FFTW wisdom cached by an earlier run (saves ~0.2 s of planning per start)."""
+    try:
+        import pickle
+
+        import pyfftw
+
+        with open(_wisdom_path(), "rb") as fh:
+            wisdom = pickle.load(fh)
+        pyfftw.import_wisdom(wisdom)
+    except Exception:  # noqa: BLE001 - a missing or stale cache only costs planning time
+        return None
+    return wisdom
+
+
+def _save_fftw_wisdom(previous):
+    """Cache FFTW's wisdom for the next run if it grew (best effort, atomic)."""
+    try:
+        import pickle
+
+        import pyfftw
+
+        from .atomic import atomic_path
+
+        wisdom = pyfftw.export_wisdom()
+        if wisdom == previous:
+            return False
+        with atomic_path(_wisdom_path()) as tmp:
+            tmp.write_bytes(pickle.dumps(wisdom))
+    except Exception:  # noqa: BLE001 - caching is optional
+        return False
+    return True
 
 
 def _capture_infos(paths, group):
@@ -759,6 +973,7 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
     paths = _as_paths(path_or_paths)
     infos = _check_geometry(_capture_infos(paths, group))
     plans = [plan_capture(inf, config) for inf in infos]
+    wisdom = _load_fftw_wisdom()
     tone = config.estimator in TONE_ESTIMATORS
     tracker = FrequencyTracker(min_snr_db=-np.inf if tone else config.min_snr_db,
                                min_detection=config.min_detection,
@@ -852,6 +1067,8 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
         bar.close()
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)
+
+    _save_fftw_wisdom(wisdom)
 
     def cat(key, dtype=float):
         return np.concatenate(cols[key]).astype(dtype) if cols[key] else np.zeros(0, dtype)

@@ -386,7 +386,9 @@ def _synth_block(*args, use_numba=True):
 
         n = args[0]
         out = np.empty(n, dtype=np.float32)
-        synth_speckle_block(*args, out)
+        fld = args[8]
+        synth_speckle_block(*args[:8], np.ascontiguousarray(fld.real),
+                            np.ascontiguousarray(fld.imag), *args[9:], out)
         return out
     return _synth_block_numpy(*args)
 
@@ -695,6 +697,7 @@ def _generate(plan, *, progress=False, use_numba=True):
     bar = progress_bar(total=plan.n, desc="simulate", unit="S", enabled=progress,
                        unit_scale=True)
     pool = ThreadPoolExecutor(max_workers=NOISE_PARTS)
+    sigma_w = math.sqrt(plan.noise_rms ** 2 + plan.rin_rms ** 2)
     try:
         for b in range(nblocks):
             s0 = b * BLOCK
@@ -715,12 +718,15 @@ def _generate(plan, *, progress=False, use_numba=True):
             j_hi = int(math.ceil(hi * inv_dx)) + 4
             fld = field.get(j_lo, j_hi)
             psi0 = 2 * math.pi * ((plan.f_shift * s0 / fs) % 1.0)
+            # draw this block's white noise in a worker thread while the kernel runs
+            noise = pool.submit(_white_noise, plan.seed, b, n) if sigma_w > 0 else None
             y = _synth_block(n, m, fs, k, x_c, v_c, phi_c, g_c, fld, float(j_lo), inv_dx,
                              w_shift, psi0, amp, use_numba=use_numba)
             if flick is not None:
                 y += flick.block(b, n, pool=pool, use_numba=use_numba)
             # white (shot + thermal + RIN) noise, DC, ADC
-            q, clipped = _finish_block(plan, b, y, pool, use_numba=use_numba)
+            w = noise.result() if noise is not None else np.zeros(n, np.float32)
+            q, clipped = _finish_block(plan, y, w, use_numba=use_numba)
             # truth instants inside this block
             j_a = int(math.ceil(s0 / fs * plan.truth_rate - 1e-9))
             j_b = min(n_tr, int(math.ceil((s0 + n) / fs * plan.truth_rate - 1e-9)))
@@ -775,16 +781,16 @@ def _white_noise(seed, b, n, pool=None):
 
 def _add_noise_quantize_numpy(y, w, sigma, dc, inv_vpc):
     """NumPy twin of :func:`ldvsig._kernels.add_noise_quantize`: (int16 counts, n clipped)."""
-    q = np.rint((y.astype(np.float64) + sigma * w.astype(np.float64) + dc) * inv_vpc)
+    q = np.floor((y.astype(np.float64) + sigma * w.astype(np.float64) + dc) * inv_vpc + 0.5)
     clipped = int(np.count_nonzero((q < -32768) | (q > 32767)))
     return np.clip(q, -32768, 32767).astype(np.int16), clipped
 
 
-def _finish_block(plan, b, y, pool, *, use_numba=True):
-    """Add white noise (shot + thermal + RIN) and DC; quantise to int16 or keep float32 V."""
+def _finish_block(plan, y, w, *, use_numba=True):
+    """Add white noise ``sigma w`` (shot + thermal + RIN) and DC; quantise to int16 or keep
+    float32 volts."""
     n = y.size
     sigma = math.sqrt(plan.noise_rms ** 2 + plan.rin_rms ** 2)
-    w = _white_noise(plan.seed, b, n, pool) if sigma > 0 else np.zeros(n, np.float32)
     if not plan.quantize:
         return (y + np.float32(sigma) * w + np.float32(plan.dc)).astype(np.float32), 0
     inv = 1.0 / plan.vpc
@@ -850,8 +856,9 @@ def simulate_capture(*, duration_s, sample_rate_hz, speed_mps, progress=False, _
     rel_width : float, optional
         Doppler line standard deviation over its centre, sigma_f / f_D (default 0.005).
     snr_db : float, optional
-        Signal power over white (shot + thermal) noise power in 0..fs/2, dB
-        (default -10; ``math.inf`` or None for no white noise).
+        Signal power (the speckle's mean power, fades included, outside dropouts)
+        over white (shot + thermal) noise power in 0..fs/2, dB (default -10;
+        ``math.inf`` or None for no white noise).
     seed : int, optional
         Seed of every random stream (default 0; None draws one, recorded in the truth).
     start_time_s : float, optional

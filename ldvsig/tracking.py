@@ -10,12 +10,17 @@ averaged spectrum, refined by the selected line estimator).  Tracking then
 walks through the frames in time order and only *chooses*:
 
 1. A constant-acceleration predictor (weighted least-squares quadratic in time
-   over the last few valid frames) predicts the Doppler frequency of the next
-   frame, with its 1-sigma uncertainty.
+   over the last few valid frames; constant, then linear, while fewer frames are
+   known) predicts the Doppler frequency of the next frame, with its 1-sigma
+   uncertainty (inflated by the fit's reduced chi-square) and, while the history
+   is too short for the quadratic, a deterministic allowance for the largest
+   expected acceleration.
 2. The full-band candidate is accepted if it passes the per-frame quality tests
-   (detection significance, SNR, relative width, estimator convergence) and
-   lies inside the gate around the prediction (``gate_sigmas`` times the
-   combined sigma, at least ``max_jump_rel`` times the predicted frequency).
+   of :func:`quality_ok` (detection significance of the line's excess power over
+   the local noise floor, SNR, relative width plus an allowance for chirp and
+   resolution, estimator convergence, inside the Doppler band) and lies inside
+   the gate around the prediction (``gate_sigmas`` times the combined sigma, at
+   least ``max_jump_rel`` times the predicted Doppler frequency).
 3. Otherwise (e.g. a spurious tone or a fade made another peak the strongest),
    the tracker asks for the line estimate inside the predicted search band.
    That needs no new FFT: the pipeline keeps the spectra of the chunk being
@@ -26,14 +31,25 @@ walks through the frames in time order and only *chooses*:
    the predictor forgets its history and the next frame whose full-band
    candidate passes the quality tests re-acquires the line.
 
-Frames that fail are marked invalid and keep the NaN-free but meaningless
-candidate values only in the diagnostic fields; the tracker never invents a
-frequency for them (no coasting): a frame inside a signal dropout has no line,
-so its detection significance and SNR are at noise level and it is rejected.
+Frames that fail are marked invalid (their candidate's values stay in the
+decision for diagnosis; the pipeline writes NaN frequency and velocity); the
+tracker never invents a frequency for them (no coasting): a frame inside a
+signal dropout has no line, so its detection significance is at noise level and
+it is rejected.
 
-Keeping the spectra of one chunk (about 0.5 s) is what lets the sequential pass
-stay cheap while still searching the predicted band; the chunk's spectra are
-dropped once it is tracked, so memory stays bounded.
+Why this split: the alternative -- analysing each frame only in the band the
+track predicts -- would make the FFT stage sequential (each frame would wait for
+the previous decision) and would need a second full-band pass to re-acquire.
+Analysing the full band in parallel and choosing afterwards keeps the costly
+stage embarrassingly parallel; keeping the spectra of the chunk being tracked
+(about 0.5 s) lets the sequential pass still search the predicted band when the
+strongest peak is not the line, at the cost of a line estimate on a few hundred
+bins, and the spectra are dropped once the chunk is tracked (bounded memory).
+
+The gate is the validation gate of target tracking (Bar-Shalom, Li &
+Kirubarajan, "Estimation with Applications to Tracking and Navigation", Wiley
+2001, sec. 3.7 and 11.2), with the prediction from a polynomial (constant
+acceleration) fit of the recent track.
 """
 
 from __future__ import annotations

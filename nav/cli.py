@@ -278,10 +278,65 @@ def _simulate_drive(args):
 
 # --- ldv calibrate road ----------------------------------------------------------------------
 def _register_calibrate_road(calibrate):
-    p = calibrate.add_parser("road", help="dynamic LDV calibration from a drive")
-    p.add_argument("drive")
-    p.add_argument("-o", "--output", required=True)
-    p.set_defaults(func=_not_yet)
+    p = calibrate.add_parser(
+        "road", help="dynamic LDV calibration from a drive",
+        description="Road calibration of the LDV scale factor and mount angles (nav."
+        "road_calibration): analytic trajectory similarity of LDV dead reckoning against "
+        "GNSS over segments, refined by the navigation filter with GNSS position updates "
+        "(--method filter, default), or self-contained against the pure INS early in the "
+        "drive (--method self, no GNSS). Writes the spec's calibration JSON.")
+    p.add_argument("drive", help="drive file (HDF5: /imu, /ldv track, /init, /gnss)")
+    p.add_argument("-o", "--output", required=True, help="calibration JSON to write")
+    p.add_argument("--method", choices=("analytic", "filter", "self"), default="filter")
+    p.add_argument("--gnss-sigma", type=float, default=None, metavar="M",
+                   help="GNSS 1-sigma per axis, m (default: /gnss/sigma_m)")
+    p.add_argument("--segment", type=float, default=600.0, metavar="S",
+                   help="segment length of the analytic method, s (default 600)")
+    p.add_argument("--self-window", type=float, default=120.0, metavar="S",
+                   help="driving time used by --method self, s (default 120)")
+    p.add_argument("--calibration", default=None, metavar="CAL.json",
+                   help="prior calibration (e.g. from the bench) to start from")
+    p.add_argument("--imu-spec", default="paper", metavar="PRESET",
+                   help="IMU preset for the filter tuning (default paper)")
+    p.add_argument("--plot", default=None, metavar="DIR",
+                   help="write convergence and segment figures (PNG) here")
+    p.set_defaults(func=_cmd_calibrate_road)
+
+
+def _cmd_calibrate_road(args):
+    from nav.imu_model import PRESETS, imu_preset
+    from nav.navigate import NavOptions, tuning_from_imu_spec
+    from nav.road_calibration import calibrate_road_file
+
+    if args.imu_spec not in PRESETS:
+        raise InputError(f"unknown IMU preset, expected one of {sorted(PRESETS)}",
+                         field="--imu-spec", value=args.imu_spec)
+    opts = NavOptions(tuning=tuning_from_imu_spec(imu_preset(args.imu_spec)))
+    res = calibrate_road_file(args.drive, args.output, plot_dir=args.plot,
+                              calibration_path=args.calibration, method=args.method,
+                              gnss_sigma_m=args.gnss_sigma, segment_s=args.segment,
+                              self_window_s=args.self_window, self_segment_s=args.self_window / 2,
+                              options=opts, progress=sys.stderr.isatty())
+    c = res.calibration
+    s = c.sigmas
+    print(f"road calibration ({res.method}): scale error {c.scale_error * 1e6:+.1f} +- "
+          f"{s['scale_error'] * 1e6:.1f} ppm")
+    print(f"  mount yaw   {c.mount_yaw_deg:+.6f} deg +- {s['mount_yaw_deg'] * 3600:.1f} arcsec")
+    if c.mount_pitch_deg is not None:
+        print(f"  mount pitch {c.mount_pitch_deg:+.6f} deg +- "
+              f"{s['mount_pitch_deg'] * 3600:.1f} arcsec")
+    else:
+        print("  mount pitch not estimated (nominal kept)")
+    t = res.truth
+    if t:
+        errs = [f"scale error {(c.scale_error - t['ldv_scale_error']) * 1e6:+.1f} ppm"]
+        if "ldv_mount_yaw_true_deg" in t:
+            errs.append(f"yaw {(c.mount_yaw_deg - t['ldv_mount_yaw_true_deg']) * 3600:+.1f} as")
+        if c.mount_pitch_deg is not None and "ldv_mount_pitch_true_deg" in t:
+            d = (c.mount_pitch_deg - t["ldv_mount_pitch_true_deg"]) * 3600
+            errs.append(f"pitch {d:+.1f} as")
+        print("  error against truth: " + ", ".join(errs))
+    print(f"written {args.output}")
 
 
 # --- ldv demo --------------------------------------------------------------------------------

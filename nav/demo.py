@@ -66,7 +66,8 @@ class DemoSettings:
     ldv_scale_error, ldv_mount_yaw_deg, ldv_mount_pitch_deg : float
         The LDV's true errors (dimensionless, deg).
     workers : int
-        Capture files simulated in parallel processes.
+        Capture files simulated in parallel processes (1: in this process; the
+        simulator's kernel is already multi-threaded, so more helps only on idle cores).
     """
 
     scenario: str = "short"
@@ -81,14 +82,13 @@ class DemoSettings:
     ldv_scale_error: float = 0.002
     ldv_mount_yaw_deg: float = 0.3
     ldv_mount_pitch_deg: float = 0.2
-    workers: int = 2
+    workers: int = 1
 
 
 #: The demo's default settings (about 3 minutes of drive).
 DEMO = DemoSettings()
 #: A reduced demo for tests (58 s drive at 1 MS/s).
-QUICK = DemoSettings(scenario="quick", sample_rate_hz=1e6, beam_angle_deg=88.0, capture_s=20.0,
-                     workers=1)
+QUICK = DemoSettings(scenario="quick", sample_rate_hz=1e6, beam_angle_deg=88.0, capture_s=20.0)
 
 
 @dataclasses.dataclass(frozen=True)

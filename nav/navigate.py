@@ -106,8 +106,12 @@ class NavOptions:
     ldv_cross_psd : float
         Spectral density of the vehicle's velocity off the LDV axis, (m/s)^2 s.
     vertical : str or None
-        Strapdown vertical channel ("hold", "damped", "free"); None: "hold" for the
-        14-state filter and pure INS, "free" (aided) for the 18-state filter with LDV.
+        Vertical channel: "hold", "damped", "free" (:mod:`nav.strapdown`) or "ldv" (14-state
+        filter with the LDV: free strapdown vertical channel whose velocity is slaved to the
+        LDV's vertical velocity ``(C~ u s)_U`` at every epoch, zero at stand-stills, so the
+        horizontal Coriolis terms and the height follow grades without vertical error states).
+        None: "hold" for pure INS, "ldv" for paper14 with the LDV, "free" (aided by the
+        vertical error states) for extended18 with the LDV.
     in_motion : bool or None
         Force (True) or forbid (False) in-motion alignment; None: when static_s < 30 s.
     in_motion_hypotheses : int
@@ -415,6 +419,8 @@ class _Run:
         self._disp_every = max(1, int(round(options.displacement_interval_s
                                             / options.update_interval_s)))
         self._disp = dict(z=None, r=None, n=0)
+        self.slave_vertical = (not layout.vertical and options.mode == "ins+ldv"
+                               and (options.vertical in (None, "ldv")))
         self.idx = np.searchsorted(drive.imu_t, bounds, side="right")
         self.imu_dt = drive.imu_dt
         self._record(None, None, np.nan, 0)
@@ -519,7 +525,23 @@ class _Run:
         if kind in (1, 2, 3):
             corr = f.x - x_prior
             f.feedback()
+        if self.slave_vertical:
+            self._slave_vertical(e, fr, ja, jb, th, vh, qh)
         self._record(p_prior, phi_ep, nis, kind, corr)
+
+    def _slave_vertical(self, e, fr, ja, jb, th, vh, qh):
+        """LDV-slaved vertical channel (``vertical="ldv"``): v_U from the LDV, 0 when still."""
+        f = self.f
+        vel = f.nav.vel_n.copy()
+        if self.still[e]:
+            vel[2] = 0.0
+        elif jb - ja >= 3 and th is not None:
+            k = max(ja, jb - 10)
+            _, w, _, _, _ = self._frames_state(fr, k, jb, th, vh, qh)
+            vel[2] = float(np.mean(w[:, 2]))
+        else:
+            return
+        f.nav = f.nav.replace(vel_n=vel)
 
     def _frames_state(self, fr, ja, jb, th, vh, qh):
         tq = fr.t[ja:jb]
@@ -539,10 +561,21 @@ class _Run:
         z, h, r = aiding.ldv_velocity_update(
             self.layout, v_ins, w, wy, wp, ax, fr.sigma[ja:jb], scale_error=f.ldv_scale,
             cross_sigma_mps=math.sqrt(o.ldv_cross_psd / window))
-        # the residual is the mean over the window of H x(t_j); refer it to the epoch end:
-        # x(t_j) ~ (I - F (t_end - t_j)) x(t_end)
+        # the residual is the mean over the window of H x(t_j); refer it to the epoch end.
+        # Velocity error: dv(t_j) = dv_end - (V_end - V(t_j)) x phi with V the specific-force
+        # velocity, i.e. (to first order) the INS velocity change; so the attitude columns
+        # use w_mean + (v_end - v_mean) (exact for any acceleration profile), and the other
+        # couplings x(t_j) ~ (I - F (t_end - t_j)) x_end (F without its [f x] block).
         lag = float(th[-1] - np.mean(fr.t[ja:jb]))
-        h = h - lag * (h @ f.last_f)
+        dvw = vh[-1] - v_ins.mean(0)
+        ia = self.layout.indices("phi_E", "phi_N", "phi_U")
+        rows = aiding.horizontal_rows(self.layout)
+        sk = np.array([[0.0, -dvw[2], dvw[1]], [dvw[2], 0.0, -dvw[0]], [-dvw[1], dvw[0], 0.0]])
+        h[:, ia] -= sk[rows]
+        f_mod = f.last_f.copy()
+        iv = self.layout.indices("dv_E", "dv_N", "dv_U")
+        f_mod[np.ix_(iv, ia)] = 0.0
+        h = h - lag * (h @ f_mod)
         res = f.update(z, f.pad(h), r, gate=self.rows[m])
         self.gates.add(_LDV, res)
         if np.isfinite(res.nis):
@@ -717,10 +750,20 @@ def navigate(drive, *, options=None, calibration=None, progress=False):
     if in_motion and o.mode != "ins+ldv":
         raise InputError("in-motion alignment needs the LDV (mode ins+ldv)", field="mode",
                          value=o.mode)
-    vertical = o.vertical or ("free" if (layout.vertical and o.mode == "ins+ldv") else "hold")
+    if o.vertical is None:
+        vertical = "hold" if o.mode == "ins" else ("free" if layout.vertical else "ldv")
+    else:
+        vertical = o.vertical
+    if vertical not in ("hold", "damped", "free", "ldv"):
+        raise InputError("vertical channel must be hold, damped, free or ldv", field="vertical",
+                         value=vertical)
     if vertical == "free" and not layout.vertical:
-        raise InputError("a free vertical channel needs the extended18 filter",
+        raise InputError("a free vertical channel needs the extended18 filter (or use 'ldv')",
                          field="vertical", value=vertical)
+    if vertical == "ldv" and (layout.vertical or o.mode != "ins+ldv"):
+        raise InputError("the LDV-slaved vertical channel is for paper14 with the LDV",
+                         field="vertical", value=vertical)
+    strap_vertical = "free" if vertical == "ldv" else vertical
     # epochs
     t_end = float(drive.imu_t[-1])
     # epochs on whole multiples of the update interval (the first one may be shorter)
@@ -752,15 +795,15 @@ def navigate(drive, *, options=None, calibration=None, progress=False):
                     phi_U=hsig)
         sig0.update(dv_E=0.01, dv_N=0.01, dv_U=0.01)
         nav0 = initial_state(lat=lat0, lon=lon0, h=h0, t=t0, mat_nb=ca.mat_nb)
-        filt = ErrorStateFilter(layout, tn, nav0, sig0, ldv_params=ldv0, vertical=vertical,
-                                n_aux=n_aux)
+        filt = ErrorStateFilter(layout, tn, nav0, sig0, ldv_params=ldv0,
+                                vertical=strap_vertical, n_aux=n_aux)
         run = _Run(drive, o, frames, ldv0, layout, filt, bounds, still, n_sub, o.smooth)
         align["coarse_euler_deg"] = ca.euler_deg.tolist()
         align["coarse_euler_sigma_deg"] = ca.euler_sigma_deg.tolist()
         e_start = 0
     else:
         run, e_start, align = _in_motion_start(drive, o, frames, ldv0, layout, base_sig,
-                                               bounds, still, n_sub, vertical, n_aux,
+                                               bounds, still, n_sub, strap_vertical, n_aux,
                                                lat0, lon0, h0, progress)
     static_epochs = int(np.sum(bounds[1:] <= static_end + 1e-9))
     bar = progress_bar(range(e_start, n_ep), total=n_ep - e_start, desc="navigate",

@@ -195,20 +195,60 @@ class _Shifted:
         return self.speed(np.asarray(t, float) + self.t0)
 
 
-def _worker_init(threads):
-    try:
-        import numba
-
-        numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
-    except ImportError:  # pragma: no cover
-        pass
-
-
 def _write_one(path, kwargs):
     from ldvsig.simulate import write_simulated_capture
 
     info, _truth = write_simulated_capture(path, **kwargs)
     return info
+
+
+def _child_main():  # pragma: no cover - runs in the worker processes
+    """Worker process: read a pickled (path, kwargs) job on stdin, write the capture."""
+    import pickle
+    import sys
+
+    path, kwargs = pickle.load(sys.stdin.buffer)
+    try:
+        res = ("ok", _write_one(path, kwargs))
+    except BaseException as e:  # noqa: BLE001 - handed to the parent
+        res = ("error", e)
+    pickle.dump(res, sys.stdout.buffer)
+    sys.stdout.flush()
+
+
+class _Child:
+    """One capture written by a fresh interpreter (no fork of a threaded parent, and no
+    re-import of the caller's main module as multiprocessing's spawn would do)."""
+
+    def __init__(self, path, kwargs, threads):
+        import pickle
+        import subprocess
+        import sys
+
+        env = dict(os.environ, NUMBA_NUM_THREADS=str(threads), OMP_NUM_THREADS="1")
+        self.proc = subprocess.Popen([sys.executable, "-c",
+                                      "from nav.raw_ldv import _child_main; _child_main()"],
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
+        self.proc.stdin.write(pickle.dumps((path, kwargs)))
+        self.proc.stdin.close()
+
+    def result(self):
+        import pickle
+
+        out = self.proc.stdout.read()
+        code = self.proc.wait()
+        try:
+            kind, val = pickle.loads(out)
+        except Exception:  # noqa: BLE001
+            raise RuntimeError(f"capture worker failed (exit status {code})") from None
+        if kind == "error":
+            raise val
+        return val
+
+    def kill(self):
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
 
 
 def write_raw_captures(folder, speed, *, duration_s, sample_rate_hz, wavelength_m,
@@ -252,9 +292,6 @@ def write_raw_captures(folder, speed, *, duration_s, sample_rate_hz, wavelength_
     list of (name, CaptureInfo)
         The captures written, in time order.
     """
-    import concurrent.futures
-    import multiprocessing
-
     from ldvsig.progress import progress_bar
 
     folder = Path(folder)
@@ -291,23 +328,20 @@ def write_raw_captures(folder, speed, *, duration_s, sample_rate_hz, wavelength_
                 out[name] = _write_one(path, kw)
                 bar.update(kw["duration_s"])
         else:
-            # fresh interpreters (not fork: the parent may run numba / FFTW threads)
-            ctx = multiprocessing.get_context("spawn")
             threads = max(1, (os.cpu_count() or 1) // workers)
-            with concurrent.futures.ProcessPoolExecutor(
-                    max_workers=workers, mp_context=ctx, initializer=_worker_init,
-                    initargs=(threads,)) as pool:
-                futs = {pool.submit(_write_one, path, kw): (name, kw) for name, path, kw
-                        in jobs}
-                try:
-                    for fut in concurrent.futures.as_completed(futs):
-                        name, kw = futs[fut]
-                        out[name] = fut.result()
-                        bar.update(kw["duration_s"])
-                except BaseException:
-                    for f in futs:
-                        f.cancel()
-                    raise
+            running, todo = [], list(jobs)
+            try:
+                while todo or running:
+                    while todo and len(running) < workers:
+                        name, path, kw = todo.pop(0)
+                        running.append((name, kw, _Child(path, kw, threads)))
+                    name, kw, child = running.pop(0)
+                    out[name] = child.result()
+                    bar.update(kw["duration_s"])
+            except BaseException:
+                for _, _, child in running:
+                    child.kill()
+                raise
     finally:
         bar.close()
     return [(name, out[name]) for name, _, _ in jobs]
@@ -321,7 +355,7 @@ def _link_captures(h5file, captures, rel_folder):
 
 def simulate_raw_drive(path, *, scenario="short", sample_rate_hz=None,
                        capture_s=RAW_DEFAULTS["capture_s"], rel_width=RAW_DEFAULTS["rel_width"],
-                       snr_db=RAW_DEFAULTS["snr_db"], workers=2, progress=False,
+                       snr_db=RAW_DEFAULTS["snr_db"], workers=1, progress=False,
                        **drive_kwargs):
     """Simulate a drive whose LDV record is raw captures, and write it atomically.
 

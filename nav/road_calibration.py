@@ -209,7 +209,8 @@ def _frames(drive, track, result):
 
 
 def _analytic(drive, track, result, *, ref_t, ref_lla, ref_sigma, yaw0, pitch0, segment_s,
-              min_distance_m, t_end=None, method="analytic", progress=False):
+              min_distance_m, t_end=None, method="analytic", estimate_pitch=True,
+              progress=False):
     sel = _frames(drive, track, result)
     tf = track.t[sel]
     c_nb = attitude_at(drive, result, tf)
@@ -226,7 +227,7 @@ def _analytic(drive, track, result, *, ref_t, ref_lla, ref_sigma, yaw0, pitch0, 
                                      mount_pitch_rad=pitch0, valid=valid, sigma_ref_m=ref_sigma,
                                      segment_s=segment_s, min_distance_m=min_distance_m,
                                      t_end=t_end, frame_s=frame_s, method=method,
-                                     progress=progress)
+                                     estimate_pitch=estimate_pitch, progress=progress)
 
 
 # ------------------------------------------------------------------------------------------
@@ -405,13 +406,27 @@ def calibrate_road(drive, *, method="filter", gnss_sigma_m=None, segment_s=600.0
             raise InputError("too little driving after the stand-still for the self-contained "
                              "calibration", path=drive.path, field="--self-window",
                              value=self_window_s)
+        ps = res_ins.extra.get("pos_sigma_m")
+        if ps is not None:
+            ref_sig = np.maximum(np.sqrt(0.5 * (ps[win, 0] ** 2 + ps[win, 1] ** 2)), 0.05)
+        else:
+            ref_sig = np.full(int(win.sum()), 0.5)
         ana = _analytic(drive, track, res_ins, ref_t=res_ins.t[win],
-                        ref_lla=res_ins.lla_deg[win], ref_sigma=0.1, yaw0=yaw0, pitch0=pitch0,
-                        segment_s=self_segment_s, min_distance_m=min(min_distance_m, 100.0),
-                        t_end=t_move + self_window_s, method="self", progress=progress)
+                        ref_lla=res_ins.lla_deg[win], ref_sigma=ref_sig, yaw0=yaw0,
+                        pitch0=pitch0, segment_s=self_segment_s,
+                        min_distance_m=min(min_distance_m, 100.0),
+                        t_end=t_move + self_window_s, method="self", estimate_pitch=False,
+                        progress=progress)
+        # the INS error is a drift, not white noise: floor the 1-sigma at the INS position
+        # 1-sigma at the end of the window over the distance driven
+        dist = float(np.sum(ana.segments.distance_m[ana.segments.used]))
+        floor = float(ref_sig[-1]) / max(dist, 1.0)
+        ana = dataclasses.replace(ana, sigma_scale_error=max(ana.sigma_scale_error, floor),
+                                  sigma_dyaw_rad=max(ana.sigma_dyaw_rad, floor))
         cal = ana.to_calibration(k0=k0, source=src, extra={
             "self_window_s": float(self_window_s), "segment_s": float(self_segment_s),
-            "reference": "pure INS after static fine alignment"})
+            "reference": "pure INS after static fine alignment (horizontal; pitch not "
+                         "estimated)", "ins_position_sigma_end_m": float(ref_sig[-1])})
         return RoadCalibration(cal, "self", ana, ana.convergence_t, ana.convergence,
                                ana.convergence_sigma, truth)
     gnss = _gnss(drive, gnss_sigma_m)
@@ -420,6 +435,16 @@ def calibrate_road(drive, *, method="filter", gnss_sigma_m=None, segment_s=600.0
     ana = _analytic(drive, track, run.result, ref_t=gnss[0], ref_lla=gnss[1], ref_sigma=gnss[2],
                     yaw0=yaw0, pitch0=pitch0, segment_s=segment_s,
                     min_distance_m=min_distance_m, progress=progress)
+    # the INS attitude errors enter the mount angles one for one: add the navigation
+    # filter's own attitude 1-sigma (mean over the drive) in quadrature
+    att_sig = run.result.extra.get("att_sigma_deg")
+    if att_sig is not None:
+        moving = run.result.t > float(drive.imu_t[0]) + float(drive.init["static_s"])
+        s_h = math.radians(float(np.sqrt(np.mean(att_sig[moving, 2] ** 2))))
+        s_l = math.radians(float(np.sqrt(np.mean(0.5 * (att_sig[moving, 0] ** 2
+                                                        + att_sig[moving, 1] ** 2)))))
+        ana = dataclasses.replace(ana, sigma_dyaw_rad=math.hypot(ana.sigma_dyaw_rad, s_h),
+                                  sigma_dpitch_rad=math.hypot(ana.sigma_dpitch_rad, s_l))
     if method == "analytic":
         cal = ana.to_calibration(k0=k0, source=src, extra={
             "segment_s": float(segment_s), "attitude": "SINS/LDV (nominal LDV parameters)"

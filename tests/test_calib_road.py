@@ -159,3 +159,109 @@ def test_bad_input():
         analytic_road_calibration(t, v, att, tg, pg, valid=np.zeros(t.size, bool))
     with pytest.raises(InputError, match="match"):
         analytic_road_calibration(t, v[:-1], att, tg, pg)
+
+
+# --------------------------------------------------------------------------------------------
+# nav.road_calibration on a simulated drive (the `city` scenario: 10 min of driving)
+# --------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def city(tmp_path_factory):
+    from nav.simulate_drive import write_simulated_drive
+
+    path = tmp_path_factory.mktemp("road") / "city.h5"
+    return write_simulated_drive(path, scenario="city", gnss_sigma_m=1.0, seed=3)
+
+
+def _errors(res):
+    c, t = res.calibration, res.truth
+    pitch = None if c.mount_pitch_deg is None else (c.mount_pitch_deg
+                                                    - t["ldv_mount_pitch_true_deg"]) * 3600
+    return ((c.scale_error - t["ldv_scale_error"]), (c.mount_yaw_deg
+                                                      - t["ldv_mount_yaw_true_deg"]) * 3600,
+            pitch)
+
+
+def test_filter_refinement_recovers_truth(city):
+    from nav.road_calibration import calibrate_road
+
+    res = calibrate_road(city, method="filter", segment_s=120.0)
+    c = res.calibration
+    de, dy, dp = _errors(res)
+    s = c.sigmas
+    assert abs(de) < 4 * s["scale_error"] and abs(de) < 60e-6
+    assert abs(dy) < 4 * s["mount_yaw_deg"] * 3600 and abs(dy) < 30
+    assert abs(dp) < 4 * s["mount_pitch_deg"] * 3600 and abs(dp) < 30
+    # the analytic first guess is honest about its (larger) uncertainty
+    a = res.analytic
+    assert abs(a.scale_error - res.truth["ldv_scale_error"]) < 4 * a.sigma_scale_error
+    assert c.extra["gnss_updates_accepted"] > 500
+    assert res.convergence.shape == (res.convergence_t.size, 3)
+    # converges: the final sigma is well below the initial one
+    assert res.convergence_sigma[-1, 0] < 0.2 * res.convergence_sigma[0, 0]
+
+
+def test_self_method_needs_no_gnss_and_cli(city, tmp_path, capsys):
+    import dataclasses
+
+    import calib.cli
+    import ldvsig.cli
+    import nav.cli
+    from ldvsig.ldv_params import load_calibration
+    from nav.drive import load_drive, write_drive
+    from nav.road_calibration import calibrate_road
+
+    d = load_drive(city.path, parts=("imu", "ldv", "init", "truth"))
+    res = calibrate_road(d, method="self", self_window_s=60.0, self_segment_s=30.0)
+    assert res.calibration.mount_pitch_deg is None
+    assert np.isfinite(res.calibration.sigmas["scale_error"])
+    with pytest.raises(InputError, match="--method self"):
+        calibrate_road(d, method="analytic")
+
+    def ldv(*argv):
+        return ldvsig.cli.run(list(map(str, argv)),
+                              [ldvsig.cli.register, calib.cli.register, nav.cli.register])
+
+    out = tmp_path / "cal.json"
+    assert ldv("calibrate", "road", city.path, "-o", out, "--method", "analytic",
+               "--segment", 120, "--plot", tmp_path / "figs") == 0
+    cal = load_calibration(out)
+    assert cal.method == "road-analytic"
+    assert cal.mount_yaw_deg == pytest.approx(0.3, abs=0.05)  # absolute (nominal 0)
+    assert (tmp_path / "figs" / "road_convergence.png").exists()
+    # a drive without GNSS: exit 2, one line, nothing written
+    bare = tmp_path / "bare.h5"
+    write_drive(bare, dataclasses.replace(d, gnss_t=None, gnss_lla=None, gnss_sigma_m=None))
+    capsys.readouterr()
+    out2 = tmp_path / "cal2.json"
+    assert ldv("calibrate", "road", bare, "-o", out2) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "/gnss" in err[0]
+    assert not out2.exists()
+
+
+def test_attitude_between_epochs_follows_the_imu(city):
+    """attitude_at: IMU-rate propagation between 1 s epochs, exact at the epochs."""
+    from nav.drive import load_drive
+    from nav.navigate import NavOptions, navigate
+    from nav.road_calibration import attitude_at
+    from nav.rotations import euler_to_mat_nb, mat_to_rotvec
+
+    d = load_drive(city.path, parts=("imu", "ldv", "init", "truth"))
+    r = navigate(d, options=NavOptions()).result
+    att = np.radians(r.att_deg)
+    c_ep = euler_to_mat_nb(att[:, 0], att[:, 1], att[:, 2])
+    np.testing.assert_allclose(attitude_at(d, r, r.t[1:-1]), c_ep[1:-1], atol=1e-9)
+    tt = d.truth["t"]
+    sel = (tt > r.t[1]) & (tt < r.t[-2])
+    ta = np.radians(d.truth["att_deg"][sel])
+    c_true = euler_to_mat_nb(ta[:, 0], ta[:, 1], ta[:, 2])
+
+    def angle(a, b):
+        return np.linalg.norm(mat_to_rotvec(a @ np.transpose(b, (0, 2, 1))), axis=1)
+
+    err_between = angle(attitude_at(d, r, tt[sel]), c_true)
+    # between epochs as good as at the epochs (interpolating the epochs would not be)
+    err_at_epochs = angle(c_ep[1:-1], euler_to_mat_nb(
+        *np.radians([np.interp(r.t[1:-1], tt, d.truth["att_deg"][:, j]) for j in range(2)]),
+        np.radians(np.interp(r.t[1:-1], tt, np.unwrap(d.truth["att_deg"][:, 2], period=360)))))
+    assert np.max(err_between) < 2 * np.max(err_at_epochs) + np.radians(0.005)

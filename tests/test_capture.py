@@ -52,6 +52,9 @@ def test_round_trip_values_and_attrs(tmp_path, fmt, kind):
         got = r.read(1234, 5000)
         assert got.dtype == np.float32
         np.testing.assert_array_equal(got, want[1234:6234])
+        buf = np.empty(5000, np.float32)
+        assert r.read(1234, 5000, out=buf) is buf
+        np.testing.assert_array_equal(buf, got)
     # nothing but the capture's own files in the folder (atomic writes leave no temp files)
     names = sorted(p.name for p in tmp_path.iterdir())
     expect = {"hdf5": ["cap.h5"], "sigmf": ["cap.sigmf-data", "cap.sigmf-meta"],
@@ -75,6 +78,14 @@ def test_streaming_equals_full_read(tmp_path, fmt):
         for s, c in over:
             np.testing.assert_array_equal(c, full[s:s + 1000][: 5000 - s])
         assert over[0][0] == 100 and over[1][0] == 850 and over[-1][0] + over[-1][1].size == 5000
+
+
+def test_compressed_hdf5(tmp_path):
+    adc = np.repeat(_int16(5000), 8)
+    write_capture(tmp_path / "z.h5", adc, compression="gzip", **ATTRS)
+    assert (tmp_path / "z.h5").stat().st_size < adc.nbytes / 2
+    with open_capture(tmp_path / "z.h5") as r:
+        np.testing.assert_array_equal(r.read_raw(0, adc.size), adc)
 
 
 def test_sigmf_is_standard(tmp_path):
@@ -382,3 +393,36 @@ def test_cli_bad_input_exit_2_one_line(tmp_path):
                        capture_output=True, text=True)
     assert r.returncode == 2 and "nope.csv: --speed-profile: no such file" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and not out.exists()
+
+
+@pytest.mark.parametrize("case", ["text", "int32", "no_rate", "nan", "empty"])
+def test_bad_capture_through_ldv_process(tmp_path, case):
+    """A bad capture stops ``ldv process`` with exit 2, one line naming file and field."""
+    p = tmp_path / "cap.h5"
+    if case == "text":
+        p.write_text("not hdf5\n")
+        want = "cap.h5: not a readable HDF5 file"
+    elif case == "nan":
+        adc = _float32(400_000)
+        adc[300_000] = np.nan
+        write_capture(p, np.nan_to_num(adc), **{**ATTRS, "sample_rate_hz": 20e6})
+        with h5py.File(p, "a") as f:
+            f["capture/adc"][300_000] = np.nan
+        want = "cap.h5: /capture/adc: non-finite sample at index 300000"
+    else:
+        with h5py.File(p, "w") as f:
+            g = f.create_group("capture")
+            g.create_dataset("adc", data=np.zeros(0 if case == "empty" else 1000,
+                                                  "int32" if case == "int32" else "int16"))
+            g.attrs.update({k: v for k, v in ATTRS.items()
+                            if not (case == "no_rate" and k == "sample_rate_hz")})
+        want = {"int32": "cap.h5: /capture/adc: unsupported sample type",
+                "no_rate": "cap.h5: /capture@sample_rate_hz: missing attribute",
+                "empty": "cap.h5: /capture/adc: empty capture"}[case]
+    out = tmp_path / "track.h5"
+    r = subprocess.run([sys.executable, "-m", "nav.cli", "process", str(p), "-o", str(out)],
+                       capture_output=True, text=True)
+    assert r.returncode == 2, r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.startswith("ldv: error:")]
+    assert len(lines) == 1 and want in lines[0], r.stderr
+    assert not out.exists()

@@ -1,7 +1,7 @@
 """End to end from raw ADC captures: ``ldv simulate drive --raw`` -> ``ldv navigate``.
 
 One short raw drive (nav.demo.quick_trajectory: 30 s stand-still, 28 s of driving up
-to 8 m/s with a turn and a stop; 1 MS/s at theta = 88 deg, 20 s capture files) is
+to 8 m/s with a turn and a stop; 0.5 MS/s at theta = 89 deg, 20 s capture files) is
 simulated once per module; the tests check its layout, that navigating it equals
 ``ldv process`` followed by navigation on the track (identical numbers), the errors
 against the truth, and the bad-input cases.
@@ -35,8 +35,8 @@ from nav.raw_ldv import (
 )
 from nav.simulate_drive import ldv_speed_profile
 
-FS = 1e6
-THETA = 88.0
+FS = 5e5
+THETA = 89.0
 SCALE_ERROR = 0.002
 
 
@@ -269,3 +269,33 @@ def test_raw_synthesis_failure_leaves_nothing(tmp_path):
         simulate_raw_drive(path, scenario=quick_trajectory(), sample_rate_hz=1e6,
                            beam_angle_deg=80.0, capture_s=20.0)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_parallel_capture_writing_is_identical(tmp_path):
+    from nav.raw_ldv import LdvSpeed, write_raw_captures
+
+    traj = quick_trajectory()
+    kw = dict(duration_s=4.0, sample_rate_hz=2e5, wavelength_m=1.55e-6, beam_angle_deg=THETA,
+              capture_s=2.0, dropouts=[(0.5, 0.7), (1.9, 2.3)], seed=3)
+    speed = LdvSpeed(traj, SCALE_ERROR)
+    # shift the drive so the captures see motion (the trajectory stands still for 30 s)
+    shifted = type("Later", (), {"__call__": lambda self, t: speed(np.asarray(t) + 32.0)})()
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    one = write_raw_captures(tmp_path / "a", shifted, workers=1, **kw)
+    with pytest.raises(Exception):  # noqa: B017 - a local class does not pickle
+        write_raw_captures(tmp_path / "b", shifted, workers=2, **kw)
+    two = write_raw_captures(tmp_path / "b", _Later(speed), workers=2, **kw)
+    assert [n for n, _ in one] == [n for n, _ in two] == ["capture_000", "capture_001"]
+    for (_, a), (_, b) in zip(one, two, strict=True):
+        with h5py.File(a.path) as fa, h5py.File(b.path) as fb:
+            np.testing.assert_array_equal(fa["/capture/adc"][()], fb["/capture/adc"][()])
+            assert fa["/truth/dropout"][()].any()
+
+
+class _Later:
+    def __init__(self, speed):
+        self.speed = speed
+
+    def __call__(self, t):
+        return self.speed(np.asarray(t) + 32.0)

@@ -92,7 +92,7 @@ def test_dropouts_never_valid_and_line_reacquired(tmp_path):
     track = process_capture(path, ProcessConfig())
     ft = frame_truth(truth, rate_hz=50.0)
     _check_recovers_truth(track, ft)
-    inside = ft.dropout_fraction >= 1.0
+    inside = ft.dropout_fraction > 1 - 1e-9
     clear = ft.dropout_fraction == 0.0
     assert inside.sum() >= 15
     assert not track.valid[inside].any()
@@ -289,3 +289,72 @@ def test_reverse_motion_with_frequency_shift(tmp_path):
     fwd = process_capture(path, ProcessConfig(frequency_shift_hz=300e3, max_speed_mps=25.0,
                                               reverse=False))
     assert not fwd.valid[ft.velocity_mps < 0].any()
+
+
+def test_coloured_noise_is_not_taken_for_a_line_in_dropouts(tmp_path):
+    # strong 1/f noise (corner 100 kHz: 7x the white floor at the band's low edge), RIN
+    # and DC: a single band median would let the 1/f slope pass as a line in dropouts
+    path = tmp_path / "flicker.h5"
+    _, truth = write_simulated_capture(path, duration_s=1.0, sample_rate_hz=FS, speed_mps=20.0,
+                                       snr_db=-10.0, seed=3, dropouts=[(0.3, 0.6)],
+                                       flicker_corner_hz=100e3, rin_db_hz=-150, dc_v=0.05,
+                                       **GEOM)
+    track = process_capture(path)
+    ft = frame_truth(truth, rate_hz=50.0)
+    _check_recovers_truth(track, ft)
+    assert not track.valid[ft.dropout_fraction > 1 - 1e-9].any()
+    assert track.valid[ft.dropout_fraction == 0.0].mean() >= 0.95
+
+
+def test_fused_int16_welch_equals_welch_of_float32():
+    from ldvsig.pipeline import _welch, welch_psd
+
+    rng = np.random.default_rng(5)
+    x = rng.integers(-3000, 3000, size=(3, 40000)).astype(np.int16)
+    band = doppler_band(scale_mps_per_hz=K0, min_speed_mps=0.5, max_speed_mps=40.0)
+    for est in ("moment", "whittle"):
+        w = _welch(FS, ProcessConfig(estimator=est), 40000, band)
+        np.testing.assert_allclose(welch_psd(w, x), w(x.astype(np.float32)), rtol=2e-6)
+
+
+def test_floor_profile_follows_coloured_noise_and_ignores_the_line():
+    from ldvsig.pipeline import floor_profile
+    from ldvsig.spectrum import noise_floor
+
+    rng = np.random.default_rng(2)
+    k_avg = 50.0
+    f = np.arange(20, 2000) * 500.0
+    true = 1.0 + 2e4 / f  # white + 1/f
+    line = 30.0 * np.exp(-0.5 * ((f - 4e5) / 2e3) ** 2)
+    psd = (true + line) * rng.gamma(k_avg, 1 / k_avg, size=(20, f.size))
+    prof = floor_profile(psd, f, n_averages=k_avg)
+    np.testing.assert_allclose(prof.mean(axis=0), true, rtol=0.06)
+    at_line = np.abs(f - 4e5) < 4e3
+    np.testing.assert_allclose(prof[:, at_line].mean(), true[at_line].mean(), rtol=0.03)
+    # the inlined trimmed mean equals ldvsig.spectrum.noise_floor on each block
+    hole = (f > 3e5) & (f < 3.2e5)
+    prof_hole = floor_profile(psd, f, keep=~hole, n_averages=k_avg)
+    white = floor_profile(psd[:, 1500:1524] / true[1500:1524], f[1500:1524], n_averages=k_avg)
+    ref = noise_floor(psd[:, 1500:1524] / true[1500:1524], band=slice(None), method="trimmed",
+                      n_averages=k_avg)
+    np.testing.assert_allclose(white[:, 0], ref, rtol=1e-12)
+    assert np.all(np.isfinite(prof_hole))
+
+
+def test_interfering_tone_burst_tracked_through_predicted_band(tmp_path):
+    # a strong interference tone (not a speckle line) appears for 0.1 s at 600 kHz: it wins
+    # the full-band search, the tracker then takes the line from its predicted band
+    x, truth = simulate_capture(duration_s=1.0, sample_rate_hz=FS, speed_mps=20.0,
+                                snr_db=-10.0, seed=12, quantize=False, **GEOM)
+    tt = np.arange(x.size) / FS
+    burst = (tt >= 0.4) & (tt < 0.5)
+    x = x + burst * 2.0 * float(np.std(x)) * np.cos(2 * np.pi * 600e3 * tt)
+    path = tmp_path / "tone_burst.h5"
+    write_capture(path, x.astype(np.float32), sample_rate_hz=FS, start_time_s=0.0, **GEOM)
+    track, diag = process_capture(path, ProcessConfig(), diagnostics=True)
+    ft = frame_truth(truth, rate_hz=50.0)
+    _check_recovers_truth(track, ft)
+    in_burst = (ft.t > 0.4) & (ft.t < 0.5)
+    assert track.valid.all()
+    assert (diag["source"][in_burst] == 2).all()  # SOURCE_PREDICTED_BAND
+    np.testing.assert_allclose(diag["f_line_hz"][in_burst], ft.f_line_hz[in_burst], rtol=1e-3)

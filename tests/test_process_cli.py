@@ -53,7 +53,7 @@ def test_process_round_trip_writes_the_spec_track(capture, tmp_path, capsys):
     np.testing.assert_array_equal(tr.velocity_mps, ref.velocity_mps)
     ft = frame_truth(truth, rate_hz=25.0)
     np.testing.assert_allclose(tr.t, ft.t, atol=1e-9)
-    inside = ft.dropout_fraction >= 1.0
+    inside = ft.dropout_fraction > 1 - 1e-9
     assert not tr.valid[inside].any() and tr.valid[ft.dropout_fraction == 0].all()
     np.testing.assert_allclose(tr.velocity_mps[tr.valid], 15.0, rtol=2e-3)
 
@@ -131,6 +131,9 @@ def _bad_inputs(tmp, good):
     badcal.write_text("{not json")
     cases["calibration"] = ([good], ["--calibration", badcal])
     cases["bad rate"] = ([good], ["--rate", "-5"])
+    cases["bad window"] = ([good], ["--window", "nonsense"])
+    cases["bad workers"] = ([good], ["--workers", "0"])
+    cases["huge nperseg"] = ([good], ["--nperseg", "65536"])
     return cases
 
 

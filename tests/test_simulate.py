@@ -26,13 +26,17 @@ def _fd(v):
     return 2 * v * COS80 / 1.55e-6
 
 
-def _moments(x, fs, *, band, nperseg=1 << 14):
-    """Centroid and standard deviation of the PSD inside ``band`` (Hz)."""
+def _moments(x, fs, *, band, nperseg=1 << 14, shape=False):
+    """Centroid and standard deviation (and skewness, kurtosis) of the PSD inside ``band``."""
     f, p = signal.welch(np.asarray(x, float), fs=fs, nperseg=nperseg)
     m = (f >= band[0]) & (f <= band[1])
     f, p = f[m], p[m]
     c = np.sum(f * p) / np.sum(p)
-    return c, math.sqrt(np.sum((f - c) ** 2 * p) / np.sum(p))
+    w = math.sqrt(np.sum((f - c) ** 2 * p) / np.sum(p))
+    if not shape:
+        return c, w
+    return (c, w, np.sum((f - c) ** 3 * p) / np.sum(p) / w ** 3,
+            np.sum((f - c) ** 4 * p) / np.sum(p) / w ** 4)
 
 
 def _clean(v=2.0, duration=0.5, **kw):
@@ -101,7 +105,8 @@ def test_line_centre_and_width_match_theory():
     assert truth.attrs["correlation_length_m"] == pytest.approx(
         1.55e-6 / (4 * math.pi * COS80 * 0.005))
     sig = 0.005 * fd
-    c, w = _moments(x, FS, band=(fd - 8 * sig, fd + 8 * sig))
+    c, w, skew, kurt = _moments(x, FS, band=(fd - 8 * sig, fd + 8 * sig), shape=True)
+    assert abs(skew) < 0.1 and kurt == pytest.approx(3.0, abs=0.15)     # a Gaussian line
     # centroid: within 4x its standard error sqrt(sigma_f / (4 sqrt(pi) T))
     # (Frehlich & Yadlowsky 1994) for T = 1 s
     assert abs(c - fd) < 4 * math.sqrt(sig / (4 * math.sqrt(math.pi) * 1.0))
@@ -375,3 +380,36 @@ def test_frame_truth_constant_speed():
     assert sub.t.size == 4 and sub.t[0] == pytest.approx(100.0525)
     assert correlation_length_m(wavelength_m=1.55e-6, beam_angle_deg=80,
                                 rel_width=0.005) == pytest.approx(142.06e-6, rel=1e-4)
+
+
+def test_numba_pipeline_equals_numpy_pipeline():
+    """The whole generator with every option, numba kernels against their NumPy twins."""
+    kw = dict(duration_s=0.03, sample_rate_hz=FS, speed_mps=(np.array([0, 0.03]),
+                                                            np.array([-1.0, 2.0])),
+              f_shift_hz=500e3, dropouts=[(0.01, 0.012)], dc_v=0.05, rin_db_hz=-130.0,
+              flicker_corner_hz=2e3, snr_db=-5.0, seed=17)
+    a, ta = simulate_capture(**kw)
+    b, tb = simulate_capture(_use_numba=False, **kw)
+    assert np.max(np.abs(a.astype(int) - b)) <= 1 and np.mean(a != b) < 1e-3
+    np.testing.assert_array_equal(ta.speed_mps, tb.speed_mps)
+
+
+def test_cli_simulate_capture(tmp_path, capsys):
+    from ldvsig.cli import register, run
+
+    csv = tmp_path / "v.csv"
+    csv.write_text("t_s,speed_mps\n0,1.0\n0.05,2.0\n")
+    out = tmp_path / "c.sigmf-meta"
+    rc = run(["simulate", "capture", "-o", str(out), "--duration", "0.05", "--sample-rate",
+              "2e6", "--speed-profile", str(csv), "--dropout", "0.01:0.02", "--seed", "3",
+              "--start-time", "7"], [register])
+    assert rc == 0 and "wrote" in capsys.readouterr().out
+    with open_capture(out) as r:
+        assert r.info.n_samples == 100_000 and r.info.start_time_s == 7.0
+    tr = read_truth(out)
+    np.testing.assert_allclose(tr.speed_mps, 1.0 + 20.0 * (tr.t - 7.0), rtol=1e-9)
+    np.testing.assert_allclose(tr.dropout_intervals, [[7.01, 7.02]])
+    assert tr.attrs["seed"] == 3
+    rc = run(["simulate", "capture", "-o", str(tmp_path / "x.h5"), "--dropout", "5"],
+             [register])
+    assert rc == 2 and "--dropout: expected START:STOP" in capsys.readouterr().err
