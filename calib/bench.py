@@ -386,7 +386,13 @@ def estimate_time_offset(t_ldv, v_ldv, t_ref, v_ref, *, max_lag_s=2.0, step_s=No
     n_c = int(math.ceil(max_lag_s / coarse))
     lags_c = np.arange(-n_c, n_c + 1) * coarse
     corr_c = pearson(lags_c)
-    centre = lags_c[int(np.argmax(corr_c))]
+    i_c = int(np.argmax(corr_c))
+    if i_c in (0, lags_c.size - 1):
+        raise InputError(f"the correlation peaks at the edge of the +-{max_lag_s:g} s lag "
+                         "range: the time offset is larger (raise --max-lag) or the records "
+                         "do not match", path=path, field="/bench/t",
+                         value=float(lags_c[i_c]))
+    centre = lags_c[i_c]
     lags_f = centre + np.arange(-16, 17) * step_s
     corr_f = pearson(lags_f)
     lags = np.concatenate([lags_c, lags_f])

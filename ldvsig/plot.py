@@ -68,6 +68,7 @@ def capture_spectrogram(path, *, group=None, rate_hz=None, nperseg=None, track=N
     Spectrogram
     """
     from .capture import capture_format, list_captures, open_capture
+    from .pipeline import window_samples
     from .progress import progress_bar
     from .spectrum import Welch
 
@@ -85,7 +86,7 @@ def capture_spectrogram(path, *, group=None, rate_hz=None, nperseg=None, track=N
     if nperseg is None:
         nperseg = 2 ** int(round(math.log2(max(fs / 2000.0, 64))))
     nperseg = int(min(nperseg, frame_len))
-    welch = Welch(fs, nperseg=nperseg)
+    welch = Welch(fs, nperseg=nperseg, window=window_samples("hann", nperseg))
     if fmax_hz is None and track is not None and np.any(track.valid):
         shift = float(track.attrs.get("frequency_shift_hz", 0.0)) + float(
             track.attrs.get("frequency_offset_hz", 0.0))

@@ -71,6 +71,15 @@ def test_time_offset_recovered_sub_sample(profile, delay):
     assert to.peak_corr > 0.999
 
 
+def test_time_offset_beyond_search_range_is_reported():
+    sim = simulate_bench(seed=5, profile="ramp", delay_s=3.0)
+    with pytest.raises(InputError, match="max-lag"):
+        calibrate_bench(sim.t_ref, sim.reference_mps, sim.track, max_lag_s=1.0)
+    res = calibrate_bench(sim.t_ref, sim.reference_mps, sim.track, max_lag_s=5.0,
+                          n_bootstrap=0)
+    assert res.calibration.extra["time_offset_s"] == pytest.approx(3.0, abs=1e-3)
+
+
 def test_frequency_offset_recovered():
     k0 = nominal_scale_factor(1.55e-6, 60.0)
     f_off = 0.004 / k0  # a 4 mm/s offset

@@ -265,3 +265,5 @@ def test_attitude_between_epochs_follows_the_imu(city):
         *np.radians([np.interp(r.t[1:-1], tt, d.truth["att_deg"][:, j]) for j in range(2)]),
         np.radians(np.interp(r.t[1:-1], tt, np.unwrap(d.truth["att_deg"][:, 2], period=360)))))
     assert np.max(err_between) < 2 * np.max(err_at_epochs) + np.radians(0.005)
+    k = np.clip(np.searchsorted(r.t, tt[sel]) - 1, 0, len(r.t) - 2)
+    assert np.max(err_between) < 0.1 * np.max(angle(c_ep[k], c_true))  # nearest epoch: deg

@@ -272,30 +272,19 @@ def test_raw_synthesis_failure_leaves_nothing(tmp_path):
 
 
 def test_parallel_capture_writing_is_identical(tmp_path):
-    from nav.raw_ldv import LdvSpeed, write_raw_captures
+    from nav.raw_ldv import LdvSpeed, _Shifted, write_raw_captures
 
-    traj = quick_trajectory()
-    kw = dict(duration_s=4.0, sample_rate_hz=2e5, wavelength_m=1.55e-6, beam_angle_deg=THETA,
-              capture_s=2.0, dropouts=[(0.5, 0.7), (1.9, 2.3)], seed=3)
-    speed = LdvSpeed(traj, SCALE_ERROR)
-    # shift the drive so the captures see motion (the trajectory stands still for 30 s)
-    shifted = type("Later", (), {"__call__": lambda self, t: speed(np.asarray(t) + 32.0)})()
+    kw = dict(duration_s=2.0, sample_rate_hz=FS, wavelength_m=1.55e-6, beam_angle_deg=THETA,
+              capture_s=1.0, dropouts=[(0.5, 0.7), (0.9, 1.2)], seed=3)
+    # 32 s into the trajectory: accelerating (it stands still for the first 30 s)
+    speed = _Shifted(LdvSpeed(quick_trajectory(), SCALE_ERROR), 32.0)
     (tmp_path / "a").mkdir()
     (tmp_path / "b").mkdir()
-    one = write_raw_captures(tmp_path / "a", shifted, workers=1, **kw)
-    with pytest.raises(Exception):  # noqa: B017 - a local class does not pickle
-        write_raw_captures(tmp_path / "b", shifted, workers=2, **kw)
-    two = write_raw_captures(tmp_path / "b", _Later(speed), workers=2, **kw)
+    one = write_raw_captures(tmp_path / "a", speed, workers=1, **kw)
+    two = write_raw_captures(tmp_path / "b", speed, workers=2, **kw)
     assert [n for n, _ in one] == [n for n, _ in two] == ["capture_000", "capture_001"]
     for (_, a), (_, b) in zip(one, two, strict=True):
         with h5py.File(a.path) as fa, h5py.File(b.path) as fb:
             np.testing.assert_array_equal(fa["/capture/adc"][()], fb["/capture/adc"][()])
             assert fa["/truth/dropout"][()].any()
-
-
-class _Later:
-    def __init__(self, speed):
-        self.speed = speed
-
-    def __call__(self, t):
-        return self.speed(np.asarray(t) + 32.0)
+            assert fa["/truth/speed_mps"][()].min() > 2.0

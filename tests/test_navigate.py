@@ -45,7 +45,13 @@ def test_sins_ldv_short_drive_accuracy_and_calibration(short_drive, layout):
     res = run.result
     lla, _ = _truth_at(d.truth, res.t)
     e = enu_offset_m(lla, res.lla_deg)
-    assert np.hypot(e[:, 0], e[:, 1]).max() < 1.0
+    # the 60 s stand-still leaves a heading uncertainty that velocity aiding cannot remove:
+    # the floor is heading sigma x distance travelled (about 1.3 km here)
+    step = enu_offset_m(d.truth["lla"][:-1], d.truth["lla"][1:])
+    dist = np.hypot(step[:, 0], step[:, 1]).sum()
+    floor = np.radians(run.alignment["alignment_heading_sigma_deg"]) * dist
+    assert 0.5 < floor < 5.0
+    assert np.hypot(e[:, 0], e[:, 1]).max() < 2.5 * floor + 0.3
     ta = d.truth_attrs
     dk = res.ldv_scale_error[-1] - ta["ldv_scale_error"]
     dy = res.ldv_mount_yaw_rad[-1] - ta["ldv_mount_yaw_rad"]
@@ -96,7 +102,10 @@ def test_pure_ins_fine_alignment_matches_earth_rate_theory():
 
 
 def test_nees_monte_carlo_short_drives():
-    """NEES of level, horizontal velocity and the LDV states within chi-square bounds."""
+    """NEES of attitude, horizontal velocity and the LDV states within chi-square bounds.
+
+    Truth drawn from the filter's priors (IMU biases, LDV scale and mount), 20 seeded runs
+    of the 3 min ``short`` drive; 99 % two-sided bounds of the mean NEES (7 dof)."""
     n_runs = 20
     nees = []
     for seed in range(n_runs):
@@ -105,20 +114,20 @@ def test_nees_monte_carlo_short_drives():
                            ldv_scale_error=rng.normal(0, 3e-3),
                            ldv_mount_yaw_deg=rng.normal(0, 0.5),
                            ldv_mount_pitch_deg=rng.normal(0, 0.5))
-        run = navigate(d, options=NavOptions(mode="ins+ldv", layout="paper14", tuning=TUNING,
+        run = navigate(d, options=NavOptions(mode="ins+ldv", layout="extended18", tuning=TUNING,
                                              ldv_cross_psd=1e-8))
         r = run.result
         k = np.argmin(np.abs(d.truth["t"] - r.t[-1]))
         phi = misalignment(euler_to_mat_nb(*np.radians(r.att_deg[-1])),
                            euler_to_mat_nb(*np.radians(d.truth["att_deg"][k])))
-        err = np.array([phi[0], phi[1], *(r.vel_enu[-1, :2] - d.truth["vel_enu"][k, :2]),
+        err = np.array([*phi, *(r.vel_enu[-1, :2] - d.truth["vel_enu"][k, :2]),
                         r.ldv_scale_error[-1] - d.truth_attrs["ldv_scale_error"],
                         r.ldv_mount_yaw_rad[-1] - d.truth_attrs["ldv_mount_yaw_rad"]])
-        sig = np.array([*np.radians(r.extra["att_sigma_deg"][-1, :2]),
+        sig = np.array([*np.radians(r.extra["att_sigma_deg"][-1]),
                         *r.extra["vel_sigma_mps"][-1, :2], r.ldv_scale_error_sigma[-1],
                         r.ldv_mount_yaw_rad_sigma[-1]])
         nees.append(np.sum((err / sig) ** 2))
-    dof = 6
+    dof = 7
     lo, hi = chi2.ppf(0.005, n_runs * dof) / n_runs, chi2.ppf(0.995, n_runs * dof) / n_runs
     assert lo < np.mean(nees) < hi
 
