@@ -1,6 +1,6 @@
 """Speckle accuracy of the pipeline: RMS velocity error vs the centroid limit and the CRB.
 
-Run: ``python benchmarks/speckle_accuracy.py [--seconds 1] [--headline-seconds 4]``
+Run: ``python benchmarks/speckle_accuracy.py [--seconds 1] [--headline-seconds 10]``
 
 Realistic setting: 1550 nm, theta = 80 deg, 25 m/s (f_D = 5.60 MHz), 20 MS/s, 50 Hz
 frames (T = 20 ms), simulated by :mod:`ldvsig.simulate` (speckle as a complex Gaussian
@@ -121,7 +121,7 @@ def _headline(seconds):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=1.0, help="capture per table cell, s")
-    ap.add_argument("--headline-seconds", type=float, default=4.0)
+    ap.add_argument("--headline-seconds", type=float, default=10.0)
     ap.add_argument("--snr", type=float, nargs="+", default=[-20, -15, -10, -5, 0, 10, 20])
     ap.add_argument("--widths", type=float, nargs="+", default=[0.2, 0.35, 0.5, 0.7, 1.0],
                     help="relative rms line widths, %%")

@@ -161,7 +161,10 @@ def system_matrix(lat, h, vel_n, mat_nb, f_n, *, layout=EXTENDED18):
     wie_n, wie_u = OMEGA_IE * cl, OMEGA_IE * sl
     wen_e, wen_n, wen_u = -vn / rm, ve / rn, ve * tl / rn
     # height gradient of normal gravity (positive feedback of the vertical channel)
-    dg_dh = gravity(lat, h - 0.5) - gravity(lat, h + 0.5)
+    # (evaluated once per call: it varies by < 1e-6 relative over a block)
+    la, ha = float(lat[0]), float(h[0])
+    dg_dh = float(gravity(la, ha - 0.5) - gravity(la, ha + 0.5))
+    dg_dl = float(gravity(la - 5e-7, ha) - gravity(la + 5e-7, ha)) / 1e-6
     big = np.zeros((k, 18, 18))
     # --- attitude rows: -[w_in x] phi + d_omega_in - C eps
     wie = (0.0, wie_n, wie_u)
@@ -203,7 +206,7 @@ def system_matrix(lat, h, vel_n, mat_nb, f_n, *, layout=EXTENDED18):
     big[:, 3:6, 6:9] = vx @ dp
     big[:, 5, 8] += dg_dh
     # latitude dependence of normal gravity (Somigliana)
-    big[:, 5, 6] += (gravity(lat - 5e-7, h) - gravity(lat + 5e-7, h)) / 1e-6
+    big[:, 5, 6] += dg_dl
     big[:, 3:6, 12:15] = c
     # --- position rows
     big[:, 6, 4] = 1.0 / rm

@@ -125,15 +125,15 @@ def update(x, p, z, h, r, *, gate=None):
     s = h @ ph + r
     s = 0.5 * (s + s.T)
     try:
-        cf = np.linalg.cholesky(s)
+        s_inv = np.linalg.inv(s)
     except np.linalg.LinAlgError:
         return UpdateResult(x, p, nu, s, float("inf"), False)
-    w = np.linalg.solve(cf, nu)
-    nis = float(w @ w)
+    nis = float(nu @ s_inv @ nu)
+    if not (np.isfinite(nis) and nis >= 0.0 and np.all(np.diagonal(s) > 0)):
+        return UpdateResult(x, p, nu, s, float("inf"), False)
     if gate is not None and nis > gate:
         return UpdateResult(x, p, nu, s, nis, False)
-    # K = P H^T S^-1 via the Cholesky factor
-    k = np.linalg.solve(cf.T, np.linalg.solve(cf, ph.T)).T
+    k = ph @ s_inv
     x = x + k @ nu
     ikh = -k @ h
     ikh[np.diag_indices_from(ikh)] += 1.0

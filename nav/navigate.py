@@ -117,7 +117,10 @@ class NavOptions:
     in_motion_hypotheses : int
         Number of heading hypotheses of the in-motion alignment.
     in_motion_select_s : float
-        Driving time after which the best hypothesis is kept, s.
+        Longest driving time before the best hypothesis is kept, s.
+    in_motion_prune : float
+        Hypotheses whose innovation log-likelihood falls this far below the best are
+        dropped (checked every 5 epochs); the bank stops when one is left (after 30 s).
     max_ldv_gap_s : float
         LDV gaps longer than this are reported, s.
     smooth : bool
@@ -141,8 +144,9 @@ class NavOptions:
     ldv_cross_psd: float = 1e-5
     vertical: str | None = None
     in_motion: bool | None = None
-    in_motion_hypotheses: int = 8
+    in_motion_hypotheses: int = 36
     in_motion_select_s: float = 300.0
+    in_motion_prune: float = 30.0
     max_ldv_gap_s: float = 2.0
     smooth: bool = False
     tuning: FilterTuning = FilterTuning()
@@ -314,34 +318,29 @@ def _still_epochs(drive, bounds, frames, options, static_end, *, margin_s=2.0):
     speed, is never taken for a stop).
     """
     t = drive.imu_t
-    dt = drive.imu_dt
-    f_b = drive.dvel / dt[:, None]
-    w_b = drive.dtheta / dt[:, None]
-    idx = np.searchsorted(t, bounds, side="right")
-    n_ep = len(bounds) - 1
     still = bounds[1:] <= static_end + 1e-9
     if options.mode != "ins+ldv" or frames is None:
         return still
     ft, fs = frames.t, np.abs(frames.speed)
-    for e in np.flatnonzero(~still):
+    a = np.searchsorted(ft, bounds[:-1] - margin_s)
+    b = np.searchsorted(ft, bounds[1:] + margin_s)
+    n = len(ft)
+    cand = (~still) & (b == a) & (a > 0) & (b < n)
+    cand &= ~((bounds[:-1] - margin_s < static_end) & (a == 0))
+    ok_before = np.where(a > 0, fs[np.clip(a - 1, 0, n - 1)] <= 0.5, True)
+    ok_after = np.where(b < n, fs[np.clip(b, 0, n - 1)] <= 0.5, True)
+    cand &= ok_before & ok_after
+    idx = np.searchsorted(t, bounds, side="right")
+    dt = drive.imu_dt
+    for e in np.flatnonzero(cand):
         i0, i1 = idx[e], idx[e + 1]
         if i1 - i0 < 3:
             continue
-        a, b = np.searchsorted(ft, [bounds[e] - margin_s, bounds[e + 1] + margin_s])
-        if b > a:                       # valid LDV frames near: moving
+        if np.max(np.std(drive.dvel[i0:i1] / dt[i0:i1, None], axis=0)) > 0.05:
             continue
-        if a == 0 and bounds[e] - margin_s < static_end:
-            continue
-        if (a > 0 and fs[a - 1] > 0.5) or (b < len(ft) and fs[b] > 0.5):
-            continue
-        if a == 0 or b >= len(ft):
-            continue
-        if np.max(np.std(f_b[i0:i1], axis=0)) > 0.05:
-            continue
-        if np.max(np.std(w_b[i0:i1], axis=0)) > 0.2 * _DEG:
+        if np.max(np.std(drive.dtheta[i0:i1] / dt[i0:i1, None], axis=0)) > 0.2 * _DEG:
             continue
         still[e] = True
-    del n_ep
     return still
 
 
@@ -887,6 +886,33 @@ def _attrs(o, layout, align, stats, vertical, in_motion, ldv0, calibration):
 
 
 # ------------------------------------------------------------------------------------------
+def _velocity_from_ldv_covariance(layout, p, mat_nb, speed, ldv):
+    """Covariance of a start whose velocity was made from the LDV through the attitude.
+
+    ``v~ = C~ u(y~, p~) s_m / (1 + K~)`` makes the velocity error a linear function of the
+    other errors, ``dv = [v x] phi - v dK / (1 + K~) + C~ du/dy s dy + C~ du/dp s dp``
+    (plus the LDV's own noise, the independent part already in ``p``): without this
+    correlation a wrong heading hypothesis would look observable at once.
+    """
+    n = p.shape[0]
+    t = np.eye(n)
+    u, du_y, du_p = aiding.mount_axis(ldv[1], ldv[2])
+    s = speed / (1.0 + ldv[0])
+    v = mat_nb @ u * s
+    iv = layout.indices("dv_E", "dv_N", "dv_U")
+    rows = aiding.horizontal_rows(layout)
+    ia = layout.indices("phi_E", "phi_N", "phi_U")
+    vx = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    for r_, i in zip(rows, iv, strict=True):
+        t[i, ia] = vx[r_]
+        for lab, col in (("ldv_dK", -v / (1.0 + ldv[0])), ("ldv_dyaw", mat_nb @ du_y * s),
+                         ("ldv_dpitch", mat_nb @ du_p * s)):
+            j = layout.index(lab)
+            if j is not None:
+                t[i, j] = col[r_]
+    return t @ p @ t.T
+
+
 def _in_motion_start(drive, o, frames, ldv0, layout, base_sig, bounds, still, n_sub, vertical,
                      n_aux, lat0, lon0, h0, progress):
     """Bank of heading hypotheses on the move; returns the selected run."""
@@ -913,19 +939,36 @@ def _in_motion_start(drive, o, frames, ldv0, layout, base_sig, bounds, still, n_
         v_n = c @ (u * s_a)
         nav0 = initial_state(lat=lat0, lon=lon0, h=h0, t=ta, mat_nb=c, vel_n=v_n)
         sig0 = dict(base_sig, phi_E=2e-3, phi_N=2e-3, phi_U=0.5 * spacing,
-                    dv_E=0.2, dv_N=0.2, dv_U=0.2, dL=5.0 / 6.4e6, dlambda=5.0 / 6.4e6, dh=5.0)
+                    dv_E=0.02, dv_N=0.02, dv_U=0.02, dL=5.0 / 6.4e6, dlambda=5.0 / 6.4e6, dh=5.0)
         filt = ErrorStateFilter(layout, o.tuning, nav0, sig0, ldv_params=ldv0,
                                 vertical=vertical, n_aux=n_aux)
+        filt.p = _velocity_from_ldv_covariance(layout, filt.p, c, s_a, ldv0)
         runs.append(_Run(drive, o, frames, ldv0, layout, filt, bounds, still, n_sub, o.smooth,
                          t_motion_start=ta))
-    bar = progress_bar(range(e0, e_sel), total=(e_sel - e0) * n_h, desc="in-motion alignment",
+    bar = progress_bar(range(e0, e_sel), total=e_sel - e0, desc="in-motion alignment",
                        unit="epoch", enabled=progress)
+    alive = list(range(n_h))
+    ll_final = np.full(n_h, -np.inf)
+    e = e0
     for e in range(e0, e_sel):
-        for r in runs:
-            r.epoch(e)
-        bar.update(n_h)
+        for k in alive:
+            runs[k].epoch(e)
+        bar.update(1)
+        if (e - e0) % 5 == 4 and len(alive) > 1:
+            ll = np.array([runs[k].loglik for k in alive])
+            keep = ll >= ll.max() - o.in_motion_prune
+            for k, kp in zip(list(alive), keep, strict=True):
+                if not kp:
+                    ll_final[k] = runs[k].loglik
+                    runs[k] = None
+            alive = [k for k, kp in zip(alive, keep, strict=True) if kp]
+        if len(alive) == 1 and e - e0 >= 30:
+            break
     bar.close()
-    ll = np.array([r.loglik for r in runs])
+    e_sel = e + 1
+    for k in alive:
+        ll_final[k] = runs[k].loglik
+    ll = ll_final
     best = int(np.argmax(ll))
     run = runs[best]
     f = run.f
@@ -933,7 +976,8 @@ def _in_motion_start(drive, o, frames, ldv0, layout, base_sig, bounds, still, n_
     align = {"alignment": "in-motion", "in_motion_start_t": float(ta),
              "in_motion_level_deg": [math.degrees(pitch), math.degrees(roll)],
              "in_motion_hypotheses_deg": [math.degrees(k * spacing) for k in range(n_h)],
-             "in_motion_loglik": ll.tolist(), "in_motion_selected": best,
+             "in_motion_loglik": [float(x) if np.isfinite(x) else -1e300 for x in ll],
+             "in_motion_selected": best,
              "alignment_t": float(f.nav.t), "alignment_euler_deg": eul.tolist(),
              "alignment_heading_sigma_deg": math.degrees(f.sigma("phi_U"))}
     del s_mean

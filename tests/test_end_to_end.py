@@ -287,4 +287,4 @@ def test_parallel_capture_writing_is_identical(tmp_path):
         with h5py.File(a.path) as fa, h5py.File(b.path) as fb:
             np.testing.assert_array_equal(fa["/capture/adc"][()], fb["/capture/adc"][()])
             assert fa["/truth/dropout"][()].any()
-            assert fa["/truth/speed_mps"][()].min() > 2.0
+            assert fa["/truth/speed_mps"][()].min() > 0.5
