@@ -176,6 +176,23 @@ def main(work):
         print(f"gain: final error x"
               f"{dr['nominal LDV parameters'] / dr['road calibration (filter)']:.1f} "
               f"(nominal / road-calibrated, filter)")
+    # the self-contained method is limited by the INS: with a navigation-grade IMU
+    nav_imu = work / "paper_navigation_imu.h5"
+    if not nav_imu.exists():
+        ldv("simulate", "drive", "--scenario", "paper", "--gnss-sigma", 2.5, "--imu",
+            "navigation", "-o", nav_imu)
+    print("\nself-contained (no GNSS), pure INS reference over the first S s of driving:")
+    for imu_name, path in (("paper (0.5 mg, 0.008 deg/h)", drive),
+                           ("navigation (25 ug, 0.005 deg/h)", nav_imu)):
+        for w in (120, 300):
+            cal = work / f"self_{w}_{path.stem}.json"
+            ldv("calibrate", "road", path, "-o", cal, "--method", "self", "--self-window", w,
+                "--imu-spec", "paper" if path == drive else "navigation")
+            c = json.loads(cal.read_text())
+            print(f"  {imu_name:32s} S={w:4d}: scale err {(c['scale_error'] - e_t) * 1e6:+8.1f} "
+                  f"ppm (sigma {c['scale_error_sigma'] * 1e6:6.1f}), yaw err "
+                  f"{(c['mount_yaw_deg'] - y_t) * AS:+7.1f}\" (sigma "
+                  f"{c['mount_yaw_deg_sigma'] * AS:5.1f})")
     print(f"\ndistance {dist / 1e3:.1f} km; files in {work}")
 
 

@@ -10,7 +10,8 @@ Run:  python benchmarks/end_to_end.py [--duration 600] [--scenario city] [--work
    velocity error^2 = (a v)^2 + b^2 fitted over the valid moving frames) and a
    track-level drive of the same trajectory and seed (identical IMU record, GNSS and
    dropouts) is simulated by DRIVESIM with ``--ldv-noise a --ldv-noise-floor b``, and
-   navigated the same way.
+   navigated the same way (and, for scale, a twin with DRIVESIM's default LDV noise,
+   0.1 % of speed (+) 2 mm/s).
 3. ``ldv demo`` is timed.
 
 Every command runs as its own process; wall time and peak resident memory are that
@@ -114,8 +115,7 @@ def main():
     rows.append(("navigate ins+ldv (raw: process + filter)", w, m))
     w, m, _ = timed(ldv("navigate", raw, "--mode", "ins", "-o", work / "nav_raw_ins.h5"))
     rows.append(("navigate ins (raw drive)", w, m))
-    w, m, _ = timed(ldv("process", raw, "--max-speed", _max_speed(caps), "-o",
-                        work / "track.h5"))
+    w, m, _ = timed(ldv("process", raw, *_speed_range(caps), "-o", work / "track.h5"))
     rows.append(("ldv process alone (captures -> track)", w, m))
 
     # the noise level the raw pipeline achieved, then the track-level twin
@@ -131,6 +131,9 @@ def main():
     w, m, _ = timed(ldv("navigate", trk, "--mode", "ins+ldv", "-o", work / "nav_trk.h5"))
     rows.append(("navigate ins+ldv (track level)", w, m))
     timed(ldv("navigate", trk, "--mode", "ins", "-o", work / "nav_trk_ins.h5"))
+    trk0 = work / "track_drive_default_noise.h5"       # DRIVESIM's default LDV noise
+    timed(ldv("simulate", "drive", *common, "-o", trk0))
+    timed(ldv("navigate", trk0, "--mode", "ins+ldv", "-o", work / "nav_trk0.h5"))
     d_trk = load_drive(trk, parts="all")
     same_imu = np.array_equal(d_trk.dvel, d_raw.dvel) and np.array_equal(d_trk.dtheta,
                                                                           d_raw.dtheta)
@@ -145,6 +148,7 @@ def main():
     e_trk = errors(work / "nav_trk.h5", trk)
     e_raw_ins = errors(work / "nav_raw_ins.h5", raw)
     e_trk_ins = errors(work / "nav_trk_ins.h5", trk)
+    e_trk0 = errors(work / "nav_trk0.h5", trk0)
 
     print(f"\n== raw-ADC drive: {a.scenario} {dur:.0f} s, seed {a.seed}; {len(caps)} captures at "
           f"{fs / 1e6:g} MS/s, theta {caps[0].beam_angle_deg:g} deg, "
@@ -157,12 +161,13 @@ def main():
           f"--ldv-noise-floor {b_floor:.6g}")
     print("\nhorizontal error vs truth     max m     final m     rms m")
     for name, e in (("SINS/LDV raw ADC", e_raw), ("SINS/LDV track level", e_trk),
+                    ("SINS/LDV track, 0.1 % noise", e_trk0),
                     ("pure INS raw drive", e_raw_ins), ("pure INS track drive", e_trk_ins)):
         print(f"  {name:26s} {e['max']:8.3f}   {e['final']:8.3f}   {e['rms']:8.3f}")
     for k in ("max", "final", "rms"):
         r = e_raw[k] / e_trk[k]
-        print(f"  raw / track-level {k:5s}: {r:.3f}  ({'within' if abs(r - 1) <= 0.10 else 'OUTSIDE'}"
-              " 10 %)")
+        verdict = "within" if abs(r - 1) <= 0.10 else "OUTSIDE"
+        print(f"  raw / track-level {k:5s}: {r:.3f}  ({verdict} 10 %)")
     print(f"\n{'command':44s} {'wall s':>8s} {'x real time':>12s} {'peak MiB':>9s}")
     for name, w, m in rows:
         print(f"  {name:42s} {w:8.1f} {w / dur:12.3f} {m:9.0f}")
@@ -181,10 +186,11 @@ def main():
         shutil.rmtree(capture_folder(raw), ignore_errors=True)
 
 
-def _max_speed(caps):
+def _speed_range(caps):
     from nav.raw_ldv import process_config_for
 
-    return f"{process_config_for(caps).max_speed_mps:g}"
+    cfg = process_config_for(caps)
+    return ["--min-speed", f"{cfg.min_speed_mps:g}", "--max-speed", f"{cfg.max_speed_mps:g}"]
 
 
 if __name__ == "__main__":

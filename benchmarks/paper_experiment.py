@@ -88,6 +88,12 @@ def main():
         _ldv("navigate", drive, "--mode", "ins", "--imu-spec", preset, "-o", runs["ins"])
         _ldv("navigate", drive, "--mode", "ins+ldv", "--smooth", "--imu-spec", preset,
              "-o", runs["ldv"])
+        runs["ldv14"] = out / f"{preset}-ldv-paper14.h5"
+        _ldv("navigate", drive, "--mode", "ins+ldv", "--smooth", "--filter", "paper14",
+             "--imu-spec", preset, "-o", runs["ldv14"])
+        runs["ldv_disp"] = out / f"{preset}-ldv-displacement.h5"
+        _ldv("navigate", drive, "--mode", "ins+ldv", "--ldv-update", "displacement",
+             "--imu-spec", preset, "-o", runs["ldv_disp"])
         if preset == "paper-residual":
             runs["ldv_generic"] = out / f"{preset}-ldv-generic-tuning.h5"
             _ldv("navigate", drive, "--mode", "ins+ldv", "--smooth", "--imu-spec", "paper",
@@ -131,6 +137,19 @@ def main():
             "mount_estimate_arcsec": float(filt.ldv_mount_yaw_rad[-1] / ARCSEC),
             "filter_seconds": float(filt.attrs.get("filter_seconds", float("nan"))),
         }
+        e14 = nav_errors(_load(runs["ldv14"], "nav_filtered"), ref)
+        e14s = nav_errors(_load(runs["ldv14"], "nav"), ref)
+        row["ldv14_max_m"] = float(e14.horizontal_m.max())
+        row["smooth14_max_m"] = float(e14s.horizontal_m.max())
+        dsp = _load(runs["ldv_disp"])
+        row["disp_max_m"] = float(nav_errors(dsp, ref).horizontal_m.max())
+        row["disp_dk_final_ppm"] = float((dsp.ldv_scale_error[-1] - ta["ldv_scale_error"]) * 1e6)
+        row["disp_mount_final_arcsec"] = float((dsp.ldv_mount_yaw_rad[-1]
+                                                - ta["ldv_mount_yaw_rad"]) / ARCSEC)
+        row["disp_dk_conv_100ppm_min"] = (_converged_after(
+            dsp.t, dsp.ldv_scale_error - ta["ldv_scale_error"], 100e-6) - t_move) / 60
+        i4300 = int(np.argmin(np.abs(e_ins.t - (t_move + 4300.0))))
+        row["ins_4300_m"] = float(e_ins.horizontal_m[i4300])
         if "ldv_generic" in runs:
             g = nav_errors(_load(runs["ldv_generic"], "nav_filtered"), ref)
             gs = nav_errors(_load(runs["ldv_generic"], "nav"), ref)
@@ -202,11 +221,21 @@ def main():
         f"| distance driven (km) | ~64 | {c['distance_km']:.1f} | {r['distance_km']:.1f} |",
         f"| pure INS, max horizontal error (m) | {PAPER['ins_m']:.0f} | {c['ins_max_m']:.0f} | "
         f"{r['ins_max_m']:.0f} |",
-        f"| SINS/LDV filter, max horizontal error (m) | {PAPER['ldv_m']:.0f} | "
-        f"{c['ldv_max_m']:.1f} | {r['ldv_max_m']:.2f} |",
-        f"| SINS/LDV RTS-smoothed, max (m) | - | {c['smooth_max_m']:.1f} | "
+        f"| pure INS, error 4300 s after the start of motion (m) | 2100 | "
+        f"{c['ins_4300_m']:.0f} | {r['ins_4300_m']:.0f} |",
+        f"| SINS/LDV paper's 14 states: filter / smoothed max (m) | {PAPER['ldv_m']:.0f} | "
+        f"{c['ldv14_max_m']:.1f} / {c['smooth14_max_m']:.1f} | "
+        f"{r['ldv14_max_m']:.2f} / {r['smooth14_max_m']:.2f} |",
+        f"| SINS/LDV displacement updates (18 states): max (m), final dK (ppm), mount (arcsec) "
+        f"| - | {c['disp_max_m']:.1f}, {c['disp_dk_final_ppm']:.1f}, "
+        f"{c['disp_mount_final_arcsec']:.2f} | {r['disp_max_m']:.2f}, "
+        f"{r['disp_dk_final_ppm']:.1f}, {r['disp_mount_final_arcsec']:.2f} |",
+        f"| SINS/LDV 18 states (+ vertical channel, mount pitch): filter, max (m) | "
+        f"{PAPER['ldv_m']:.0f} | {c['ldv_max_m']:.1f} | {r['ldv_max_m']:.2f} |",
+        f"| SINS/LDV 18 states RTS-smoothed, max (m) | - | {c['smooth_max_m']:.1f} | "
         f"{r['smooth_max_m']:.2f} |",
-        f"| theory floor: alignment heading error x distance (m) | - | {c['floor_m']:.1f} | "
+        f"| floor if the alignment heading error stayed: heading error x distance (m) | - | "
+        f"{c['floor_m']:.1f} | "
         f"{r['floor_m']:.1f} |",
         f"| alignment heading error in theory (arcsec) | - | {c['theory_heading_arcsec']:.1f} | "
         f"{r['theory_heading_arcsec']:.1f} |",
@@ -225,7 +254,10 @@ def main():
         lines.append(f"| residual drive, filter tuned for the seed spec (0.008 deg/h): filter / "
                      f"smoothed max (m) | - | - | {r['ldv_generic_max_m']:.2f} / "
                      f"{r['smooth_generic_max_m']:.2f} |")
-    lines += ["", "Figures: fig08 (scale error), fig09 (mount), fig11 (pure INS), fig12 "
+    lines += ["", "The filter beats the alignment floor because velocity-aided "
+              "gyrocompassing continues on the move and the turns of the drive separate the "
+              "horizontal gyro drifts from the heading error.", "",
+              "Figures: fig08 (scale error), fig09 (mount), fig11 (pure INS), fig12 "
               "(SINS/LDV east, north, total) per drive.", ""]
     (out / "table.md").write_text("\n".join(lines))
     print("\n".join(lines))

@@ -98,7 +98,7 @@ def _accuracy(capture, track_path):
     tr = load_track(track_path)
     ft = frame_truth(read_truth(capture), rate_hz=tr.rate_hz)
     clear = ft.dropout_fraction == 0
-    inside = ft.dropout_fraction > 1 - 1e-9
+    inside = ft.dropout_fraction == 1.0
     v = tr.valid & clear
     rel = (tr.velocity_mps[v] - ft.velocity_mps[v]) / ft.velocity_mps[v]
     return (100 * float(np.sqrt(np.mean(rel ** 2))), 100 * float(tr.valid[clear].mean()),

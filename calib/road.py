@@ -398,8 +398,11 @@ def analytic_road_calibration(t, speed_mps, mat_nb, t_ref, pos_ref_n, *, mount_y
     t_ref : array_like, shape (k,)
         Reference epochs, s.
     pos_ref_n : array_like, shape (k, 3)
-        Reference positions in a local ENU frame, m (e.g. GNSS offsets from the
-        start, or INS positions for the self-contained variant).
+        Reference positions, m, in the same fixed Cartesian frame as ``mat_nb``
+        (e.g. GNSS offsets from the start in the start's ENU tangent frame, or INS
+        positions for the self-contained variant).  Over long drives the local-level
+        frame turns with the earth's curvature (1 arcsec per 31 m); use a fixed
+        tangent frame, as :mod:`nav.road_calibration` does.
     mount_yaw_rad, mount_pitch_rad : float, keyword-only
         Nominal mount, rad.
     valid : array_like of bool, shape (n,), optional, keyword-only

@@ -4,14 +4,16 @@ Three on-disk forms of one capture (``shared/spec/formats.md``):
 
 * **HDF5** -- ``/capture/adc`` (N,) int16 or float32, chunked, with the group
   attributes ``sample_rate_hz``, ``start_time_s``, ``wavelength_m``,
-  ``beam_angle_deg`` and optionally ``volts_per_count``.  A drive or bench file
+  ``beam_angle_deg`` and optionally ``volts_per_count`` and
+  ``frequency_shift_hz`` (the acousto-optic shift, an extension of the spec).  A drive or bench file
   holds captures as ``/ldv/captures/<name>`` groups laid out the same way
   (HDF5 external links to capture files are followed).
 * **SigMF** -- ``NAME.sigmf-meta`` + ``NAME.sigmf-data`` (real ``ri16_le`` or
   ``rf32_le``; ``core:sample_rate``; the LDV attributes under the ``ldv:``
   extension namespace: ``ldv:wavelength_m``, ``ldv:beam_angle_deg``,
-  ``ldv:start_time_s``, ``ldv:volts_per_count``).  The data file is memory
-  mapped and read in chunks.
+  ``ldv:start_time_s``, ``ldv:volts_per_count``, ``ldv:frequency_shift_hz``,
+  and ``ldv:n_samples``, checked on read to catch a truncated data file).  The
+  data file is memory mapped and read in chunks.
 * **NumPy** -- ``NAME.npy`` (memory mapped) + ``NAME.json`` holding the same
   attributes as the HDF5 group.
 
@@ -30,6 +32,7 @@ import hashlib
 import json
 import math
 import os
+import types
 import warnings
 from pathlib import Path
 
@@ -44,7 +47,7 @@ __all__ = ["CaptureInfo", "CaptureReader", "CaptureWriter", "open_capture", "lis
            "capture_format", "SIGMF_EXTENSION"]
 
 #: The SigMF extension declaration written into ``core:extensions``.
-SIGMF_EXTENSION = {"name": "ldv", "version": "1.0.0", "optional": True}
+SIGMF_EXTENSION = types.MappingProxyType({"name": "ldv", "version": "1.0.0", "optional": True})
 
 _ATTRS = ("sample_rate_hz", "start_time_s", "wavelength_m", "beam_angle_deg")
 _SIGMF_DTYPES = {"ri16_le": np.dtype("<i2"), "rf32_le": np.dtype("<f4"),
@@ -82,6 +85,10 @@ class CaptureInfo:
         ADC scale, V per count; None if not stated (samples are then read as is).
     dtype : str
         Stored sample type, ``"int16"`` or ``"float32"``.
+    frequency_shift_hz : float
+        Acousto-optic frequency shift of the LDV (the line of zero speed), Hz;
+        0.0 when the capture does not state one (optional attribute
+        ``frequency_shift_hz``, an extension of ``formats.md``).
     """
 
     path: str
@@ -94,6 +101,7 @@ class CaptureInfo:
     beam_angle_deg: float
     volts_per_count: float | None
     dtype: str
+    frequency_shift_hz: float = 0.0
 
     @property
     def duration_s(self) -> float:
@@ -170,6 +178,17 @@ def _check_attrs(get, *, path, prefix):
     vpc = _number(get("volts_per_count"), path=path, field=f"{prefix}volts_per_count",
                   positive=True, optional=True)
     return fs, t0, wl, th, vpc
+
+
+def _check_shift(value, fs, *, path, field):
+    """The optional frequency shift attribute, Hz: 0.0 if absent, else in [0, fs/2)."""
+    shift = _number(value, path=path, field=field, optional=True)
+    if shift is None:
+        return 0.0
+    if not 0.0 <= shift < fs / 2:
+        raise InputError(f"frequency shift must be in [0, fs/2 = {fs / 2:g}) Hz", path=path,
+                         field=field, value=shift)
+    return shift
 
 
 def _check_dtype(dt, *, path, field):
@@ -454,13 +473,16 @@ def _h5_info(f, path, group):
         attrs = g.attrs
         prefix = real_group.rstrip("/") + "@"
         fs, t0, wl, th, vpc = _check_attrs(lambda k: attrs.get(k), path=real_path, prefix=prefix)
+        shift = _check_shift(attrs.get("frequency_shift_hz"), fs, path=real_path,
+                             field=f"{prefix}frequency_shift_hz")
     except BaseException:
         for o in opened:
             o.close()
         raise
     info = CaptureInfo(path=str(real_path), group=real_group, format="hdf5",
                        n_samples=int(ds.shape[0]), sample_rate_hz=fs, start_time_s=t0,
-                       wavelength_m=wl, beam_angle_deg=th, volts_per_count=vpc, dtype=dtype)
+                       wavelength_m=wl, beam_angle_deg=th, volts_per_count=vpc, dtype=dtype,
+                       frequency_shift_hz=shift)
     return info, ds, opened
 
 
@@ -584,10 +606,17 @@ def _sigmf_probe(path):
     n = nbytes // dt.itemsize
     if n == 0:
         raise InputError("empty capture (0 samples)", path=data_path)
+    stated = glob.get("ldv:n_samples")
+    if stated is not None and stated != n:
+        raise InputError(f"data file holds {n} samples, the metadata states {stated} "
+                         f"(truncated?)", path=data_path, field="ldv:n_samples", value=n)
+    shift = _check_shift(glob.get("ldv:frequency_shift_hz"), fs, path=meta_path,
+                         field="ldv:frequency_shift_hz")
     info = CaptureInfo(path=str(meta_path), group=None, format="sigmf", n_samples=int(n),
                        sample_rate_hz=fs, start_time_s=t0, wavelength_m=wl, beam_angle_deg=th,
                        volts_per_count=vpc, dtype=_check_dtype(dt, path=meta_path,
-                                                               field="core:datatype"))
+                                                               field="core:datatype"),
+                       frequency_shift_hz=shift)
     return info, data_path, dt, offset
 
 
@@ -615,9 +644,11 @@ def _npy_probe(path):
     if arr.shape[0] == 0:
         raise InputError("empty capture (0 samples)", path=npy_path, field="samples")
     fs, t0, wl, th, vpc = _check_attrs(meta.get, path=json_path, prefix="")
+    shift = _check_shift(meta.get("frequency_shift_hz"), fs, path=json_path,
+                         field="frequency_shift_hz")
     info = CaptureInfo(path=str(npy_path), group=None, format="npy", n_samples=int(arr.shape[0]),
                        sample_rate_hz=fs, start_time_s=t0, wavelength_m=wl, beam_angle_deg=th,
-                       volts_per_count=vpc, dtype=dtype)
+                       volts_per_count=vpc, dtype=dtype, frequency_shift_hz=shift)
     return info, arr
 
 
@@ -713,6 +744,9 @@ class CaptureWriter:
         Beam angle theta, deg.
     volts_per_count : float, optional
         ADC scale, V per count.
+    frequency_shift_hz : float, optional
+        Acousto-optic frequency shift, Hz, in [0, fs/2) (default None: not
+        written, read back as 0).
     format : {"hdf5", "sigmf", "npy"}, optional
         Default: from the file name (:func:`capture_format`).
     dtype : {"int16", "float32"}, optional
@@ -734,7 +768,7 @@ class CaptureWriter:
 
     def __init__(self, path, *, sample_rate_hz, start_time_s, wavelength_m, beam_angle_deg,
                  volts_per_count=None, format=None, dtype=None, group="/capture", attrs=None,
-                 compression=None):
+                 compression=None, frequency_shift_hz=None):
         self.path = Path(path)
         self.format = format or capture_format(path)
         if self.format not in ("hdf5", "sigmf", "npy"):
@@ -748,6 +782,9 @@ class CaptureWriter:
                        "beam_angle_deg": th}
         if vpc is not None:
             self._attrs["volts_per_count"] = vpc
+        if frequency_shift_hz is not None:
+            self._attrs["frequency_shift_hz"] = _check_shift(
+                frequency_shift_hz, fs, path=path, field="frequency_shift_hz")
         self._extra = dict(attrs or {})
         self.group = group
         if compression not in (None, "lzf", "gzip"):
@@ -899,8 +936,10 @@ class CaptureWriter:
                     "ldv:wavelength_m": a["wavelength_m"],
                     "ldv:beam_angle_deg": a["beam_angle_deg"],
                     "ldv:start_time_s": a["start_time_s"]}
-            if "volts_per_count" in a:
-                glob["ldv:volts_per_count"] = a["volts_per_count"]
+            for k in ("volts_per_count", "frequency_shift_hz"):
+                if k in a:
+                    glob[f"ldv:{k}"] = a[k]
+            glob["ldv:n_samples"] = int(self.n_samples)
             for k, v in self._extra.items():
                 glob[k if ":" in k else f"ldv:{k}"] = _jsonable(v)
             sf = sigmf.SigMFFile(global_info=glob)
@@ -926,7 +965,8 @@ class CaptureWriter:
                                 start_time_s=a["start_time_s"], wavelength_m=a["wavelength_m"],
                                 beam_angle_deg=a["beam_angle_deg"],
                                 volts_per_count=a.get("volts_per_count"),
-                                dtype=str(self._dtype))
+                                dtype=str(self._dtype),
+                                frequency_shift_hz=a.get("frequency_shift_hz", 0.0))
 
 
 def _jsonable(v):
@@ -939,7 +979,8 @@ def _jsonable(v):
 
 def write_capture(path, adc, *, sample_rate_hz, start_time_s, wavelength_m, beam_angle_deg,
                   volts_per_count=None, format=None, group="/capture", attrs=None,
-                  compression=None, block_samples=1 << 22) -> CaptureInfo:
+                  compression=None, block_samples=1 << 22,
+                  frequency_shift_hz=None) -> CaptureInfo:
     """Write a whole capture atomically.
 
     Parameters
@@ -949,8 +990,8 @@ def write_capture(path, adc, *, sample_rate_hz, start_time_s, wavelength_m, beam
     adc : array_like, shape (n,)
         Samples: int16 counts, or float (stored as float32).
     sample_rate_hz, start_time_s, wavelength_m, beam_angle_deg, volts_per_count, format, group,
-    attrs, compression
-        As for :class:`CaptureWriter` (Hz, s, m, deg, V/count).
+    attrs, compression, frequency_shift_hz
+        As for :class:`CaptureWriter` (Hz, s, m, deg, V/count, Hz).
     block_samples : int, optional
         Samples per write.
 
@@ -967,14 +1008,16 @@ def write_capture(path, adc, *, sample_rate_hz, start_time_s, wavelength_m, beam
     with CaptureWriter(path, sample_rate_hz=sample_rate_hz, start_time_s=start_time_s,
                        wavelength_m=wavelength_m, beam_angle_deg=beam_angle_deg,
                        volts_per_count=volts_per_count, format=format, group=group,
-                       attrs=attrs, compression=compression) as w:
+                       attrs=attrs, compression=compression,
+                       frequency_shift_hz=frequency_shift_hz) as w:
         for i in range(0, adc.size, block_samples):
             w.append(adc[i:i + block_samples])
     return w.info
 
 
 def write_capture_group(h5group, adc, *, sample_rate_hz, start_time_s, wavelength_m,
-                        beam_angle_deg, volts_per_count=None, attrs=None):
+                        beam_angle_deg, volts_per_count=None, attrs=None,
+                        frequency_shift_hz=None):
     """Write a capture into an open HDF5 group laid out as ``/capture`` (not atomic by itself).
 
     For drive and bench files (``/ldv/captures/<name>``), written inside the
@@ -990,12 +1033,16 @@ def write_capture_group(h5group, adc, *, sample_rate_hz, start_time_s, wavelengt
         As for :class:`CaptureWriter` (Hz, s, m, deg, V/count).
     attrs : dict, optional
         Extra group attributes.
+    frequency_shift_hz : float, optional
+        Acousto-optic frequency shift, Hz (default None: not written).
     """
     vals = {"sample_rate_hz": sample_rate_hz, "start_time_s": start_time_s,
             "wavelength_m": wavelength_m, "beam_angle_deg": beam_angle_deg,
             "volts_per_count": volts_per_count}
-    fs, t0, wl, th, vpc = _check_attrs(vals.get, path=h5group.file.filename,
-                                       prefix=h5group.name.rstrip("/") + "@")
+    prefix = h5group.name.rstrip("/") + "@"
+    fs, t0, wl, th, vpc = _check_attrs(vals.get, path=h5group.file.filename, prefix=prefix)
+    shift = None if frequency_shift_hz is None else _check_shift(
+        frequency_shift_hz, fs, path=h5group.file.filename, field=f"{prefix}frequency_shift_hz")
     adc = np.asarray(adc)
     if adc.ndim != 1 or adc.size == 0:
         raise InputError("samples must be a non-empty 1-D array", field="adc", value=adc.shape)
@@ -1007,6 +1054,7 @@ def write_capture_group(h5group, adc, *, sample_rate_hz, start_time_s, wavelengt
                            chunks=(min(_H5_CHUNK, adc.size),))
     for k, v in {"sample_rate_hz": fs, "start_time_s": t0, "wavelength_m": wl,
                  "beam_angle_deg": th, **({} if vpc is None else {"volts_per_count": vpc}),
+                 **({} if shift is None else {"frequency_shift_hz": shift}),
                  **(attrs or {})}.items():
         h5group.attrs[k] = v
 

@@ -76,10 +76,13 @@ def _register_process(sub):
     p.add_argument("--estimator", default="moment",
                    choices=SPECKLE_ESTIMATORS + TONE_ESTIMATORS,
                    help="line estimator (default moment; tone interpolators for bench tones)")
-    p.add_argument("--max-speed", type=float, default=40.0, help="max speed, m/s (default 40)")
+    p.add_argument("--max-speed", type=float, default=None,
+                   help="max speed, m/s (default 40, or less if the sample rate cannot hold "
+                   "it: the highest speed below Nyquist)")
     p.add_argument("--min-speed", type=float, default=0.5, help="min speed, m/s (default 0.5)")
     p.add_argument("--frequency-shift", type=float, default=None,
-                   help="acousto-optic frequency shift, Hz (default 0)")
+                   help="acousto-optic frequency shift, Hz (default: the capture's "
+                   "frequency_shift_hz attribute, else 0)")
     p.add_argument("--calibration", default=None, help="calibration JSON (scale factor, "
                    "scale error, frequency offset)")
     p.add_argument("--nperseg", type=int, default=None, help="Welch segment, samples (auto)")
@@ -106,7 +109,7 @@ def _cmd_process(args):
 
     from .atomic import atomic_path
     from .ldv_params import load_calibration
-    from .pipeline import ProcessConfig, process_capture
+    from .pipeline import ProcessConfig, _capture_infos, fit_max_speed, process_capture
     from .track import write_track
 
     out = Path(args.output).resolve()
@@ -124,12 +127,19 @@ def _cmd_process(args):
             raise InputError("window parameter must be a number", field="--window",
                              value=args.window) from None
     cfg = ProcessConfig(rate_hz=args.rate, estimator=args.estimator,
-                        max_speed_mps=args.max_speed, min_speed_mps=args.min_speed,
+                        max_speed_mps=40.0 if args.max_speed is None else args.max_speed,
+                        min_speed_mps=args.min_speed,
                         frequency_shift_hz=args.frequency_shift, calibration=cal,
                         nperseg=args.nperseg, overlap=args.overlap, window=window,
                         reverse=False if args.forward_only else None,
                         min_snr_db=args.min_snr,
                         min_detection=args.min_detection, workers=args.workers)
+    if args.max_speed is None:  # the default range, capped by what the captures can hold
+        fitted = fit_max_speed(cfg, _capture_infos(args.capture, args.group))
+        if fitted.max_speed_mps != cfg.max_speed_mps:
+            print(f"ldv process: max speed {fitted.max_speed_mps:g} m/s (the sample rate's "
+                  f"Nyquist limit; --max-speed to change)", file=sys.stderr)
+        cfg = fitted
     # the bar only on a terminal: in logs and pipes tqdm's carriage returns are noise
     track, diag = process_capture(args.capture, cfg, group=args.group,
                                   progress=sys.stderr.isatty(), diagnostics=True)

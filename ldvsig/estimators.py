@@ -39,7 +39,6 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-import scipy.fft
 import scipy.special
 
 from . import _kernels
@@ -706,6 +705,8 @@ def estimate_tone(x, fs, *, method, band=None, window=None, n_iter=2):
         w = None
     # a rectangular DFT's offset only touches bin 0; a window spreads it, so remove it first
     xw = ((x2 - x2.mean(axis=1, keepdims=True)) * w).astype(x2.dtype) if w is not None else x2
+    import scipy.fft  # lazy: only the tone estimators use it (~0.15 s to import)
+
     X = scipy.fft.rfft(xw, axis=-1).astype(np.complex128)
     nb = X.shape[1]
     freqs = np.arange(nb) * fs / n

@@ -88,8 +88,8 @@ class Calibration:
         return d
 
 
-_KNOWN = {"scale_error", "scale_factor_mps_per_hz", "scale_factor_sigma", "mount_yaw_deg",
-          "mount_pitch_deg", "frequency_offset_hz", "method", "source"}
+_KNOWN = frozenset({"scale_error", "scale_factor_mps_per_hz", "scale_factor_sigma", "mount_yaw_deg",
+          "mount_pitch_deg", "frequency_offset_hz", "method", "source"})
 
 
 def save_calibration(path, cal):

@@ -56,8 +56,8 @@ from .track import Track
 from .tracking import FrameCandidates, FrequencyTracker
 
 __all__ = ["ProcessConfig", "FrameResults", "analyse_frames", "doppler_band",
-           "auto_nperseg", "window_samples", "plan_capture", "chirp_sigma_hz",
-           "floor_profile", "welch_psd", "process_capture",
+           "auto_nperseg", "window_samples", "plan_capture", "alias_speed_mps", "fit_max_speed",
+           "chirp_sigma_hz", "floor_profile", "process_capture",
            "SPECKLE_ESTIMATORS", "TONE_ESTIMATORS"]
 
 SPECKLE_ESTIMATORS = ("moment", "whittle")
@@ -312,51 +312,10 @@ def auto_nperseg(fs, frame_len, band_hz, *, expected_rel_width=0.005):
 
 
 def window_samples(window, n):
-    """Periodic (DFT-even) window samples, as ``scipy.signal.get_window(window, n)``.
+    """Periodic window samples: :func:`ldvsig.spectrum.get_window` (kept for callers)."""
+    from .spectrum import get_window
 
-    Hann (``"hann"``), rectangular (``"boxcar"``) and Tukey (``("tukey", alpha)``) are
-    computed here with NumPy (importing ``scipy.signal`` costs about a second at
-    start-up); other names are passed to ``scipy.signal.get_window``.
-
-    Parameters
-    ----------
-    window : str or tuple
-        Window name, or (name, parameter).
-    n : int
-        Number of samples.
-
-    Returns
-    -------
-    ndarray, shape (n,)
-    """
-    name, arg = (window[0], window[1:]) if isinstance(window, tuple) else (window, ())
-    if name in ("hann", "hanning") and not arg:
-        return 0.5 - 0.5 * np.cos(2 * np.pi * np.arange(n) / n)
-    if name in ("boxcar", "rect", "rectangular", "ones") and not arg:
-        return np.ones(n)
-    if name == "tukey" and len(arg) <= 1:
-        alpha = float(arg[0]) if arg else 0.5
-        m = n + 1  # periodic: symmetric window of n + 1 samples without its last one
-        if alpha <= 0:
-            return np.ones(n)
-        if alpha >= 1:
-            return window_samples("hann", n)
-        k = np.arange(m)
-        width = int(np.floor(alpha * (m - 1) / 2.0))
-        w = np.ones(m)
-        k1 = k[: width + 1]
-        w[: width + 1] = 0.5 * (1 + np.cos(np.pi * (-1 + 2.0 * k1 / alpha / (m - 1))))
-        k3 = k[m - width - 1:]
-        w[m - width - 1:] = 0.5 * (1 + np.cos(np.pi * (-2.0 / alpha + 1 + 2.0 * k3 / alpha
-                                                       / (m - 1))))
-        return w[:n]
-    import scipy.signal
-
-    try:
-        return scipy.signal.get_window(window, n, fftbins=True)
-    except (ValueError, TypeError) as e:
-        raise InputError(f"unknown window ({e})", field="window", value=window,
-                         show_value=False) from None
+    return get_window(window, n)
 
 
 def _welch(fs, config, frame_len, band_hz):
@@ -372,59 +331,6 @@ def _welch(fs, config, frame_len, band_hz):
     noverlap = min(noverlap, nperseg - 1)
     return Welch(fs, nperseg=nperseg, noverlap=noverlap,
                  window=window_samples(window, nperseg), threads=config.threads)
-
-
-def welch_psd(welch, x):
-    """Welch PSD of frames ``x`` (nframes, n), int16 counts converted inside the window pass.
-
-    :class:`ldvsig.spectrum.Welch` converts its input to float32 first (a full
-    extra pass over the samples, about as costly as the FFTs themselves at
-    20 MS/s).  For int16 ADC counts this runs the same steps -- the same numba
-    segment kernel (mean removal and window, which reads the int16 samples
-    directly), the same pyfftw plan and buffers, the same power accumulation and
-    scaling -- without the conversion pass.  Other dtypes, or a Welch without
-    those internals, go through ``welch(x)``.  The result equals
-    ``welch(x.astype(np.float32))`` (tested).
-
-    Parameters
-    ----------
-    welch : ldvsig.spectrum.Welch
-        Prepared estimator (plans per thread).
-    x : ndarray, shape (nframes, n)
-        Samples.
-
-    Returns
-    -------
-    ndarray, shape (nframes, nbins)
-        One-sided PSD, (input units)^2 / Hz.
-    """
-    x = np.asarray(x)
-    needed = ("_machine", "_scale", "_block_rows", "step", "window", "n_averages", "nbins")
-    if (x.dtype != np.int16 or x.ndim != 2 or not x.flags.c_contiguous
-            or not all(hasattr(welch, a) for a in needed)):
-        return welch(x)
-    from . import _kernels
-
-    nframes, n = x.shape
-    nseg = welch.n_averages(n)
-    if nseg == 0:
-        return welch(x)  # (raises the Welch's own error)
-    inbuf, outbuf, plan = welch._machine()
-    rows = welch._block_rows
-    acc = np.zeros((nframes, welch.nbins))
-    total = nframes * nseg
-    for r0 in range(0, total, rows):
-        nr = min(rows, total - r0)
-        _kernels.segment_fill(x, r0, nr, nseg, welch.step, welch.window, inbuf)
-        if plan is not None:
-            plan.execute()
-        else:  # pragma: no cover - without pyfftw
-            import scipy.fft
-
-            outbuf[:nr] = scipy.fft.rfft(inbuf[:nr], axis=-1, workers=welch.threads)
-        _kernels.accumulate_power(outbuf, r0, nr, nseg, acc)
-    acc *= welch._scale / nseg
-    return acc.astype(welch.dtype, copy=False)
 
 
 def _estimate_band(band_hz, fs, config):
@@ -621,7 +527,7 @@ def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, wel
     nfr, frame_len = x.shape
     if welch is None:
         welch = _welch(fs, config, frame_len, band_hz)
-    psd = welch_psd(welch, x)
+    psd = welch(x)  # int16 counts are read directly, converted inside the window pass
     freqs = welch.freqs_hz
     df = welch.df_hz
     lkw = welch.line_kwargs(frame_len)
@@ -721,15 +627,10 @@ def _scale(info, calibration):
 
 
 def _shift_of(info, config):
+    """The frequency shift, Hz: ``config.frequency_shift_hz``, else the capture's attribute."""
     if config.frequency_shift_hz is not None:
         return float(config.frequency_shift_hz)
-    for name in ("frequency_shift_hz", "shift_hz"):
-        v = getattr(info, name, None)
-        if v is not None:
-            return float(v)
-    attrs = getattr(info, "attrs", None) or {}
-    v = attrs.get("frequency_shift_hz") if isinstance(attrs, dict) else None
-    return float(v) if v is not None else 0.0
+    return float(getattr(info, "frequency_shift_hz", 0.0) or 0.0)
 
 
 def _check_geometry(infos):
@@ -747,6 +648,62 @@ def _check_geometry(infos):
                              f"{a.start_time_s + a.n_samples / a.sample_rate_hz:.6f} s)",
                              path=b.path, field="start_time_s", value=b.start_time_s)
     return ordered
+
+
+_LINE_EDGE = 3.0  # the line's upper edge, in rms widths above its centre (aliasing check)
+
+
+def alias_speed_mps(info, config):
+    """Highest speed whose Doppler line stays below Nyquist for this capture, m/s.
+
+    The inverse of the aliasing check of :func:`plan_capture`: the line's upper
+    edge ``f (1 + 3 expected_rel_width)`` with ``f = v / k + f_shift + f_offset``
+    must stay below ``fs / 2``.
+
+    Parameters
+    ----------
+    info : ldvsig.capture.CaptureInfo
+        The capture (sample rate, geometry, frequency shift).
+    config : ProcessConfig
+        Settings (calibration, frequency shift, expected line width).
+
+    Returns
+    -------
+    float
+        Speed, m/s (may be <= 0 if even standstill aliases).
+    """
+    k, offset = _scale(info, config.calibration)
+    f_hi = float(info.sample_rate_hz) / (2.0 * (1.0 + _LINE_EDGE * config.expected_rel_width))
+    return (f_hi - _shift_of(info, config) - offset) * k
+
+
+def fit_max_speed(config, infos):
+    """``config`` with ``max_speed_mps`` lowered to what the captures can resolve.
+
+    The ``ldv process`` default when ``--max-speed`` is not given: the speed range
+    is capped at :func:`alias_speed_mps` of the slowest capture, rounded down to
+    0.1 m/s, so that a capture sampled too slowly for the 40 m/s default is still
+    processed over the range it can hold.  Left unchanged if that cap is not
+    above ``min_speed_mps`` (the aliasing error of :func:`plan_capture` follows).
+
+    Parameters
+    ----------
+    config : ProcessConfig
+        Settings.
+    infos : sequence of ldvsig.capture.CaptureInfo
+        The captures to process.
+
+    Returns
+    -------
+    ProcessConfig
+    """
+    if not infos:
+        return config
+    v = min(alias_speed_mps(inf, config) for inf in infos)
+    v = math.floor(v * 10.0 * (1.0 - 1e-9)) / 10.0
+    if config.min_speed_mps < v < config.max_speed_mps:
+        return config.replace(max_speed_mps=v)
+    return config
 
 
 def plan_capture(info, config):
@@ -772,7 +729,7 @@ def plan_capture(info, config):
                         max_speed_mps=config.max_speed_mps, frequency_shift_hz=shift,
                         frequency_offset_hz=offset)
     # the line extends a few widths above the band edge; it must stay below Nyquist
-    need = 2.0 * band[1] * (1.0 + 3.0 * config.expected_rel_width)
+    need = 2.0 * band[1] * (1.0 + _LINE_EDGE * config.expected_rel_width)
     if fs < need:
         raise InputError(f"sample rate too low for max speed {config.max_speed_mps:g} m/s "
                          f"(Doppler up to {band[1] / 1e6:.4g} MHz aliases; need at least "
@@ -839,8 +796,9 @@ def chirp_sigma_hz(t, f_hz, sigma_f_hz, width_hz, valid, *, frame_s):
     sweep = rate * frame_s
     w2 = np.asarray(width_hz, float)[idx] ** 2
     sig_s = np.sqrt(np.maximum(w2 - sweep ** 2 / 12.0, 0.25 * w2))
-    n_cells = np.maximum(2.0 * math.sqrt(math.pi) * sig_s * frame_s, 1.0)
-    out[idx] = np.sqrt(out[idx] ** 2 + sweep ** 2 / (12.0 * n_cells))
+    from .estimators import chirp_sigma_hz as chirp_term  # var = df^2 / (12 N)
+
+    out[idx] = np.sqrt(out[idx] ** 2 + chirp_term(sweep, sig_s, frame_s) ** 2)
     return out
 
 

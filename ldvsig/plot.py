@@ -68,7 +68,6 @@ def capture_spectrogram(path, *, group=None, rate_hz=None, nperseg=None, track=N
     Spectrogram
     """
     from .capture import capture_format, list_captures, open_capture
-    from .pipeline import window_samples
     from .progress import progress_bar
     from .spectrum import Welch
 
@@ -86,7 +85,7 @@ def capture_spectrogram(path, *, group=None, rate_hz=None, nperseg=None, track=N
     if nperseg is None:
         nperseg = 2 ** int(round(math.log2(max(fs / 2000.0, 64))))
     nperseg = int(min(nperseg, frame_len))
-    welch = Welch(fs, nperseg=nperseg, window=window_samples("hann", nperseg))
+    welch = Welch(fs, nperseg=nperseg, window="hann")
     if fmax_hz is None and track is not None and np.any(track.valid):
         shift = float(track.attrs.get("frequency_shift_hz", 0.0)) + float(
             track.attrs.get("frequency_offset_hz", 0.0))
@@ -149,7 +148,8 @@ def plot_track(track, *, spectrogram=None, fig=None, title=None):
     fig : matplotlib.figure.Figure, optional
         Figure to draw into (a new one if None).
     title : str, optional
-        Figure title.
+        Figure title (e.g. the file name), followed by the estimator, rate and the
+        fraction of valid frames.
 
     Returns
     -------
@@ -163,6 +163,7 @@ def plot_track(track, *, spectrogram=None, fig=None, title=None):
     axes = fig.subplots(n_panels, 1, sharex=True, squeeze=False)[:, 0]
     t = track.t
     valid = track.valid
+    ms = 4.0 if len(t) <= 500 else 2.0  # markers visible on short tracks, light on long ones
     shift = float(track.attrs.get("frequency_shift_hz", 0.0)) + float(
         track.attrs.get("frequency_offset_hz", 0.0))
     i = 0
@@ -183,42 +184,46 @@ def plot_track(track, *, spectrogram=None, fig=None, title=None):
                        vmax=vmax, cmap="viridis", interpolation="nearest")
         fig.colorbar(im, ax=ax, label="PSD, dB re V$^2$/Hz", pad=0.01)
         f_line = np.where(valid, track.f_doppler_hz + shift, np.nan)
-        ax.plot(t, f_line / 1e6, ".", ms=2, color="tab:red", label="track")
+        ax.plot(t, f_line / 1e6, ".", ms=ms, color="tab:red", label="track")
         ax.set_ylabel("frequency, MHz")
-        ax.legend(loc="upper right", fontsize=8)
+        ax.legend(loc="best", fontsize=8)
         i = 1
     ax = axes[i]
     v = np.where(valid, track.velocity_mps, np.nan)
     ax.plot(t, v, "-", lw=0.8, color="tab:blue", label="velocity")
     sig = np.where(valid, track.velocity_sigma_mps, np.nan)
     if np.any(np.isfinite(sig)):
+        with np.errstate(invalid="ignore", divide="ignore"):
+            rel_sig = 100 * np.nanmedian(sig / np.abs(v))
         ax.fill_between(t, v - 3 * sig, v + 3 * sig, color="tab:blue", alpha=0.25, lw=0,
-                        label="+-3 sigma")
+                        label=f"+-3 sigma (median sigma {rel_sig:.2g} %)")
     if np.any(~valid):
         vv = v[np.isfinite(v)]
         y0 = float(np.min(vv)) if vv.size else 0.0
         ax.plot(t[~valid], np.full(int((~valid).sum()), y0), "|", color="0.5", ms=6,
                 label=f"invalid ({int((~valid).sum())})")
     ax.set_ylabel("velocity, m/s")
-    ax.legend(loc="upper right", fontsize=8)
+    ax.legend(loc="best", fontsize=8)
     ax = axes[i + 1]
-    ax.plot(t, track.snr_db, ".", ms=2, color="0.6", label="all frames")
-    ax.plot(t[valid], track.snr_db[valid], ".", ms=2, color="tab:green", label="valid")
+    ax.plot(t[~valid], track.snr_db[~valid], ".", ms=ms, color="0.5", label="invalid")
+    ax.plot(t[valid], track.snr_db[valid], ".", ms=ms, color="tab:green", label="valid")
     snr = track.snr_db[np.isfinite(track.snr_db)]
     if snr.size:  # frames without a line can read thousands of dB below: clip the axis
         lo = max(float(snr.min()), -20.0)
         ax.set_ylim(lo - 1.0, max(float(snr.max()), lo + 1.0) + 1.0)
-    ax.set_ylabel("SNR, dB")
-    ax.legend(loc="upper right", fontsize=8)
+    ax.set_ylabel("SNR (peak / floor), dB")
+    ax.legend(loc="best", fontsize=8)
     ax = axes[i + 2]
     with np.errstate(invalid="ignore", divide="ignore"):
-        rel = 100 * track.width_hz / np.abs(track.f_doppler_hz + shift)
-    ax.plot(t[valid], rel[valid], ".", ms=2, color="tab:purple")
-    ax.set_ylabel("width / f, %")
+        # the speckle width scales with the Doppler frequency (distance from the shift)
+        rel = 100 * track.width_hz / np.abs(track.f_doppler_hz)
+    ax.plot(t[valid], rel[valid], ".", ms=ms, color="tab:purple")
+    ax.set_ylabel("line width / f_D, %")
     ax.set_xlabel("time, s")
     est = track.estimator or "?"
-    fig.suptitle(title or f"velocity track ({est}, {track.rate_hz:g} Hz, "
-                 f"{100 * valid.mean() if len(valid) else 0:.1f} % valid)")
+    stats = (f"{est}, {track.rate_hz:g} Hz, "
+             f"{100 * valid.mean() if len(valid) else 0:.1f} % of {len(valid)} frames valid")
+    fig.suptitle(f"{title}: {stats}" if title else f"velocity track ({stats})")
     return fig
 
 

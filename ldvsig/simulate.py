@@ -80,6 +80,7 @@ import collections
 import dataclasses
 import json
 import math
+import types
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -87,7 +88,7 @@ import h5py
 import numpy as np
 
 from .atomic import atomic_path
-from .capture import CaptureWriter, capture_format
+from .capture import CaptureWriter, _h5_file, capture_format
 from .errors import InputError
 
 __all__ = ["SimTruth", "FrameTruth", "simulate_capture", "write_simulated_capture",
@@ -100,11 +101,12 @@ GRID_PER_L = 8             # speckle grid points per correlation length
 NOISE_PARTS = 2            # independent noise streams (threads) per block
 
 #: Default options of :func:`simulate_capture` (SI units).
-DEFAULTS = dict(wavelength_m=1.55e-6, beam_angle_deg=80.0, rel_width=0.005, snr_db=-10.0,
-                seed=0, start_time_s=0.0, f_shift_hz=0.0, signal_rms_v=None, full_scale_v=1.0,
-                quantize=True, dc_v=0.0, rin_db_hz=None, flicker_corner_hz=0.0,
-                flicker_min_hz=1.0, dropouts=(), dropout_rate_hz=0.0, dropout_mean_s=0.02,
-                dropout_depth=0.0, dropout_ramp_s=2e-4, truth_rate_hz=10000.0)
+DEFAULTS = types.MappingProxyType(dict(
+    wavelength_m=1.55e-6, beam_angle_deg=80.0, rel_width=0.005, snr_db=-10.0, seed=0,
+    start_time_s=0.0, f_shift_hz=0.0, signal_rms_v=None, full_scale_v=1.0, quantize=True,
+    dc_v=0.0, rin_db_hz=None, flicker_corner_hz=0.0, flicker_min_hz=1.0, dropouts=(),
+    dropout_rate_hz=0.0, dropout_mean_s=0.02, dropout_depth=0.0, dropout_ramp_s=2e-4,
+    truth_rate_hz=10000.0))
 
 
 # --- small physics helpers ---------------------------------------------------------------------
@@ -964,11 +966,7 @@ def read_truth(path, *, group="/truth") -> SimTruth:
     tp = p if p.name.endswith(".truth.h5") else truth_path(p)
     if not tp.exists():
         raise InputError("no truth file beside the capture", path=tp)
-    try:
-        f = h5py.File(tp, "r")
-    except OSError as e:
-        raise InputError(f"not a readable HDF5 file ({e})", path=tp) from None
-    with f:
+    with _h5_file(tp) as f:
         if group not in f:
             raise InputError("no simulator truth", path=tp, field=group)
         g = f[group]
@@ -1018,7 +1016,7 @@ def write_simulated_capture(path, *, duration_s, sample_rate_hz, speed_mps, form
     extra = {"simulated": True, "seed": plan.seed}
     with CaptureWriter(path, sample_rate_hz=plan.fs, start_time_s=plan.t0,
                        wavelength_m=plan.wl, beam_angle_deg=plan.theta,
-                       volts_per_count=plan.vpc, format=fmt,
+                       volts_per_count=plan.vpc, format=fmt, frequency_shift_hz=plan.f_shift,
                        dtype="int16" if plan.quantize else "float32", attrs=extra) as w:
         for _s0, q, c, tr in _generate(plan, progress=progress):
             w.append(q)
@@ -1108,11 +1106,15 @@ def frame_truth(truth, *, rate_hz, start_time_s=None, duration_s=None) -> FrameT
     v_edges = _v_at(truth, edges)
     chirp = np.diff(doppler_hz(v_edges, wavelength_m=wl, beam_angle_deg=th))
     ta, tb = edges[:-1], edges[1:]
+    # overlaps in frame units (frame k spans [k, k + 1) exactly), so a frame wholly
+    # inside a dropout has the fraction 1.0, not 1 - rounding
+    k = np.arange(nf, dtype=float)
     frac = np.zeros(nf)
-    for da, db in truth.dropout_intervals:
-        frac += np.clip(np.minimum(tb, db) - np.maximum(ta, da), 0, None) * rate
     touch = np.zeros(nf, dtype=bool)
     for da, db in truth.dropout_intervals:
+        # snapped to 1e-9 frame: 0.14 s * 50 Hz is 7.000000000000001 in floating point
+        ua, ub = round((da - t0) * rate, 9), round((db - t0) * rate, 9)
+        frac += np.clip(np.minimum(k + 1.0, ub) - np.maximum(k, ua), 0.0, 1.0)
         touch |= (ta < db) & (tb > da)
     shift = float(a.get("f_shift_hz", 0.0))
     return FrameTruth(t=0.5 * (ta + tb), velocity_mps=v_mean, f_doppler_hz=fd,

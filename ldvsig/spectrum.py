@@ -22,26 +22,79 @@ ENBW definition): ``spectrum = density * ENBW``.
 
 from __future__ import annotations
 
+import importlib.util
 import threading
 
 import numpy as np
-import scipy.fft
 import scipy.special
 
 from . import _kernels
 from .errors import InputError
 
-try:  # pragma: no cover - exercised where pyfftw is installed
-    import pyfftw
-except ImportError:  # pragma: no cover
-    pyfftw = None
-
-__all__ = ["Welch", "noise_floor", "band_mask", "bandpass_fd", "median_bias",
+# scipy.fft (~0.15 s to import) and pyfftw are imported where first used: the
+# pyfftw plans in Welch._machine, scipy.fft in the fallback and bandpass_fd.
+__all__ = ["Welch", "noise_floor", "band_mask", "bandpass_fd", "median_bias", "get_window",
            "HAVE_PYFFTW"]
 
-HAVE_PYFFTW = pyfftw is not None
+HAVE_PYFFTW = importlib.util.find_spec("pyfftw") is not None
 
 _BLOCK_BYTES = 1 << 18  # FFT input rows per block: about 256 KiB, stays in L2
+# sample types the segment kernel reads directly (no float copy of the input)
+_DIRECT_DTYPES = tuple(np.dtype(t) for t in (np.int16, np.int32, np.float32, np.float64))
+
+
+def get_window(window, n):
+    """Periodic (DFT-even) window samples, as ``scipy.signal.get_window(window, n)``.
+
+    Hann (``"hann"``), rectangular (``"boxcar"``) and Tukey (``("tukey", alpha)``)
+    are computed with NumPy (importing ``scipy.signal`` costs about a second at
+    start-up); other names and tuples are passed to ``scipy.signal.get_window``.
+
+    Parameters
+    ----------
+    window : str or tuple
+        Window name, or (name, parameter).
+    n : int
+        Number of samples.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        Window samples (dimensionless).
+
+    Raises
+    ------
+    InputError
+        For a window scipy does not know.
+    """
+    name, arg = (window[0], window[1:]) if isinstance(window, tuple) else (window, ())
+    if name in ("hann", "hanning") and not arg:
+        return 0.5 - 0.5 * np.cos(2 * np.pi * np.arange(n) / n)
+    if name in ("boxcar", "rect", "rectangular", "ones") and not arg:
+        return np.ones(n)
+    if name == "tukey" and len(arg) <= 1:
+        alpha = float(arg[0]) if arg else 0.5
+        if alpha <= 0:
+            return np.ones(n)
+        if alpha >= 1:
+            return get_window("hann", n)
+        m = n + 1  # periodic: the symmetric window of n + 1 samples without its last one
+        k = np.arange(m)
+        width = int(np.floor(alpha * (m - 1) / 2.0))
+        w = np.ones(m)
+        k1 = k[: width + 1]
+        w[: width + 1] = 0.5 * (1 + np.cos(np.pi * (-1 + 2.0 * k1 / alpha / (m - 1))))
+        k3 = k[m - width - 1:]
+        w[m - width - 1:] = 0.5 * (1 + np.cos(np.pi * (-2.0 / alpha + 1 + 2.0 * k3 / alpha
+                                                       / (m - 1))))
+        return w[:n]
+    import scipy.signal
+
+    try:
+        return scipy.signal.get_window(window, n, fftbins=True)
+    except (ValueError, TypeError) as e:
+        raise InputError(f"unknown window ({e})", field="window", value=window,
+                         show_value=False) from None
 
 
 class Welch:
@@ -111,9 +164,7 @@ class Welch:
             raise InputError("scaling must be 'density' or 'spectrum'", field="scaling",
                              value=scaling)
         if isinstance(window, (str, tuple)):
-            from scipy.signal import get_window  # lazy: scipy.signal imports slowly
-
-            win = get_window(window, nperseg, fftbins=True)
+            win = get_window(window, nperseg)
         else:
             win = np.asarray(window, dtype=float)
             if win.shape != (nperseg,):
@@ -235,6 +286,8 @@ class Welch:
             rows, nfft = self._block_rows, self.nfft
             cdtype = np.complex64 if self.dtype == np.float32 else np.complex128
             if self.use_pyfftw:
+                import pyfftw
+
                 inbuf = pyfftw.empty_aligned((rows, nfft), dtype=self.dtype)
                 outbuf = pyfftw.empty_aligned((rows, self.nbins), dtype=cdtype)
                 plan = pyfftw.FFTW(inbuf, outbuf, axes=(-1,), direction="FFTW_FORWARD",
@@ -253,16 +306,24 @@ class Welch:
     def __call__(self, x):
         """Welch PSD of ``x`` along its last axis.
 
+        Samples of type int16, int32, float32 or float64 are read as they are
+        by the segment kernel, which converts them while it removes the mean and
+        applies the window: ADC counts need no float copy (a full extra pass
+        over the samples, about as costly as the FFTs at 20 MS/s).  Other real
+        types are converted to :attr:`dtype` first.
+
         Parameters
         ----------
         x : array_like, shape (..., n)
-            Samples (V), ``n >= nperseg``; non-finite samples give NaN PSDs.
+            Samples (V, or ADC counts), ``n >= nperseg``; non-finite samples give
+            NaN PSDs.
 
         Returns
         -------
         psd : ndarray, shape (..., nfft // 2 + 1), ``self.dtype``
             One-sided PSD (V^2/Hz for ``scaling="density"``, V^2 for
-            ``"spectrum"``) at :attr:`freqs_hz`.
+            ``"spectrum"``; counts^2/Hz or counts^2 for counts) at
+            :attr:`freqs_hz`.
         """
         x = np.asarray(x)
         if x.ndim == 0:
@@ -272,7 +333,11 @@ class Welch:
             raise InputError(f"need at least nperseg={self.nperseg} samples per frame",
                              field="x", value=n)
         lead = x.shape[:-1]
-        x2 = np.ascontiguousarray(x.reshape(-1, n), dtype=self.dtype)
+        if x.dtype.kind not in "iuf":
+            raise InputError("samples must be real numbers", field="x", value=str(x.dtype))
+        x2 = x.reshape(-1, n)
+        x2 = np.ascontiguousarray(x2, dtype=x2.dtype if x2.dtype in _DIRECT_DTYPES
+                                  else self.dtype)
         nframes = x2.shape[0]
         nseg = self.n_averages(n)
         acc = np.zeros((nframes, self.nbins))
@@ -285,6 +350,8 @@ class Welch:
             if plan is not None:
                 plan.execute()
             else:
+                import scipy.fft
+
                 outbuf[:nr] = scipy.fft.rfft(inbuf[:nr], axis=-1, workers=self.threads)
             _kernels.accumulate_power(outbuf, r0, nr, nseg, acc)
         acc *= self._scale / nseg
@@ -346,6 +413,8 @@ def bandpass_fd(x, fs, lo_hz, hi_hz, *, taper_hz=None):
         hi_t = (f > hi_hz) & (f < hi_hz + taper)
         g[hi_t] = 0.5 * (1 + np.cos(np.pi * (f[hi_t] - hi_hz) / taper))
     g[0] = 0.0
+    import scipy.fft
+
     out = scipy.fft.irfft(scipy.fft.rfft(x, axis=-1) * g, n=n, axis=-1)
     return out.astype(np.float32) if x.dtype == np.float32 else out
 

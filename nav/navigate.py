@@ -14,45 +14,81 @@ Sequence (``navigate``)
    :mod:`nav.strapdown`), covariance still propagated (reported sigmas).
    ``mode="ins+ldv"``: LDV velocity updates while moving (or displacement-increment
    updates, ``ldv_update="displacement"``), ZUPT at stops.
-4. In-motion alignment (``in_motion=True``, automatic when ``static_s`` < 30 s):
-   level from the mean specific force corrected for the acceleration the LDV speed
-   implies; heading by a bank of filters with heading hypotheses spread over 360 deg
-   (each wide, 1-sigma = half the spacing), run on the first ``in_motion_select_s`` of
-   the drive and selected by their accumulated innovation log-likelihood (a
-   multiple-model / Gaussian-sum start, cf. Y. Bar-Shalom, X. R. Li, T. Kirubarajan,
-   "Estimation with Applications to Tracking and Navigation", Wiley 2001, sec. 11.6;
-   the heading then converges by velocity-aided gyrocompassing in the filter).
+4. In-motion alignment (``in_motion=True``, automatic when ``static_s`` < 30 s): no
+   stand-still needed.  Level from the mean specific force over the first second of
+   motion minus the acceleration the LDV implies (``ds/dt u + omega x s u``), taken as
+   the mid-window attitude and rotated back to the start with the gyro increments.
+   Heading: a bank of ``in_motion_hypotheses`` (72, i.e. 5 deg apart) filters, each with
+   heading 1-sigma of half the spacing and an initial covariance in which the velocity
+   error is the image of the attitude and LDV errors (the start velocity is made from
+   the LDV through the hypothesised attitude: without that correlation a wrong heading
+   looks observable at once).  Heading is observable on the move only through the earth
+   rate (velocity-aided gyrocompassing: a heading error tilts the platform at
+   ``Omega cos L sin(d psi)``, which the LDV sees as a growing velocity error), so the
+   hypotheses are ranked by their accumulated innovation log-likelihood; those more than
+   ``in_motion_prune`` below the best are dropped every 5 s, and the survivor continues
+   (a multiple-model / Gaussian-sum start: Y. Bar-Shalom, X. R. Li, T. Kirubarajan,
+   "Estimation with Applications to Tracking and Navigation", Wiley 2001, sec. 11.6; the
+   velocity-aided in-motion alignment problem as in Y. Wu, X. Pan, "Velocity/position
+   integration formula part I: application to in-flight coarse alignment", IEEE TAES
+   49(2), 2013, here solved by hypothesis testing instead of their optimisation).
 
 Epochs and windows
 ------------------
-The filter predicts every ``predict_dt_s`` (default 0.1 s: the strapdown integrates the
-IMU samples of each sub-step, then F, Phi and Q are formed) and updates every
+The filter predicts every ``predict_dt_s`` (default 0.1 s: F, Phi and Q of each sub-step
+from the strapdown history, which is integrated once per epoch) and updates every
 ``update_interval_s`` (default 1 s, the epoch; the output /nav has one row per epoch).
 LDV velocity updates use the mean over the epoch of the per-frame residuals
 ``v_INS(t_j) - C~(t_j) u s_j / (1 + K~)``, with the INS velocity and attitude
-interpolated to each 50 Hz frame time (so frame timing, not epoch timing, sets the
-alignment of the two sensors); the noise of the mean is the frame noise over the number
-of frames plus a cross-track term ``ldv_cross_psd / T``.  Frame noise comes from the
-track's ``velocity_sigma_mps`` where finite, else ``ldv_speed_sigma_rel * |v| +
+interpolated to each 50 Hz frame time (frame timing, not epoch timing, aligns the two
+sensors).  The mean refers to the states at the frame times; it is referred to the
+epoch end exactly for the attitude terms (``dv(t_j) = dv_end - (v_end - v(t_j)) x
+phi``, so the attitude columns use ``w_mean + v_end - v_mean``) and to first order for
+the rest (``x(t_j) = (I - F (t_end - t_j)) x_end``).  Without this the velocity-aided
+filter is overconfident in heading (NEES about 3.6 instead of 1 in the Monte-Carlo test);
+with it it is consistent.  The noise of the mean is the frame noise over the number of
+frames plus a cross-track term ``ldv_cross_psd / T``.  Frame noise comes from the track's
+``velocity_sigma_mps`` where finite, else ``ldv_speed_sigma_rel * |v| +
 ldv_speed_sigma_floor_mps``.  Invalid frames are skipped.
+
+Displacement-increment updates integrate the same per-frame residuals over
+``displacement_interval_s`` into accumulator states (:mod:`nav.aiding`), whose rate
+matrix is formed per prediction sub-step.
+
+Vertical channel
+----------------
+Pure INS: held.  ``extended18`` with the LDV: free, aided by the vertical rows of the
+LDV update (height dead-reckoned along the LDV axis).  ``paper14`` with the LDV: free
+between epochs, with the vertical velocity slaved to the LDV's ``(C~ u s)_U`` at every
+epoch (``vertical="ldv"``), so grades do not corrupt the horizontal channels.
 
 Stand-stills (ZUPT)
 -------------------
-Every epoch inside ``/init@static_s``, and in ``ins+ldv`` mode any later epoch where the
-IMU is still (per-axis standard deviation of the specific force < 0.05 m/s^2 and of
-the rate < 0.2 deg/s) *and* the LDV shows no speed above 0.1 m/s within 0.5 s of the
-epoch while its last valid speed before was below 0.5 m/s (so an LDV dropout at speed
-is never taken for a stop).
+Every epoch inside ``/init@static_s``; in ``ins+ldv`` mode also any later epoch that lies
+inside a stretch without valid LDV frames, at least 2 s from both ends of it, with the
+last valid speed before and the first after below 0.5 m/s, and with the IMU still
+(per-axis standard deviation of the specific force < 0.05 m/s^2, of the rate < 0.2
+deg/s).  So neither an LDV dropout at speed nor the crawl of a start below the LDV's
+minimum speed is taken for a stop (both would corrupt the attitude).  ZUPT 1-sigma
+``zupt_sigma_mps`` (default 1 mm/s: a parked vehicle; raise it for an idling engine).
+
+Gating
+------
+Chi-square gate at ``gate_probability`` on every LDV update; counts in the ``/nav``
+attributes (``gate_<kind>_accepted``/``_rejected``, mean NIS per degree of freedom).
+After ``gate_max_rejections`` consecutive rejections the next update is applied ungated
+(``gate_forced``), so that a filter that lost the LDV (long gap) can recover.
 
 LDV gaps and bad tracks
 -----------------------
 Epochs without valid LDV frames while moving coast on the INS (no update); the number
-of coasting epochs, the gaps longer than ``max_ldv_gap_s`` and the longest gap are in
+of coasting seconds, the gaps longer than ``max_ldv_gap_s`` and the longest gap are in
 the ``/nav`` attributes (``ldv_coast_s``, ``ldv_long_gaps``, ``ldv_longest_gap_s``).  A
 track with no valid frame, or whose valid frames do not overlap the IMU time span,
-raises :class:`ldvsig.errors.InputError` in ``ins+ldv`` mode.  Raw captures
-(``/ldv/captures``) are not processed here: :func:`_ldv_track_for` is the single place
-where a track is obtained (it raises "run `ldv process` first").
+raises :class:`ldvsig.errors.InputError` in ``ins+ldv`` mode; partial overlap is
+navigated (INS alone outside the track) and reported (``ldv_frames_outside_imu``).  Raw
+captures (``/ldv/captures``) are processed into a track by :func:`_ldv_track_for`, the
+single place a track is obtained (:mod:`nav.raw_ldv`, the ``ldv process`` pipeline).
 """
 
 from __future__ import annotations
@@ -123,6 +159,9 @@ class NavOptions:
         dropped (checked every 5 epochs); the bank stops when one is left (after 30 s).
     max_ldv_gap_s : float
         LDV gaps longer than this are reported, s.
+    gate_max_rejections : int
+        After this many consecutive rejected LDV updates the next one is applied without
+        the gate (a diverged filter must be able to recover); counted in ``gate_forced``.
     smooth : bool
         Also compute the RTS-smoothed solution.
     tuning : FilterTuning
@@ -144,10 +183,11 @@ class NavOptions:
     ldv_cross_psd: float = 1e-5
     vertical: str | None = None
     in_motion: bool | None = None
-    in_motion_hypotheses: int = 36
+    in_motion_hypotheses: int = 72
     in_motion_select_s: float = 300.0
     in_motion_prune: float = 30.0
     max_ldv_gap_s: float = 2.0
+    gate_max_rejections: int = 10
     smooth: bool = False
     tuning: FilterTuning = FilterTuning()
     heading_sigma_deg: float | None = None
@@ -229,17 +269,23 @@ def heading_floor_m(heading_error_rad, distance_m):
 # ------------------------------------------------------------------------------------------
 # LDV input
 # ------------------------------------------------------------------------------------------
-def _ldv_track_for(drive, *, options=None):
+def _ldv_track_for(drive, *, options=None, progress=False):
     """The LDV velocity track to navigate with (the one place a track is obtained).
 
-    Returns the drive's track; raw captures raise :class:`InputError` (run
-    ``ldv process`` first).  The E2E engineer may extend this to process captures.
+    Returns the drive's track; a drive holding raw captures (``/ldv/captures``) has them
+    processed by :func:`nav.raw_ldv.track_from_captures` (the ``ldv process`` pipeline
+    with the settings of :func:`nav.raw_ldv.process_config_for`), so navigating a raw
+    drive equals ``ldv process`` then navigating the track.
     """
     if drive.ldv_track is not None:
         return drive.ldv_track
     if drive.ldv_captures:
-        raise InputError("raw captures: run `ldv process` first", path=drive.path,
-                         field="/ldv/captures", value=len(drive.ldv_captures))
+        try:
+            from .raw_ldv import track_from_captures
+        except ImportError:  # pragma: no cover - E2E's module absent
+            raise InputError("raw captures: run `ldv process` first", path=drive.path,
+                             field="/ldv/captures", value=len(drive.ldv_captures)) from None
+        return track_from_captures(drive, progress=progress)
     raise InputError("no LDV track in the drive", path=drive.path, field="/ldv")
 
 
@@ -363,30 +409,37 @@ def _coarse(drive, t_end, tuning, lat, h):
                         path=drive.path)
 
 
-def _in_motion_level(drive, frames, t_a, t_b, lat, h):
+def _in_motion_level(drive, frames, t_a, t_b, ldv):
     """Pitch and roll from the mean specific force minus the LDV-implied acceleration.
 
-    Over [t_a, t_b] the mean body specific force is ``f = C_n^b (a^n - g^n)``; with the
-    vehicle moving along body y, ``a^b ~ [0, ds/dt, 0]`` (plus the centripetal term
-    ``omega x v``), so ``f - a^b`` is the gravity reaction whose direction gives level.
+    Over [t_a, t_b] the mean body specific force is ``f = a^b - g^b`` (earth rate
+    neglected: ~1e-4 rad); with the body velocity ``v^b = s u`` along the LDV axis,
+    ``a^b = ds/dt u + omega x v^b``, whose mean is ``(s(t_b) - s(t_a)) / T u +
+    omega_mean x s_mean u`` (speeds interpolated from the LDV frames to t_a and t_b).
+    ``f - a^b`` is the reaction to gravity, whose direction in b gives pitch and roll.
+
+    Returns
+    -------
+    pitch, roll : float
+        rad.
     """
     sel = (drive.imu_t > t_a) & (drive.imu_t <= t_b)
     dur = float(np.sum(drive.imu_dt[sel]))
     f_b = drive.dvel[sel].sum(0) / dur
     w_b = drive.dtheta[sel].sum(0) / dur
+    k = 1.0 + ldv[0]
+    s_a = float(np.interp(t_a, frames.t, frames.speed)) / k
+    s_b = float(np.interp(t_b, frames.t, frames.speed)) / k
     a, b = np.searchsorted(frames.t, [t_a, t_b])
-    s0 = float(np.mean(frames.speed[a:a + 5])) if b - a >= 10 else 0.0
-    s1 = float(np.mean(frames.speed[b - 5:b])) if b - a >= 10 else 0.0
-    s_mean = float(np.mean(frames.speed[a:b])) if b > a else 0.0
-    acc_b = np.array([0.0, (s1 - s0) / max(t_b - t_a, 1e-6), 0.0])
-    acc_b += np.cross(w_b, [0.0, s_mean, 0.0])
+    s_mean = float(np.mean(frames.speed[a:b])) / k if b > a else 0.5 * (s_a + s_b)
+    u, _, _ = aiding.mount_axis(ldv[1], ldv[2])
+    acc_b = (s_b - s_a) / max(t_b - t_a, 1e-6) * u + np.cross(w_b, s_mean * u)
     g_b = f_b - acc_b
     g_b = g_b / np.linalg.norm(g_b)
     # C_b^n maps g_b to [0, 0, 1]: pitch = asin(g_b_y), roll = -atan2(g_b_x, g_b_z)
     pitch = math.asin(float(np.clip(g_b[1], -1, 1)))
     roll = -math.atan2(float(g_b[0]), float(g_b[2]))
-    del lat, h
-    return pitch, roll, s_mean
+    return pitch, roll
 
 
 # ------------------------------------------------------------------------------------------
@@ -409,6 +462,8 @@ class _Run:
                      3: chi2_threshold(options.gate_probability, 3)}
         self.loglik = 0.0
         self.coast_s = 0.0
+        self.forced = 0
+        self._rejected_in_row = 0
         self.t_motion_start = t_motion_start
         self.out = {k: [] for k in ("t", "lat", "lon", "h", "vel", "quat", "gyro", "accel",
                                     "ldv", "sig", "nis", "kind")}
@@ -542,6 +597,21 @@ class _Run:
             return
         f.nav = f.nav.replace(vel_n=vel)
 
+    def _gate(self, m):
+        """Chi-square gate for m rows; None (accept) after too many consecutive rejections.
+
+        A filter that rejects every LDV update for ``gate_max_rejections`` epochs has
+        diverged from the LDV (e.g. after a long gap); the next update is then applied
+        ungated (counted in ``gate_forced``) so that it can recover.
+        """
+        if self._rejected_in_row >= self.o.gate_max_rejections:
+            self.forced += 1
+            return None
+        return self.rows[m]
+
+    def _count_rejection(self, res):
+        self._rejected_in_row = 0 if res.accepted else self._rejected_in_row + 1
+
     def _frames_state(self, fr, ja, jb, th, vh, qh):
         tq = fr.t[ja:jb]
         v_ins = _interp_rows(tq, th, vh)
@@ -575,7 +645,8 @@ class _Run:
         iv = self.layout.indices("dv_E", "dv_N", "dv_U")
         f_mod[np.ix_(iv, ia)] = 0.0
         h = h - lag * (h @ f_mod)
-        res = f.update(z, f.pad(h), r, gate=self.rows[m])
+        res = f.update(z, f.pad(h), r, gate=self._gate(m))
+        self._count_rejection(res)
         self.gates.add(_LDV, res)
         if np.isfinite(res.nis):
             self.loglik -= 0.5 * (res.nis + math.log(max(np.linalg.det(res.s), 1e-300)))
@@ -619,7 +690,8 @@ class _Run:
         r = st["r"][np.ix_(rows, rows)] + np.eye(m) * 1e-10
         h = np.zeros((m, len(f.x)))
         h[:, f.n:] = np.eye(m)
-        res = f.update(z, h, r, gate=self.rows[m])
+        res = f.update(z, h, r, gate=self._gate(m))
+        self._count_rejection(res)
         self.gates.add(_DISP, res)
         if np.isfinite(res.nis):
             self.loglik -= 0.5 * (res.nis + math.log(max(np.linalg.det(res.s), 1e-300)))
@@ -742,7 +814,7 @@ def navigate(drive, *, options=None, calibration=None, progress=False):
     static_s = float(drive.init["static_s"])
     track = frames = None
     if o.mode == "ins+ldv":
-        track = _ldv_track_for(drive, options=o)
+        track = _ldv_track_for(drive, options=o, progress=progress)
         frames = _ldv_frames(drive, track, o)
     ldv0, nominal_mount = _ldv_params(drive, track, calibration)
     in_motion = o.in_motion if o.in_motion is not None else static_s < 30.0
@@ -815,6 +887,7 @@ def navigate(drive, *, options=None, calibration=None, progress=False):
     if not align.get("alignment_euler_deg") and not in_motion:
         align.update(_alignment_report(run, lat0, h0, tn))
     stats = {"gates": run.gates.summary(), "ldv_coast_s": run.coast_s,
+             "gate_forced": run.forced,
              "filter_seconds": time.perf_counter() - tick}
     if frames is not None:
         stats.update(frames.gaps)
@@ -871,7 +944,8 @@ def _attrs(o, layout, align, stats, vertical, in_motion, ldv0, calibration):
          "ldv_initial_mount_pitch_rad": ldv0[2],
          "calibration_source": "" if calibration is None else str(calibration.source),
          "tuning": json.dumps(dataclasses.asdict(o.tuning)),
-         "ldv_coast_s": stats["ldv_coast_s"], "filter_seconds": stats["filter_seconds"]}
+         "ldv_coast_s": stats["ldv_coast_s"], "gate_forced": stats["gate_forced"],
+         "filter_seconds": stats["filter_seconds"]}
     for kind, c in stats["gates"].items():
         a[f"gate_{kind}_accepted"] = c["accepted"]
         a[f"gate_{kind}_rejected"] = c["rejected"]
@@ -923,20 +997,22 @@ def _in_motion_start(drive, o, frames, ldv0, layout, base_sig, bounds, still, n_
                          field="/ldv")
     e0 = int(moving[0])
     ta = bounds[e0]
-    tb = min(ta + 2.0, bounds[-1])
-    pitch, roll, s_mean = _in_motion_level(drive, frames, ta, tb, lat0, h0)
+    tb = min(ta + 1.0, bounds[-1])
+    pitch, roll = _in_motion_level(drive, frames, ta, tb, ldv0)
+    # the level is that of the window's middle: rotate it back to ta with the gyros
+    sel = (drive.imu_t > ta) & (drive.imu_t <= 0.5 * (ta + tb))
+    r_mid = rot.rotvec_to_mat(drive.dtheta[sel].sum(0))      # C_b(mid)^b(ta)
     # state at ta: velocity from the LDV speed along the hypothesised heading
-    a = np.searchsorted(frames.t, ta)
-    s_a = float(frames.speed[a]) / (1.0 + ldv0[0]) if a < len(frames.t) else 0.0
+    s_a = float(np.interp(ta, frames.t, frames.speed))
     n_h = max(1, int(o.in_motion_hypotheses))
     spacing = 2 * math.pi / n_h
     e_sel = min(len(bounds) - 1, e0 + int(round(o.in_motion_select_s / o.update_interval_s)))
     runs = []
     for k in range(n_h):
         psi = k * spacing
-        c = rot.euler_to_mat_nb(pitch, roll, psi)
+        c = rot.euler_to_mat_nb(pitch, roll, psi) @ r_mid.T
         u, _, _ = aiding.mount_axis(ldv0[1], ldv0[2])
-        v_n = c @ (u * s_a)
+        v_n = c @ (u * s_a / (1.0 + ldv0[0]))
         nav0 = initial_state(lat=lat0, lon=lon0, h=h0, t=ta, mat_nb=c, vel_n=v_n)
         sig0 = dict(base_sig, phi_E=2e-3, phi_N=2e-3, phi_U=0.5 * spacing,
                     dv_E=0.02, dv_N=0.02, dv_U=0.02, dL=5.0 / 6.4e6, dlambda=5.0 / 6.4e6, dh=5.0)
@@ -969,7 +1045,7 @@ def _in_motion_start(drive, o, frames, ldv0, layout, base_sig, bounds, still, n_
     for k in alive:
         ll_final[k] = runs[k].loglik
     ll = ll_final
-    best = int(np.argmax(ll))
+    best = max(alive, key=lambda k: runs[k].loglik)
     run = runs[best]
     f = run.f
     eul = np.degrees(rot.quat_nb_to_euler(f.nav.quat_nb))
@@ -980,7 +1056,6 @@ def _in_motion_start(drive, o, frames, ldv0, layout, base_sig, bounds, still, n_
              "in_motion_selected": best,
              "alignment_t": float(f.nav.t), "alignment_euler_deg": eul.tolist(),
              "alignment_heading_sigma_deg": math.degrees(f.sigma("phi_U"))}
-    del s_mean
     return run, e_sel, align
 
 

@@ -35,10 +35,11 @@ Processing
 ----------
 :func:`track_from_captures` streams the drive's captures through
 :func:`ldvsig.pipeline.process_capture` with :func:`process_config_for` (the
-pipeline's defaults, except ``max_speed_mps`` lowered to the captures' aliasing
-limit :func:`alias_speed_mps` where 40 m/s would alias), exactly what
-``ldv process DRIVE.h5 --max-speed V -o TRACK.h5`` does with ``V`` from
-:func:`process_config_for`; so navigating the drive equals navigating the
+pipeline's defaults, except ``min_speed_mps`` = 0.3 m/s so that the track shows
+the vehicle slowing to its stops, and ``max_speed_mps`` lowered to the captures'
+aliasing limit :func:`alias_speed_mps` where 40 m/s would alias), exactly what
+``ldv process DRIVE.h5 --min-speed 0.3 --max-speed V -o TRACK.h5`` does with ``V``
+from :func:`process_config_for`; so navigating the drive equals navigating the
 processed track.  The track keeps ``velocity_sigma_mps``, ``snr_db``,
 ``width_hz`` and ``valid`` for the filter.
 """
@@ -55,7 +56,7 @@ import numpy as np
 
 from ldvsig.errors import InputError
 
-__all__ = ["RAW_DEFAULTS", "STANDARD_RATES_HZ", "LdvSpeed", "alias_speed_mps",
+__all__ = ["RAW_DEFAULTS", "STANDARD_RATES_HZ", "MIN_SPEED_MPS", "LdvSpeed", "alias_speed_mps",
            "auto_sample_rate",
            "dropout_intervals", "capture_folder", "write_raw_captures", "simulate_raw_drive",
            "raw_drive_writer",
@@ -67,7 +68,8 @@ RAW_DEFAULTS = dict(capture_s=30.0, rel_width=0.005, snr_db=-10.0, truth_rate_hz
 #: Sample rates :func:`auto_sample_rate` chooses from, Hz.
 STANDARD_RATES_HZ = (10e6, 12.5e6, 15e6, 20e6)
 _LINE_EDGE = 3.0          # the pipeline's line edge in rms widths (ldvsig.pipeline.plan_capture)
-_PIPE_MAX_SPEED = 40.0    # ldvsig.pipeline.ProcessConfig.max_speed_mps default, m/s
+#: Lowest speed the pipeline looks for in a raw drive's captures, m/s (process_config_for).
+MIN_SPEED_MPS = 0.3
 
 
 # --- sample rate -----------------------------------------------------------------------------
@@ -502,7 +504,8 @@ def raw_drive_writer(spec):
         print(f"{path}: raw LDV: {len(caps)} captures in {capture_folder(path)}/ "
               f"({size / 2 ** 30:.2f} GiB), {caps[0].sample_rate_hz / 1e6:g} MS/s int16, "
               f"{caps[0].wavelength_m * 1e9:g} nm, theta {caps[0].beam_angle_deg:g} deg; "
-              f"`ldv process` needs --max-speed {process_config_for(caps).max_speed_mps:g}")
+              f"`ldv navigate` processes them as `ldv process --min-speed "
+              f"{MIN_SPEED_MPS:g} --max-speed {process_config_for(caps).max_speed_mps:g}`")
         return drive
 
     return writer
@@ -510,25 +513,37 @@ def raw_drive_writer(spec):
 
 # --- processing ------------------------------------------------------------------------------
 def process_config_for(captures, *, base=None):
-    """The pipeline settings for a drive's captures (the ``ldv process`` defaults, in range).
+    """The pipeline settings for a drive's captures: the ``ldv process`` defaults, in range.
+
+    Two settings differ from :class:`ldvsig.pipeline.ProcessConfig`'s defaults:
+
+    * ``min_speed_mps`` = :data:`MIN_SPEED_MPS` (0.3 m/s, the drive simulator's
+      stand-still threshold, instead of 0.5): the track must show the vehicle
+      slowing below 0.5 m/s before a stop, which is how the navigation
+      (:func:`nav.navigate._still_epochs`) tells a stop from a dropout at speed;
+      with 0.5 m/s the last valid frame before a stop is just above it and no
+      zero-velocity update is made at stops;
+    * ``max_speed_mps`` lowered (to 0.1 m/s below) to :func:`alias_speed_mps` of the
+      slowest capture where the default 40 m/s would alias.
+
+    ``ldv process DRIVE.h5 --min-speed 0.3 --max-speed V`` with these values gives
+    the same track.
 
     Parameters
     ----------
     captures : sequence of ldvsig.capture.CaptureInfo
         The drive's captures.
     base : ldvsig.pipeline.ProcessConfig, optional
-        Settings to start from (default ``ProcessConfig()``).
+        Settings to start from (default ``ProcessConfig(min_speed_mps=MIN_SPEED_MPS)``);
+        only its ``max_speed_mps`` may be lowered.
 
     Returns
     -------
     ldvsig.pipeline.ProcessConfig
-        ``base`` with ``max_speed_mps`` lowered (to 0.1 m/s below) to
-        :func:`alias_speed_mps` of the slowest capture where it would alias;
-        ``ldv process --max-speed`` with that value gives the same track.
     """
     from ldvsig.pipeline import ProcessConfig
 
-    cfg = ProcessConfig() if base is None else base
+    cfg = ProcessConfig(min_speed_mps=MIN_SPEED_MPS) if base is None else base
     if not captures:
         return cfg
     v = min(alias_speed_mps(c.sample_rate_hz, wavelength_m=c.wavelength_m,

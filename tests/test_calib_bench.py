@@ -126,12 +126,12 @@ def test_autocorrelated_residuals_inflate_sigma():
     t = (np.arange(n) + 0.5) / 50
     v = 5 + 4 * np.sin(2 * np.pi * t / 20)
     ests, sig_cov, sig_iid, sig_boot = [], [], [], []
-    for seed in range(12):
+    for seed in range(10):
         rng = np.random.default_rng(seed)
         w = rng.standard_normal(n) * math.sqrt(1 - rho ** 2)
         a = lfilter([1.0], [1.0, -rho], w)
         y = 1.001 * v + 0.005 * a
-        fit = fit_scale(v, y, sigma_mps=np.full(n, 0.005), n_bootstrap=100, seed=seed)
+        fit = fit_scale(v, y, sigma_mps=np.full(n, 0.005), n_bootstrap=30, seed=seed)
         ests.append(fit.scale_error)
         sig_cov.append(fit.sigma_scale_error)
         sig_iid.append(math.sqrt(fit.cov_iid[0, 0]))

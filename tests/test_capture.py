@@ -63,6 +63,35 @@ def test_round_trip_values_and_attrs(tmp_path, fmt, kind):
 
 
 @pytest.mark.parametrize("fmt", list(FORMATS))
+def test_frequency_shift_attribute(tmp_path, fmt):
+    """The optional acousto-optic shift round-trips; captures without it read 0.0."""
+    path = tmp_path / FORMATS[fmt]
+    info = write_capture(path, _int16(1000), frequency_shift_hz=150e3, **ATTRS)
+    assert info.frequency_shift_hz == 150e3
+    with open_capture(path) as r:
+        assert r.info.frequency_shift_hz == 150e3
+    plain = tmp_path / ("plain_" + FORMATS[fmt])
+    write_capture(plain, _int16(1000), **ATTRS)
+    with open_capture(plain) as r:
+        assert r.info.frequency_shift_hz == 0.0
+    with pytest.raises(InputError, match=r"frequency_shift_hz.*fs/2"):
+        write_capture(tmp_path / ("bad_" + FORMATS[fmt]), _int16(1000),
+                      frequency_shift_hz=1.5e6, **ATTRS)
+    assert not (tmp_path / ("bad_" + FORMATS[fmt])).exists()
+
+
+def test_sigmf_truncated_to_whole_samples_is_caught(tmp_path):
+    # a data file cut at a sample boundary still disagrees with ldv:n_samples
+    path = tmp_path / "cap.sigmf-meta"
+    write_capture(path, _int16(1000), **ATTRS)
+    data = tmp_path / "cap.sigmf-data"
+    os.truncate(data, 1200)
+    with pytest.raises(InputError, match=r"cap.sigmf-data: ldv:n_samples: data file holds 600 "
+                                         r"samples, the metadata states 1000"):
+        open_capture(path)
+
+
+@pytest.mark.parametrize("fmt", list(FORMATS))
 def test_streaming_equals_full_read(tmp_path, fmt):
     adc = _int16(40_001)
     path = tmp_path / FORMATS[fmt]

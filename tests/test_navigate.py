@@ -146,7 +146,7 @@ def test_bad_ldv_tracks(short_drive):
         navigate(_with_track(d, valid=np.zeros(len(d.ldv_track.t), bool)), options=o)
     with pytest.raises(InputError, match="do not overlap"):
         navigate(_with_track(d, t=d.ldv_track.t + 1e4), options=o)
-    with pytest.raises(InputError, match="run `ldv process` first"):
+    with pytest.raises(InputError, match="must come from a file"):       # raw captures
         navigate(dataclasses.replace(d, ldv_track=None, ldv_captures=["x"]), options=o)
     with pytest.raises(InputError, match="in-motion alignment needs the LDV"):
         navigate(d, options=NavOptions(mode="ins", in_motion=True, tuning=TUNING))
@@ -193,3 +193,45 @@ def test_cli_navigate_writes_the_spec_nav(tmp_path):
     with pytest.raises(SystemExit) as ex:
         main(["navigate", str(bad), "-o", str(out2)])
     assert ex.value.code == 2 and not out2.exists()
+
+
+def _cut(drive, t_cut):
+    """The drive from t_cut on, started on the move (static_s = 0, /init at the truth)."""
+    i = np.searchsorted(drive.imu_t, t_cut)
+    tr = drive.ldv_track
+    keep = tr.t > t_cut
+    kw = {f.name: getattr(tr, f.name) for f in dataclasses.fields(tr)}
+    for k in ("t", "velocity_mps", "valid", "f_doppler_hz", "snr_db", "width_hz",
+              "velocity_sigma_mps"):
+        kw[k] = kw[k][keep]
+    k = np.argmin(np.abs(drive.truth["t"] - drive.imu_t[i - 1]))
+    lla = drive.truth["lla"][k]
+    init = dict(drive.init, lat_deg=lla[0], lon_deg=lla[1], height_m=lla[2], static_s=0.0)
+    return dataclasses.replace(drive, imu_t=drive.imu_t[i:], dtheta=drive.dtheta[i:],
+                               dvel=drive.dvel[i:], ldv_track=Track(**kw), init=init)
+
+
+def test_in_motion_alignment_finds_heading_on_the_move():
+    """No stand-still: the hypothesis bank picks the heading, gyrocompassing refines it."""
+    from nav.imu_model import imu_preset
+    from nav.navigate import tuning_from_imu_spec
+
+    d = _cut(simulate_drive("city", imu="paper", seed=1), 300.0)
+    run = navigate(d, options=NavOptions(mode="ins+ldv", smooth=True,
+                                         tuning=tuning_from_imu_spec(imu_preset("paper"))))
+    a = run.alignment
+    assert a["alignment"] == "in-motion"
+    r = run.result
+    k = np.argmin(np.abs(d.truth["t"] - r.t[-1]))
+    phi = misalignment(euler_to_mat_nb(*np.radians(r.att_deg[-1])),
+                       euler_to_mat_nb(*np.radians(d.truth["att_deg"][k])))
+    assert abs(phi[2]) < 3 * np.radians(r.extra["att_sigma_deg"][-1, 2]) + 2e-4
+    assert abs(phi[2]) < np.radians(0.1)
+    lla, _ = _truth_at(d.truth, r.t)
+    e = enu_offset_m(lla, r.lla_deg)
+    # while the heading is still degrees off, the filtered position drifts (metres); the
+    # smoother removes that once the heading is known
+    assert np.hypot(e[-1, 0], e[-1, 1]) < 2.0
+    sm = run.smoothed
+    es = enu_offset_m(_truth_at(d.truth, sm.t)[0], sm.lla_deg)
+    assert np.hypot(es[:, 0], es[:, 1]).max() < 2.0

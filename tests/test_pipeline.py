@@ -92,7 +92,7 @@ def test_dropouts_never_valid_and_line_reacquired(tmp_path):
     track = process_capture(path, ProcessConfig())
     ft = frame_truth(truth, rate_hz=50.0)
     _check_recovers_truth(track, ft)
-    inside = ft.dropout_fraction > 1 - 1e-9
+    inside = ft.dropout_fraction == 1.0
     clear = ft.dropout_fraction == 0.0
     assert inside.sum() >= 15
     assert not track.valid[inside].any()
@@ -259,6 +259,14 @@ def test_bad_input(tmp_path, steady):
         ProcessConfig(estimator="nope")
 
 
+def test_estimator_names_agree_with_the_estimators_module():
+    # pipeline keeps its own copy so that importing it stays light
+    from ldvsig import estimators, pipeline
+
+    assert pipeline.SPECKLE_ESTIMATORS == estimators.SPECKLE_ESTIMATORS
+    assert pipeline.TONE_ESTIMATORS == estimators.TONE_ESTIMATORS
+
+
 def test_window_samples_match_scipy():
     import scipy.signal
 
@@ -277,7 +285,11 @@ def test_reverse_motion_with_frequency_shift(tmp_path):
     _, truth = write_simulated_capture(path, duration_s=1.0, sample_rate_hz=FS,
                                        speed_mps=("ramp", 6.0, -6.0), f_shift_hz=300e3,
                                        snr_db=-10.0, seed=9, **GEOM)
-    track = process_capture(path, ProcessConfig(frequency_shift_hz=300e3, max_speed_mps=25.0))
+    # the shift is not given: the pipeline takes the capture's frequency_shift_hz
+    with open_capture(path) as rd:
+        assert rd.info.frequency_shift_hz == 300e3
+    track = process_capture(path, ProcessConfig(max_speed_mps=25.0))
+    assert track.attrs["frequency_shift_hz"] == 300e3
     ft = frame_truth(truth, rate_hz=50.0)
     _, z = _check_recovers_truth(track, ft)
     moving = np.abs(ft.velocity_mps) > 1.0
@@ -302,19 +314,20 @@ def test_coloured_noise_is_not_taken_for_a_line_in_dropouts(tmp_path):
     track = process_capture(path)
     ft = frame_truth(truth, rate_hz=50.0)
     _check_recovers_truth(track, ft)
-    assert not track.valid[ft.dropout_fraction > 1 - 1e-9].any()
+    assert not track.valid[ft.dropout_fraction == 1.0].any()
     assert track.valid[ft.dropout_fraction == 0.0].mean() >= 0.95
 
 
-def test_fused_int16_welch_equals_welch_of_float32():
-    from ldvsig.pipeline import _welch, welch_psd
+def test_int16_welch_equals_welch_of_float32():
+    # the pipeline feeds int16 counts straight to Welch (no float copy)
+    from ldvsig.pipeline import _welch
 
     rng = np.random.default_rng(5)
     x = rng.integers(-3000, 3000, size=(3, 40000)).astype(np.int16)
     band = doppler_band(scale_mps_per_hz=K0, min_speed_mps=0.5, max_speed_mps=40.0)
     for est in ("moment", "whittle"):
         w = _welch(FS, ProcessConfig(estimator=est), 40000, band)
-        np.testing.assert_allclose(welch_psd(w, x), w(x.astype(np.float32)), rtol=2e-6)
+        np.testing.assert_allclose(w(x), w(x.astype(np.float32)), rtol=2e-6)
 
 
 def test_floor_profile_follows_coloured_noise_and_ignores_the_line():

@@ -53,9 +53,34 @@ def test_process_round_trip_writes_the_spec_track(capture, tmp_path, capsys):
     np.testing.assert_array_equal(tr.velocity_mps, ref.velocity_mps)
     ft = frame_truth(truth, rate_hz=25.0)
     np.testing.assert_allclose(tr.t, ft.t, atol=1e-9)
-    inside = ft.dropout_fraction > 1 - 1e-9
+    inside = ft.dropout_fraction == 1.0
     assert not tr.valid[inside].any() and tr.valid[ft.dropout_fraction == 0].all()
     np.testing.assert_allclose(tr.velocity_mps[tr.valid], 15.0, rtol=2e-3)
+
+
+def test_shipped_sample_with_plain_command(tmp_path, capsys):
+    """``ldv process samples/capture_small.h5 -o T`` works with the defaults: the 2 MS/s
+    sample cannot hold 40 m/s, so the speed range is capped at its Nyquist limit."""
+    from pathlib import Path
+
+    from ldvsig.simulate import read_truth
+
+    sample = Path(__file__).resolve().parents[1] / "samples" / "capture_small.h5"
+    out = tmp_path / "t.h5"
+    assert _ldv(["process", sample, "-o", out]) == 0
+    assert "max speed 4.3 m/s" in capsys.readouterr().err
+    tr = load_track(out)
+    assert tr.attrs["max_speed_mps"] == 4.3
+    ft = frame_truth(read_truth(sample), rate_hz=50.0)
+    inside = ft.dropout_fraction == 1.0
+    assert inside.sum() == 2 and not tr.valid[inside].any()
+    assert tr.valid[ft.dropout_fraction == 0].all()
+    v = tr.valid
+    z = (tr.velocity_mps[v] - ft.velocity_mps[v]) / tr.velocity_sigma_mps[v]
+    assert np.all(np.abs(z) < 4.0)
+    # an explicit speed range above the limit is still refused (aliasing)
+    assert _ldv(["process", sample, "-o", tmp_path / "x.h5", "--max-speed", "5"]) == 2
+    assert "aliases" in capsys.readouterr().err and not (tmp_path / "x.h5").exists()
 
 
 def test_process_with_calibration_json(capture, tmp_path):

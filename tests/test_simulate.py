@@ -190,7 +190,9 @@ def test_dropouts_have_no_line_power():
     assert not truth.dropout[(truth.t < 5.099) | (truth.t > 5.2)].any()
     ft = frame_truth(truth, rate_hz=50)
     np.testing.assert_array_equal(np.flatnonzero(ft.dropout), [5, 6, 7, 8, 9])
-    np.testing.assert_allclose(ft.dropout_fraction[5:10], 1.0)
+    # exactly 1 inside (frame arithmetic, no 0.9999999), exactly 0 outside
+    np.testing.assert_array_equal(ft.dropout_fraction[5:10], 1.0)
+    assert ft.dropout_fraction[4] == 0.0 and ft.dropout_fraction[10] == 0.0
 
 
 def test_random_dropouts_reproducible():
