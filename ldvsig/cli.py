@@ -178,7 +178,9 @@ def _register_simulate_capture(simulate):
                    help="line std / centre frequency (default 0.005)")
     p.add_argument("--snr-db", type=float, default=-10.0,
                    help="signal / white noise power over 0..fs/2, dB (default -10)")
-    p.add_argument("--shift-hz", type=float, default=0.0, help="frequency shift, Hz")
+    p.add_argument("--frequency-shift", "--shift-hz", dest="shift_hz", type=float, default=0.0,
+                   help="acousto-optic frequency shift, Hz (default 0; recorded in the "
+                   "capture's frequency_shift_hz attribute, which ldv process uses)")
     p.add_argument("--dropout", action="append", default=[], metavar="START:STOP",
                    help="signal dropout interval, s (repeatable)")
     p.add_argument("--dropout-rate", type=float, default=0.0,
@@ -224,7 +226,8 @@ def _simulate_capture(args):
         dropout_mean_s=args.dropout_mean, dc_v=args.dc, rin_db_hz=args.rin_db_hz,
         flicker_corner_hz=args.flicker_corner, full_scale_v=args.full_scale,
         signal_rms_v=args.signal_rms, quantize=not args.float32, seed=args.seed,
-        start_time_s=args.start_time, truth_rate_hz=args.truth_rate, progress=True)
+        start_time_s=args.start_time, truth_rate_hz=args.truth_rate,
+        progress=sys.stderr.isatty())
     fd = truth.f_doppler_hz
     print(f"wrote {info.path} ({info.format}, {info.n_samples} samples at "
           f"{info.sample_rate_hz:g} Hz, {info.duration_s:g} s); Doppler "

@@ -57,7 +57,7 @@ from .tracking import FrameCandidates, FrequencyTracker
 
 __all__ = ["ProcessConfig", "FrameResults", "analyse_frames", "doppler_band",
            "auto_nperseg", "window_samples", "plan_capture", "alias_speed_mps", "fit_max_speed",
-           "chirp_sigma_hz", "floor_profile", "process_capture",
+           "add_chirp_sigma_hz", "floor_profile", "process_capture",
            "SPECKLE_ESTIMATORS", "TONE_ESTIMATORS"]
 
 SPECKLE_ESTIMATORS = ("moment", "whittle")
@@ -281,6 +281,11 @@ def doppler_band(*, scale_mps_per_hz, min_speed_mps, max_speed_mps, frequency_sh
         Speed range, m/s (forward motion).
     frequency_shift_hz, frequency_offset_hz : float
         Acousto-optic shift and calibrated offset, Hz.
+
+    Returns
+    -------
+    (float, float)
+        Band edges, Hz.
     """
     base = frequency_shift_hz + frequency_offset_hz
     return (base + min_speed_mps / scale_mps_per_hz, base + max_speed_mps / scale_mps_per_hz)
@@ -303,6 +308,11 @@ def auto_nperseg(fs, frame_len, band_hz, *, expected_rel_width=0.005):
         Doppler band, Hz.
     expected_rel_width : float
         Expected relative rms line width.
+
+    Returns
+    -------
+    int
+        Segment length, samples.
     """
     f_mid = 0.5 * (band_hz[0] + band_hz[1])
     df = max(expected_rel_width * f_mid / 5.0, fs / 65536)
@@ -759,7 +769,7 @@ def plan_capture(info, config):
             "shift_hz": shift, "offset_hz": offset}
 
 
-def chirp_sigma_hz(t, f_hz, sigma_f_hz, width_hz, valid, *, frame_s):
+def add_chirp_sigma_hz(t, f_hz, sigma_f_hz, width_hz, valid, *, frame_s):
     """Frame sigma with the error of a chirp weighted by speckle fading added, Hz.
 
     Under acceleration the Doppler frequency sweeps ``df = r T`` within a frame
@@ -768,8 +778,9 @@ def chirp_sigma_hz(t, f_hz, sigma_f_hz, width_hz, valid, *, frame_s):
     time ``1 / (2 sqrt(pi) sigma_s)`` for a Gaussian line of rms width sigma_s)
     weights the sweep unevenly: with ``N = 2 sqrt(pi) sigma_s T`` independent
     speckle cells per frame, the centroid scatters about the time-mean frequency
-    by ``var = df^2 / (12 N)`` (variance of a uniform sweep, divided by N).  The
-    estimators' sigmas assume a stationary line, so this is added in quadrature.
+    by ``var = df^2 / (12 N)`` (variance of a uniform sweep, divided by N;
+    :func:`ldvsig.estimators.chirp_sigma_hz`).  The estimators' sigmas assume a
+    stationary line, so this is added in quadrature.
     The rate r is the local slope of the track (valid frames, ``np.gradient``),
     the intrinsic width ``sigma_s^2 = width^2 - df^2 / 12``.
 
@@ -787,6 +798,7 @@ def chirp_sigma_hz(t, f_hz, sigma_f_hz, width_hz, valid, *, frame_s):
     Returns
     -------
     ndarray, shape (n,)
+        1-sigma frequency uncertainty per frame, Hz.
     """
     out = np.array(sigma_f_hz, dtype=float, copy=True)
     idx = np.flatnonzero(valid)
@@ -1041,7 +1053,7 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
     frame_s = plans[0]["frame_len"] / float(infos[0].sample_rate_hz)
     sigma_f = cat("sigma")
     if not tone:  # a tone does not fade: no chirp x speckle term
-        sigma_f = chirp_sigma_hz(t, f_d, sigma_f, cat("width"), valid, frame_s=frame_s)
+        sigma_f = add_chirp_sigma_hz(t, f_d, sigma_f, cat("width"), valid, frame_s=frame_s)
     sigma_f = np.where(valid, sigma_f, np.nan)
     info0 = infos[0]
     cal = config.calibration

@@ -152,3 +152,24 @@ def test_ldv_jacobian_matches_nonlinear_residual(layout):
         num = (residual(x) - residual(-x)) / (2 * eps)
         np.testing.assert_allclose(h[:, col], num, atol=1e-6 * (1 + np.abs(num).max()))
     assert rng is not None
+
+
+@pytest.mark.parametrize("layout", [error_model.PAPER14, error_model.EXTENDED18])
+def test_gnss_and_zupt_jacobians(layout):
+    lat, lon, h = 0.49, 1.97, 80.0
+    z0, hm, r = aiding.gnss_position_update(layout, lat, lon, h, lat, lon, h, sigma_m=5.0)
+    assert np.allclose(z0, 0) and np.allclose(np.diag(r), 25.0)
+    for lab, d in (("dL", 1e-7), ("dlambda", 1e-7), ("dh", 0.5)):
+        i = layout.index(lab)
+        if i is None:
+            continue
+        x = np.zeros(layout.n)
+        x[i] = d
+        dl = (x[layout.index("dL")], x[layout.index("dlambda")], x[i] if lab == "dh" else 0.0)
+        z, _, _ = aiding.gnss_position_update(layout, lat + dl[0], lon + dl[1], h + dl[2],
+                                              lat, lon, h, sigma_m=5.0)
+        np.testing.assert_allclose(z, hm @ x, rtol=1e-6, atol=1e-9)
+    z, hz, rz = aiding.zupt_update(layout, [0.1, -0.2, 0.3], sigma_mps=0.01)
+    assert len(z) == (3 if layout.vertical else 2)
+    np.testing.assert_allclose(hz @ np.eye(layout.n)[:, layout.indices("dv_E", "dv_N",
+                                                                        "dv_U")], np.eye(len(z)))

@@ -235,3 +235,20 @@ def test_in_motion_alignment_finds_heading_on_the_move():
     sm = run.smoothed
     es = enu_offset_m(_truth_at(d.truth, sm.t)[0], sm.lla_deg)
     assert np.hypot(es[:, 0], es[:, 1]).max() < 2.0
+
+
+def test_calibration_file_replaces_the_nominal_ldv_parameters(short_drive, tmp_path):
+    from ldvsig.ldv_params import Calibration, load_calibration, save_calibration
+
+    ta = short_drive.truth_attrs
+    cal = Calibration(scale_error=ta["ldv_scale_error"],
+                      mount_yaw_deg=np.degrees(ta["ldv_mount_yaw_rad"]),
+                      mount_pitch_deg=np.degrees(ta["ldv_mount_pitch_rad"]), method="test")
+    save_calibration(tmp_path / "cal.json", cal)
+    run = navigate(short_drive, options=NavOptions(mode="ins+ldv", tuning=TUNING),
+                   calibration=load_calibration(tmp_path / "cal.json"))
+    r = run.result
+    assert r.attrs["ldv_initial_scale_error"] == pytest.approx(ta["ldv_scale_error"])
+    # the estimates start at the calibrated values (true minus nominal) and stay there
+    assert r.ldv_mount_yaw_rad[0] == pytest.approx(ta["ldv_mount_yaw_rad"])
+    assert abs(r.ldv_scale_error[-1] - ta["ldv_scale_error"]) < 1e-4

@@ -34,6 +34,23 @@ def test_welch_equals_scipy(use_pyfftw, nperseg, noverlap, nfft, window, n):
     assert w.n_averages(n) == 1 + (n - nperseg) // w.step
 
 
+@pytest.mark.parametrize("dtype", [np.int16, np.int32, np.float64, np.uint8])
+def test_welch_takes_counts_and_other_dtypes_without_a_float_copy(dtype):
+    # int16 ADC counts (and int32, float64) go straight to the segment kernel; other
+    # real types are converted first: all equal scipy on the same values
+    rng = np.random.default_rng(7)
+    x = rng.integers(0 if dtype == np.uint8 else -3000, 250 if dtype == np.uint8 else 3000,
+                     size=(2, 6000)).astype(dtype)
+    w = Welch(2e6, nperseg=512, window=("tukey", 0.25), noverlap=64)
+    _, ps = scipy.signal.welch(x.astype(np.float64), 2e6, window=("tukey", 0.25), nperseg=512,
+                               noverlap=64)
+    p = w(x)
+    assert p.dtype == np.float32
+    np.testing.assert_allclose(p, ps, rtol=2e-4, atol=1e-6 * ps.max())
+    with pytest.raises(InputError, match="real numbers"):
+        w(x.astype(np.complex64))
+
+
 def test_welch_float64_and_spectrum_scaling():
     rng = np.random.default_rng(1)
     x = rng.standard_normal(3000)
