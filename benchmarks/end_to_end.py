@@ -93,7 +93,7 @@ def main():
 
     from ldvsig.track import load_track
     from nav.drive import load_drive
-    from nav.raw_ldv import capture_folder, track_from_captures
+    from nav.raw_ldv import capture_folder
 
     work = Path(a.workdir)
     if work.exists():
@@ -119,9 +119,7 @@ def main():
     rows.append(("ldv process alone (captures -> track)", w, m))
 
     # the noise level the raw pipeline achieved, then the track-level twin
-    track = load_track(work / "track.h5")
-    same = track_from_captures(load_drive(raw))       # what ldv navigate used
-    assert np.array_equal(same.velocity_mps, track.velocity_mps, equal_nan=True)
+    track = load_track(work / "track.h5")      # what ldv navigate used (tests: identical)
     v_true = frame_truth_speed(track, d_raw)
     a_rel, b_floor, rel_rms, n_ok = noise_fit(track, v_true)
     moving = v_true > 1.0

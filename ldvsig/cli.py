@@ -109,7 +109,13 @@ def _cmd_process(args):
 
     from .atomic import atomic_path
     from .ldv_params import load_calibration
-    from .pipeline import ProcessConfig, _capture_infos, fit_max_speed, process_capture
+    from .pipeline import (
+        ProcessConfig,
+        _capture_infos,
+        _check_geometry,
+        fit_max_speed,
+        process_capture,
+    )
     from .track import write_track
 
     out = Path(args.output).resolve()
@@ -135,7 +141,7 @@ def _cmd_process(args):
                         min_snr_db=args.min_snr,
                         min_detection=args.min_detection, workers=args.workers)
     if args.max_speed is None:  # the default range, capped by what the captures can hold
-        fitted = fit_max_speed(cfg, _capture_infos(args.capture, args.group))
+        fitted = fit_max_speed(cfg, _check_geometry(_capture_infos(args.capture, args.group)))
         if fitted.max_speed_mps != cfg.max_speed_mps:
             print(f"ldv process: max speed {fitted.max_speed_mps:g} m/s (the sample rate's "
                   f"Nyquist limit; --max-speed to change)", file=sys.stderr)

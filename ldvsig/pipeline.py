@@ -419,8 +419,6 @@ def floor_profile(psd, freqs_hz, *, keep=None, n_averages=None, rel=0.1, min_bin
     ndarray, shape (nframes, nbins)
         Floor density per bin, V^2/Hz.
     """
-    from .spectrum import noise_floor
-
     f = np.asarray(freqs_hz, dtype=float)
     nb = len(f)
     keep = np.ones(nb, dtype=bool) if keep is None else np.asarray(keep, dtype=bool)
@@ -432,35 +430,17 @@ def floor_profile(psd, freqs_hz, *, keep=None, n_averages=None, rel=0.1, min_bin
         if nb - b < min_bins:
             b = nb
         edges.append(min(b, nb))
-    import scipy.special
+    from .spectrum import _trimmed_floor
 
-    from .spectrum import median_bias
-
-    kk = 1e6 if n_averages is None or not np.isfinite(n_averages) else float(n_averages)
-    clip = scipy.special.gammaincinv(kk, 0.999) / kk
-    frac = scipy.special.gammainc(kk + 1, clip * kk) / scipy.special.gammainc(kk, clip * kk)
-    bias = median_bias(kk)
     centres, levels = [], []
     for a, b in zip(edges[:-1], edges[1:], strict=True):
-        if not keep[a:b].all():  # a block touching the hole: the general path
-            m = np.zeros(nb, dtype=bool)
-            m[a:b] = keep[a:b]
-            if m.sum() < 4:
-                continue
-            levels.append(noise_floor(psd, band=m, method="trimmed", n_averages=n_averages))
-            centres.append(float(np.mean(f[m])))
+        m = keep[a:b]
+        if m.sum() < 4:  # (a block inside the hole of a frequency shift)
             continue
-        # noise_floor(method="trimmed") on a contiguous slice, inlined (no mask copies)
-        sel = psd[:, a:b]
-        med = np.median(sel, axis=1) / bias
-        est = med
-        for _ in range(2):
-            kept = sel <= (clip * est)[:, None]
-            cnt = kept.sum(axis=1)
-            mean_kept = np.where(kept, sel, 0.0).sum(axis=1) / np.maximum(cnt, 1)
-            est = np.where(cnt > 0, mean_kept / frac, med)
-        levels.append(est)
-        centres.append(float(np.mean(f[a:b])))
+        # a contiguous slice (no mask copy) unless the block touches the hole
+        levels.append(_trimmed_floor(psd[:, a:b] if m.all() else psd[:, a:b][:, m],
+                                     n_averages=n_averages))
+        centres.append(float(np.mean(f[a:b][m])))
     if not levels:
         raise InputError("no noise-floor bins in the band", field="band_hz",
                          value=(float(f[0]), float(f[-1])))
@@ -644,19 +624,17 @@ def _shift_of(info, config):
 
 
 def _check_geometry(infos):
-    wl, th = infos[0].wavelength_m, infos[0].beam_angle_deg
-    for inf in infos[1:]:
-        if not (math.isclose(inf.wavelength_m, wl, rel_tol=1e-9)
-                and math.isclose(inf.beam_angle_deg, th, rel_tol=1e-9)):
-            raise InputError(f"captures of one track must share wavelength_m={wl} and "
-                             f"beam_angle_deg={th}", path=inf.path, field="wavelength_m",
-                             value=(inf.wavelength_m, inf.beam_angle_deg))
-    ordered = sorted(infos, key=lambda i: i.start_time_s)
-    for a, b in zip(ordered, ordered[1:], strict=False):
-        if b.start_time_s < a.start_time_s + a.n_samples / a.sample_rate_hz - 1e-9:
-            raise InputError(f"capture overlaps the previous one in time (which ends at "
-                             f"{a.start_time_s + a.n_samples / a.sample_rate_hz:.6f} s)",
-                             path=b.path, field="start_time_s", value=b.start_time_s)
+    """Captures of one track in time order: one sample rate, no overlaps, one LDV."""
+    from .capture import check_capture_sequence
+
+    ordered = check_capture_sequence(infos)
+    first = ordered[0]
+    for inf in ordered[1:]:
+        for name in ("wavelength_m", "beam_angle_deg", "frequency_shift_hz"):
+            a, b = getattr(first, name), getattr(inf, name)
+            if not math.isclose(a, b, rel_tol=1e-9):
+                raise InputError(f"captures of one track must share {name} ({first.path}: "
+                                 f"{a:g})", path=inf.path, field=name, value=b)
     return ordered
 
 

@@ -49,7 +49,9 @@ def capture_spectrogram(path, *, group=None, rate_hz=None, nperseg=None, track=N
         HDF5 group of the capture (default: ``/capture`` or every
         ``/ldv/captures/*``).
     rate_hz : float, optional
-        Frame rate, Hz (default: the track's, else 50).
+        Frame rate, Hz (default: the track's, else 50; for a short capture a
+        multiple of it, up to 8x, so that the image has about ``max_columns / 4``
+        columns: a few frames would otherwise hide the chirp and the dropout edges).
     nperseg : int, optional
         Welch segment length (default: the track's ``nperseg`` attribute, else
         ``fs / 2000`` rounded to a power of two).
@@ -76,15 +78,17 @@ def capture_spectrogram(path, *, group=None, rate_hz=None, nperseg=None, track=N
     else:
         with open_capture(path, group=group or "/capture") as rd:
             infos = [rd.info]
+    fs = float(infos[0].sample_rate_hz)
     if rate_hz is None:
         rate_hz = track.rate_hz if track is not None and np.isfinite(track.rate_hz) else 50.0
-    fs = float(infos[0].sample_rate_hz)
+        duration_s = sum(int(i.n_samples) for i in infos) / fs
+        rate_hz *= int(np.clip((max_columns // 4) // max(duration_s * rate_hz, 1.0), 1, 8))
     frame_len = int(round(fs / rate_hz))
     if nperseg is None and track is not None and "nperseg" in track.attrs:
         nperseg = int(track.attrs["nperseg"]) or None
     if nperseg is None:
         nperseg = 2 ** int(round(math.log2(max(fs / 2000.0, 64))))
-    nperseg = int(min(nperseg, frame_len))
+    nperseg = int(min(nperseg, frame_len // 2))  # at least 3 segments per column
     welch = Welch(fs, nperseg=nperseg, window="hann")
     if fmax_hz is None and track is not None and np.any(track.valid):
         shift = float(track.attrs.get("frequency_shift_hz", 0.0)) + float(

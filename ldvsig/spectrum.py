@@ -104,7 +104,8 @@ class Welch:
     mean removed (scipy's ``detrend="constant"``), is windowed, zero padded to
     ``nfft`` and real-FFTed; ``|X|^2`` is averaged over the segments of a frame
     (Welch 1967).  The window multiply and mean removal are fused in one numba
-    pass into a preallocated, aligned buffer, transformed in blocks of rows
+    pass (reading the input in its own type, so int16 ADC counts need no float
+    copy) into a preallocated, aligned buffer, transformed in blocks of rows
     small enough to stay in cache by a pyfftw plan made at first use (scipy.fft
     if pyfftw is missing); ``|X|^2`` is accumulated by a second numba pass.
 
@@ -432,11 +433,33 @@ def median_bias(n_averages):
     if n_averages is None:
         return 1.0
     k = np.asarray(n_averages, dtype=float)
+    finite = np.isfinite(k)
+    kk = np.where(finite, k, 1.0)
     with np.errstate(invalid="ignore"):
-        out = np.where(np.isfinite(k), scipy.special.gammaincinv(np.where(np.isfinite(k), k, 1),
-                                                                  0.5) / np.where(
-            np.isfinite(k), k, 1), 1.0)
+        out = np.where(finite, scipy.special.gammaincinv(kk, 0.5) / kk, 1.0)
     return float(out) if out.ndim == 0 else out
+
+
+def _trimmed_floor(sel, *, n_averages=None, clip=None):
+    """The ``"trimmed"`` floor of :func:`noise_floor` over the last axis of ``sel``.
+
+    Median start (gamma median bias removed), then twice: the mean of the bins at
+    most ``clip`` times the level, divided by ``P(K+1, c K) / P(K, c K)`` (the
+    mean of a gamma(K, 1/K) variable truncated at c, P the regularised lower
+    incomplete gamma function).
+    """
+    k = 1e6 if n_averages is None or not np.isfinite(n_averages) else float(n_averages)
+    if clip is None:
+        clip = scipy.special.gammaincinv(k, 0.999) / k
+    frac = scipy.special.gammainc(k + 1, clip * k) / scipy.special.gammainc(k, clip * k)
+    med = np.median(sel, axis=-1) / median_bias(n_averages)
+    est = med
+    for _ in range(2):  # re-clip about the improved level
+        keep = sel <= clip * est[..., None]
+        cnt = keep.sum(axis=-1)
+        mean_kept = np.where(keep, sel, 0.0).sum(axis=-1) / np.maximum(cnt, 1)
+        est = np.where(cnt > 0, mean_kept / frac, med)
+    return est
 
 
 def _band_select(psd, band, freqs_hz):
@@ -506,22 +529,9 @@ def noise_floor(psd, *, band=None, method="median", n_averages=None, freqs_hz=No
     sel = p[..., m].astype(np.float64)
     if method == "mean":
         return sel.mean(axis=-1)
-    bias = median_bias(n_averages)
-    med = np.median(sel, axis=-1) / bias
     if method == "median":
-        return med
+        return np.median(sel, axis=-1) / median_bias(n_averages)
     if method == "trimmed":
-        k = 1e6 if n_averages is None or not np.isfinite(n_averages) else float(n_averages)
-        if clip is None:
-            clip = scipy.special.gammaincinv(k, 0.999) / k
-        # E[X | X < c S] / S for X ~ gamma(K, S/K)
-        frac = scipy.special.gammainc(k + 1, clip * k) / scipy.special.gammainc(k, clip * k)
-        est = med
-        for _ in range(2):  # re-clip about the improved level
-            keep = sel <= clip * est[..., None]
-            cnt = keep.sum(axis=-1)
-            mean_kept = np.where(keep, sel, 0.0).sum(axis=-1) / np.maximum(cnt, 1)
-            est = np.where(cnt > 0, mean_kept / frac, med)
-        return est
+        return _trimmed_floor(sel, n_averages=n_averages, clip=clip)
     raise InputError("method must be 'median', 'trimmed' or 'mean'", field="method",
                      value=method)

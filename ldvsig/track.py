@@ -149,14 +149,10 @@ def read_track(group, *, path="<memory>"):
 
 def load_track(path, *, group="track"):
     """Read the track stored at ``group`` of the HDF5 file ``path``."""
+    from .capture import _h5_file  # no such file / folder / not HDF5 -> InputError
+
     path = Path(path)
-    if not path.exists():
-        raise InputError("no such file", path=path)
-    try:
-        f = h5py.File(path, "r")
-    except OSError as e:
-        raise InputError(f"not a readable HDF5 file ({e.__class__.__name__})", path=path) from None
-    with f:
+    with _h5_file(path) as f:
         if group not in f:
             raise InputError("missing group", path=path, field=f"/{group}")
         return read_track(f[group], path=path)

@@ -349,7 +349,7 @@ def _register_demo(sub):
         "(markdown + PNG). Prints a summary and the report path; progress on stderr.")
     p.add_argument("-o", "--output", required=True, help="output folder (replaced when done)")
     p.add_argument("--quick", action="store_true",
-                   help="reduced run: a 58 s drive at 1 MS/s (for tests)")
+                   help="reduced run: a 60 s drive at 1 MS/s (for tests)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="truncate the demo drive at S seconds (> 60: past the stand-still)")
     p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")

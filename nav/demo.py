@@ -87,7 +87,7 @@ class DemoSettings:
 
 #: The demo's default settings (about 3 minutes of drive).
 DEMO = DemoSettings()
-#: A reduced demo for tests (58 s drive at 1 MS/s).
+#: A reduced demo for tests (60 s drive at 1 MS/s).
 QUICK = DemoSettings(scenario="quick", sample_rate_hz=1e6, beam_angle_deg=88.0, capture_s=20.0)
 
 
@@ -127,7 +127,7 @@ class DemoResult:
 
 
 def quick_trajectory(*, start=None):
-    """A 58 s trajectory for quick runs: 30 s stand-still, then up to 8 m/s, a turn, a stop.
+    """A 60 s trajectory for quick runs: 30 s stand-still, then up to 8 m/s, a turn, a stop.
 
     Returns
     -------
@@ -241,7 +241,7 @@ def run_demo(out_dir, *, settings=None, quick=False, seed=1, keep_raw=False, pro
     settings : DemoSettings, optional
         Default :data:`DEMO` (or :data:`QUICK` with ``quick=True``).
     quick : bool
-        Use the reduced settings (a 58 s drive at 1 MS/s) unless ``settings`` is given.
+        Use the reduced settings (a 60 s drive at 1 MS/s) unless ``settings`` is given.
     seed : int
         Seed of every random stream.
     keep_raw : bool
@@ -336,6 +336,8 @@ def run_demo(out_dir, *, settings=None, quick=False, seed=1, keep_raw=False, pro
                 from .road_calibration import save_road_plots
 
                 save_road_plots(road, rep)
+            md = rep / "summary.md"          # name the final folder, not the temporary one
+            md.write_text(md.read_text().replace(str(tmp), str(out_dir)))
             _publish_mode(rep)
             files += [f"report/{f.name}" for f in sorted(rep.iterdir())]
         if not keep_raw:

@@ -104,7 +104,7 @@ from ldvsig.progress import progress_bar
 from . import aiding
 from . import rotations as rot
 from .align import coarse_align, predicted_alignment_errors
-from .earth import OMEGA_IE, radii
+from .earth import OMEGA_IE, gravity, radii
 from .error_model import layout_for
 from .filter import ErrorStateFilter, FilterTuning, GateCounter, chi2_threshold, correct_nominal
 from .result import NavResult
@@ -166,8 +166,8 @@ class NavOptions:
         Also compute the RTS-smoothed solution.
     tuning : FilterTuning
     heading_sigma_deg : float or None
-        Initial heading 1-sigma after coarse alignment (None: the coarse alignment's
-        own figure, at least 0.5 deg).
+        Initial heading 1-sigma of the fine alignment (None: the coarse alignment's own
+        figure, at least 0.5 deg; the level starts at the coarse figure, at least 1e-4 rad).
     """
 
     mode: str = "ins+ldv"
@@ -473,6 +473,8 @@ class _Run:
         self._disp_every = max(1, int(round(options.displacement_interval_s
                                             / options.update_interval_s)))
         self._disp = dict(z=None, r=None, n=0)
+        lat_g = float(filt.nav.lat)
+        self._g_mps2 = float(gravity(lat_g, filt.nav.h))
         self.slave_vertical = (not layout.vertical and options.mode == "ins+ldv"
                                and (options.vertical in (None, "ldv")))
         self.idx = np.searchsorted(drive.imu_t, bounds, side="right")
@@ -636,7 +638,10 @@ class _Run:
         # use w_mean + (v_end - v_mean) (exact for any acceleration profile), and the other
         # couplings x(t_j) ~ (I - F (t_end - t_j)) x_end (F without its [f x] block).
         lag = float(th[-1] - np.mean(fr.t[ja:jb]))
+        # specific-force velocity change: the INS velocity change minus gravity's part
+        # (g^n = [0, 0, -g]), so the tilt -> horizontal velocity coupling is kept
         dvw = vh[-1] - v_ins.mean(0)
+        dvw[2] += self._g_mps2 * lag
         ia = self.layout.indices("phi_E", "phi_N", "phi_U")
         rows = aiding.horizontal_rows(self.layout)
         sk = np.array([[0.0, -dvw[2], dvw[1]], [dvw[2], 0.0, -dvw[0]], [-dvw[1], dvw[0], 0.0]])

@@ -389,7 +389,8 @@ def simulate_raw_drive(path, *, scenario="short", sample_rate_hz=None,
     Returns
     -------
     nav.drive.Drive
-        The drive as written (``ldv_track`` None, ``ldv_captures`` set, ``path`` set).
+        The drive as written, with GNSS and truth (``ldv_track`` None, ``ldv_captures``
+        and ``path`` set).
     """
     from ldvsig.atomic import atomic_dir
 
@@ -462,13 +463,14 @@ def simulate_raw_drive(path, *, scenario="short", sample_rate_hz=None,
         # the links name the final folder (relative to the drive's folder), valid once the
         # folder is renamed just after the drive file is complete
         write_drive(path, raw, extra=lambda f: _link_captures(f, caps, folder.name))
-    from .drive import load_drive
+    from ldvsig.capture import list_captures
 
     try:
-        return load_drive(path, parts=("imu", "ldv", "init"))
+        infos = list_captures(path)          # the links resolve and the captures validate
     except InputError:
         os.unlink(path)
         raise
+    return dataclasses.replace(raw, path=str(path), ldv_captures=infos)
 
 
 def raw_drive_writer(spec):

@@ -259,6 +259,36 @@ def test_bad_input(tmp_path, steady):
         ProcessConfig(estimator="nope")
 
 
+def test_alias_speed_is_the_limit_of_the_aliasing_check():
+    from ldvsig.capture import CaptureInfo
+    from ldvsig.pipeline import alias_speed_mps, fit_max_speed, plan_capture
+
+    for shift in (0.0, 300e3):
+        info = CaptureInfo(path="x.h5", group="/capture", format="hdf5", n_samples=10 ** 6,
+                           sample_rate_hz=2e6, start_time_s=0.0, wavelength_m=1.55e-6,
+                           beam_angle_deg=80.0, volts_per_count=None, dtype="int16",
+                           frequency_shift_hz=shift)
+        v = alias_speed_mps(info, ProcessConfig())
+        # f_hi = fs / (2 (1 + 3 * 0.005)) = 985.2 kHz, minus the shift, times k
+        assert v == pytest.approx((1e6 / 1.015 - shift) * nominal_scale_factor(1.55e-6, 80.0))
+        plan_capture(info, ProcessConfig(max_speed_mps=v * (1 - 1e-9)))
+        with pytest.raises(InputError, match="aliases"):
+            plan_capture(info, ProcessConfig(max_speed_mps=v * (1 + 1e-9)))
+        cfg = fit_max_speed(ProcessConfig(), [info])
+        assert cfg.max_speed_mps == math.floor(10 * v) / 10
+        assert fit_max_speed(ProcessConfig(max_speed_mps=2.0), [info]).max_speed_mps == 2.0
+
+
+def test_captures_of_one_track_must_share_the_ldv(tmp_path):
+    a, b = tmp_path / "a.h5", tmp_path / "b.h5"
+    kw = dict(sample_rate_hz=FS, **GEOM)
+    write_capture(a, np.zeros(40000, np.int16), start_time_s=0.0, frequency_shift_hz=1e5, **kw)
+    write_capture(b, np.zeros(40000, np.int16), start_time_s=1.0, frequency_shift_hz=2e5, **kw)
+    with pytest.raises(InputError, match=r"b\.h5: frequency_shift_hz: captures of one track "
+                                         r"must share frequency_shift_hz"):
+        process_capture([b, a])
+
+
 def test_estimator_names_agree_with_the_estimators_module():
     # pipeline keeps its own copy so that importing it stays light
     from ldvsig import estimators, pipeline
