@@ -99,6 +99,8 @@ def _cmd_navigate(args):
               f"{r.ldv_mount_yaw_rad_sigma[-1] * 206264.8:.2f} arcsec")
     for kind, c in run.stats["gates"].items():
         print(f"{kind}: {c['accepted']} accepted, {c['rejected']} rejected")
+    for note in run.stats.get("calibration_notes", []):
+        print(f"calibration: {note}")
     print(f"written {args.output}")
 
 
@@ -179,6 +181,12 @@ def _register_simulate_drive(simulate):
                    help="truncate the drive at S seconds")
     p.add_argument("--start", type=float, nargs=3, default=None,
                    metavar=("LAT_DEG", "LON_DEG", "H_M"), help="start position")
+    # E2E hook: raw ADC captures instead of the LDV track (nav.raw_ldv)
+    p.add_argument("--raw", nargs="?", const="auto", default=None, metavar="FS_HZ",
+                   help="record the LDV as raw photodetector captures (int16, 30 s files in "
+                   "DRIVE.ldv/, external links at /ldv/captures; -10 dB SNR, 0.5 %% speckle "
+                   "line) instead of a track; FS_HZ: sample rate (default: the smallest of "
+                   "10, 12.5, 15, 20 MS/s keeping the top speed's line under Nyquist)")
     p.set_defaults(func=_simulate_drive)
 
 
@@ -249,8 +257,12 @@ def _simulate_drive(args):
     if Path(args.output).is_dir():
         raise InputError("is a folder, expected a drive file name", path=args.output,
                          field="-o/--output")
+    writer = write_simulated_drive
+    if args.raw is not None:  # E2E hook: raw ADC captures (nav.raw_ldv)
+        from .raw_ldv import raw_drive_writer
+        writer = raw_drive_writer(args.raw)
     try:
-        drive = write_simulated_drive(
+        drive = writer(
             args.output, progress=True, scenario=args.scenario, imu=args.imu,
             imu_overrides=overrides, imu_rate_hz=args.imu_rate, seed=args.seed,
             duration_s=args.duration, truth_rate_hz=args.truth_rate, ldv_rate_hz=args.ldv_rate,
@@ -272,8 +284,10 @@ def _simulate_drive(args):
                          f"{e.strerror or e})", path=args.output, field="-o/--output") from None
     n = len(drive.imu_t)
     print(f"{args.output}: scenario {drive.attrs['scenario']}, {drive.attrs['duration_s']:g} s, "
-          f"{n} IMU samples at {args.imu_rate:g} Hz ({args.imu}), {len(drive.ldv_track)} LDV "
-          f"frames, {len(drive.gnss_t)} GNSS fixes; stand-still {drive.init['static_s']:g} s")
+          f"{n} IMU samples at {args.imu_rate:g} Hz ({args.imu}), "
+          + (f"{len(drive.ldv_track)} LDV frames" if drive.ldv_track is not None else
+             f"{len(drive.ldv_captures)} raw LDV captures")  # E2E hook (--raw)
+          + f", {len(drive.gnss_t)} GNSS fixes; stand-still {drive.init['static_s']:g} s")
 
 
 # --- ldv calibrate road ----------------------------------------------------------------------

@@ -327,27 +327,86 @@ def _ldv_frames(drive, track, options):
     return _LdvFrames(tv, v, sig, float(dt), gaps)
 
 
+#: Floors of the initial LDV state 1-sigma taken from a calibration (scale error
+#: dimensionless, angles rad): a calibration is never trusted beyond 10 ppm / 3 arcsec
+#: (the LDV may have drifted since, and a zero sigma would freeze the online estimate).
+CALIBRATION_SIGMA_FLOOR = {"ldv_dK": 1e-5, "ldv_dyaw": 3.0 * _DEG / 3600.0,
+                           "ldv_dpitch": 3.0 * _DEG / 3600.0}
+
+
+def track_calibration_source(track):
+    """The calibration already applied to a track (its ``calibration_source`` attr), or "".
+
+    ``ldv process --calibration`` records the calibration it scaled the speeds with; such a
+    track must not be scaled again.
+    """
+    if track is None:
+        return ""
+    v = (track.attrs or {}).get("calibration_source", "")
+    if isinstance(v, bytes):
+        v = v.decode()
+    return str(v).strip()
+
+
 def _ldv_params(drive, track, calibration):
-    """Initial LDV scale error and mount angles (rad), nominal ones and their source."""
+    """Initial LDV scale error and mount angles (rad), nominal ones, sigmas and notes.
+
+    Returns
+    -------
+    ldv0 : tuple of float
+        Initial scale error, mount yaw and mount pitch (rad).
+    nominal : tuple of float
+        The drive's nominal mount yaw and pitch (rad).
+    sigmas : dict
+        Initial 1-sigma of ``ldv_dK``, ``ldv_dyaw``, ``ldv_dpitch`` from the calibration's
+        ``*_sigma`` entries (floored by :data:`CALIBRATION_SIGMA_FLOOR`); empty without a
+        calibration or where it gives none (the tuning's defaults then apply).
+    notes : list of str
+        What was done with the calibration (e.g. scale skipped on a calibrated track).
+    """
     nom = drive.ldv_nominal or {}
     yaw0 = nom.get("mount_yaw_deg", 0.0) * _DEG
     pitch0 = nom.get("mount_pitch_deg", 0.0) * _DEG
     k, yaw, pitch = 0.0, yaw0, pitch0
+    sigmas, notes = {}, []
     if calibration is not None:
-        k = float(calibration.scale_error)
-        if k == 0.0 and calibration.scale_factor_mps_per_hz:
-            from ldvsig.ldv_params import nominal_scale_factor
+        applied = track_calibration_source(track)
+        if applied:
+            # the track's speeds already carry a calibrated scale factor: do not scale twice
+            name = calibration.source or "the given calibration"
+            notes.append(f"LDV track already scaled by calibration '{applied}' (ldv process "
+                         f"--calibration): the scale error of {name} is not applied again, "
+                         f"its mount angles are")
+        else:
+            k = float(calibration.scale_error)
+            if k == 0.0 and calibration.scale_factor_mps_per_hz:
+                from ldvsig.ldv_params import nominal_scale_factor
 
-            wl = nom.get("wavelength_m", track.wavelength_m if track is not None else np.nan)
-            th = nom.get("beam_angle_deg", track.beam_angle_deg if track is not None else np.nan)
-            k0 = nominal_scale_factor(wl, th)
-            if np.isfinite(k0):
-                k = k0 / calibration.scale_factor_mps_per_hz - 1.0
+                wl = nom.get("wavelength_m",
+                             track.wavelength_m if track is not None else np.nan)
+                th = nom.get("beam_angle_deg",
+                             track.beam_angle_deg if track is not None else np.nan)
+                k0 = nominal_scale_factor(wl, th)
+                if np.isfinite(k0):
+                    k = k0 / calibration.scale_factor_mps_per_hz - 1.0
+        sg = calibration.sigmas or {}
+        scale_sig = sg.get("scale_error")
+        if scale_sig is None and sg.get("scale_factor_mps_per_hz") and \
+                calibration.scale_factor_mps_per_hz:
+            scale_sig = sg["scale_factor_mps_per_hz"] / calibration.scale_factor_mps_per_hz
+        if scale_sig is not None:
+            sigmas["ldv_dK"] = float(scale_sig)
         if calibration.mount_yaw_deg is not None:
             yaw = calibration.mount_yaw_deg * _DEG
+            if sg.get("mount_yaw_deg") is not None:
+                sigmas["ldv_dyaw"] = float(sg["mount_yaw_deg"]) * _DEG
         if calibration.mount_pitch_deg is not None:
             pitch = calibration.mount_pitch_deg * _DEG
-    return (k, yaw, pitch), (yaw0, pitch0)
+            if sg.get("mount_pitch_deg") is not None:
+                sigmas["ldv_dpitch"] = float(sg["mount_pitch_deg"]) * _DEG
+        sigmas = {lab: max(v, CALIBRATION_SIGMA_FLOOR[lab]) for lab, v in sigmas.items()
+                  if np.isfinite(v)}
+    return (k, yaw, pitch), (yaw0, pitch0), sigmas, notes
 
 
 # ------------------------------------------------------------------------------------------
@@ -585,6 +644,34 @@ class _Run:
             self._slave_vertical(e, fr, ja, jb, th, vh, qh)
         self._record(p_prior, phi_ep, nis, kind, corr)
 
+    def extra_update(self, name, z, h, r):
+        """Apply an external measurement (an ``extra_updates`` hook of :func:`navigate`) at the
+        epoch just run: gated update (chi-square at ``gate_probability``), feedback, and
+        the epoch's output row replaced by the corrected state (update kind 5)."""
+        f = self.f
+        m = len(z)
+        gate = self.rows.get(m)
+        if gate is None:
+            gate = self.rows[m] = chi2_threshold(self.o.gate_probability, m)
+        x_before = f.x.copy()
+        res = f.update(z, f.pad(np.atleast_2d(h)), r, gate=gate)
+        self.gates.add(name, res)
+        if not res.accepted:
+            return res
+        corr = f.x - x_before
+        f.feedback()
+        for key in self.out:
+            self.out[key].pop()
+        p_prior = phi = None
+        if self.store:
+            s = self.sm
+            p_prior, phi = s["p_prior"][-1], s["phi"][-1]
+            corr = corr + s["corr"][-1]
+            for key in s:
+                s[key].pop()
+        self._record(p_prior, phi, res.nis, 5, corr)
+        return res
+
     def _slave_vertical(self, e, fr, ja, jb, th, vh, qh):
         """LDV-slaved vertical channel (``vertical="ldv"``): v_U from the LDV, 0 when still."""
         f = self.f
@@ -778,7 +865,8 @@ def _smooth(run, arr):
     return sm
 
 
-def navigate(drive, *, options=None, calibration=None, progress=False):
+def navigate(drive, *, options=None, calibration=None, extra_updates=(), ldv_start=None,
+             progress=False):
     """Navigate a drive: align, then pure INS or SINS/LDV; optionally RTS-smooth.
 
     Parameters
@@ -788,7 +876,23 @@ def navigate(drive, *, options=None, calibration=None, progress=False):
         never used.
     options : NavOptions, optional
     calibration : ldvsig.ldv_params.Calibration, optional
-        Replaces the nominal LDV scale and mount angles as the filter's starting values.
+        Replaces the nominal LDV scale and mount angles as the filter's starting values;
+        its ``*_sigma`` entries become the initial LDV state 1-sigma (floored by
+        :data:`CALIBRATION_SIGMA_FLOOR`).  On a track already scaled by ``ldv process
+        --calibration`` (track attr ``calibration_source``) the scale is not applied
+        again (reported in ``stats["calibration_notes"]`` and the /nav attrs).
+    extra_updates : sequence of callables, optional
+        Extra measurements (e.g. GNSS positions for a road calibration; never used by
+        ``ldv navigate``).  After each epoch's own update every hook is called as
+        ``hook(nav_state, layout)`` (:class:`nav.strapdown.NavState` at the epoch end,
+        the :class:`nav.error_model.StateLayout`) and returns None or ``(z, h, r)`` in
+        the conventions of :mod:`nav.aiding` (``h`` over the layout's error states); the
+        update is chi-square gated, fed back, and counted in ``stats["gates"]`` under
+        the hook's ``name`` attribute (default ``"extra"``).  Not applied during an
+        in-motion alignment's hypothesis bank.
+    ldv_start : tuple of float, optional
+        Starting LDV scale error, mount yaw and pitch (rad) used as they are (overrides
+        ``calibration``'s values; its sigmas still apply).
     progress : bool
         Show a progress bar.
 
@@ -821,7 +925,12 @@ def navigate(drive, *, options=None, calibration=None, progress=False):
     if o.mode == "ins+ldv":
         track = _ldv_track_for(drive, options=o, progress=progress)
         frames = _ldv_frames(drive, track, o)
-    ldv0, nominal_mount = _ldv_params(drive, track, calibration)
+    ldv0, nominal_mount, cal_sig, cal_notes = _ldv_params(drive, track, calibration)
+    if ldv_start is not None:
+        ldv0 = tuple(float(v) for v in ldv_start)
+        if len(ldv0) != 3 or not all(math.isfinite(v) for v in ldv0):
+            raise InputError("ldv_start must be 3 finite numbers (scale error, yaw, pitch)",
+                             field="ldv_start", value=ldv_start)
     in_motion = o.in_motion if o.in_motion is not None else static_s < 30.0
     if in_motion and o.mode != "ins+ldv":
         raise InputError("in-motion alignment needs the LDV (mode ins+ldv)", field="mode",
@@ -860,6 +969,9 @@ def navigate(drive, *, options=None, calibration=None, progress=False):
     base_sig = {"dv_E": 0.05, "dv_N": 0.05, "dv_U": 0.05, "dL": 1.0 / 6.4e6,
                 "dlambda": 1.0 / 6.4e6, "dh": 1.0}
     base_sig.update(tn.sensor_sigmas(layout))
+    # a calibration's own uncertainty replaces the tuning's default LDV sigmas (else the
+    # filter re-learns the LDV parameters from scratch and the calibration gains nothing)
+    base_sig.update({k: v for k, v in cal_sig.items() if k in base_sig})
     n_aux = len(aiding.horizontal_rows(layout)) if (o.ldv_update == "displacement"
                                                     and o.mode == "ins+ldv") else 0
     align = {}
@@ -884,8 +996,13 @@ def navigate(drive, *, options=None, calibration=None, progress=False):
     static_epochs = int(np.sum(bounds[1:] <= static_end + 1e-9))
     bar = progress_bar(range(e_start, n_ep), total=n_ep - e_start, desc="navigate",
                        unit="epoch", enabled=progress)
+    hooks = [(getattr(hook, "name", "extra"), hook) for hook in extra_updates]
     for e in bar:
         run.epoch(e)
+        for name, hook in hooks:
+            meas = hook(run.f.nav, layout)
+            if meas is not None:
+                run.extra_update(name, *meas)
         if e + 1 == static_epochs and not in_motion:
             align.update(_alignment_report(run, lat0, h0, tn))
     arr = run.arrays()
@@ -893,7 +1010,9 @@ def navigate(drive, *, options=None, calibration=None, progress=False):
         align.update(_alignment_report(run, lat0, h0, tn))
     stats = {"gates": run.gates.summary(), "ldv_coast_s": run.coast_s,
              "gate_forced": run.forced,
-             "filter_seconds": time.perf_counter() - tick}
+             "filter_seconds": time.perf_counter() - tick, "calibration_notes": cal_notes,
+             "ldv_initial_sigmas": {k: base_sig[k] for k in ("ldv_dK", "ldv_dyaw", "ldv_dpitch")
+                                    if k in base_sig}}
     if frames is not None:
         stats.update(frames.gaps)
     desc = (f"closed-loop error-state Kalman filter ({layout.name}: {layout.n} states"
@@ -948,6 +1067,9 @@ def _attrs(o, layout, align, stats, vertical, in_motion, ldv0, calibration):
          "ldv_initial_scale_error": ldv0[0], "ldv_initial_mount_yaw_rad": ldv0[1],
          "ldv_initial_mount_pitch_rad": ldv0[2],
          "calibration_source": "" if calibration is None else str(calibration.source),
+         "calibration_notes": "\n".join(stats.get("calibration_notes", [])),
+         "ldv_initial_sigmas": json.dumps(
+             {k: float(v) for k, v in stats.get("ldv_initial_sigmas", {}).items()}),
          "tuning": json.dumps(dataclasses.asdict(o.tuning)),
          "ldv_coast_s": stats["ldv_coast_s"], "gate_forced": stats["gate_forced"],
          "filter_seconds": stats["filter_seconds"]}

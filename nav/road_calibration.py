@@ -233,115 +233,88 @@ def _analytic(drive, track, result, *, ref_t, ref_lla, ref_sigma, yaw0, pitch0, 
 # ------------------------------------------------------------------------------------------
 # the filter with GNSS position updates
 # ------------------------------------------------------------------------------------------
-def _gnss_run_class():
-    from .navigate import _Run
+class GnssPositionAiding:
+    """GNSS position updates as an ``extra_updates`` hook of :func:`nav.navigate.navigate`.
 
-    class _GnssRun(_Run):
-        """A navigation run with GNSS position updates after each epoch's LDV/ZUPT update."""
+    At each epoch end after ``t_from`` the nearest GNSS fix within half an update
+    interval is used; the INS position is carried back to the fix time along its
+    velocity, and :func:`nav.aiding.gnss_position_update` gives ``(z, H, R)``.
 
-        def setup_gnss(self, t_g, lat_g, lon_g, h_g, sig_g, t_from):
-            self.g = (t_g, lat_g, lon_g, h_g, sig_g)
-            self.g_from = t_from
-            self.g_stats = {"accepted": 0, "rejected": 0}
+    Parameters
+    ----------
+    t, lat, lon, h, sigma_m : ndarray, shape (K,)
+        Fix times (s), latitude and longitude (rad), height (m) and 1-sigma (m).
+    t_from : float
+        No updates at or before this time (the stand-still), s.
+    max_dt_s : float
+        Largest fix-to-epoch time difference used, s.
+    """
 
-        def epoch(self, e):
-            super().epoch(e)
-            t_b = self.bounds[e + 1]
-            if t_b <= self.g_from:
-                return
-            t_g, lat_g, lon_g, h_g, sig_g = self.g
-            j = int(np.searchsorted(t_g, t_b))
-            cand = [i for i in (j - 1, j) if 0 <= i < len(t_g)]
-            if not cand:
-                return
-            i = min(cand, key=lambda i: abs(t_g[i] - t_b))
-            dt = float(self.f.nav.t - t_g[i])
-            if abs(dt) > 0.5 * self.o.update_interval_s:
-                return
-            f = self.f
-            nav = f.nav
-            r_m, r_n = radii(nav.lat)
-            ve, vn, vu = nav.vel_n
-            lat = nav.lat - vn * dt / (r_m + nav.h)
-            lon = nav.lon - ve * dt / ((r_n + nav.h) * math.cos(nav.lat))
-            h = nav.h - vu * dt
-            z, hm, r = aiding.gnss_position_update(self.layout, lat, lon, h, lat_g[i], lon_g[i],
-                                                   h_g[i], sigma_m=float(sig_g[i]))
-            res = f.update(z, f.pad(hm), r, gate=self.rows[len(z)])
-            if res.accepted:
-                f.feedback()
-                self.g_stats["accepted"] += 1
-                for key in self.out:
-                    self.out[key].pop()
-                self._record(None, None, res.nis, 5)
-            else:
-                self.g_stats["rejected"] += 1
+    name = "gnss_position"
 
-    return _GnssRun
+    def __init__(self, t, lat, lon, h, sigma_m, *, t_from, max_dt_s):
+        self.t, self.lat, self.lon, self.h = (np.asarray(v, float) for v in (t, lat, lon, h))
+        self.sigma_m = np.asarray(sigma_m, float)
+        self.t_from = float(t_from)
+        self.max_dt_s = float(max_dt_s)
+
+    def __call__(self, nav, layout):
+        t_g = self.t
+        if nav.t <= self.t_from:
+            return None
+        j = int(np.searchsorted(t_g, nav.t))
+        cand = [i for i in (j - 1, j) if 0 <= i < len(t_g)]
+        if not cand:
+            return None
+        i = min(cand, key=lambda i: abs(t_g[i] - nav.t))
+        dt = float(nav.t - t_g[i])
+        if abs(dt) > self.max_dt_s:
+            return None
+        r_m, r_n = radii(nav.lat)
+        ve, vn, vu = nav.vel_n
+        lat = nav.lat - vn * dt / (r_m + nav.h)
+        lon = nav.lon - ve * dt / ((r_n + nav.h) * math.cos(nav.lat))
+        h = nav.h - vu * dt
+        return aiding.gnss_position_update(layout, lat, lon, h, self.lat[i], self.lon[i],
+                                           self.h[i], sigma_m=float(self.sigma_m[i]))
 
 
 def _filter_refine(drive, options, ldv0, ldv_sig, gnss, *, progress=False):
-    """Static alignment + SINS/LDV + GNSS run; returns per-epoch (t, ldv, sig) and stats."""
-    from .error_model import layout_for
-    from .filter import ErrorStateFilter
-    from .navigate import _coarse, _ldv_frames, _ldv_track_for, _still_epochs
-    from .strapdown import initial_state
+    """Static alignment + SINS/LDV + GNSS run; returns per-epoch (t, ldv, sig) and stats.
+
+    :func:`nav.navigate.navigate` (extended18, static alignment) with the GNSS fixes as
+    an ``extra_updates`` hook, started from ``ldv0`` with the LDV 1-sigma ``ldv_sig``.
+    """
+    from .navigate import navigate
 
     o = dataclasses.replace(options, mode="ins+ldv", layout="extended18", smooth=False,
                             in_motion=False)
     tn = dataclasses.replace(o.tuning, ldv_scale_sigma=ldv_sig[0],
                              ldv_yaw_sigma_deg=math.degrees(ldv_sig[1]),
                              ldv_pitch_sigma_deg=math.degrees(ldv_sig[2]))
-    o = dataclasses.replace(o, tuning=tn)
-    layout = layout_for(o.layout)
-    lat0 = drive.init["lat_deg"] * _DEG
-    lon0 = drive.init["lon_deg"] * _DEG
-    h0 = drive.init["height_m"]
-    t0 = float(drive.imu_t[0])
+    o = dataclasses.replace(o, tuning=tn, vertical=o.vertical or "free")
     static_s = float(drive.init["static_s"])
     if static_s < 30.0:
         raise InputError("the filter method needs a stand-still of at least 30 s for the "
                          "static alignment", path=drive.path, field="/init@static_s",
                          value=static_s)
-    track = _ldv_track_for(drive, options=o)
-    frames = _ldv_frames(drive, track, o)
-    T = o.update_interval_s
-    t_end = float(drive.imu_t[-1])
-    k0 = math.floor(t0 / T + 1e-9) + 1
-    k1 = math.floor(t_end / T + 1e-9)
-    bounds = np.concatenate([[t0], T * np.arange(k0, k1 + 1)])
-    if bounds[1] - bounds[0] < 0.5 * T and len(bounds) > 2:
-        bounds = np.delete(bounds, 1)
-    n_ep = len(bounds) - 1
-    n_sub = max(1, int(round(o.update_interval_s / o.predict_dt_s)))
-    static_end = t0 + static_s
-    still = _still_epochs(drive, bounds, frames, o, static_end)
-    base_sig = {"dv_E": 0.01, "dv_N": 0.01, "dv_U": 0.01, "dL": 1.0 / 6.4e6,
-                "dlambda": 1.0 / 6.4e6, "dh": 1.0}
-    base_sig.update(tn.sensor_sigmas(layout))
-    ca = _coarse(drive, t0 + static_s, tn, lat0, h0)
-    hsig = max(ca.phi_sigma[2], 0.5 * _DEG) if o.heading_sigma_deg is None \
-        else o.heading_sigma_deg * _DEG
-    sig0 = dict(base_sig, phi_E=max(ca.phi_sigma[0], 1e-4), phi_N=max(ca.phi_sigma[1], 1e-4),
-                phi_U=hsig)
-    nav0 = initial_state(lat=lat0, lon=lon0, h=h0, t=t0, mat_nb=ca.mat_nb)
-    vertical = o.vertical or "free"
-    filt = ErrorStateFilter(layout, tn, nav0, sig0, ldv_params=ldv0, vertical=vertical)
-    run = _gnss_run_class()(drive, o, frames, ldv0, layout, filt, bounds, still, n_sub, False)
     t_g, lla_g, sig_g = gnss
-    run.setup_gnss(t_g, np.radians(lla_g[:, 0]), np.radians(lla_g[:, 1]), lla_g[:, 2], sig_g,
-                   static_end)
-    from ldvsig.progress import progress_bar
-
-    for e in progress_bar(range(n_ep), total=n_ep, desc="calibrate road (filter)",
-                          unit="epoch", enabled=progress):
-        run.epoch(e)
-    arr = run.arrays()
-    sig = arr["sig"]
-    idx = [layout.index(k) for k in ("ldv_dK", "ldv_dyaw", "ldv_dpitch")]
-    s3 = np.column_stack([sig[:, i] for i in idx])
-    stats = {"gates": run.gates.summary(), "gnss": run.g_stats}
-    return arr["t"], arr["ldv"], s3, stats
+    hook = GnssPositionAiding(t_g, np.radians(lla_g[:, 0]), np.radians(lla_g[:, 1]),
+                              lla_g[:, 2], sig_g, t_from=float(drive.imu_t[0]) + static_s,
+                              max_dt_s=0.5 * o.update_interval_s)
+    run = navigate(drive, options=o, extra_updates=[hook], ldv_start=ldv0, progress=progress)
+    r = run.result
+    nom = drive.ldv_nominal or {}
+    yaw0 = float(nom.get("mount_yaw_deg", 0.0)) * _DEG
+    pitch0 = float(nom.get("mount_pitch_deg", 0.0)) * _DEG
+    ldv = np.column_stack([r.ldv_scale_error, r.ldv_mount_yaw_rad + yaw0,
+                           r.ldv_mount_pitch_rad + pitch0])
+    s3 = np.column_stack([r.ldv_scale_error_sigma, r.ldv_mount_yaw_rad_sigma,
+                          r.ldv_mount_pitch_rad_sigma])
+    gates = dict(run.stats["gates"])
+    g = gates.pop(GnssPositionAiding.name, {"accepted": 0, "rejected": 0})
+    stats = {"gates": gates, "gnss": {"accepted": g["accepted"], "rejected": g["rejected"]}}
+    return r.t, ldv, s3, stats
 
 
 # ------------------------------------------------------------------------------------------

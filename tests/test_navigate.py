@@ -252,3 +252,82 @@ def test_calibration_file_replaces_the_nominal_ldv_parameters(short_drive, tmp_p
     # the estimates start at the calibrated values (true minus nominal) and stay there
     assert r.ldv_mount_yaw_rad[0] == pytest.approx(ta["ldv_mount_yaw_rad"])
     assert abs(r.ldv_scale_error[-1] - ta["ldv_scale_error"]) < 1e-4
+
+
+def test_calibration_sigmas_become_the_initial_ldv_sigmas(short_drive):
+    from ldvsig.ldv_params import Calibration
+
+    ta = short_drive.truth_attrs
+    cal = Calibration(scale_error=ta["ldv_scale_error"],
+                      mount_yaw_deg=np.degrees(ta["ldv_mount_yaw_rad"]),
+                      mount_pitch_deg=np.degrees(ta["ldv_mount_pitch_rad"]), method="test",
+                      sigmas={"scale_error": 2e-5, "mount_yaw_deg": 10 / 3600,
+                              "mount_pitch_deg": 1e-9})
+    r = navigate(short_drive, options=NavOptions(mode="ins+ldv", tuning=TUNING),
+                 calibration=cal).result
+    arcsec = np.pi / 180 / 3600
+    assert r.ldv_scale_error_sigma[0] == pytest.approx(2e-5)
+    assert r.ldv_mount_yaw_rad_sigma[0] == pytest.approx(10 * arcsec)
+    assert r.ldv_mount_pitch_rad_sigma[0] == pytest.approx(3 * arcsec)     # the floor
+    # and the filter never becomes less certain than the calibration made it
+    assert np.all(r.ldv_scale_error_sigma <= 2e-5 * (1 + 1e-6))
+    # a calibration without sigmas leaves the tuning's defaults
+    r0 = navigate(short_drive, options=NavOptions(mode="ins+ldv", tuning=TUNING),
+                  calibration=dataclasses.replace(cal, sigmas={})).result
+    assert r0.ldv_scale_error_sigma[0] == pytest.approx(TUNING.ldv_scale_sigma)
+
+
+def test_a_track_calibrated_by_ldv_process_is_not_scaled_twice(short_drive):
+    from ldvsig.ldv_params import Calibration
+
+    d = short_drive
+    cal = Calibration(scale_error=0.01, mount_yaw_deg=0.25, method="road-filter",
+                      source="cal.json")
+    attrs = dict(d.ldv_track.attrs, calibration_source="road-filter cal.json")
+    run = navigate(_with_track(d, attrs=attrs), options=NavOptions(mode="ins+ldv",
+                                                                   tuning=TUNING),
+                   calibration=cal)
+    a = run.result.attrs
+    assert a["ldv_initial_scale_error"] == 0.0                 # scale not applied again
+    assert a["ldv_initial_mount_yaw_rad"] == pytest.approx(np.radians(0.25))   # mount is
+    assert "not applied again" in a["calibration_notes"]
+    assert run.stats["calibration_notes"]
+    # an uncalibrated track takes the calibration's scale
+    run = navigate(d, options=NavOptions(mode="ins+ldv", tuning=TUNING), calibration=cal)
+    assert run.result.attrs["ldv_initial_scale_error"] == pytest.approx(0.01)
+    assert not run.stats["calibration_notes"]
+
+
+def test_extra_updates_hook_applies_gated_measurements(short_drive):
+    """A position hook pulls the solution onto a fixed offset; a wild one is gated out."""
+    from nav.aiding import gnss_position_update
+
+    d = short_drive
+    o = NavOptions(mode="ins+ldv", tuning=TUNING)
+    base = navigate(d, options=o).result
+    tr = d.truth
+
+    class Truth:
+        name = "truth_position"
+
+        def __init__(self, offset_m):
+            self.off = offset_m
+
+        def __call__(self, nav, layout):
+            lla, _ = _truth_at(tr, np.array([nav.t]))
+            lat, lon = np.radians(lla[0, :2])
+            return gnss_position_update(layout, nav.lat, nav.lon, nav.h, lat,
+                                        lon + self.off / 6.38e6 / np.cos(lat), lla[0, 2],
+                                        sigma_m=0.05)
+
+    run = navigate(d, options=o, extra_updates=[Truth(0.0)])
+    lla, _ = _truth_at(tr, run.result.t)
+    e = enu_offset_m(lla, run.result.lla_deg)
+    e0 = enu_offset_m(lla, base.lla_deg)
+    assert np.abs(e[10:, :2]).max() < 0.1 < np.abs(e0[:, :2]).max()
+    g = run.stats["gates"]["truth_position"]
+    assert g["accepted"] == len(run.result.t) - 1 and g["rejected"] == 0
+    assert np.all(run.result.extra["update_kind"][1:] == 5)
+    run = navigate(d, options=o, extra_updates=[Truth(1e4)])      # 10 km off: all gated
+    assert run.stats["gates"]["truth_position"]["accepted"] == 0
+    np.testing.assert_allclose(run.result.lla_deg, base.lla_deg, rtol=0, atol=1e-12)
