@@ -11,7 +11,10 @@ Run:  python benchmarks/end_to_end.py [--duration 600] [--scenario city] [--work
    track-level drive of the same trajectory and seed (identical IMU record, GNSS and
    dropouts) is simulated by DRIVESIM with ``--ldv-noise a --ldv-noise-floor b``, and
    navigated the same way (and, for scale, a twin with DRIVESIM's default LDV noise,
-   0.1 % of speed (+) 2 mm/s).
+   0.1 % of speed (+) 2 mm/s).  One run each is one noise draw: ``--twins`` further
+   track-level twins (same valid frames, fresh noise draws at the measured level,
+   navigated in-process with ``ldv navigate``'s defaults) give the spread the raw
+   run is compared with.
 3. ``ldv demo`` is timed.
 
 Every command runs as its own process; wall time and peak resident memory are that
@@ -80,6 +83,35 @@ def errors(nav_path, drive_path):
     return {"max": float(e.max()), "final": float(e[-1]), "rms": float(np.sqrt(np.mean(e ** 2)))}
 
 
+def noise_twins(drive_full, drive, *, v_true_of, a_rel, b_floor, n, seed):
+    """Navigation errors of ``n`` track-level twins: the drive's track (same valid frames,
+    i.e. the same dropouts and stand-stills) with fresh draws of DRIVESIM's noise model
+    ``sigma = sqrt((a v)^2 + b^2)`` around the frame-mean truth; ``ldv navigate``'s
+    default options."""
+    import dataclasses
+
+    from nav.imu_model import imu_preset
+    from nav.navigate import NavOptions, navigate, tuning_from_imu_spec
+    from nav.raw_ldv import with_track
+    from nav.report import load_reference, nav_errors
+
+    ref = load_reference(drive.path)
+    opts = NavOptions(mode="ins+ldv", tuning=tuning_from_imu_spec(imu_preset("paper")))
+    tr0 = drive.ldv_track
+    v_true = v_true_of(tr0)
+    sigma = np.sqrt((a_rel * v_true) ** 2 + b_floor ** 2)
+    out = []
+    for k in range(n):
+        rng = np.random.default_rng([seed, 7, k])
+        v = np.where(tr0.valid, v_true + sigma * rng.standard_normal(len(v_true)), np.nan)
+        tr = dataclasses.replace(tr0, velocity_mps=v,
+                                 velocity_sigma_mps=np.where(tr0.valid, sigma, np.nan))
+        e = nav_errors(navigate(with_track(drive, tr), options=opts).result, ref).horizontal_m
+        out.append({"max": float(e.max()), "final": float(e[-1]),
+                    "rms": float(np.sqrt(np.mean(e ** 2)))})
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--scenario", default="city")
@@ -87,6 +119,7 @@ def main():
     ap.add_argument("--seed", type=int, default=3)
     ap.add_argument("--raw", default="auto", help="sample rate for --raw (default auto)")
     ap.add_argument("--workdir", default="/tmp/ldv_e2e_bench")
+    ap.add_argument("--twins", type=int, default=8, help="track-level noise twins (default 8)")
     ap.add_argument("--skip-demo", action="store_true")
     ap.add_argument("--keep", action="store_true", help="keep the work folder")
     a = ap.parse_args()
@@ -136,6 +169,9 @@ def main():
     same_imu = np.array_equal(d_trk.dvel, d_raw.dvel) and np.array_equal(d_trk.dtheta,
                                                                           d_raw.dtheta)
 
+    twins = noise_twins(d_trk, load_drive(trk), v_true_of=lambda tr: frame_truth_speed(tr, d_trk),
+                        a_rel=a_rel, b_floor=b_floor, n=a.twins, seed=a.seed)
+
     demo = None
     if not a.skip_demo:
         w, m, out = timed(ldv("demo", "-o", work / "demo"))
@@ -166,6 +202,15 @@ def main():
         r = e_raw[k] / e_trk[k]
         verdict = "within" if abs(r - 1) <= 0.10 else "OUTSIDE"
         print(f"  raw / track-level {k:5s}: {r:.3f}  ({verdict} 10 %)")
+    print(f"\n{len(twins)} track-level twins with the same dropouts, new LDV noise draws "
+          f"(same noise level): mean +- std [min, max]")
+    for k in ("max", "final", "rms"):
+        v = np.array([t[k] for t in twins])
+        r = e_raw[k] / v.mean()
+        inside = v.min() <= e_raw[k] <= v.max()
+        print(f"  {k:5s} {v.mean():7.3f} +- {v.std(ddof=1):6.3f} [{v.min():.3f}, {v.max():.3f}] m;"
+              f" raw / mean {r:.3f} ({'within' if abs(r - 1) <= 0.10 else 'OUTSIDE'} 10 %), "
+              f"raw {'inside' if inside else 'outside'} the twins' range")
     print(f"\n{'command':44s} {'wall s':>8s} {'x real time':>12s} {'peak MiB':>9s}")
     for name, w, m in rows:
         print(f"  {name:42s} {w:8.1f} {w / dur:12.3f} {m:9.0f}")

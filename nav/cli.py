@@ -66,13 +66,20 @@ def _register_navigate(sub):
     p.set_defaults(func=_cmd_navigate)
 
 
-def _cmd_navigate(args):
+def _tuning_for(preset, option="--imu-spec"):
+    """The filter tuning of an IMU preset (nav.imu_model); unknown name -> InputError."""
     from nav.imu_model import PRESETS, imu_preset
-    from nav.navigate import NavOptions, navigate_file, tuning_from_imu_spec
+    from nav.navigate import tuning_from_imu_spec
 
-    if args.imu_spec not in PRESETS:
+    if preset not in PRESETS:
         raise InputError(f"unknown IMU preset, expected one of {sorted(PRESETS)}",
-                         field="--imu-spec", value=args.imu_spec)
+                         field=option, value=preset)
+    return tuning_from_imu_spec(imu_preset(preset))
+
+
+def _cmd_navigate(args):
+    from nav.navigate import NavOptions, navigate_file
+
     kw = {}
     if args.ldv_cross_psd is not None:
         kw["ldv_cross_psd"] = args.ldv_cross_psd
@@ -81,7 +88,7 @@ def _cmd_navigate(args):
                       displacement_interval_s=args.displacement_interval,
                       gate_probability=args.gate, smooth=args.smooth, in_motion=args.in_motion,
                       vertical=args.vertical,
-                      tuning=tuning_from_imu_spec(imu_preset(args.imu_spec)), **kw)
+                      tuning=_tuning_for(args.imu_spec), **kw)
     run = navigate_file(args.drive, args.output, options=opts,
                         calibration_path=args.calibration, progress=sys.stderr.isatty())
     r = run.smoothed if run.smoothed is not None else run.result
@@ -101,6 +108,14 @@ def _cmd_navigate(args):
         print(f"{kind}: {c['accepted']} accepted, {c['rejected']} rejected")
     for note in run.stats.get("calibration_notes", []):
         print(f"calibration: {note}")
+    for note in run.stats.get("drive_repairs", []):
+        print(f"repaired: {note}")
+    st = run.stats
+    if st.get("ldv_long_gaps") or st.get("ldv_frames_outside_imu") or \
+            (args.mode == "ins+ldv" and st.get("ldv_coast_s", 0.0) > 0.0):
+        print(f"LDV gaps: {st.get('ldv_long_gaps', 0)} longer than the gap limit (longest "
+              f"{st.get('ldv_longest_gap_s', 0.0):.1f} s), coasted {st['ldv_coast_s']:.0f} s; "
+              f"{st.get('ldv_frames_outside_imu', 0)} valid frames outside the IMU span")
     print(f"written {args.output}")
 
 
@@ -318,14 +333,10 @@ def _register_calibrate_road(calibrate):
 
 
 def _cmd_calibrate_road(args):
-    from nav.imu_model import PRESETS, imu_preset
-    from nav.navigate import NavOptions, tuning_from_imu_spec
+    from nav.navigate import NavOptions
     from nav.road_calibration import calibrate_road_file
 
-    if args.imu_spec not in PRESETS:
-        raise InputError(f"unknown IMU preset, expected one of {sorted(PRESETS)}",
-                         field="--imu-spec", value=args.imu_spec)
-    opts = NavOptions(tuning=tuning_from_imu_spec(imu_preset(args.imu_spec)))
+    opts = NavOptions(tuning=_tuning_for(args.imu_spec))
     res = calibrate_road_file(args.drive, args.output, plot_dir=args.plot,
                               calibration_path=args.calibration, method=args.method,
                               gnss_sigma_m=args.gnss_sigma, segment_s=args.segment,

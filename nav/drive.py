@@ -49,6 +49,8 @@ from ldvsig.atomic import atomic_path
 from ldvsig.errors import InputError
 from ldvsig.track import Track, read_track, write_track
 
+from ._h5 import open_h5_read
+
 __all__ = ["Drive", "load_drive", "write_drive", "PARTS", "GAP_FACTOR", "MAX_BRIDGE_S"]
 
 PARTS = ("imu", "ldv", "init", "gnss", "truth")
@@ -164,7 +166,7 @@ def _check_time(t, path, field, *, strict=True):
         if (d < 0).any():
             i = _first_bad(d < 0) + 1
             raise InputError(f"time stamps not increasing at index {i} "
-                             f"(previous {t[i - 1]!r})", path=path, field=field,
+                             f"(previous {float(t[i - 1])!r})", path=path, field=field,
                              value=float(t[i]))
 
 
@@ -421,15 +423,7 @@ def load_drive(path, *, parts=("imu", "ldv", "init"), min_static_s=None, repair_
         if p not in PARTS:
             raise InputError(f"unknown drive part, expected one of {PARTS}", field="parts",
                              value=p)
-    if not path.exists():
-        raise InputError("no such file", path=path)
-    if path.is_dir():
-        raise InputError("is a folder, expected a drive file (HDF5)", path=path)
-    try:
-        f = h5py.File(path, "r")
-    except OSError as e:
-        raise InputError(f"not a readable HDF5 file ({e.__class__.__name__})",
-                         path=path) from None
+    f = open_h5_read(path, kind="drive file (HDF5)")
     repairs = []
     kw = {}
     with f:

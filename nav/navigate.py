@@ -89,6 +89,22 @@ raises :class:`ldvsig.errors.InputError` in ``ins+ldv`` mode; partial overlap is
 navigated (INS alone outside the track) and reported (``ldv_frames_outside_imu``).  Raw
 captures (``/ldv/captures``) are processed into a track by :func:`_ldv_track_for`, the
 single place a track is obtained (:mod:`nav.raw_ldv`, the ``ldv process`` pipeline).
+
+Calibration
+-----------
+``calibration=`` (``--calibration CAL.json``) gives the starting LDV scale error and the
+absolute mount angles (spec mount model ``u = [sin y cos p, cos y cos p, sin p]``; the
+/nav estimates stay "true minus nominal"), and its ``*_sigma`` entries the initial LDV
+state 1-sigma (at least :data:`CALIBRATION_SIGMA_FLOOR`), so the filter starts from what
+the calibration knows instead of re-learning it.  A track that ``ldv process
+--calibration`` already scaled (track attr ``calibration_source``) is not scaled again:
+the scale part is skipped and reported (``calibration_notes``), the mount angles apply.
+
+Extra measurements
+------------------
+``navigate(..., extra_updates=[hook])``: each hook is called after every epoch's own
+update with the nominal state and returns None or ``(z, H, R)`` (e.g. the GNSS position
+updates of :mod:`nav.road_calibration`); gated, fed back and counted like the LDV's.
 """
 
 from __future__ import annotations
@@ -111,7 +127,8 @@ from .result import NavResult
 from .smoother import rts_smooth
 from .strapdown import initial_state
 
-__all__ = ["NavOptions", "NavRun", "navigate", "tuning_from_imu_spec", "heading_floor_m"]
+__all__ = ["NavOptions", "NavRun", "navigate", "tuning_from_imu_spec", "heading_floor_m",
+           "track_calibration_source", "CALIBRATION_SIGMA_FLOOR"]
 
 _DEG = math.pi / 180.0
 _ZUPT, _LDV, _DISP = "zupt", "ldv_velocity", "ldv_displacement"
@@ -932,6 +949,10 @@ def navigate(drive, *, options=None, calibration=None, extra_updates=(), ldv_sta
             raise InputError("ldv_start must be 3 finite numbers (scale error, yaw, pitch)",
                              field="ldv_start", value=ldv_start)
     in_motion = o.in_motion if o.in_motion is not None else static_s < 30.0
+    if in_motion and o.mode != "ins+ldv" and o.in_motion is None:
+        raise InputError("stand-still too short for the static alignment pure INS needs "
+                         "(< 30 s; --mode ins+ldv aligns on the move)", path=drive.path,
+                         field="/init@static_s", value=static_s)
     if in_motion and o.mode != "ins+ldv":
         raise InputError("in-motion alignment needs the LDV (mode ins+ldv)", field="mode",
                          value=o.mode)
@@ -1217,4 +1238,5 @@ def navigate_file(drive_path, output, *, options=None, calibration_path=None, pr
             write_nav(f.create_group("nav"), run.result)
         if drive.repairs:
             f["nav"].attrs["drive_repairs"] = "\n".join(drive.repairs)
+    run.stats["drive_repairs"] = list(drive.repairs)
     return run

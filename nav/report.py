@@ -109,34 +109,6 @@ def _h5_str(v):
     return v
 
 
-def _read_reference_h5(path):
-    """Read /truth or /gnss and /truth attrs directly (fallback when nav.drive is absent)."""
-    import h5py
-
-    try:
-        f = h5py.File(path, "r")
-    except OSError as e:
-        raise InputError(f"not a readable HDF5 file ({e.__class__.__name__})",
-                         path=path) from None
-    with f:
-        truth = gnss = None
-        attrs = {}
-        if "truth" in f:
-            g = f["truth"]
-            for k in ("t", "lla"):
-                if k not in g:
-                    raise InputError("missing dataset", path=path, field=f"/truth/{k}")
-            truth = {k: g[k][()] for k in ("t", "lla", "att_deg", "vel_enu") if k in g}
-            attrs = {k: _h5_str(v) for k, v in g.attrs.items()}
-        if "gnss" in f:
-            g = f["gnss"]
-            for k in ("t", "lla"):
-                if k not in g:
-                    raise InputError("missing dataset", path=path, field=f"/gnss/{k}")
-            gnss = {"t": g["t"][()], "lla": g["lla"][()]}
-    return truth, attrs, gnss
-
-
 def load_reference(drive_path):
     """The drive's position reference: ``/truth`` if present, else ``/gnss``, else None.
 
@@ -145,16 +117,11 @@ def load_reference(drive_path):
     InputError
         Unreadable file, malformed reference groups.
     """
-    try:
-        from nav.drive import load_drive
-    except ImportError:  # pragma: no cover - DRIVESIM's module not present
-        load_drive = None
-    if load_drive is not None:
-        d = load_drive(drive_path, parts=("gnss", "truth"))
-        truth, attrs = d.truth, dict(d.truth_attrs)
-        gnss = None if d.gnss_t is None else {"t": d.gnss_t, "lla": d.gnss_lla}
-    else:  # pragma: no cover
-        truth, attrs, gnss = _read_reference_h5(drive_path)
+    from nav.drive import load_drive
+
+    d = load_drive(drive_path, parts=("gnss", "truth"))
+    truth, attrs = d.truth, dict(d.truth_attrs)
+    gnss = None if d.gnss_t is None else {"t": d.gnss_t, "lla": d.gnss_lla}
     calib = {}
     for k in ("ldv_scale_error", "ldv_mount_yaw_rad", "ldv_mount_pitch_rad"):
         if k in attrs:

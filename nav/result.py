@@ -234,14 +234,9 @@ def load_nav(path, *, group="nav"):
     InputError
         Missing file or group, missing datasets, wrong shapes, non-increasing time.
     """
-    import h5py
+    from ._h5 import open_h5_read
 
-    try:
-        f = h5py.File(path, "r")
-    except (OSError, FileNotFoundError) as exc:
-        raise InputError(f"cannot open navigation file ({exc.__class__.__name__})",
-                         path=path) from None
-    with f:
+    with open_h5_read(path, kind="navigation file (HDF5)") as f:
         if group not in f:
             raise InputError("no navigation group", path=path, field=f"/{group}")
         return read_nav(f[group], path=path)

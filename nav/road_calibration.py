@@ -46,7 +46,8 @@ from . import aiding
 from . import rotations as rot
 from .earth import enu_offset_m, mat_en, radii
 
-__all__ = ["RoadCalibration", "calibrate_road", "calibrate_road_file", "attitude_at",
+__all__ = ["RoadCalibration", "GnssPositionAiding", "calibrate_road", "calibrate_road_file",
+           "attitude_at",
            "tangent_frame_attitude", "METHODS"]
 
 METHODS = ("analytic", "filter", "self")

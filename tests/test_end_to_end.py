@@ -290,3 +290,23 @@ def test_parallel_capture_writing_is_identical(tmp_path):
             np.testing.assert_array_equal(fa["/capture/adc"][()], fb["/capture/adc"][()])
             assert fa["/truth/dropout"][()].any()
             assert fa["/truth/speed_mps"][()].min() > 0.5
+
+
+def test_simulate_drive_raw_cli(tmp_path, capsys):
+    out = tmp_path / "d.h5"
+    assert _run(["simulate", "drive", "--scenario", "short", "--duration", "62", "--raw", "5e5",
+                 "--beam-angle-deg", "89", "-o", str(out)]) == 0
+    d = load_drive(out)
+    assert d.ldv_track is None and len(d.ldv_captures) == 3
+    assert [c.start_time_s for c in d.ldv_captures] == [0.0, 30.0, 60.0]
+    assert d.ldv_captures[-1].n_samples == 2 * 500_000
+    assert d.ldv_nominal["beam_angle_deg"] == 89.0
+    capsys.readouterr()
+    # bad input: one line, nothing written
+    for bad, msg in ((["--raw", "fast"], "sample rate in Hz"),
+                     (["--raw", "1e6"], "sample rate too low")):   # 80 deg: aliases
+        target = tmp_path / "bad" / "d.h5"
+        assert _run(["simulate", "drive", "--scenario", "short", "-o", str(target), *bad]) == 2
+        err = capsys.readouterr().err
+        assert msg in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+        assert not (tmp_path / "bad").exists() or list((tmp_path / "bad").iterdir()) == []

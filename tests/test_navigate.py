@@ -102,10 +102,10 @@ def test_pure_ins_fine_alignment_matches_earth_rate_theory():
 
 
 def test_nees_monte_carlo_short_drives():
-    """NEES of attitude, horizontal velocity and the LDV states within chi-square bounds.
+    """NEES of attitude, velocity and the LDV states (9 dof) within chi-square bounds.
 
     Truth drawn from the filter's priors (IMU biases, LDV scale and mount), 20 seeded runs
-    of the 3 min ``short`` drive; 99 % two-sided bounds of the mean NEES (7 dof)."""
+    of the 3 min ``short`` drive; 99 % two-sided bounds of the mean NEES (9 dof)."""
     n_runs = 20
     nees = []
     for seed in range(n_runs):
@@ -120,14 +120,17 @@ def test_nees_monte_carlo_short_drives():
         k = np.argmin(np.abs(d.truth["t"] - r.t[-1]))
         phi = misalignment(euler_to_mat_nb(*np.radians(r.att_deg[-1])),
                            euler_to_mat_nb(*np.radians(d.truth["att_deg"][k])))
-        err = np.array([*phi, *(r.vel_enu[-1, :2] - d.truth["vel_enu"][k, :2]),
+        err = np.array([*phi, *(r.vel_enu[-1] - d.truth["vel_enu"][k]),
                         r.ldv_scale_error[-1] - d.truth_attrs["ldv_scale_error"],
-                        r.ldv_mount_yaw_rad[-1] - d.truth_attrs["ldv_mount_yaw_rad"]])
+                        r.ldv_mount_yaw_rad[-1] - d.truth_attrs["ldv_mount_yaw_rad"],
+                        r.ldv_mount_pitch_rad[-1] - d.truth_attrs["ldv_mount_pitch_rad"]])
         sig = np.array([*np.radians(r.extra["att_sigma_deg"][-1]),
-                        *r.extra["vel_sigma_mps"][-1, :2], r.ldv_scale_error_sigma[-1],
-                        r.ldv_mount_yaw_rad_sigma[-1]])
+                        *r.extra["vel_sigma_mps"][-1], r.ldv_scale_error_sigma[-1],
+                        r.ldv_mount_yaw_rad_sigma[-1], r.ldv_mount_pitch_rad_sigma[-1]])
         nees.append(np.sum((err / sig) ** 2))
-    dof = 7
+    # (position is left out: its 1 m initial 1-sigma is a deliberate allowance for the
+    # accuracy of /init, which the simulator gives exactly, so its NEES is ~0.4)
+    dof = 9
     lo, hi = chi2.ppf(0.005, n_runs * dof) / n_runs, chi2.ppf(0.995, n_runs * dof) / n_runs
     assert lo < np.mean(nees) < hi
 
