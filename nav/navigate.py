@@ -306,6 +306,13 @@ def _ldv_track_for(drive, *, options=None, progress=False):
     raise InputError("no LDV track in the drive", path=drive.path, field="/ldv")
 
 
+#: Highest last valid LDV speed before (first after) a stretch without valid frames for
+#: that stretch to be taken for a stop, m/s; raised to 1.5x the track's own lower speed
+#: limit (its ``min_speed_mps`` attribute, written by ``ldv process``) when that is higher,
+#: so that a pipeline whose band starts at 0.5 m/s still shows stops.
+STOP_SPEED_MPS = 0.5
+
+
 @dataclasses.dataclass(frozen=True)
 class _LdvFrames:
     t: np.ndarray
@@ -313,6 +320,16 @@ class _LdvFrames:
     sigma: np.ndarray
     dt: float
     gaps: dict
+    stop_speed_mps: float = STOP_SPEED_MPS
+
+
+def _stop_speed_mps(track):
+    v = (track.attrs or {}).get("min_speed_mps")
+    try:
+        v = float(v)
+    except (TypeError, ValueError):
+        return STOP_SPEED_MPS
+    return max(STOP_SPEED_MPS, 1.5 * v) if np.isfinite(v) and v > 0 else STOP_SPEED_MPS
 
 
 def _ldv_frames(drive, track, options):
@@ -341,7 +358,7 @@ def _ldv_frames(drive, track, options):
             "ldv_frames_outside_imu": int((ok & ~inside).sum()),
             "ldv_long_gaps": int(long_.sum()),
             "ldv_longest_gap_s": float(d.max()) if len(d) else 0.0}
-    return _LdvFrames(tv, v, sig, float(dt), gaps)
+    return _LdvFrames(tv, v, sig, float(dt), gaps, _stop_speed_mps(track))
 
 
 #: Floors of the initial LDV state 1-sigma taken from a calibration (scale error
@@ -435,9 +452,10 @@ def _still_epochs(drive, bounds, frames, options, static_end, *, margin_s=2.0):
     Inside the initial stand-still every epoch is still.  Later (``ins+ldv`` only) an
     epoch is still when the IMU is still over it and it lies inside a stretch without
     valid LDV frames, at least ``margin_s`` from both ends of the stretch, with the
-    last valid speed before and the first valid speed after the stretch below 0.5 m/s
-    (an LDV dropout at speed, or the slow crawl of a start below the LDV's minimum
-    speed, is never taken for a stop).
+    last valid speed before and the first valid speed after the stretch at most
+    ``frames.stop_speed_mps`` (0.5 m/s, or 1.5x the track's lower speed limit): an LDV
+    dropout at speed, or the slow crawl of a start below the LDV's minimum speed, is never
+    taken for a stop.
     """
     t = drive.imu_t
     still = bounds[1:] <= static_end + 1e-9
@@ -449,8 +467,9 @@ def _still_epochs(drive, bounds, frames, options, static_end, *, margin_s=2.0):
     n = len(ft)
     cand = (~still) & (b == a) & (a > 0) & (b < n)
     cand &= ~((bounds[:-1] - margin_s < static_end) & (a == 0))
-    ok_before = np.where(a > 0, fs[np.clip(a - 1, 0, n - 1)] <= 0.5, True)
-    ok_after = np.where(b < n, fs[np.clip(b, 0, n - 1)] <= 0.5, True)
+    vstop = frames.stop_speed_mps
+    ok_before = np.where(a > 0, fs[np.clip(a - 1, 0, n - 1)] <= vstop, True)
+    ok_after = np.where(b < n, fs[np.clip(b, 0, n - 1)] <= vstop, True)
     cand &= ok_before & ok_after
     idx = np.searchsorted(t, bounds, side="right")
     dt = drive.imu_dt
