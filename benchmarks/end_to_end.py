@@ -233,7 +233,7 @@ def _speed_range(caps):
     from nav.raw_ldv import process_config_for
 
     cfg = process_config_for(caps)
-    return ["--min-speed", f"{cfg.min_speed_mps:g}", "--max-speed", f"{cfg.max_speed_mps:g}"]
+    return ["--max-speed", f"{cfg.max_speed_mps:g}"]
 
 
 if __name__ == "__main__":

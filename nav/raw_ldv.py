@@ -35,12 +35,10 @@ Processing
 ----------
 :func:`track_from_captures` streams the drive's captures through
 :func:`ldvsig.pipeline.process_capture` with :func:`process_config_for` (the
-pipeline's defaults, except ``min_speed_mps`` = 0.3 m/s so that the track shows
-the vehicle slowing to its stops, and ``max_speed_mps`` lowered to the captures'
-aliasing limit :func:`alias_speed_mps` where 40 m/s would alias), exactly what
-``ldv process DRIVE.h5 --min-speed 0.3 --max-speed V -o TRACK.h5`` does with ``V``
-from :func:`process_config_for`; so navigating the drive equals navigating the
-processed track.  The track keeps ``velocity_sigma_mps``, ``snr_db``,
+pipeline's defaults, with ``max_speed_mps`` lowered to the captures' aliasing limit
+where 40 m/s would alias, :func:`ldvsig.pipeline.fit_max_speed`), exactly what a
+plain ``ldv process DRIVE.h5 -o TRACK.h5`` does; so navigating the drive equals
+navigating the processed track.  The track keeps ``velocity_sigma_mps``, ``snr_db``,
 ``width_hz`` and ``valid`` for the filter.
 """
 
@@ -56,7 +54,7 @@ import numpy as np
 
 from ldvsig.errors import InputError
 
-__all__ = ["RAW_DEFAULTS", "STANDARD_RATES_HZ", "MIN_SPEED_MPS", "LdvSpeed", "alias_speed_mps",
+__all__ = ["RAW_DEFAULTS", "STANDARD_RATES_HZ", "LdvSpeed", "alias_speed_mps",
            "auto_sample_rate",
            "dropout_intervals", "capture_folder", "write_raw_captures", "simulate_raw_drive",
            "raw_drive_writer",
@@ -68,8 +66,6 @@ RAW_DEFAULTS = dict(capture_s=30.0, rel_width=0.005, snr_db=-10.0, truth_rate_hz
 #: Sample rates :func:`auto_sample_rate` chooses from, Hz.
 STANDARD_RATES_HZ = (10e6, 12.5e6, 15e6, 20e6)
 _LINE_EDGE = 3.0          # the pipeline's line edge in rms widths (ldvsig.pipeline.plan_capture)
-#: Lowest speed the pipeline looks for in a raw drive's captures, m/s (process_config_for).
-MIN_SPEED_MPS = 0.3
 
 
 # --- sample rate -----------------------------------------------------------------------------
@@ -503,11 +499,12 @@ def raw_drive_writer(spec):
         drive = simulate_raw_drive(path, sample_rate_hz=fs, progress=progress, **kwargs)
         caps = drive.ldv_captures
         size = sum(Path(c.path).stat().st_size for c in caps)
+        cfg = process_config_for(caps)
         print(f"{path}: raw LDV: {len(caps)} captures in {capture_folder(path)}/ "
               f"({size / 2 ** 30:.2f} GiB), {caps[0].sample_rate_hz / 1e6:g} MS/s int16, "
               f"{caps[0].wavelength_m * 1e9:g} nm, theta {caps[0].beam_angle_deg:g} deg; "
-              f"`ldv navigate` processes them as `ldv process --min-speed "
-              f"{MIN_SPEED_MPS:g} --max-speed {process_config_for(caps).max_speed_mps:g}`")
+              f"`ldv navigate` processes them as `ldv process` does (speeds "
+              f"{cfg.min_speed_mps:g}..{cfg.max_speed_mps:g} m/s)")
         return drive
 
     return writer
@@ -517,49 +514,44 @@ def raw_drive_writer(spec):
 def process_config_for(captures, *, base=None):
     """The pipeline settings for a drive's captures: the ``ldv process`` defaults, in range.
 
-    Two settings differ from :class:`ldvsig.pipeline.ProcessConfig`'s defaults:
-
-    * ``min_speed_mps`` = :data:`MIN_SPEED_MPS` (0.3 m/s, the drive simulator's
-      stand-still threshold, instead of 0.5): the track must show the vehicle
-      slowing below 0.5 m/s before a stop, which is how the navigation
-      (:func:`nav.navigate._still_epochs`) tells a stop from a dropout at speed;
-      with 0.5 m/s the last valid frame before a stop is just above it and no
-      zero-velocity update is made at stops;
-    * ``max_speed_mps`` lowered (to 0.1 m/s below) to :func:`alias_speed_mps` of the
-      slowest capture where the default 40 m/s would alias.
-
-    ``ldv process DRIVE.h5 --min-speed 0.3 --max-speed V`` with these values gives
-    the same track.
+    :class:`ldvsig.pipeline.ProcessConfig`'s defaults with ``max_speed_mps`` lowered
+    to the slowest capture's aliasing limit where 40 m/s would alias
+    (:func:`ldvsig.pipeline.fit_max_speed`, as ``ldv process`` does without
+    ``--max-speed``); so a plain ``ldv process DRIVE.h5`` gives the same track.
+    Stops stay visible to the navigation although the band starts at 0.5 m/s: its
+    stop detection follows the track's ``min_speed_mps`` attribute.
 
     Parameters
     ----------
     captures : sequence of ldvsig.capture.CaptureInfo
         The drive's captures.
     base : ldvsig.pipeline.ProcessConfig, optional
-        Settings to start from (default ``ProcessConfig(min_speed_mps=MIN_SPEED_MPS)``);
-        only its ``max_speed_mps`` may be lowered.
+        Settings to start from (default ``ProcessConfig()``); only its
+        ``max_speed_mps`` may be lowered.
 
     Returns
     -------
     ldvsig.pipeline.ProcessConfig
-    """
-    from ldvsig.pipeline import ProcessConfig
 
-    cfg = ProcessConfig(min_speed_mps=MIN_SPEED_MPS) if base is None else base
+    Raises
+    ------
+    InputError
+        If the sample rate cannot hold any speed above ``min_speed_mps``.
+    """
+    from ldvsig.pipeline import ProcessConfig, fit_max_speed
+    from ldvsig.pipeline import alias_speed_mps as pipeline_alias_speed_mps
+
+    cfg = ProcessConfig() if base is None else base
     if not captures:
         return cfg
-    v = min(alias_speed_mps(c.sample_rate_hz, wavelength_m=c.wavelength_m,
-                            beam_angle_deg=c.beam_angle_deg, rel_width=cfg.expected_rel_width)
-            for c in captures)
-    v = math.floor(v * 10.0 * (1 - 1e-9)) / 10.0
-    if v < cfg.max_speed_mps:
-        if v <= cfg.min_speed_mps:
-            c = captures[0]
-            raise InputError(f"sample rate too low for any speed above the minimum "
-                             f"{cfg.min_speed_mps:g} m/s", path=c.path, field="sample_rate_hz",
-                             value=c.sample_rate_hz)
-        cfg = cfg.replace(max_speed_mps=v)
-    return cfg
+    fitted = fit_max_speed(cfg, captures)
+    if fitted is cfg and min(pipeline_alias_speed_mps(c, cfg) for c in captures) \
+            <= cfg.min_speed_mps:
+        c = captures[0]
+        raise InputError(f"sample rate too low for any speed above the minimum "
+                         f"{cfg.min_speed_mps:g} m/s", path=c.path, field="sample_rate_hz",
+                         value=c.sample_rate_hz)
+    return fitted
 
 
 def check_captures(drive):

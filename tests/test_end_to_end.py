@@ -19,6 +19,7 @@ import pytest
 
 from ldvsig.capture import write_capture
 from ldvsig.errors import InputError
+from ldvsig.pipeline import ProcessConfig
 from ldvsig.track import load_track
 from nav.demo import quick_trajectory
 from nav.drive import load_drive
@@ -171,10 +172,9 @@ def test_process_config_matches_ldv_process_cli(raw, raw_track, tmp_path):
     cfg = process_config_for(raw.ldv_captures)
     v = alias_speed_mps(FS, wavelength_m=1.55e-6, beam_angle_deg=THETA)
     assert cfg.max_speed_mps == math.floor(10 * v) / 10
-    assert cfg.min_speed_mps == 0.3
+    assert cfg.min_speed_mps == ProcessConfig().min_speed_mps
     out = tmp_path / "track.h5"
-    assert _run(["process", raw.path, "--min-speed", "0.3", "--max-speed",
-                 f"{cfg.max_speed_mps:g}", "-o", str(out)]) == 0
+    assert _run(["process", raw.path, "-o", str(out)]) == 0     # the plain command
     tr = load_track(out)
     for name in ("t", "velocity_mps", "valid", "f_doppler_hz", "snr_db", "width_hz",
                  "velocity_sigma_mps"):
@@ -183,9 +183,7 @@ def test_process_config_matches_ldv_process_cli(raw, raw_track, tmp_path):
 
 def test_navigate_raw_equals_process_then_navigate(raw, tmp_path):
     out = tmp_path / "track.h5"
-    cfg = process_config_for(raw.ldv_captures)
-    assert _run(["process", raw.path, "--min-speed", f"{cfg.min_speed_mps:g}", "--max-speed",
-                 f"{cfg.max_speed_mps:g}", "-o", str(out)]) == 0
+    assert _run(["process", raw.path, "-o", str(out)]) == 0
     opts = NavOptions(mode="ins+ldv")
     direct = navigate(load_drive(raw.path), options=opts).result     # processes the captures
     via_track = navigate(with_track(load_drive(raw.path), load_track(out)), options=opts).result
