@@ -18,7 +18,9 @@ Sequence (``navigate``)
    stand-still needed.  Level from the mean specific force over the first second of
    motion minus the acceleration the LDV implies (``ds/dt u + omega x s u``), taken as
    the mid-window attitude and rotated back to the start with the gyro increments.
-   Heading: a bank of ``in_motion_hypotheses`` (72, i.e. 5 deg apart) filters, each with
+   The bank starts at the first epoch with valid LDV frames over it and just before it
+   (an initial stand-still is skipped, not coasted through).
+   Heading: a bank of ``in_motion_hypotheses`` (360, i.e. 1 deg apart) filters, each with
    heading 1-sigma of half the spacing and an initial covariance in which the velocity
    error is the image of the attitude and LDV errors (the start velocity is made from
    the LDV through the hypothesised attitude: without that correlation a wrong heading
@@ -26,7 +28,13 @@ Sequence (``navigate``)
    rate (velocity-aided gyrocompassing: a heading error tilts the platform at
    ``Omega cos L sin(d psi)``, which the LDV sees as a growing velocity error), so the
    hypotheses are ranked by their accumulated innovation log-likelihood; those more than
-   ``in_motion_prune`` below the best are dropped every 5 s, and the survivor continues
+   ``in_motion_prune`` below the best are dropped every 5 s, and the best continues with
+   its heading variance widened to that of the moment-matched mixture of the survivors,
+   ``sum_k w_k (P_k + (psi_k - psi_best)^2)``, ``w_k ~ exp(loglik_k)`` (Bar-Shalom et
+   al., eq. 11.6.6-8, about the selected mean).  The spacing matters: the per-hypothesis
+   filters are linearised about their hypothesis, and with 5 deg spacing (2.5 deg 1-sigma)
+   the first acceleration gives a spurious heading fix (heading errors of 0.3-0.7 deg at
+   3-5 sigma on the 2-minute ``short`` drive; at 1 deg about 0.1 deg, within 2 sigma)
    (a multiple-model / Gaussian-sum start: Y. Bar-Shalom, X. R. Li, T. Kirubarajan,
    "Estimation with Applications to Tracking and Navigation", Wiley 2001, sec. 11.6; the
    velocity-aided in-motion alignment problem as in Y. Wu, X. Pan, "Velocity/position
@@ -168,7 +176,8 @@ class NavOptions:
     in_motion : bool or None
         Force (True) or forbid (False) in-motion alignment; None: when static_s < 30 s.
     in_motion_hypotheses : int
-        Number of heading hypotheses of the in-motion alignment.
+        Number of heading hypotheses of the in-motion alignment (1-sigma half their
+        spacing each; fewer and wider ones are over-confident, see the module notes).
     in_motion_select_s : float
         Longest driving time before the best hypothesis is kept, s.
     in_motion_prune : float
@@ -200,7 +209,7 @@ class NavOptions:
     ldv_cross_psd: float = 1e-5
     vertical: str | None = None
     in_motion: bool | None = None
-    in_motion_hypotheses: int = 72
+    in_motion_hypotheses: int = 360
     in_motion_select_s: float = 300.0
     in_motion_prune: float = 30.0
     max_ldv_gap_s: float = 2.0
@@ -1154,11 +1163,44 @@ def _velocity_from_ldv_covariance(layout, p, mat_nb, speed, ldv):
     return t @ p @ t.T
 
 
+def _widen_to_mixture(f, filts, loglik):
+    """Widen ``f``'s heading variance to that of the moment-matched mixture of ``filts``.
+
+    ``P = sum_k w_k (P_k + (psi_k - psi_f)^2)`` with ``w_k ~ exp(loglik_k)`` (Y. Bar-Shalom,
+    X. R. Li, T. Kirubarajan, "Estimation with Applications to Tracking and Navigation",
+    Wiley 2001, eq. 11.6.6-8, taken about the selected filter's heading ``psi_f``, rad).
+    The heading row and column of ``f.p`` are scaled, keeping its correlations; never
+    narrowed.
+    """
+    ll = np.asarray(loglik, float)
+    w = np.exp(ll - ll.max())
+    w /= w.sum()
+    i = f.layout.index("phi_U")
+    psi0 = rot.quat_nb_to_euler(f.nav.quat_nb)[2]
+    var = 0.0
+    for wk, fk in zip(w, filts, strict=True):
+        d = (rot.quat_nb_to_euler(fk.nav.quat_nb)[2] - psi0 + math.pi) % (2 * math.pi) - math.pi
+        var += wk * (fk.p[i, i] + d * d)
+    if var > f.p[i, i] > 0.0:
+        k = math.sqrt(var / f.p[i, i])
+        f.p[i, :] *= k
+        f.p[:, i] *= k
+
+
 def _in_motion_start(drive, o, frames, ldv0, layout, base_sig, bounds, still, n_sub, vertical,
                      n_aux, lat0, lon0, h0, progress):
     """Bank of heading hypotheses on the move; returns the selected run."""
-    # first epoch with LDV motion
-    moving = np.flatnonzero(~still)
+    # first epoch with LDV motion: not still, with valid LDV frames over the epoch and
+    # one within 2.5 frame intervals of its start.  A stand-still at the start is not
+    # flagged still here; coasting through it would let its drift pass for a heading
+    # signature, and a start long before the first frame would extrapolate the speed (a
+    # level error of about (s(first frame) - s(t_a)) / (g T), rad, from the LDV-implied
+    # acceleration).
+    n_fr = np.diff(np.searchsorted(frames.t, bounds, side="right"))
+    j = np.clip(np.searchsorted(frames.t, bounds[:-1]), 1, max(len(frames.t) - 1, 1))
+    near = np.minimum(np.abs(frames.t[j - 1] - bounds[:-1]), np.abs(frames.t[j] - bounds[:-1])) \
+        if len(frames.t) > 1 else np.full(len(bounds) - 1, np.inf)
+    moving = np.flatnonzero(~still & (n_fr >= 3) & (near <= 2.5 * frames.dt))
     if len(moving) == 0:
         raise InputError("in-motion alignment: the vehicle never moves", path=drive.path,
                          field="/ldv")
@@ -1215,6 +1257,10 @@ def _in_motion_start(drive, o, frames, ldv0, layout, base_sig, bounds, still, n_
     best = max(alive, key=lambda k: runs[k].loglik)
     run = runs[best]
     f = run.f
+    _widen_to_mixture(f, [runs[k].f for k in alive], [runs[k].loglik for k in alive])
+    run.out["sig"][-1] = np.sqrt(np.maximum(np.diag(f.p)[:f.n], 0.0))
+    if run.store:
+        run.sm["p_post"][-1] = f.p.copy()
     eul = np.degrees(rot.quat_nb_to_euler(f.nav.quat_nb))
     align = {"alignment": "in-motion", "in_motion_start_t": float(ta),
              "in_motion_level_deg": [math.degrees(pitch), math.degrees(roll)],
