@@ -44,10 +44,10 @@ import dataclasses
 import math
 from pathlib import Path
 
-import h5py
 import numpy as np
 
 from ldvsig.errors import InputError
+from ldvsig.hdf5 import open_h5_read
 from ldvsig.ldv_params import Calibration, nominal_scale_factor
 from ldvsig.track import Track, read_track
 
@@ -1039,14 +1039,7 @@ def load_bench_session(path, *, process_config=None, progress=False):
         or captures.
     """
     path = Path(path)
-    if not path.exists():
-        raise InputError("no such file", path=path)
-    try:
-        f = h5py.File(path, "r")
-    except OSError as e:
-        raise InputError(f"not a readable HDF5 file ({e.__class__.__name__})",
-                         path=path) from None
-    with f:
+    with open_h5_read(path) as f:
         for key in ("bench/t", "bench/reference_mps"):
             if key not in f:
                 raise InputError("missing dataset of the bench session", path=path,

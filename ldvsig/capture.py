@@ -41,6 +41,7 @@ import numpy as np
 
 from .atomic import atomic_path
 from .errors import InputError
+from .hdf5 import open_h5_read
 
 __all__ = ["CaptureInfo", "CaptureReader", "CaptureWriter", "open_capture", "list_captures",
            "write_capture", "write_capture_group", "link_capture", "check_capture_sequence",
@@ -396,20 +397,6 @@ def open_capture(path, *, group="/capture") -> CaptureReader:
     return _open_hdf5(path, group)
 
 
-def _h5_file(path):
-    p = Path(path)
-    if not p.exists():
-        raise InputError("no such file", path=p)
-    if p.is_dir():
-        raise InputError("is a folder, not a capture file", path=p)
-    try:
-        return h5py.File(p, "r")
-    except OSError as e:
-        msg = " ".join(str(e).split())[:160]
-        raise InputError(f"not a readable HDF5 file (truncated or corrupt?): {msg}",
-                         path=p) from None
-
-
 def _resolve_group(f, path, group):
     """Follow ``group`` (and external links on the way); return (group, file, path, opened)."""
     opened = []
@@ -430,7 +417,7 @@ def _resolve_group(f, path, group):
                 if found is None:
                     raise InputError("external link to a missing file", path=here_path,
                                      field=child, value=str(link.filename))
-                ext = _h5_file(found)
+                ext = open_h5_read(found)
                 opened.append(ext)
                 here, here_path = ext, found
                 cur = link.path if link.path.startswith("/") else "/" + link.path
@@ -487,7 +474,7 @@ def _h5_info(f, path, group):
 
 
 def _open_hdf5(path, group):
-    f = _h5_file(path)
+    f = open_h5_read(path)
     try:
         info, ds, opened = _h5_info(f, path, group)
     except BaseException:
@@ -685,7 +672,7 @@ def list_captures(path) -> list[CaptureInfo]:
         with open_capture(path) as r:
             return [r.info]
     infos = []
-    with _h5_file(path) as f:
+    with open_h5_read(path) as f:
         if "ldv" in f and isinstance(f["ldv"], h5py.Group) and "captures" in f["ldv"]:
             caps = f["ldv/captures"]
             if not isinstance(caps, h5py.Group) or len(caps) == 0:

@@ -88,8 +88,9 @@ import h5py
 import numpy as np
 
 from .atomic import atomic_path
-from .capture import CaptureWriter, _h5_file, capture_format
+from .capture import CaptureWriter, capture_format
 from .errors import InputError
+from .hdf5 import open_h5_read
 
 __all__ = ["SimTruth", "FrameTruth", "simulate_capture", "write_simulated_capture",
            "read_truth", "write_truth", "frame_truth", "truth_path", "correlation_length_m",
@@ -966,7 +967,7 @@ def read_truth(path, *, group="/truth") -> SimTruth:
     tp = p if p.name.endswith(".truth.h5") else truth_path(p)
     if not tp.exists():
         raise InputError("no truth file beside the capture", path=tp)
-    with _h5_file(tp) as f:
+    with open_h5_read(tp) as f:
         if group not in f:
             raise InputError("no simulator truth", path=tp, field=group)
         g = f[group]

@@ -14,6 +14,7 @@ import numpy as np
 
 from .atomic import atomic_path
 from .errors import InputError
+from .hdf5 import open_h5_read
 
 __all__ = ["Track", "read_track", "write_track", "save_track", "load_track"]
 
@@ -149,10 +150,8 @@ def read_track(group, *, path="<memory>"):
 
 def load_track(path, *, group="track"):
     """Read the track stored at ``group`` of the HDF5 file ``path``."""
-    from .capture import _h5_file  # no such file / folder / not HDF5 -> InputError
-
     path = Path(path)
-    with _h5_file(path) as f:
+    with open_h5_read(path) as f:
         if group not in f:
             raise InputError("missing group", path=path, field=f"/{group}")
         return read_track(f[group], path=path)

@@ -47,9 +47,8 @@ import numpy as np
 
 from ldvsig.atomic import atomic_path
 from ldvsig.errors import InputError
+from ldvsig.hdf5 import open_h5_read
 from ldvsig.track import Track, read_track, write_track
-
-from ._h5 import open_h5_read
 
 __all__ = ["Drive", "load_drive", "write_drive", "PARTS", "GAP_FACTOR", "MAX_BRIDGE_S"]
 

@@ -234,7 +234,7 @@ def load_nav(path, *, group="nav"):
     InputError
         Missing file or group, missing datasets, wrong shapes, non-increasing time.
     """
-    from ._h5 import open_h5_read
+    from ldvsig.hdf5 import open_h5_read
 
     with open_h5_read(path, kind="navigation file (HDF5)") as f:
         if group not in f:
