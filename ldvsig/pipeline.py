@@ -55,7 +55,7 @@ from .ldv_params import Calibration, nominal_scale_factor
 from .track import Track
 from .tracking import FrameCandidates, FrequencyTracker
 
-__all__ = ["ProcessConfig", "FrameResults", "analyse_frames", "doppler_band",
+__all__ = ["LINE_EDGE_SIGMAS", "ProcessConfig", "FrameResults", "analyse_frames", "doppler_band",
            "auto_nperseg", "window_samples", "plan_capture", "alias_speed_mps", "fit_max_speed",
            "add_chirp_sigma_hz", "floor_profile", "process_capture",
            "SPECKLE_ESTIMATORS", "TONE_ESTIMATORS"]
@@ -638,7 +638,8 @@ def _check_geometry(infos):
     return ordered
 
 
-_LINE_EDGE = 3.0  # the line's upper edge, in rms widths above its centre (aliasing check)
+#: The line's upper edge, in rms widths above its centre (the aliasing check).
+LINE_EDGE_SIGMAS = 3.0
 
 
 def alias_speed_mps(info, config):
@@ -661,7 +662,8 @@ def alias_speed_mps(info, config):
         Speed, m/s (may be <= 0 if even standstill aliases).
     """
     k, offset = _scale(info, config.calibration)
-    f_hi = float(info.sample_rate_hz) / (2.0 * (1.0 + _LINE_EDGE * config.expected_rel_width))
+    edge = 1.0 + LINE_EDGE_SIGMAS * config.expected_rel_width
+    f_hi = float(info.sample_rate_hz) / (2.0 * edge)
     return (f_hi - _shift_of(info, config) - offset) * k
 
 
@@ -717,7 +719,7 @@ def plan_capture(info, config):
                         max_speed_mps=config.max_speed_mps, frequency_shift_hz=shift,
                         frequency_offset_hz=offset)
     # the line extends a few widths above the band edge; it must stay below Nyquist
-    need = 2.0 * band[1] * (1.0 + _LINE_EDGE * config.expected_rel_width)
+    need = 2.0 * band[1] * (1.0 + LINE_EDGE_SIGMAS * config.expected_rel_width)
     if fs < need:
         raise InputError(f"sample rate too low for max speed {config.max_speed_mps:g} m/s "
                          f"(Doppler up to {band[1] / 1e6:.4g} MHz aliases; need at least "

@@ -53,6 +53,7 @@ import h5py
 import numpy as np
 
 from ldvsig.errors import InputError
+from ldvsig.pipeline import LINE_EDGE_SIGMAS
 
 __all__ = ["RAW_DEFAULTS", "STANDARD_RATES_HZ", "LdvSpeed", "alias_speed_mps",
            "auto_sample_rate",
@@ -65,7 +66,6 @@ RAW_DEFAULTS = dict(capture_s=30.0, rel_width=0.005, snr_db=-10.0, truth_rate_hz
                     margin=0.10)
 #: Sample rates :func:`auto_sample_rate` chooses from, Hz.
 STANDARD_RATES_HZ = (10e6, 12.5e6, 15e6, 20e6)
-_LINE_EDGE = 3.0          # the pipeline's line edge in rms widths (ldvsig.pipeline.plan_capture)
 
 
 # --- sample rate -----------------------------------------------------------------------------
@@ -88,7 +88,7 @@ def alias_speed_mps(sample_rate_hz, *, wavelength_m, beam_angle_deg, rel_width=0
         Relative rms width of the Doppler line.
     """
     c = math.cos(math.radians(beam_angle_deg))
-    return wavelength_m * sample_rate_hz / (4.0 * c * (1.0 + _LINE_EDGE * rel_width))
+    return wavelength_m * sample_rate_hz / (4.0 * c * (1.0 + LINE_EDGE_SIGMAS * rel_width))
 
 
 def auto_sample_rate(top_speed_mps, *, wavelength_m, beam_angle_deg, rel_width=0.005,
