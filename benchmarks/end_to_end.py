@@ -54,7 +54,7 @@ def ldv(*args):
 
 
 def frame_truth_speed(track, drive):
-    from nav.simulate_drive import ldv_speed_profile, trajectory_of
+    from nav.sim.drive import ldv_speed_profile, trajectory_of
 
     traj = trajectory_of(drive)
     x, w = np.polynomial.legendre.leggauss(8)
@@ -90,10 +90,10 @@ def noise_twins(drive_full, drive, *, v_true_of, a_rel, b_floor, n, seed):
     default options."""
     import dataclasses
 
-    from nav.imu_model import imu_preset
     from nav.navigate import NavOptions, navigate, tuning_from_imu_spec
     from nav.raw_ldv import with_track
     from nav.report import load_reference, nav_errors
+    from nav.sim.imu import imu_preset
 
     ref = load_reference(drive.path)
     opts = NavOptions(mode="ins+ldv", tuning=tuning_from_imu_spec(imu_preset("paper")))

@@ -24,7 +24,7 @@ def main():
     from nav.navigate import NavOptions, navigate
 
     if args.drive is None:
-        from nav.simulate_drive import write_simulated_drive
+        from nav.sim.drive import write_simulated_drive
 
         tmp = Path(tempfile.mkdtemp()) / "paper.h5"
         t = time.perf_counter()

@@ -105,7 +105,7 @@ def main():
 
 
 def paper_pure_ins():
-    from nav import simulate_drive
+    from nav.sim import drive as simulate_drive
 
     t0 = time.perf_counter()
     d = simulate_drive.simulate_drive("paper", imu="paper-constant", seed=1)

@@ -20,9 +20,9 @@ from pathlib import Path
 import numpy as np
 
 from nav.drive import write_drive
-from nav.imu_model import apply_imu_errors, body_rates, exact_increments, imu_preset, mount_matrix
-from nav.simulate_drive import simulate_drive, simulate_gnss, simulate_ldv_track
-from nav.trajectory import scenario
+from nav.sim.drive import simulate_drive, simulate_gnss, simulate_ldv_track
+from nav.sim.imu import apply_imu_errors, body_rates, exact_increments, imu_preset, mount_matrix
+from nav.sim.trajectory import scenario
 
 
 def _t(fn, *a, **k):

@@ -59,7 +59,7 @@ def _register_navigate(sub):
     p.add_argument("--calibration", default=None, metavar="CAL.json",
                    help="LDV calibration replacing the nominal scale and mount")
     p.add_argument("--imu-spec", default="paper", metavar="PRESET",
-                   help="IMU datasheet the filter is tuned for (nav.imu_model presets; "
+                   help="IMU datasheet the filter is tuned for (nav.sim.imu presets; "
                    "default paper = the seed's sensors)")
     p.add_argument("--ldv-cross-psd", type=float, default=None,
                    help="PSD of velocity off the LDV axis, (m/s)^2 s")
@@ -67,9 +67,9 @@ def _register_navigate(sub):
 
 
 def _tuning_for(preset, option="--imu-spec"):
-    """The filter tuning of an IMU preset (nav.imu_model); unknown name -> InputError."""
-    from nav.imu_model import PRESETS, imu_preset
+    """The filter tuning of an IMU preset (nav.sim.imu); unknown name -> InputError."""
     from nav.navigate import tuning_from_imu_spec
+    from nav.sim.imu import PRESETS, imu_preset
 
     if preset not in PRESETS:
         raise InputError(f"unknown IMU preset, expected one of {sorted(PRESETS)}",
@@ -208,7 +208,7 @@ def _register_simulate_drive(simulate):
 def _parse_imu_set(items):
     import dataclasses
 
-    from .imu_model import ImuSpec
+    from .sim.imu import ImuSpec
     fields = {f.name: f for f in dataclasses.fields(ImuSpec)}
     out = {}
     for item in items:
@@ -237,9 +237,9 @@ def _parse_imu_set(items):
 def _simulate_drive(args):
     import math
 
-    from .imu_model import PRESETS
-    from .simulate_drive import write_simulated_drive
-    from .trajectory import SCENARIOS
+    from .sim.drive import write_simulated_drive
+    from .sim.imu import PRESETS
+    from .sim.trajectory import SCENARIOS
 
     if args.scenario not in SCENARIOS:
         raise InputError(f"unknown scenario, expected one of {sorted(SCENARIOS)}",

@@ -131,9 +131,9 @@ def quick_trajectory(*, start=None):
 
     Returns
     -------
-    nav.trajectory.Trajectory
+    nav.sim.trajectory.Trajectory
     """
-    from .trajectory import DEFAULT_START, ScenarioBuilder
+    from .sim.trajectory import DEFAULT_START, ScenarioBuilder
 
     b = ScenarioBuilder(heading_deg=45.0, start=start or DEFAULT_START)
     b.stand(30)
@@ -162,7 +162,7 @@ def _stage(timings, name, progress):
 
 def _track_stats(track, drive):
     """Valid fraction and relative velocity error of a processed track against the truth."""
-    from .simulate_drive import ldv_speed_profile
+    from .sim.drive import ldv_speed_profile
 
     stats = {"frames": int(len(track)), "valid_fraction": float(np.mean(track.valid))
              if len(track) else 0.0}
@@ -185,7 +185,7 @@ def _track_stats(track, drive):
 
 
 def _traj_of(drive):
-    from .simulate_drive import trajectory_of
+    from .sim.drive import trajectory_of
 
     if drive.attrs.get("scenario") == "quick":
         init = drive.init
@@ -260,10 +260,10 @@ def run_demo(out_dir, *, settings=None, quick=False, seed=1, keep_raw=False, pro
 
     from . import report as nav_report
     from .drive import load_drive, write_drive
-    from .imu_model import imu_preset
     from .navigate import NavOptions, navigate, tuning_from_imu_spec
     from .raw_ldv import simulate_raw_drive, track_from_captures, with_track
     from .result import save_nav
+    from .sim.imu import imu_preset
 
     s = settings or (QUICK if quick else DEMO)
     out_dir = Path(out_dir)

@@ -262,7 +262,7 @@ class NavRun:
 
 
 def tuning_from_imu_spec(spec, **overrides):
-    """A :class:`FilterTuning` from a DRIVESIM :class:`nav.imu_model.ImuSpec` datasheet.
+    """A :class:`FilterTuning` from a DRIVESIM :class:`nav.sim.imu.ImuSpec` datasheet.
 
     Initial bias sigmas are the largest constant bias (or its sigma), never below
     0.001 deg/h and 0.01 mg; noise densities never below small floors so that the

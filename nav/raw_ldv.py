@@ -8,7 +8,7 @@ track: ``/ldv/captures/<name>`` are HDF5 external links to capture files
 Synthesis
 ---------
 The LDV sees the surface move along its forward axis at the speed it would
-read, ``v_ldv(t) = (1 + e) s(t)`` (:func:`nav.simulate_drive.ldv_speed_profile`,
+read, ``v_ldv(t) = (1 + e) s(t)`` (:func:`nav.sim.drive.ldv_speed_profile`,
 ``e`` the true scale error; the true mount is the rotation between the vehicle
 and the IMU, so it acts on the IMU and the truth, not on the LDV's own axis).
 Each capture is made by :func:`ldvsig.simulate.write_simulated_capture`
@@ -168,7 +168,7 @@ class LdvSpeed:
 
     Parameters
     ----------
-    traj : nav.trajectory.Trajectory
+    traj : nav.sim.trajectory.Trajectory
     scale_error : float
         True LDV scale error e.
     """
@@ -178,7 +178,7 @@ class LdvSpeed:
         self.scale_error = float(scale_error)
 
     def __call__(self, t):
-        from .simulate_drive import ldv_speed_profile
+        from .sim.drive import ldv_speed_profile
 
         return ldv_speed_profile(self.traj, t, scale_error=self.scale_error)
 
@@ -358,7 +358,7 @@ def simulate_raw_drive(path, *, scenario="short", sample_rate_hz=None,
     """Simulate a drive whose LDV record is raw captures, and write it atomically.
 
     The IMU, GNSS, /init and /truth are those of
-    :func:`nav.simulate_drive.simulate_drive` with the same arguments; /ldv holds
+    :func:`nav.sim.drive.simulate_drive` with the same arguments; /ldv holds
     the nominal LDV parameters and ``/ldv/captures/capture_NNN`` external links to
     the capture files in :func:`capture_folder` (module docstring for the model).
 
@@ -366,7 +366,7 @@ def simulate_raw_drive(path, *, scenario="short", sample_rate_hz=None,
     ----------
     path : str or os.PathLike
         Drive file to write (its capture folder ``<stem>.ldv`` is replaced too).
-    scenario : str or nav.trajectory.Trajectory
+    scenario : str or nav.sim.trajectory.Trajectory
         Built-in scenario name or a trajectory.
     sample_rate_hz : float, optional
         ADC rate, Hz (default :func:`auto_sample_rate` for the top speed).
@@ -379,7 +379,7 @@ def simulate_raw_drive(path, *, scenario="short", sample_rate_hz=None,
     progress : bool
         Progress bars on stderr.
     **drive_kwargs
-        Further :func:`nav.simulate_drive.simulate_drive` keywords (``seed``,
+        Further :func:`nav.sim.drive.simulate_drive` keywords (``seed``,
         ``duration_s``, ``imu``, ``ldv_scale_error``, ``beam_angle_deg``, ...).
 
     Returns
@@ -391,9 +391,9 @@ def simulate_raw_drive(path, *, scenario="short", sample_rate_hz=None,
     from ldvsig.atomic import atomic_dir
 
     from .drive import write_drive
-    from .simulate_drive import DEFAULTS, ldv_speed_profile, simulate_drive
-    from .trajectory import DEFAULT_START, Trajectory
-    from .trajectory import scenario as make_scenario
+    from .sim.drive import DEFAULTS, ldv_speed_profile, simulate_drive
+    from .sim.trajectory import DEFAULT_START, Trajectory
+    from .sim.trajectory import scenario as make_scenario
 
     path = Path(path)
     seed = int(drive_kwargs.get("seed", 1))

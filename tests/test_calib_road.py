@@ -166,7 +166,7 @@ def test_bad_input():
 # --------------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def city(tmp_path_factory):
-    from nav.simulate_drive import write_simulated_drive
+    from nav.sim.drive import write_simulated_drive
 
     path = tmp_path_factory.mktemp("road") / "city.h5"
     return write_simulated_drive(path, scenario="city", gnss_sigma_m=1.0, seed=3)

@@ -34,7 +34,7 @@ from nav.raw_ldv import (
     track_from_captures,
     with_track,
 )
-from nav.simulate_drive import ldv_speed_profile
+from nav.sim.drive import ldv_speed_profile
 
 FS = 5e5
 THETA = 89.0

@@ -191,7 +191,7 @@ def test_error_propagation_matches_strapdown_along_a_drive():
     """Phi from F predicts how a small initial error evolves in the real mechanization."""
     from nav import rotations as rot
     from nav.align import misalignment
-    from nav.simulate_drive import simulate_drive
+    from nav.sim.drive import simulate_drive
     from nav.strapdown import initial_state, integrate
 
     d = simulate_drive("short", imu="ideal", seed=2, duration_s=150.0)

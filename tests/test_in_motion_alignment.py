@@ -13,7 +13,7 @@ import numpy as np
 
 from nav.navigate import NavOptions, _widen_to_mixture, navigate
 from nav.rotations import euler_to_quat_nb
-from nav.simulate_drive import simulate_drive
+from nav.sim.drive import simulate_drive
 
 
 def _heading_errors_deg(drive, result):

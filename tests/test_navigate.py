@@ -13,10 +13,10 @@ from ldvsig.track import Track
 from nav.align import misalignment
 from nav.earth import enu_offset_m
 from nav.filter import FilterTuning
-from nav.imu_model import ImuSpec
 from nav.navigate import NavOptions, navigate
 from nav.rotations import euler_to_mat_nb
-from nav.simulate_drive import simulate_drive, write_simulated_drive
+from nav.sim.drive import simulate_drive, write_simulated_drive
+from nav.sim.imu import ImuSpec
 
 SPEC = ImuSpec(name="test", gyro_bias_sigma_dph=0.01, gyro_arw_dpsh=0.002,
                accel_bias_sigma_mg=0.1, accel_vrw_mpspsh=0.005)
@@ -216,8 +216,8 @@ def _cut(drive, t_cut):
 
 def test_in_motion_alignment_finds_heading_on_the_move():
     """No stand-still: the hypothesis bank picks the heading, gyrocompassing refines it."""
-    from nav.imu_model import imu_preset
     from nav.navigate import tuning_from_imu_spec
+    from nav.sim.imu import imu_preset
 
     d = _cut(simulate_drive("city", imu="paper", seed=1), 300.0)
     run = navigate(d, options=NavOptions(mode="ins+ldv", smooth=True,

@@ -7,7 +7,7 @@ import pytest
 from ldvsig.track import Track
 from nav.drive import load_drive
 from nav.navigate import STOP_SPEED_MPS, NavOptions, _stop_speed_mps, navigate
-from nav.simulate_drive import write_simulated_drive
+from nav.sim.drive import write_simulated_drive
 
 
 def _track(**attrs):

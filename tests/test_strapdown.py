@@ -264,8 +264,9 @@ def test_error_free_turning_drive():
     """Error-free sensors on the 16 min 'loop' scenario (steady 300 m radius turn at 10 m/s,
     grades): horizontal error < 0.1 m (measured ~3 mm at 100 Hz) with the free vertical
     channel (exact for perfect sensors over minutes).  Increments from DRIVESIM's analytic
-    trajectory (nav.imu_model.exact_increments, Gauss-Legendre over each interval)."""
-    from nav import imu_model, trajectory
+    trajectory (nav.sim.imu.exact_increments, Gauss-Legendre over each interval)."""
+    from nav.sim import imu as imu_model
+    from nav.sim import trajectory
 
     traj = trajectory.scenario("loop")
     fs = 100.0

@@ -11,7 +11,7 @@ import nav.cli
 from nav.drive import load_drive
 from nav.earth import enu_offset_m
 from nav.rotations import euler_to_mat_nb
-from nav.simulate_drive import ldv_reading_of, ldv_speed_profile, simulate_drive, trajectory_of
+from nav.sim.drive import ldv_reading_of, ldv_speed_profile, simulate_drive, trajectory_of
 from nav.strapdown import initial_state, integrate
 
 
@@ -144,7 +144,7 @@ def test_ideal_loop_strapdown_closes_within_a_centimetre(tmp_path):
     """The 15 min turning drive (300 m circle, 10 m/s) with error-free sensors through the
     strapdown of nav.strapdown: horizontal error under 0.1 m (the acceptance figure);
     measured about 1.3 mm."""
-    from nav.simulate_drive import write_simulated_drive
+    from nav.sim.drive import write_simulated_drive
 
     p = tmp_path / "loop.h5"
     write_simulated_drive(p, scenario="loop", imu="ideal", ldv_dropout_rate_hz=0.0)
@@ -164,8 +164,8 @@ def test_ideal_loop_strapdown_closes_within_a_centimetre(tmp_path):
 
 
 def test_ideal_imu_equals_exact_increments_and_seeds():
-    from nav.imu_model import exact_increments, mount_matrix
-    from nav.trajectory import scenario
+    from nav.sim.imu import exact_increments, mount_matrix
+    from nav.sim.trajectory import scenario
 
     d = simulate_drive("short", imu="ideal", duration_s=90.0, ldv_mount_yaw_deg=0.4,
                        ldv_mount_pitch_deg=0.0)

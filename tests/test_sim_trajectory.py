@@ -8,7 +8,7 @@ from scipy.integrate import solve_ivp
 
 from nav import earth
 from nav.rotations import euler_to_mat_nb
-from nav.trajectory import Channel, ScenarioBuilder, scenario, shape_ds, shape_i, shape_s
+from nav.sim.trajectory import Channel, ScenarioBuilder, scenario, shape_ds, shape_i, shape_s
 
 
 @pytest.fixture(scope="module")

@@ -1,7 +1,7 @@
 """Simulated drives with known truth: IMU, LDV velocity track, GNSS reference and /truth.
 
 The vehicle frame v moves along its forward axis (vel_v = [0, s, 0], see
-:mod:`nav.trajectory`).  The LDV is fixed to the vehicle and looks along the
+:mod:`nav.sim.trajectory`).  The LDV is fixed to the vehicle and looks along the
 direction of motion; the IMU body frame b is mounted on the same vehicle with a
 small misalignment.  In the spec's mount model (``shared/spec/formats.md``) the
 direction of motion in body coordinates is
@@ -9,7 +9,7 @@ direction of motion in body coordinates is
     u = [sin(yaw) cos(pitch), cos(yaw) cos(pitch), sin(pitch)],   vel_b = s u,
 
 so the simulator takes the *true* mount angles (nominal + mount error) as the
-rotation C_v^b = :func:`nav.imu_model.mount_matrix` (yaw, pitch) between the
+rotation C_v^b = :func:`nav.sim.imu.mount_matrix` (yaw, pitch) between the
 vehicle and the IMU: the IMU increments, the truth attitude (of b) and the LDV
 are then exactly consistent with the spec's model, and a filter estimating
 ``ldv_mount_yaw_rad`` should find the values stored in /truth attrs.
@@ -45,7 +45,7 @@ Truth (/truth) at ``truth_rate_hz`` from t = 0: ``lla`` (deg, deg, m),
 
 Random streams (IMU, LDV, GNSS) are independent children of
 ``numpy.random.SeedSequence(seed)``; the scenario's own random choices use
-``seed`` too (:func:`nav.trajectory.scenario`).
+``seed`` too (:func:`nav.sim.trajectory.scenario`).
 """
 
 from __future__ import annotations
@@ -56,10 +56,10 @@ import numpy as np
 
 from ldvsig.track import Track
 
-from . import earth
-from .drive import Drive, write_drive
-from .imu_model import ImuSpec, apply_imu_errors, exact_increments, imu_preset, mount_matrix
-from .rotations import mat_nb_to_euler
+from .. import earth
+from ..drive import Drive, write_drive
+from ..rotations import mat_nb_to_euler
+from .imu import ImuSpec, apply_imu_errors, exact_increments, imu_preset, mount_matrix
 from .trajectory import scenario as make_scenario
 
 __all__ = ["simulate_drive", "write_simulated_drive", "ldv_speed_profile", "simulate_ldv_track",
@@ -82,7 +82,7 @@ def ldv_speed_profile(traj, t, *, scale_error=0.0):
 
     Parameters
     ----------
-    traj : nav.trajectory.Trajectory
+    traj : nav.sim.trajectory.Trajectory
     t : array_like
         Times, s.
     scale_error : float
@@ -105,7 +105,7 @@ def simulate_ldv_track(traj, rng, *, rate_hz=50.0, scale_error=0.0, noise=0.001,
 
     Parameters
     ----------
-    traj : nav.trajectory.Trajectory
+    traj : nav.sim.trajectory.Trajectory
     rng : numpy.random.Generator
     rate_hz : float
         Frame rate, Hz.
@@ -151,7 +151,7 @@ def simulate_ldv_track(traj, rng, *, rate_hz=50.0, scale_error=0.0, noise=0.001,
     return Track(t=t0 + 0.5 * dt, velocity_mps=v, valid=valid, f_doppler_hz=f, snr_db=snr,
                  width_hz=width, velocity_sigma_mps=sigma, rate_hz=rate_hz,
                  wavelength_m=wavelength_m, beam_angle_deg=beam_angle_deg,
-                 estimator="simulated", attrs={"source": "nav.simulate_drive"})
+                 estimator="simulated", attrs={"source": "nav.sim.drive"})
 
 
 def simulate_gnss(traj, rng, *, rate_hz=1.0, sigma_m=5.0, walk_sigma_m=0.0, walk_tau_s=300.0,
@@ -203,10 +203,10 @@ def simulate_drive(scenario="short", *, imu="paper", imu_overrides=None, imu_rat
 
     Parameters
     ----------
-    scenario : str or nav.trajectory.Trajectory
+    scenario : str or nav.sim.trajectory.Trajectory
         Built-in scenario name (``paper``, ``city``, ``loop``, ``short``) or a trajectory.
     imu : str or ImuSpec
-        IMU preset name (:data:`nav.imu_model.PRESETS`) or spec.
+        IMU preset name (:data:`nav.sim.imu.PRESETS`) or spec.
     imu_overrides : dict, optional
         ImuSpec fields replacing those of the preset.
     imu_rate_hz : float
@@ -293,7 +293,7 @@ def simulate_drive(scenario="short", *, imu="paper", imu_overrides=None, imu_rat
     nominal = {"wavelength_m": float(wavelength_m), "beam_angle_deg": float(beam_angle_deg),
                "mount_pitch_deg": float(ldv_nominal_pitch_deg),
                "mount_yaw_deg": float(ldv_nominal_yaw_deg)}
-    attrs = {"simulator": "nav.simulate_drive", "scenario": traj.name, "seed": int(seed),
+    attrs = {"simulator": "nav.sim.drive", "scenario": traj.name, "seed": int(seed),
              "duration_s": float(traj.duration_s), "imu_preset": spec.name,
              "imu_rate_hz": float(imu_rate_hz), "ldv_rate_hz": float(ldv_rate_hz),
              "gnss_rate_hz": float(gnss_rate_hz), "truth_rate_hz": float(truth_rate_hz)}
@@ -328,10 +328,10 @@ def trajectory_of(drive):
 
     Returns
     -------
-    nav.trajectory.Trajectory
+    nav.sim.trajectory.Trajectory
     """
     a = drive.attrs
-    if a.get("simulator") != "nav.simulate_drive" or "scenario" not in a:
+    if a.get("simulator") != "nav.sim.drive" or "scenario" not in a:
         raise ValueError("not a drive simulated from a built-in scenario (attrs lack "
                          f"simulator/scenario): {sorted(a)}")
     init = drive.init

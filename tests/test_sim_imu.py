@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from nav import earth
-from nav.imu_model import (
+from nav.sim.imu import (
     DPH,
     DPSH,
     MG,
@@ -20,7 +20,7 @@ from nav.imu_model import (
     imu_preset,
     mount_matrix,
 )
-from nav.trajectory import ScenarioBuilder, scenario
+from nav.sim.trajectory import ScenarioBuilder, scenario
 
 
 @pytest.fixture(scope="module")

@@ -3,7 +3,7 @@
 Exact increments
 ----------------
 The body (IMU) frame b is fixed to the vehicle frame v of the trajectory
-(:mod:`nav.trajectory`) by a constant rotation ``mat_bv`` (C_v^b; identity by
+(:mod:`nav.sim.trajectory`) by a constant rotation ``mat_bv`` (C_v^b; identity by
 default: the IMU axes are the vehicle's).  At any time the ideal sensor
 outputs are (Titterton & Weston, "Strapdown Inertial Navigation Technology",
 2nd ed., 2004, eq. 3.20 and 3.75 written in the n frame):
@@ -57,8 +57,8 @@ import math
 import numpy as np
 from scipy.signal import lfilter
 
-from . import earth
-from .rotations import euler_to_mat_nb
+from .. import earth
+from ..rotations import euler_to_mat_nb
 
 __all__ = ["ImuSpec", "ImuErrors", "PRESETS", "imu_preset", "body_rates", "exact_increments",
            "apply_imu_errors", "mount_matrix", "DPH", "MG", "DPSH", "MPSPSH", "ARCSEC", "G0"]
@@ -79,7 +79,7 @@ def body_rates(traj, t, *, mat_bv=None):
 
     Parameters
     ----------
-    traj : nav.trajectory.Trajectory
+    traj : nav.sim.trajectory.Trajectory
     t : array_like
         Times, s.
     mat_bv : array_like, shape (3, 3), optional
@@ -114,7 +114,7 @@ def exact_increments(traj, rate_hz, *, mat_bv=None, duration_s=None, nodes=4, ch
 
     Parameters
     ----------
-    traj : nav.trajectory.Trajectory
+    traj : nav.sim.trajectory.Trajectory
     rate_hz : float
         IMU sample rate, Hz (100 to 1000 typical; any rate: intervals that
         contain a segment boundary are integrated piece by piece).

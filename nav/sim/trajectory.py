@@ -38,7 +38,7 @@ micrometre (see ``tests/test_trajectory.py``).
 
 Segment boundaries of the built-in scenarios fall on whole seconds, so every
 IMU interval of an integer sample rate lies inside one smooth piece: the
-Gauss-Legendre increments of :mod:`nav.imu_model` are then exact to rounding.
+Gauss-Legendre increments of :mod:`nav.sim.imu` are then exact to rounding.
 
 Scenarios (:func:`scenario`): ``paper`` (the seed's experiment: 300 s stand-
 still, 4300 s non-stop drive in one general direction, mean about 15 m/s, top
@@ -54,8 +54,8 @@ import math
 
 import numpy as np
 
-from . import earth
-from .rotations import euler_to_mat_nb
+from .. import earth
+from ..rotations import euler_to_mat_nb
 
 __all__ = ["Channel", "Trajectory", "ScenarioBuilder", "scenario", "SCENARIOS",
            "shape_s", "shape_ds", "shape_i", "DEFAULT_START"]
