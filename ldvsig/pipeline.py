@@ -57,7 +57,8 @@ from .tracking import FrameCandidates, FrequencyTracker
 
 __all__ = ["LINE_EDGE_SIGMAS", "ProcessConfig", "FrameResults", "analyse_frames", "doppler_band",
            "auto_nperseg", "window_samples", "plan_capture", "alias_speed_mps", "fit_max_speed",
-           "add_chirp_sigma_hz", "floor_profile", "process_capture",
+           "add_chirp_sigma_hz", "floor_profile", "process_capture", "TrackStepper",
+           "track_columns", "track_attrs",
            "SPECKLE_ESTIMATORS", "TONE_ESTIMATORS"]
 
 SPECKLE_ESTIMATORS = ("moment", "whittle")
@@ -794,6 +795,123 @@ def add_chirp_sigma_hz(t, f_hz, sigma_f_hz, width_hz, valid, *, frame_s):
     return out
 
 
+class TrackStepper:
+    """The sequential half of :func:`process_capture`: analysed frames -> tracked frames.
+
+    Holds the :class:`ldvsig.tracking.FrequencyTracker` (real state: the predictor's
+    history, carried across blocks and captures) set up exactly as ``ldv process``
+    sets it; :func:`process_capture` and the live path (:mod:`ldvsig.live`) both feed it
+    :class:`FrameResults` blocks in time order, so they make the same decisions frame
+    for frame whatever the block sizes.
+
+    Parameters
+    ----------
+    config : ProcessConfig
+        Pipeline settings.
+    scale_mps_per_hz : float
+        Scale factor k of the (first) capture, m/s per Hz (sets the tracker's rate limit).
+    """
+
+    def __init__(self, config, scale_mps_per_hz):
+        self.config = config
+        self.tone = config.estimator in TONE_ESTIMATORS
+        self.tracker = FrequencyTracker(
+            min_snr_db=-np.inf if self.tone else config.min_snr_db,
+            min_detection=config.min_detection, max_rel_width=config.max_rel_width,
+            max_jump_rel=config.max_jump_rel, gate_sigmas=config.gate_sigmas,
+            search_rel=config.search_rel, reacquire_after=config.reacquire_after,
+            max_gap_s=max(1.5, config.reacquire_after) / config.rate_hz,
+            max_rate_hz_per_s=config.max_accel_mps2 / scale_mps_per_hz, band_hz=None)
+        self._cap = None
+
+    def start_capture(self, info, plan, welch):
+        """Set up for the frames of one capture (``info``, its :func:`plan_capture` plan and
+        the :class:`ldvsig.spectrum.Welch` that analyses it)."""
+        config, tr = self.config, self.tracker
+        fs = float(info.sample_rate_hz)
+        frame_len = plan["frame_len"]
+        tr.band_hz = plan["band_hz"]
+        tr.hole_hz = plan["hole_hz"]
+        tr.zero_hz = plan["shift_hz"] + plan["offset_hz"]
+        # the chirp of the largest acceleration over a frame (uniform spread: rms
+        # span / sqrt(12)) and two bins of resolution widen slow lines
+        chirp_hz = config.max_accel_mps2 / plan["scale"] * frame_len / fs
+        tr.width_allowance_hz = chirp_hz / math.sqrt(12.0) + 2.0 * welch.df_hz
+        self._cap = (float(info.start_time_s), fs, frame_len,
+                     _estimate_band(plan["band_hz"], fs, config), welch.line_kwargs(frame_len))
+
+    def step(self, res):
+        """Track a block of analysed frames (:class:`FrameResults`, after the previous one).
+
+        Returns
+        -------
+        t : ndarray, shape (n,)
+            Frame centre times, s (``start_time_s + (start_index + frame_len / 2) / fs``).
+        decision : ldvsig.tracking.TrackDecision
+        """
+        t0, fs, frame_len, band_est, lkw = self._cap
+        t = t0 + (res.start_index + 0.5 * frame_len) / fs
+        cand = FrameCandidates(t=t, f_hz=res.f_hz, sigma_f_hz=res.sigma_f_hz,
+                               width_hz=res.width_hz, snr_db=res.snr_db,
+                               detection=res.detection, ok=res.ok)
+        dec = self.tracker.update(cand, reestimate=None if self.tone else
+                                  _reestimator(res, fs, self.config, band_est, lkw))
+        return t, dec
+
+
+def track_columns(t, f_line_hz, sigma_f_hz, width_hz, valid, *, plan, frame_s, tone):
+    """Track rows from tracked line frequencies: Doppler frequency, speed and its sigma.
+
+    ``f_D = f - f_shift - f_offset``, ``v = k f_D``, ``sigma_v = k sigma_f`` with the
+    chirp term of :func:`add_chirp_sigma_hz` (not for tones, which do not fade); NaN
+    where invalid.
+
+    Parameters
+    ----------
+    t, f_line_hz, sigma_f_hz, width_hz : ndarray, shape (n,)
+        Frame times (s), line frequency, its sigma and width (Hz).
+    valid : ndarray of bool, shape (n,)
+    plan : dict
+        :func:`plan_capture` plan (``scale``, ``shift_hz``, ``offset_hz``).
+    frame_s : float
+        Frame length, s.
+    tone : bool
+        Tone estimator (no chirp term).
+
+    Returns
+    -------
+    f_doppler_hz, velocity_mps, velocity_sigma_mps : ndarray, shape (n,)
+    """
+    k = plan["scale"]
+    f_d = np.where(valid, f_line_hz - plan["shift_hz"] - plan["offset_hz"], np.nan)
+    sigma_f = sigma_f_hz
+    if not tone:  # a tone does not fade: no chirp x speckle term
+        sigma_f = add_chirp_sigma_hz(t, f_d, sigma_f, width_hz, valid, frame_s=frame_s)
+    sigma_f = np.where(valid, sigma_f, np.nan)
+    return f_d, k * f_d, k * sigma_f
+
+
+def track_attrs(config, infos, plans, *, nperseg, n_averages):
+    """The ``/track`` attributes ``ldv process`` writes (processing settings)."""
+    cal = config.calibration
+    info0 = infos[0]
+    return {
+        "frequency_shift_hz": float(plans[0]["shift_hz"]),
+        "frequency_offset_hz": float(plans[0]["offset_hz"]),
+        "scale_factor_mps_per_hz": float(plans[0]["scale"]),
+        "nperseg": int(nperseg or 0),
+        "overlap": float(config.welch_window()[1]),
+        "window": str(config.welch_window()[0]),
+        "n_averages": float(n_averages or 0.0),
+        "min_speed_mps": float(config.min_speed_mps),
+        "max_speed_mps": float(config.max_speed_mps),
+        "sample_rate_hz": float(info0.sample_rate_hz),
+        "frame_len": int(plans[0]["frame_len"]),
+        "captures": "\n".join(str(Path(inf.path)) for inf in infos),
+        "calibration_source": "" if cal is None else f"{cal.method} {cal.source}".strip(),
+    }
+
+
 def _reestimator(res, fs, config, band_est, lkw):
     """``reestimate(k, lo, hi)`` for the tracker: the line of frame ``k`` within a band."""
     freqs = res.freqs_hz
@@ -925,15 +1043,7 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
     plans = [plan_capture(inf, config) for inf in infos]
     wisdom = _load_fftw_wisdom()
     tone = config.estimator in TONE_ESTIMATORS
-    tracker = FrequencyTracker(min_snr_db=-np.inf if tone else config.min_snr_db,
-                               min_detection=config.min_detection,
-                               max_rel_width=config.max_rel_width,
-                               max_jump_rel=config.max_jump_rel, gate_sigmas=config.gate_sigmas,
-                               search_rel=config.search_rel,
-                               reacquire_after=config.reacquire_after,
-                               max_gap_s=max(1.5, config.reacquire_after) / config.rate_hz,
-                               max_rate_hz_per_s=config.max_accel_mps2 / plans[0]["scale"],
-                               band_hz=None)
+    stepper = TrackStepper(config, plans[0]["scale"])
     cols = {k: [] for k in ("t", "f", "sigma", "width", "snr", "valid", "source", "det")}
     total = sum(int(inf.n_samples) // pl["frame_len"] for inf, pl in zip(infos, plans,
                                                                           strict=True))
@@ -948,18 +1058,11 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
             frame_len = pl["frame_len"]
             band = pl["band_hz"]
             hole = pl["hole_hz"]
-            band_est = _estimate_band(band, fs, config)
             welch = _welch(fs, config, frame_len, band)
             nperseg_used = welch.nperseg
             lkw = welch.line_kwargs(frame_len)
             k_eff_used = float(lkw["n_averages"])
-            tracker.band_hz = band
-            tracker.hole_hz = hole
-            tracker.zero_hz = pl["shift_hz"] + pl["offset_hz"]
-            # the chirp of the largest acceleration over a frame (uniform spread: rms
-            # span / sqrt(12)) and two bins of resolution widen slow lines
-            chirp_hz = config.max_accel_mps2 / pl["scale"] * frame_len / fs
-            tracker.width_allowance_hz = chirp_hz / math.sqrt(12.0) + 2.0 * welch.df_hz
+            stepper.start_capture(inf, pl, welch)
             fpc = max(1, int(round(config.chunk_s * config.rate_hz)))
 
             zero = pl["shift_hz"] + pl["offset_hz"]
@@ -982,13 +1085,8 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
                                      show_value=False)
                 return res
 
-            def consume(res, fs=fs, inf=inf, band_est=band_est, lkw=lkw, frame_len=frame_len):
-                t = inf.start_time_s + (res.start_index + 0.5 * frame_len) / fs
-                cand = FrameCandidates(t=t, f_hz=res.f_hz, sigma_f_hz=res.sigma_f_hz,
-                                       width_hz=res.width_hz, snr_db=res.snr_db,
-                                       detection=res.detection, ok=res.ok)
-                dec = tracker.update(cand, reestimate=None if tone else
-                                     _reestimator(res, fs, config, band_est, lkw))
+            def consume(res):
+                t, dec = stepper.step(res)
                 cols["t"].append(t)
                 cols["f"].append(dec.f_hz)
                 cols["sigma"].append(dec.sigma_f_hz)
@@ -1025,36 +1123,15 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
 
     t = cat("t")
     valid = cat("valid", bool)
-    shift = plans[0]["shift_hz"]
-    offset = plans[0]["offset_hz"]
-    k = plans[0]["scale"]
     f_line = cat("f")
-    f_d = np.where(valid, f_line - shift - offset, np.nan)
     frame_s = plans[0]["frame_len"] / float(infos[0].sample_rate_hz)
-    sigma_f = cat("sigma")
-    if not tone:  # a tone does not fade: no chirp x speckle term
-        sigma_f = add_chirp_sigma_hz(t, f_d, sigma_f, cat("width"), valid, frame_s=frame_s)
-    sigma_f = np.where(valid, sigma_f, np.nan)
+    f_d, v, sigma_v = track_columns(t, f_line, cat("sigma"), cat("width"), valid,
+                                    plan=plans[0], frame_s=frame_s, tone=tone)
     info0 = infos[0]
-    cal = config.calibration
-    attrs = {
-        "frequency_shift_hz": float(shift),
-        "frequency_offset_hz": float(offset),
-        "scale_factor_mps_per_hz": float(k),
-        "nperseg": int(nperseg_used or 0),
-        "overlap": float(config.welch_window()[1]),
-        "window": str(config.welch_window()[0]),
-        "n_averages": float(k_eff_used or 0.0),
-        "min_speed_mps": float(config.min_speed_mps),
-        "max_speed_mps": float(config.max_speed_mps),
-        "sample_rate_hz": float(info0.sample_rate_hz),
-        "frame_len": int(plans[0]["frame_len"]),
-        "captures": "\n".join(str(Path(inf.path)) for inf in infos),
-        "calibration_source": "" if cal is None else f"{cal.method} {cal.source}".strip(),
-    }
+    attrs = track_attrs(config, infos, plans, nperseg=nperseg_used, n_averages=k_eff_used)
     rate = float(info0.sample_rate_hz) / plans[0]["frame_len"]
-    track = Track(t=t, velocity_mps=k * f_d, valid=valid, f_doppler_hz=f_d,
-                  snr_db=cat("snr"), width_hz=cat("width"), velocity_sigma_mps=k * sigma_f,
+    track = Track(t=t, velocity_mps=v, valid=valid, f_doppler_hz=f_d,
+                  snr_db=cat("snr"), width_hz=cat("width"), velocity_sigma_mps=sigma_v,
                   rate_hz=rate, wavelength_m=float(info0.wavelength_m),
                   beam_angle_deg=float(info0.beam_angle_deg), estimator=config.estimator,
                   attrs=attrs)
