@@ -407,8 +407,10 @@ def _not_yet(args):
 
 def main(argv=None):
     """Entry point of ``ldv``; returns through ``sys.exit`` with the exit status."""
+    from .live_cli import register as register_live
+
     status = ldvsig.cli.run(sys.argv[1:] if argv is None else argv,
-                            [ldvsig.cli.register, calib.cli.register, register])
+                            [ldvsig.cli.register, calib.cli.register, register, register_live])
     sys.exit(status)
 
 

@@ -1,0 +1,628 @@
+"""The live path: samples as they arrive -> the velocity track as it grows (``ldv live``).
+
+Frames are the frames of ``ldv process``: frame ``k`` of a stream holds samples
+``k L .. (k + 1) L - 1`` (``L = round(fs / rate_hz)``) counted from the stream's
+sample 0, and its time is ``start_time_s + (k + 1/2) L / fs``.  Each complete
+frame is analysed by :func:`ldvsig.pipeline.analyse_frames` and tracked by
+:class:`ldvsig.pipeline.TrackStepper` -- the very functions ``ldv process`` runs --
+as soon as its last sample has arrived (several at once when the reader is
+ahead), so the finished live track equals the one ``ldv process`` makes from the
+same samples, frame for frame.
+
+One term of the track is not causal: ``velocity_sigma_mps`` carries a chirp term
+(:func:`ldvsig.pipeline.add_chirp_sigma_hz`) from the local slope of the track,
+a central difference over the neighbouring valid frames.  A row is written (and
+printed) at once with the backward slope, and its sigma is revised in the file
+when the next valid frame arrives; the JSON lines keep the provisional value.
+
+What can go wrong with a source and what the track then says (``/live/status``,
+``status`` in the JSON lines; :data:`STATUS`):
+
+``ok`` / ``no_line``
+    An analysed frame the tracker found valid / invalid.
+``partial``
+    Some of the frame's samples never arrived (a reconnect with a header
+    stating a later ``first_sample``); not analysed.
+``gap``
+    None of them arrived.
+``bad_samples``
+    Non-finite (float32) samples, or a constant frame (no noise floor).
+
+None of these stops the run; notes go to stderr.  SIGINT and SIGTERM stop it
+cleanly: the frames complete so far are written and the files closed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import queue
+import signal
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+
+__all__ = ["STATUS", "LiveRow", "LiveTrack", "LiveTrackWriter", "run_live", "stream_info"]
+
+STATUS = {0: "ok", 1: "no_line", 2: "partial", 3: "gap", 4: "bad_samples"}
+_OK, _NO_LINE, _PARTIAL, _GAP, _BAD = 0, 1, 2, 3, 4
+_FLOAT_COLS = ("t", "f_doppler_hz", "velocity_mps", "snr_db", "width_hz",
+               "velocity_sigma_mps", "detection")
+
+
+@dataclasses.dataclass(frozen=True)
+class LiveRow:
+    """One frame of the live track.
+
+    Attributes
+    ----------
+    index : int
+        Frame number in the stream (frame ``index`` starts at sample ``index * L``).
+    t : float
+        Frame centre time, s (drive time base).
+    f_doppler_hz, velocity_mps, velocity_sigma_mps, snr_db, width_hz, detection : float
+        As in ``/track`` (NaN where invalid; sigma provisional, see the module notes).
+    valid : bool
+    source : int
+        Tracker source (:mod:`ldvsig.tracking` ``SOURCE_*``).
+    status : int
+        :data:`STATUS` code.
+    received_wall_s : float
+        Wall-clock time the frame's last sample was read, s (``time.time()``).
+    due_wall_s : float
+        Wall-clock time the frame's last sample was due at the source (header
+        ``wall_time_s``), NaN if unknown.
+    """
+
+    index: int
+    t: float
+    f_doppler_hz: float
+    velocity_mps: float
+    velocity_sigma_mps: float
+    snr_db: float
+    width_hz: float
+    detection: float
+    valid: bool
+    source: int
+    status: int
+    received_wall_s: float
+    due_wall_s: float
+
+    def json(self, **extra):
+        """The JSON line of the row (NaN -> null)."""
+        def num(v):
+            return None if not math.isfinite(v) else float(v)
+
+        d = {"t": num(self.t), "velocity_mps": num(self.velocity_mps),
+             "valid": bool(self.valid), "velocity_sigma_mps": num(self.velocity_sigma_mps),
+             "f_doppler_hz": num(self.f_doppler_hz), "snr_db": num(self.snr_db),
+             "frame": int(self.index), "status": STATUS[self.status]}
+        d.update(extra)
+        return json.dumps(d, separators=(",", ":"))
+
+    def text(self):
+        """A fixed-width text line of the row."""
+        v = f"{self.velocity_mps:9.4f}" if self.valid else "      nan"
+        s = f"{self.velocity_sigma_mps:8.5f}" if self.valid else "     nan"
+        return (f"{self.t:12.4f} {v} {s} {int(self.valid)} {self.snr_db:7.2f} "
+                f"{STATUS[self.status]}")
+
+
+def stream_info(meta, *, source="stream"):
+    """A :class:`ldvsig.capture.CaptureInfo` for a stream's attributes (``n_samples`` open).
+
+    Raises
+    ------
+    InputError
+        Missing or bad attributes (``sample_rate_hz``, ``wavelength_m``, ...).
+    """
+    from .capture import CaptureInfo, _check_attrs, _check_shift
+
+    fs, t0, wl, th, vpc = _check_attrs(
+        lambda k: meta.get(k, 0.0 if k == "start_time_s" else None), path=source, prefix="")
+    shift = _check_shift(meta.get("frequency_shift_hz"), fs, path=source,
+                         field="frequency_shift_hz")
+    return CaptureInfo(path=str(source), group=None, format="stream", n_samples=1 << 62,
+                       sample_rate_hz=fs, start_time_s=t0, wavelength_m=wl,
+                       beam_angle_deg=th, volts_per_count=vpc,
+                       dtype=str(meta.get("dtype", "int16")), frequency_shift_hz=shift)
+
+
+# ---------------------------------------------------------------------------------------------
+class LiveTrackWriter:
+    """The track file of a live run: HDF5 in SWMR mode, readable while it grows.
+
+    ``/track`` has the datasets and attributes ``ldv process`` writes (plus
+    ``detection`` and ``source``); ``/live`` holds per frame ``status`` (int8,
+    :data:`STATUS`, names in its ``status_names`` attribute), ``received_wall_s``,
+    ``written_wall_s`` (after the row's flush) and ``due_wall_s``.  Readers open it
+    with ``h5py.File(path, "r", libver="latest", swmr=True)`` and ``refresh()`` the
+    datasets.  The file is at its final name from the start (that is the point) and
+    an existing file is refused unless ``force``.
+    """
+
+    _LIVE = ("received_wall_s", "written_wall_s", "due_wall_s")
+
+    def __init__(self, path, *, attrs, force=False, chunk_rows=512):
+        import h5py
+
+        self.path = Path(path)
+        if self.path.exists() and not force:
+            raise InputError("output exists (refusing to replace it; --force to)",
+                             path=path, field="--output")
+        if self.path.is_dir():
+            raise InputError("output is a folder", path=path, field="--output")
+        try:
+            self.f = h5py.File(self.path, "w", libver="latest")
+        except OSError as e:
+            raise InputError(f"cannot create ({e})", path=path, field="--output") from None
+        g = self.f.create_group("track")
+        lg = self.f.create_group("live")
+        self.ds = {}
+
+        def mk(grp, name, dtype, fill=None):
+            kw = {} if fill is None else {"fillvalue": fill}
+            self.ds[name] = grp.create_dataset(name, shape=(0,), maxshape=(None,), dtype=dtype,
+                                               chunks=(chunk_rows,), **kw)
+
+        for name in _FLOAT_COLS:
+            mk(g, name, np.float64, np.nan)
+        mk(g, "valid", np.bool_)
+        mk(g, "source", np.int8)
+        mk(lg, "status", np.int8)
+        for name in self._LIVE:
+            mk(lg, name, np.float64, np.nan)
+        for k, v in attrs.items():
+            g.attrs[k] = v
+        lg.attrs["status_names"] = json.dumps(STATUS)
+        lg.attrs["note"] = ("velocity_sigma_mps of a row is revised when the next valid "
+                            "frame arrives (central slope of the chirp term)")
+        self.f.swmr_mode = True
+        self.n = 0
+
+    def append(self, rows):
+        """Append rows (:class:`LiveRow`) and flush; returns the wall time after the flush."""
+        m = len(rows)
+        if not m:
+            return time.time()
+        n0, n1 = self.n, self.n + m
+        cols = {name: np.array([getattr(r, name) for r in rows], dtype=np.float64)
+                for name in _FLOAT_COLS + ("received_wall_s", "due_wall_s")}
+        cols["valid"] = np.array([r.valid for r in rows], dtype=bool)
+        cols["source"] = np.array([r.source for r in rows], dtype=np.int8)
+        cols["status"] = np.array([r.status for r in rows], dtype=np.int8)
+        for name, ds in self.ds.items():
+            ds.resize((n1,))
+            if name in cols:
+                ds[n0:n1] = cols[name]
+        self.n = n1
+        self.f.flush()
+        now = time.time()
+        self.ds["written_wall_s"][n0:n1] = now  # visible with the next flush
+        return now
+
+    def revise_sigma(self, row, value):
+        """Replace ``velocity_sigma_mps`` of an earlier row (flushed with the next append)."""
+        self.ds["velocity_sigma_mps"][row] = value
+
+    def close(self):
+        if self.f is not None:
+            self.f.flush()
+            self.f.close()
+            self.f = None
+
+
+# ---------------------------------------------------------------------------------------------
+class LiveTrack:
+    """Streaming frame assembly, analysis and tracking of one sample stream.
+
+    Parameters
+    ----------
+    meta : dict
+        Stream attributes (``sample_rate_hz``, ``wavelength_m``, ``beam_angle_deg``,
+        ``start_time_s``, ``frequency_shift_hz``, ``dtype``; ``wall_time_s`` optional).
+    config : ldvsig.pipeline.ProcessConfig
+        The ``ldv process`` settings (use :func:`ldvsig.pipeline.fit_max_speed` as it
+        does, for the same track).
+    writer : LiveTrackWriter, optional
+        Where rows go (None: nowhere).
+    hooks : sequence of callables
+        Called with each list of new rows, in order (stdout printer, navigator, view).
+    spectrogram_bins : int
+        Keep this many spectrogram bins per frame for hooks that want them
+        (``self.last_spectrogram``), 0: none.
+    max_batch : int
+        Most frames analysed in one call when the reader is ahead.
+    source : str
+        Name of the source (track attribute ``captures``).
+    note : callable
+        Where notes go (stderr).
+    """
+
+    def __init__(self, meta, config, *, writer=None, hooks=(), spectrogram_bins=0,
+                 max_batch=25, source="stream", note=None):
+        from .pipeline import TrackStepper, _welch, plan_capture, track_attrs
+
+        self.info = stream_info(meta, source=source)
+        self.config = config
+        self.plan = plan_capture(self.info, config)
+        self.fs = float(self.info.sample_rate_hz)
+        self.L = self.plan["frame_len"]
+        self.frame_s = self.L / self.fs
+        self.welch = _welch(self.fs, config, self.L, self.plan["band_hz"])
+        self.lkw = self.welch.line_kwargs(self.L)
+        self.stepper = TrackStepper(config, self.plan["scale"])
+        self.stepper.start_capture(self.info, self.plan, self.welch)
+        self.attrs = track_attrs(config, [self.info], [self.plan], nperseg=self.welch.nperseg,
+                                 n_averages=float(self.lkw["n_averages"]))
+        self.attrs.update(rate_hz=self.fs / self.L, wavelength_m=float(self.info.wavelength_m),
+                          beam_angle_deg=float(self.info.beam_angle_deg),
+                          estimator=config.estimator)
+        self.writer = writer
+        self.hooks = list(hooks)
+        self.spec_bins = int(spectrogram_bins)
+        self.max_batch = int(max_batch)
+        self.note = note or (lambda s: print(f"ldv live: {s}", file=sys.stderr, flush=True))
+        self.wall0 = meta.get("wall_time_s")
+        self.dtype = np.dtype(meta.get("dtype", "int16"))
+        self.next_index = 0            # next sample index expected
+        self.cur = np.empty(self.L, dtype=self.dtype)
+        self.cur_frame = 0
+        self.cur_fill = 0
+        self.cur_partial = False
+        self.ready = []                # complete frames waiting for analysis
+        self.n_rows = 0
+        self.n_samples = 0
+        self.n_dropped_overlap = 0
+        self.counts = dict.fromkeys(STATUS.values(), 0)
+        self._valid_hist = []          # (row, t, f_line, sigma_f, width) of the last 2 valid
+        self._revisions = []           # (row, sigma) to rewrite in the file
+        self.latency_disk = []
+        self.last_spectrogram = None
+        self.spec_freqs_hz = None
+        self.last_frame_wall = None
+
+    # -- input --------------------------------------------------------------------------------
+    def feed(self, first_sample, x, wall_s):
+        """Samples ``x`` starting at stream sample ``first_sample``, read at ``wall_s``."""
+        x = np.asarray(x)
+        if x.dtype != self.dtype:
+            x = x.astype(self.dtype)
+        s0 = int(first_sample)
+        if s0 < self.next_index:
+            k = self.next_index - s0
+            self.n_dropped_overlap += min(k, len(x))
+            self.note(f"{min(k, len(x))} sample(s) at {s0}.. repeat samples already "
+                      "received; ignored")
+            if k >= len(x):
+                return
+            x, s0 = x[k:], self.next_index
+        if s0 > self.next_index:
+            self._gap(s0, wall_s)
+        self.n_samples += len(x)
+        pos = 0
+        n = len(x)
+        while pos < n:
+            take = min(self.L - self.cur_fill, n - pos)
+            self.cur[self.cur_fill:self.cur_fill + take] = x[pos:pos + take]
+            self.cur_fill += take
+            pos += take
+            if self.cur_fill == self.L:
+                if self.cur_partial:
+                    self._flush_ready()
+                    self._emit([self._empty_row(self.cur_frame, _PARTIAL, wall_s)])
+                else:
+                    self.ready.append((self.cur_frame, self.cur.copy(), wall_s))
+                    if len(self.ready) >= self.max_batch:
+                        self._flush_ready()
+                self.cur_frame += 1
+                self.cur_fill = 0
+                self.cur_partial = False
+        self.next_index = s0 + n
+        self._flush_ready()
+
+    def _gap(self, s0, wall_s):
+        """Samples ``next_index .. s0 - 1`` never arrived."""
+        lost = s0 - self.next_index
+        self.note(f"{lost} sample(s) lost ({lost / self.fs:.3f} s) before sample {s0}")
+        self._flush_ready()
+        rows = []
+        target = s0 // self.L
+        if target > self.cur_frame:
+            first_gap = self.cur_frame
+            if self.cur_fill:
+                rows.append(self._empty_row(self.cur_frame, _PARTIAL, wall_s))
+                first_gap += 1
+            rows.extend(self._empty_row(k, _GAP, wall_s) for k in range(first_gap, target))
+            if target > first_gap:
+                self.note(f"{target - first_gap} frame(s) without samples marked invalid "
+                          "(gap)")
+            self.cur_frame = target
+            self.cur_fill = 0
+            self.cur_partial = False
+        fill = s0 - target * self.L
+        if fill > self.cur_fill:
+            self.cur_partial = True  # the frame misses some of its samples
+        self.cur_fill = fill
+        self._emit(rows)
+
+    # -- analysis -----------------------------------------------------------------------------
+    def _flush_ready(self):
+        if not self.ready:
+            return
+        from .pipeline import analyse_frames
+
+        batch, self.ready = self.ready, []
+        idx = np.array([b[0] for b in batch], dtype=np.int64)
+        walls = [b[2] for b in batch]
+        frames = np.stack([b[1] for b in batch])
+        bad = np.zeros(len(batch), dtype=bool)
+        if frames.dtype.kind == "f":
+            bad = ~np.isfinite(frames).all(axis=1)
+        good = np.flatnonzero(~bad)
+        results = {}
+        if len(good):
+            # runs of consecutive good frames go through one analysis call each
+            res = analyse_frames(frames[good] if bad.any() else frames, self.fs, self.config,
+                                 band_hz=self.plan["band_hz"], hole_hz=self.plan["hole_hz"],
+                                 zero_hz=self.plan["shift_hz"] + self.plan["offset_hz"],
+                                 welch=self.welch, keep_psd=True,
+                                 spectrogram_bins=self.spec_bins, start_index=0)
+            res = dataclasses.replace(res, start_index=idx[good] * self.L)
+            t, dec = self.stepper.step(res)
+            for j, k in enumerate(good):
+                results[int(k)] = (t[j], dec, j, bool(np.isfinite(res.floor[j])))
+            if self.spec_bins and res.spectrogram is not None:
+                self.last_spectrogram = (t, res.spectrogram)
+                nb = res.spectrogram.shape[1]
+                self.spec_freqs_hz = (np.arange(nb) + 0.5) * (self.fs / 2) / nb
+        rows = []
+        for k in range(len(batch)):
+            if k not in results:
+                rows.append(self._empty_row(int(idx[k]), _BAD, walls[k]))
+                continue
+            t, dec, j, floor_ok = results[k]
+            rows.append(self._row(int(idx[k]), float(t), dec, j, floor_ok, walls[k],
+                                  self.n_rows + len(rows)))
+        self._emit(rows)
+
+    def _row(self, index, t, dec, j, floor_ok, wall_s, row_no):
+        from .pipeline import track_columns
+
+        valid = bool(dec.valid[j])
+        f_line = float(dec.f_hz[j])
+        sig_f = float(dec.sigma_f_hz[j])
+        width = float(dec.width_hz[j])
+        f_d = v = sig_v = math.nan
+        if valid:
+            hist = self._valid_hist + [(row_no, t, f_line, sig_f, width)]
+            arr = np.array([h[1:] for h in hist], dtype=np.float64)
+            fd_w, v_w, sv_w = track_columns(arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3],
+                                            np.ones(len(hist), bool), plan=self.plan,
+                                            frame_s=self.frame_s, tone=self.stepper.tone)
+            f_d, v, sig_v = float(fd_w[-1]), float(v_w[-1]), float(sv_w[-1])
+            if len(hist) >= 2:
+                self._revisions.append((hist[-2][0], float(sv_w[-2])))
+            self._valid_hist = hist[-2:]
+        status = _OK if valid else (_NO_LINE if floor_ok else _BAD)
+        due = math.nan
+        if self.wall0 is not None:
+            due = float(self.wall0) + (index + 1) * self.L / self.fs
+        return LiveRow(index=index, t=t, f_doppler_hz=f_d, velocity_mps=v,
+                       velocity_sigma_mps=sig_v, snr_db=float(dec.snr_db[j]), width_hz=width,
+                       detection=float(dec.detection[j]), valid=valid,
+                       source=int(dec.source[j]), status=status, received_wall_s=wall_s,
+                       due_wall_s=due)
+
+    def _empty_row(self, index, status, wall_s):
+        t = self.info.start_time_s + (index * self.L + 0.5 * self.L) / self.fs
+        due = math.nan if self.wall0 is None else float(self.wall0) + (index + 1) * self.frame_s
+        nan = math.nan
+        return LiveRow(index=index, t=t, f_doppler_hz=nan, velocity_mps=nan,
+                       velocity_sigma_mps=nan, snr_db=nan, width_hz=nan, detection=nan,
+                       valid=False, source=0, status=status, received_wall_s=wall_s,
+                       due_wall_s=due)
+
+
+    def _emit(self, rows):
+        if not rows:
+            return
+        if self._revisions and self.writer is not None:
+            for r, val in self._revisions:
+                self.writer.revise_sigma(r, val)
+        self._revisions = []
+        if self.writer is not None:
+            done = self.writer.append(rows)
+            self.latency_disk.extend(done - r.received_wall_s for r in rows)
+        self.n_rows += len(rows)
+        for r in rows:
+            self.counts[STATUS[r.status]] += 1
+        self.last_frame_wall = rows[-1].received_wall_s
+        for h in self.hooks:
+            h(rows, self)
+
+    def finish(self):
+        """Analyse what is complete; a trailing partial frame is reported, not analysed."""
+        self._flush_ready()
+        if self._revisions and self.writer is not None:
+            for r, val in self._revisions:
+                self.writer.revise_sigma(r, val)
+            self._revisions = []
+        if self.cur_fill:
+            self.note(f"{self.cur_fill} sample(s) of an incomplete last frame not analysed")
+
+
+# ---------------------------------------------------------------------------------------------
+class _Printer:
+    """Print one line per frame on ``out`` (JSON lines or text), flushed per line."""
+
+    def __init__(self, out, fmt):
+        self.out = out
+        self.fmt = fmt
+        self.latency = []
+
+    def __call__(self, rows, live):
+        lines = []
+        for r in rows:
+            if self.fmt == "jsonl":
+                lines.append(r.json())
+            else:
+                lines.append(r.text())
+        try:
+            for line in lines:
+                self.out.write(line + "\n")
+                self.out.flush()
+        except BrokenPipeError:
+            self.fmt = None
+            return
+        now = time.time()
+        self.latency.extend(now - r.received_wall_s for r in rows)
+
+
+def _percentiles(x):
+    if not len(x):
+        return math.nan, math.nan, math.nan
+    a = np.asarray(x)
+    return float(np.median(a)), float(np.percentile(a, 99)), float(a.max())
+
+
+def run_live(reader, config_for, *, output=None, force=False, fmt=None, out=None, hooks=(),
+             spectrogram_bins=0, extra_readers=(), on_event=None, note=None, source="stream"):
+    """Run the live path until the source ends or SIGINT/SIGTERM arrives.
+
+    Parameters
+    ----------
+    reader : ldvsig.stream.StreamReader
+        The started sample source.
+    config_for : callable
+        ``config_for(info) -> ProcessConfig`` once the stream's attributes are known
+        (the CLI fits the speed range to the sample rate there, as ``ldv process``).
+    output : str, optional
+        Track file (HDF5 SWMR).
+    force : bool
+        Replace an existing output.
+    fmt : {"jsonl", "text", None}
+        Lines on ``out`` (default stdout).
+    hooks : sequence of callables
+        Extra row hooks (``hook(rows, live)``), e.g. the navigator and the view; a hook
+        may have ``close()``.
+    spectrogram_bins : int
+        Spectrogram bins per frame kept for the hooks.
+    extra_readers : sequence of (StreamReader, callable)
+        Further sources (e.g. the IMU) and the handler of their events
+        (``handler(kind, payload)``), drained between sample blocks.
+    note : callable, optional
+        Where notes go (default: stderr, ``ldv live: ...``).
+    source : str
+        Name of the source for the track attributes.
+
+    Returns
+    -------
+    dict
+        Summary: ``frames``, ``counts`` (per status), ``samples``, ``latency_disk_s`` and
+        ``latency_stdout_s`` (median, p99, max), ``signal`` (the one that stopped it, or
+        None), ``live`` (the LiveTrack).
+    """
+    note = note or (lambda s: print(f"ldv live: {s}", file=sys.stderr, flush=True))
+    out = sys.stdout if out is None else out
+    stop = {"sig": None}
+
+    def on_signal(signum, frame):
+        stop["sig"] = signum
+
+    old = {}
+    for s in (signal.SIGINT, signal.SIGTERM):
+        try:
+            old[s] = signal.signal(s, on_signal)
+        except ValueError:  # not the main thread (library use): no handlers
+            pass
+    live = writer = live_meta = None
+    printer = _Printer(out, fmt) if fmt else None
+    error = None
+    try:
+        while stop["sig"] is None:
+            for rd, handler in extra_readers:
+                while True:
+                    try:
+                        ev = rd.events.get_nowait()
+                    except queue.Empty:
+                        break
+                    handler(ev[0], ev[1:])
+            try:
+                ev = reader.events.get(timeout=0.05)
+            except queue.Empty:
+                continue
+            kind = ev[0]
+            if kind == "note":
+                note(ev[1])
+            elif kind == "error":
+                error = ev[1]
+                break
+            elif kind == "end":
+                note(f"{ev[1]}")
+                break
+            elif kind == "meta":
+                if live is not None:
+                    m = ev[1]
+                    same = all(math.isclose(float(m.get(k) or 0.0),
+                                            float(live_meta.get(k) or 0.0), rel_tol=1e-12)
+                               for k in ("sample_rate_hz", "wavelength_m", "beam_angle_deg",
+                                         "frequency_shift_hz", "start_time_s"))
+                    if not same or m.get("dtype") != live_meta.get("dtype"):
+                        error = (f"{source}: the stream's attributes changed on reconnect "
+                                 f"({m}); stopping")
+                        break
+                    continue
+                live_meta = ev[1]
+                info = stream_info(live_meta, source=source)
+                cfg = config_for(info)
+                from .pipeline import _load_fftw_wisdom
+
+                _load_fftw_wisdom()
+                live = LiveTrack(live_meta, cfg, hooks=[], spectrogram_bins=spectrogram_bins,
+                                 source=source, note=note)
+                if output is not None:
+                    writer = LiveTrackWriter(output, attrs=live.attrs, force=force)
+                    live.writer = writer
+                live.hooks = ([printer] if printer else []) + list(hooks)
+                for h in hooks:
+                    if hasattr(h, "start"):
+                        h.start(live)
+            elif kind == "data":
+                if live is None:
+                    continue
+                live.feed(ev[1], ev[2], ev[3])
+                if on_event is not None:
+                    on_event(live)
+    except InputError:
+        raise
+    finally:
+        reader.stop()
+        for rd, _ in extra_readers:
+            rd.stop()
+        if live is not None:
+            try:
+                live.finish()
+            finally:
+                for h in hooks:
+                    if hasattr(h, "close"):
+                        h.close()
+                if writer is not None:
+                    writer.close()
+        for s, h in old.items():
+            signal.signal(s, h)
+    if error is not None and live is None:
+        raise InputError(error)
+    if error is not None:
+        note(error)
+    return {"frames": 0 if live is None else live.n_rows,
+            "counts": {} if live is None else live.counts,
+            "samples": 0 if live is None else live.n_samples,
+            "latency_disk_s": _percentiles([] if live is None else live.latency_disk),
+            "latency_stdout_s": _percentiles(printer.latency if printer else []),
+            "signal": stop["sig"], "error": error, "live": live}
