@@ -134,6 +134,17 @@ def stream_info(meta, *, source="stream"):
 
 
 # ---------------------------------------------------------------------------------------------
+def _put(ds, n0, arr):
+    """Write ``arr`` at rows ``n0..`` of a 1-D dataset (h5py's low-level calls: the
+    high-level ``ds[a:b] = x`` costs ~0.3 ms of selection parsing per dataset)."""
+    from h5py import h5s
+
+    arr = np.ascontiguousarray(arr, dtype=ds.dtype)
+    fspace = ds.id.get_space()
+    fspace.select_hyperslab((int(n0),), (len(arr),))
+    ds.id.write(h5s.create_simple((len(arr),)), fspace, arr)
+
+
 class LiveTrackWriter:
     """The track file of a live run: HDF5 in SWMR mode, readable while it grows.
 
@@ -197,18 +208,18 @@ class LiveTrackWriter:
         cols["source"] = np.array([r.source for r in rows], dtype=np.int8)
         cols["status"] = np.array([r.status for r in rows], dtype=np.int8)
         for name, ds in self.ds.items():
-            ds.resize((n1,))
+            ds.id.set_extent((n1,))
             if name in cols:
-                ds[n0:n1] = cols[name]
+                _put(ds, n0, cols[name])
         self.n = n1
         self.f.flush()
         now = time.time()
-        self.ds["written_wall_s"][n0:n1] = now  # visible with the next flush
+        _put(self.ds["written_wall_s"], n0, np.full(m, now))  # visible with the next flush
         return now
 
     def revise_sigma(self, row, value):
         """Replace ``velocity_sigma_mps`` of an earlier row (flushed with the next append)."""
-        self.ds["velocity_sigma_mps"][row] = value
+        _put(self.ds["velocity_sigma_mps"], row, np.array([value], dtype=np.float64))
 
     def close(self):
         if self.f is not None:
@@ -432,8 +443,12 @@ class LiveTrack:
     def _emit(self, rows):
         if not rows:
             return
-        if self._revisions and self.writer is not None:
-            for r, val in self._revisions:
+        rows = list(rows)
+        for r, val in self._revisions:
+            if r >= self.n_rows:   # a row of this batch: revise it before it is written
+                j = r - self.n_rows
+                rows[j] = dataclasses.replace(rows[j], velocity_sigma_mps=val)
+            elif self.writer is not None:
                 self.writer.revise_sigma(r, val)
         self._revisions = []
         if self.writer is not None:

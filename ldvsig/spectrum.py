@@ -22,6 +22,7 @@ ENBW definition): ``spectrum = density * ENBW``.
 
 from __future__ import annotations
 
+import functools
 import importlib.util
 import threading
 
@@ -440,6 +441,16 @@ def median_bias(n_averages):
     return float(out) if out.ndim == 0 else out
 
 
+@functools.lru_cache(maxsize=64)
+def _trim_constants(k, clip, no_k):
+    """Clip level, truncated-gamma mean ratio and median bias of :func:`_trimmed_floor`
+    (cached: the special functions cost more than the floor of one small block)."""
+    if clip is None:
+        clip = scipy.special.gammaincinv(k, 0.999) / k
+    frac = scipy.special.gammainc(k + 1, clip * k) / scipy.special.gammainc(k, clip * k)
+    return float(clip), float(frac), median_bias(None if no_k else k)
+
+
 def _trimmed_floor(sel, *, n_averages=None, clip=None):
     """The ``"trimmed"`` floor of :func:`noise_floor` over the last axis of ``sel``.
 
@@ -449,10 +460,9 @@ def _trimmed_floor(sel, *, n_averages=None, clip=None):
     incomplete gamma function).
     """
     k = 1e6 if n_averages is None or not np.isfinite(n_averages) else float(n_averages)
-    if clip is None:
-        clip = scipy.special.gammaincinv(k, 0.999) / k
-    frac = scipy.special.gammainc(k + 1, clip * k) / scipy.special.gammainc(k, clip * k)
-    med = np.median(sel, axis=-1) / median_bias(n_averages)
+    clip, frac, bias = _trim_constants(k, None if clip is None else float(clip),
+                                       n_averages is None)
+    med = np.median(sel, axis=-1) / bias
     est = med
     for _ in range(2):  # re-clip about the improved level
         keep = sel <= clip * est[..., None]
