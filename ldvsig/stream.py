@@ -120,7 +120,7 @@ class _FdConn:
 class _Source:
     """Opens connections to one source; ``reconnect`` says whether it can do so again."""
 
-    def __init__(self, url, *, follow=False):
+    def __init__(self, url, *, follow=False, reconnect=None):
         self.url = url
         self.follow = follow
         self.kind = None
@@ -145,12 +145,13 @@ class _Source:
             mode = p.stat().st_mode
             if stat.S_ISFIFO(mode):
                 self.kind = "fifo"
-                self.reconnect = True
             elif stat.S_ISREG(mode):
                 self.kind = "file"
             else:
                 raise InputError("not a file, named pipe, '-' or tcp://HOST:PORT",
                                  path=url, field="--input")
+        if reconnect is not None and self.kind in ("tcp", "fifo"):
+            self.reconnect = bool(reconnect)
 
     def open(self, stop, note):
         """A new connection (retrying TCP until ``stop`` is set); None if stopped."""
@@ -201,12 +202,15 @@ class StreamReader(threading.Thread):
         Keep reading a regular file as it grows (end only on ``stop()``).
     idle_exit_s : float or None
         End the stream after this long without data, s (None: never).
+    reconnect : bool or None
+        After the source closes, connect again (TCP) or wait for the next writer (named
+        pipe); None: yes for TCP, no for a pipe.
     chunk_bytes : int
         Largest read, bytes.
     """
 
     def __init__(self, url, meta=None, *, kind="ldv", stall_s=1.0, follow=False,
-                 idle_exit_s=None, chunk_bytes=1 << 20):
+                 idle_exit_s=None, reconnect=None, chunk_bytes=1 << 20):
         super().__init__(daemon=True, name=f"ldv-reader-{kind}")
         self.url = str(url)
         self.flags = dict(meta or {})
@@ -218,7 +222,7 @@ class StreamReader(threading.Thread):
         self._stop = threading.Event()
         self.n_bytes = 0
         self.h5 = self.url.endswith((".h5", ".hdf5")) and kind == "ldv"
-        self.src = None if self.h5 else _Source(self.url, follow=follow)
+        self.src = None if self.h5 else _Source(self.url, follow=follow, reconnect=reconnect)
         if self.h5 and not Path(self.url).exists():
             raise InputError("no such file", path=self.url, field="--input")
 

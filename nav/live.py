@@ -351,6 +351,7 @@ class LiveNavHook:
         self.latency = []
         self.filter_s = []
         self._imu_meta = None
+        self.view_rows = None       # a live view sets a list here and takes the rows
 
     @classmethod
     def from_args(cls, args, note=None):
@@ -432,6 +433,8 @@ class LiveNavHook:
         if not rows:
             return
         now = self.writer.append(rows) if self.writer is not None else time.time()
+        if self.view_rows is not None:
+            self.view_rows.extend(rows)
         self.latency.extend(now - r[10] for r in rows if math.isfinite(r[10]))
 
     def close(self):

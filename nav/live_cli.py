@@ -7,6 +7,7 @@ forward SINS/LDV filter beside the track (:mod:`nav.live`); the signal part is
 
 from __future__ import annotations
 
+import argparse
 import sys
 
 from ldvsig.errors import InputError
@@ -62,6 +63,9 @@ def _register_live(sub):
     r.add_argument("--idle-exit", type=float, default=None,
                    help="stop after this long without data, s (default: never)")
     r.add_argument("--follow", action="store_true", help="keep reading a file as it grows")
+    r.add_argument("--reconnect", action=argparse.BooleanOptionalAction, default=None,
+                   help="when the source closes, connect again (TCP) or wait for the next "
+                   "writer (named pipe) (default: yes for TCP, no for a pipe)")
     pr = p.add_argument_group("processing (as ldv process)")
     pr.add_argument("--rate", type=float, default=50.0, help="output rate, Hz (default 50)")
     pr.add_argument("--estimator", default="moment", choices=SPECKLE_ESTIMATORS + TONE_ESTIMATORS)
@@ -162,7 +166,7 @@ def _cmd_live(args):
                         nav=nav_hook)
         hooks.append(view)
     reader = open_source(args.input, meta, stall_s=args.stall, follow=args.follow,
-                         idle_exit_s=args.idle_exit)
+                         idle_exit_s=args.idle_exit, reconnect=args.reconnect)
     fmt = "jsonl" if args.jsonl else ("text" if args.text else None)
     summary = run_live(reader, config_for, output=args.output, force=args.force, fmt=fmt,
                        hooks=hooks, spectrogram_bins=256 if view is not None else 0,
