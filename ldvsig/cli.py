@@ -73,9 +73,10 @@ def _register_process(sub):
     p.add_argument("capture", nargs="+", help="capture file(s): .h5, .sigmf-meta or .npy")
     p.add_argument("-o", "--output", required=True, help="track file to write (HDF5)")
     p.add_argument("--rate", type=float, default=50.0, help="output rate, Hz (default 50)")
-    p.add_argument("--estimator", default="moment",
+    p.add_argument("--estimator", default="whittle",
                    choices=SPECKLE_ESTIMATORS + TONE_ESTIMATORS,
-                   help="line estimator (default moment; tone interpolators for bench tones)")
+                   help="line estimator (default whittle, the maximum-likelihood line fit; "
+                   "tone interpolators for bench tones)")
     p.add_argument("--max-speed", type=float, default=None,
                    help="max speed, m/s (default 40, or less if the sample rate cannot hold "
                    "it: the highest speed below Nyquist)")
@@ -106,6 +107,7 @@ def _cmd_process(args):
     from pathlib import Path
 
     import h5py
+    import numpy as np
 
     from .atomic import atomic_path
     from .ldv_params import load_calibration
@@ -153,9 +155,20 @@ def _cmd_process(args):
         g = write_track(f, track)
         g.create_dataset("detection", data=diag["detection"])
         g.create_dataset("source", data=diag["source"])
+        r = g.create_dataset("reason", data=diag["reason"].astype(np.uint8))
+        r.attrs["codes"] = track.attrs["reason_codes"]
     n = len(track)
+    from .tracking import REASONS
+
+    codes, counts = np.unique(diag["reason"], return_counts=True)
+    why = ", ".join(f"{REASONS.get(int(c), c)} {k}" for c, k in zip(codes, counts, strict=True)
+                    if c)
+    spurs = track.attrs.get("spurs_hz", ())
     print(f"{args.output}: {n} frames, {int(track.valid.sum())} valid "
-          f"({100.0 * track.valid.mean() if n else 0.0:.1f} %)", file=sys.stderr)
+          f"({100.0 * track.valid.mean() if n else 0.0:.1f} %)"
+          + (f"; invalid: {why}" if why else "")
+          + (f"; spurs masked at {', '.join(f'{f:.6g}' for f in spurs)} Hz" if len(spurs)
+             else ""), file=sys.stderr)
 
 
 # --- ldv simulate capture --------------------------------------------------------------------
@@ -202,6 +215,9 @@ def _register_simulate_capture(simulate):
     p.add_argument("--signal-rms", type=float, default=None,
                    help="signal rms, V (default: total rms at full scale / 8)")
     p.add_argument("--float32", action="store_true", help="store float32 volts, not int16")
+    p.add_argument("--spur", action="append", default=[], metavar="FREQ:DB",
+                   help="add a fixed front-end tone at FREQ Hz, DB over the speckle signal "
+                   "power (repeatable; e.g. the AO leak 40e6:20, a supply tone 3e6:10)")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--start-time", type=float, default=0.0,
                    help="time of the first sample in the drive's time base, s")
@@ -210,7 +226,7 @@ def _register_simulate_capture(simulate):
 
 
 def _simulate_capture(args):
-    from .simulate import speed_profile_from_spec, write_simulated_capture
+    from .simulate import parse_spur, speed_profile_from_spec, write_simulated_capture
 
     if args.speed_profile is not None:
         speed = speed_profile_from_spec(args.speed_profile)
@@ -233,7 +249,7 @@ def _simulate_capture(args):
         flicker_corner_hz=args.flicker_corner, full_scale_v=args.full_scale,
         signal_rms_v=args.signal_rms, quantize=not args.float32, seed=args.seed,
         start_time_s=args.start_time, truth_rate_hz=args.truth_rate,
-        progress=sys.stderr.isatty())
+        spurs=[parse_spur(s) for s in args.spur], progress=sys.stderr.isatty())
     fd = truth.f_doppler_hz
     print(f"wrote {info.path} ({info.format}, {info.n_samples} samples at "
           f"{info.sample_rate_hz:g} Hz, {info.duration_s:g} s); Doppler "

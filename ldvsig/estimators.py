@@ -44,7 +44,8 @@ import scipy.special
 from . import _kernels
 from .errors import InputError
 
-__all__ = ["LineEstimate", "estimate_line", "estimate_tone", "tone_crb_hz",
+__all__ = ["LineEstimate", "estimate_line", "estimate_tone", "tone_crb_hz", "tone_sigma_hz",
+           "tone_speckle_sigma_hz", "TONE_EFFICIENCY",
            "centroid_limit_hz", "centroid_limit", "speckle_crb_hz", "chirp_sigma_hz",
            "ESTIMATORS",
            "SPECKLE_ESTIMATORS", "TONE_ESTIMATORS"]
@@ -303,7 +304,7 @@ def _window_sums(q, cs, kl, kh, wl, wh):
 
 def estimate_line(freqs_hz, psd, *, floor, method="moment", band=None, n_averages=None,
                   bin_correlation=35.0 / 18.0, kernel_var_hz2=None, halfwidth=3.0,
-                  smooth_bins=5, n_iter=None, min_significance=5.0, init=None):
+                  smooth_bins=5, n_iter=None, min_significance=5.0, init=None, mask=None):
     """Estimate a speckle (Gaussian) Doppler line on averaged periodograms.
 
     Parameters
@@ -338,6 +339,11 @@ def estimate_line(freqs_hz, psd, *, floor, method="moment", band=None, n_average
         deviations of its noise.
     init : LineEstimate, optional
         Starting point for "whittle" (default: the moment estimate).
+    mask : array_like of bool, shape (nbins,), optional
+        Bins to use (False: left out, e.g. a spur's leakage, see
+        :func:`ldvsig.spurs.mask_bins`): the moment estimator sees them linearly
+        interpolated from their neighbours, the Whittle fit leaves them out of its
+        likelihood (the maximum-likelihood estimate from the remaining bins).
 
     Returns
     -------
@@ -361,6 +367,15 @@ def estimate_line(freqs_hz, psd, *, floor, method="moment", band=None, n_average
         raise InputError("need at least 8 bins", field="freqs_hz", value=freqs.shape[0])
     lead = p.shape[:-1]
     p2 = p.reshape(-1, p.shape[-1]).astype(np.float64)
+    keep = None
+    if mask is not None:
+        keep = np.asarray(mask, dtype=bool)
+        if keep.shape != freqs.shape:
+            raise InputError(f"mask must have {freqs.shape[0]} bins", field="mask",
+                             value=keep.shape)
+        from .spurs import fill_masked
+
+        p2 = fill_masked(p2, keep)
     fl = np.broadcast_to(np.asarray(floor, dtype=float), lead).reshape(-1)
     lo, hi, usable = _prep_band(freqs, band, lead)
     lo, hi, usable = lo.reshape(-1), hi.reshape(-1), usable.reshape(-1)
@@ -375,7 +390,7 @@ def estimate_line(freqs_hz, psd, *, floor, method="moment", band=None, n_average
             s0 = np.sqrt(np.asarray(init.width_hz, float).reshape(-1) ** 2 / df ** 2 + kv)
             res = dict(res, mu=mu0, s_obs=s0)
         res = _whittle(p2, fl, lo, hi, kv, res, n_averages, bin_correlation,
-                       12 if n_iter is None else int(n_iter))
+                       12 if n_iter is None else int(n_iter), keep=keep)
     mu, s_obs = res["mu"], res["s_obs"]
     width = np.sqrt(np.maximum(s_obs ** 2 - kv, 0.0)) * df
     peak = res["peak"]
@@ -468,7 +483,7 @@ def _moment(p, fl, lo, hi, kv, halfwidth, smooth_bins, n_averages, bin_corr, n_i
             "ok": ok, "n_iter": np.full(nf, n_iter)}
 
 
-def _whittle(p, fl, lo, hi, kv, start, n_averages, bin_corr, n_iter, span=6.0):
+def _whittle(p, fl, lo, hi, kv, start, n_averages, bin_corr, n_iter, span=6.0, keep=None):
     """Fisher scoring of the gamma (Whittle) likelihood on a local band per frame."""
     nf, nb = p.shape
     mu = start["mu"].copy()
@@ -482,6 +497,8 @@ def _whittle(p, fl, lo, hi, kv, start, n_averages, bin_corr, n_iter, span=6.0):
     kidx = np.rint(mu).astype(int)[:, None] + off
     mask = (np.abs(off) <= hw[:, None]) & (kidx >= lo[:, None]) & (kidx <= hi[:, None])
     kidx = np.clip(kidx, 0, nb - 1)
+    if keep is not None:
+        mask &= keep[kidx]
     P = np.take_along_axis(p, kidx, axis=1)
     kf = kidx.astype(float)
     theta = np.stack([mu, np.log(s), np.log(A), np.log(N)], axis=1)
@@ -679,7 +696,9 @@ def estimate_tone(x, fs, *, method, band=None, window=None, n_iter=2):
     LineEstimate
         ``f_hz``; ``snr_db`` = eta = A^2 / (2 sigma^2) estimated from the tone's
         amplitude and the residual; ``sigma_f_hz`` = :func:`tone_crb_hz` at that
-        eta; ``power`` = A^2 / 2 (V^2); ``floor`` = 2 sigma^2 / fs (V^2/Hz);
+        eta, scaled by the method's efficiency (:func:`tone_sigma_hz`; on a speckle
+        line use :func:`tone_speckle_sigma_hz`); ``power`` = A^2 / 2 (V^2);
+        ``floor`` = 2 sigma^2 / fs (V^2/Hz);
         ``width_hz`` = 0.
     """
     if method not in TONE_ESTIMATORS:
@@ -703,8 +722,11 @@ def estimate_tone(x, fs, *, method, band=None, window=None, n_iter=2):
         w = get_window(window, n, fftbins=True)
     else:
         w = None
-    # a rectangular DFT's offset only touches bin 0; a window spreads it, so remove it first
-    xw = ((x2 - x2.mean(axis=1, keepdims=True)) * w).astype(x2.dtype) if w is not None else x2
+    # remove the mean: a window spreads an offset over the low bins, and even without
+    # one the offset leaks into the Aboutanios-Mulgrew half-bin coefficients (DTFT at
+    # fractional bins sees the DC term's Dirichlet tail)
+    xc = x2 - x2.mean(axis=1, keepdims=True, dtype=np.float64).astype(x2.dtype)
+    xw = (xc * w).astype(x2.dtype) if w is not None else xc
     import scipy.fft  # lazy: only the tone estimators use it (~0.15 s to import)
 
     X = scipy.fft.rfft(xw, axis=-1).astype(np.complex128)
@@ -754,8 +776,8 @@ def estimate_tone(x, fs, *, method, band=None, window=None, n_iter=2):
     # for a real tone, no image or leakage error), residual variance with 3 dof used
     # (at an A-M-refined frequency, so a method's bias does not pose as noise)
     refine = {"aboutanios": 0, "parabolic": 2, "gaussian": 2}.get(method, 1)
-    kap_fit = _am_iterate(x2, kap, refine) if refine else kap
-    power, sig2 = _tone_fit(x2, kap_fit)
+    kap_fit = _am_iterate(xc, kap, refine) if refine else kap
+    power, sig2 = _tone_fit(xc, kap_fit)
     eta = power / sig2
     ok = usable & np.isfinite(f_hz) & (eta > 0) & (k > 0) & (k < nb - 1)
 
@@ -763,5 +785,97 @@ def estimate_tone(x, fs, *, method, band=None, window=None, n_iter=2):
         return np.asarray(v).reshape(lead)
 
     return LineEstimate(f_hz=r(f_hz), width_hz=r(np.zeros(nf)), snr_db=r(10 * np.log10(eta)),
-                        sigma_f_hz=r(tone_crb_hz(eta, n, fs)), power=r(power), ok=r(ok),
-                        floor=r(2 * sig2 / fs), n_iter=r(it), method=method)
+                        sigma_f_hz=r(tone_sigma_hz(eta, n, fs, method=method)), power=r(power),
+                        ok=r(ok), floor=r(2 * sig2 / fs), n_iter=r(it), method=method)
+
+
+#: Tone interpolators' efficiency: (RMS error / CRB at low and moderate SNR, rms bias
+#: floor in bins), measured by ``benchmarks/tone_crb.py`` (N = 1024, uniform offsets,
+#: eta 0..30 dB): parabolic and Gaussian interpolation on the Hann DFT are biased by a
+#: fraction of a bin that dominates above ~10 dB; the three-bin estimators of the
+#: rectangular DFT are unbiased to first order.
+TONE_EFFICIENCY = {"parabolic": (2.86, 0.037), "gaussian": (1.97, 0.011),
+                   "jacobsen": (1.58, 0.0), "candan": (1.58, 0.0), "quinn2": (1.2, 0.0),
+                   "macleod": (1.2, 0.0), "aboutanios": (1.04, 0.0)}
+
+
+def tone_sigma_hz(snr_linear_eta, n, fs, *, method):
+    """Honest 1-sigma frequency error of a tone interpolator on a tone in white noise, Hz.
+
+    ``sigma^2 = (e CRB)^2 + (b fs / n)^2`` with the method's efficiency ``e`` and
+    bias floor ``b`` (bins) of :data:`TONE_EFFICIENCY` and the Rife-Boorstyn bound
+    :func:`tone_crb_hz`.
+
+    Parameters
+    ----------
+    snr_linear_eta : float or array_like
+        eta = A^2 / (2 sigma^2), linear.
+    n : int
+        Samples.
+    fs : float
+        Sample rate, Hz.
+    method : str
+        One of :data:`TONE_ESTIMATORS`.
+    """
+    e, b = TONE_EFFICIENCY[method]
+    crb = tone_crb_hz(snr_linear_eta, n, fs)
+    return np.sqrt((e * crb) ** 2 + (b * fs / n) ** 2)
+
+
+def _argmax_spread_table():
+    """std(argmax) / sigma of a Gaussian speckle line's single periodogram (Monte Carlo).
+
+    Bins ``P_k = (r exp(-u_k^2 / 2) + 1) E_k`` with ``E_k`` unit exponentials (the
+    periodogram of a Gaussian process, Percival & Walden 1993), ``u_k = k / (sigma T)``
+    over +-6 sigma: the peak a tone interpolator finds on a speckle line wanders over
+    the line.  Fixed seed; table over cells per frame ``N = 2 sqrt(pi) sigma T`` and the
+    peak density over the floor ``r``.
+    """
+    rng = np.random.default_rng(12)
+    bps = np.array([1.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0])
+    rr = np.array([0.3, 1.0, 3.0, 10.0, 100.0, 1e4])
+    tab = np.empty((len(bps), len(rr)))
+    for i, b in enumerate(bps):
+        u = np.arange(-int(6 * b), int(6 * b) + 1) / b
+        trials = 300 if b < 1000 else 120
+        e = rng.exponential(size=(trials, len(u)))
+        for j, r in enumerate(rr):
+            k = np.argmax((r * np.exp(-u ** 2 / 2) + 1) * e, axis=1)
+            tab[i, j] = np.std(u[k])
+    return np.log(2 * np.sqrt(np.pi) * bps), np.log(rr), tab
+
+
+_SPREAD = None
+
+
+def tone_speckle_sigma_hz(width_hz, T_s, snr_peak):
+    """1-sigma error of a tone interpolator on a speckle line of rms width ``width_hz``, Hz.
+
+    A tone interpolator refines the largest bin of one frame's DFT; on a speckle
+    line that bin lies anywhere on the line (each bin an exponential variate), so
+    the error scales with the line width, not the tone bound: about
+    ``1.04 sigma / sqrt(ln N)`` at high SNR for ``N = 2 sqrt(pi) sigma T`` speckle
+    cells per frame, more at low peak SNR (a Monte-Carlo table,
+    :func:`_argmax_spread_table`, interpolated in ``ln N`` and ``ln r``).
+
+    Parameters
+    ----------
+    width_hz : float or array_like
+        Line rms width (kernel removed), Hz.
+    T_s : float
+        Frame length, s.
+    snr_peak : float or array_like
+        Peak line density over the floor, linear.
+    """
+    global _SPREAD  # a lazily filled constant table (deterministic), not mutable state
+    if _SPREAD is None:
+        _SPREAD = _argmax_spread_table()
+    ln_n, ln_r, tab = _SPREAD
+    from scipy.interpolate import RegularGridInterpolator
+
+    w = np.asarray(width_hz, dtype=float)
+    x = np.clip(np.log(np.maximum(2 * np.sqrt(np.pi) * w * T_s, 1e-9)), ln_n[0], ln_n[-1])
+    y = np.clip(np.log(np.maximum(np.asarray(snr_peak, dtype=float), 1e-9)), ln_r[0], ln_r[-1])
+    x, y = np.broadcast_arrays(x, y)
+    f = RegularGridInterpolator((ln_n, ln_r), tab)(np.stack([x.ravel(), y.ravel()], -1))
+    return (f.reshape(x.shape) * w)[()]

@@ -53,11 +53,22 @@ import numpy as np
 from .errors import InputError
 from .ldv_params import Calibration, nominal_scale_factor
 from .track import Track
-from .tracking import FrameCandidates, FrequencyTracker
+from .tracking import (
+    REASON_CLIPPED,
+    REASON_CONSTANT,
+    REASON_DROPOUT,
+    REASON_INTERFERENCE,
+    REASON_NONFINITE,
+    REASON_SPUR,
+    REASON_VALID,
+    FrameCandidates,
+    FrequencyTracker,
+    reason_table,
+)
 
 __all__ = ["LINE_EDGE_SIGMAS", "ProcessConfig", "FrameResults", "analyse_frames", "doppler_band",
            "auto_nperseg", "window_samples", "plan_capture", "alias_speed_mps", "fit_max_speed",
-           "add_chirp_sigma_hz", "floor_profile", "process_capture",
+           "add_chirp_sigma_hz", "floor_profile", "process_capture", "frame_checks",
            "SPECKLE_ESTIMATORS", "TONE_ESTIMATORS"]
 
 SPECKLE_ESTIMATORS = ("moment", "whittle")
@@ -74,8 +85,9 @@ class ProcessConfig:
     rate_hz : float
         Output frame rate, Hz (frame length ``round(fs / rate_hz)`` samples).
     estimator : str
-        Line estimator: ``"moment"`` (noise-corrected spectral moment, default),
-        ``"whittle"`` (maximum-likelihood line + floor fit) or a tone
+        Line estimator: ``"whittle"`` (maximum-likelihood line + floor fit, default:
+        the smallest error measured, see ``benchmarks/speckle_accuracy.py``),
+        ``"moment"`` (noise-corrected spectral moment) or a tone
         interpolator (``"parabolic"``, ``"gaussian"``, ``"jacobsen"``, ``"quinn2"``,
         ``"macleod"``, ``"candan"``, ``"aboutanios"``).
     nperseg : int or None
@@ -129,10 +141,18 @@ class ProcessConfig:
         Streaming chunk length, s (whole frames).
     calibration : Calibration or None
         Calibrated scale factor / scale error / frequency offset.
+    detect_spurs : bool
+        Find stationary narrow lines (spurs) in every block and mask them
+        (:mod:`ldvsig.spurs`).
+    clip_fraction, burst_ratio : float
+        Bad-frame tests of :func:`frame_checks` (samples at a rail; burst amplitude).
+    confirm_m, confirm_n : int
+        A new track is valid once ``confirm_m`` of its first ``confirm_n`` frames hold
+        the line inside the gate (M-of-N confirmation).
     """
 
     rate_hz: float = 50.0
-    estimator: str = "moment"
+    estimator: str = "whittle"
     nperseg: int | None = None
     overlap: float | None = None
     window: str | tuple | None = None
@@ -154,6 +174,11 @@ class ProcessConfig:
     threads: int = 1
     chunk_s: float = 0.5
     calibration: Calibration | None = None
+    detect_spurs: bool = True
+    clip_fraction: float = 1e-3
+    burst_ratio: float = 5.0
+    confirm_m: int = 3
+    confirm_n: int = 4
 
     def __post_init__(self):
         def bad(field, msg):
@@ -186,6 +211,14 @@ class ProcessConfig:
             bad("threads", "must be at least 1")
         if int(self.reacquire_after) < 1:
             bad("reacquire_after", "must be at least 1")
+        if not 0 < self.clip_fraction < 1:
+            bad("clip_fraction", "must be in (0, 1)")
+        if not (np.isfinite(self.burst_ratio) and self.burst_ratio > 1):
+            bad("burst_ratio", "must exceed 1")
+        if int(self.confirm_m) < 1:
+            bad("confirm_m", "must be at least 1")
+        if int(self.confirm_n) < int(self.confirm_m):
+            bad("confirm_n", f"must be at least confirm_m={self.confirm_m}")
 
     def welch_window(self):
         """The Welch window and overlap fraction used: ``(window, overlap)``.
@@ -244,6 +277,13 @@ class FrameResults:
         with ``psd``.
     band_start : int
         First bin of the searched band.
+    reason : ndarray of uint8 or None
+        Sample-level reason code per frame (0 = samples fine; :func:`frame_checks`).
+    spurs : tuple of ldvsig.spurs.Spur
+        Spurs masked in this block.
+    keep : ndarray of bool, shape (nbins,) or None
+        Welch bins used (False: masked around a spur; ``psd`` holds them
+        interpolated).
     """
 
     start_index: np.ndarray
@@ -263,6 +303,9 @@ class FrameResults:
     n_averages: float
     floor_profile: np.ndarray | None = None
     band_start: int = 0
+    reason: np.ndarray | None = None
+    spurs: tuple = ()
+    keep: np.ndarray | None = None
 
     def __len__(self):
         return len(self.start_index)
@@ -350,12 +393,82 @@ def _estimate_band(band_hz, fs, config):
     return (max(lo * (1 - m), 0.0), min(hi * (1 + m), 0.999 * fs / 2))
 
 
-def _line(freqs, psd, floor, bands, config, lkw):
+def _line(freqs, psd, floor, bands, config, lkw, mask=None, method=None):
     """Line estimates of PSD rows ``psd`` (n, nbins) in per-row ``bands`` (n, 2), Hz."""
     from .estimators import estimate_line
 
-    return estimate_line(freqs, psd, floor=floor, method=config.estimator, band=bands,
-                         halfwidth=config.line_sigmas, **lkw)
+    return estimate_line(freqs, psd, floor=floor, method=method or config.estimator,
+                         band=bands, halfwidth=config.line_sigmas, mask=mask, **lkw)
+
+
+def frame_checks(frames, *, n_sub=64, clip_fraction=1e-3, burst_ratio=5.0):
+    """Sample-level reason codes of bad frames (0 = fine; :data:`ldvsig.tracking.REASONS`).
+
+    Each frame is cut into ``n_sub`` sub-blocks; from their minima and maxima:
+
+    * ``REASON_NONFINITE``: NaN or infinite samples (float captures);
+    * ``REASON_CONSTANT``: all samples equal (an all-zero or stuck frame);
+    * ``REASON_CLIPPED``: at least ``clip_fraction`` of the samples (and 8) sit at the
+      frame's largest or smallest value, and more than 4 times as many as at the next
+      value inward -- the histogram piles up at the rail, where an unclipped signal's
+      tail thins out (works for any ADC width and for float captures);
+    * ``REASON_DROPOUT``: a sub-block is constant while the frame is not (lost samples);
+    * ``REASON_INTERFERENCE``: a sub-block's peak-to-peak exceeds ``burst_ratio`` times
+      the 75th percentile of the frame's sub-blocks (a short burst far above the
+      signal and noise; speckle fades change the sub-block amplitude by much less).
+
+    Parameters
+    ----------
+    frames : ndarray, shape (nframes, frame_len)
+        Samples (ADC counts or V).
+    n_sub : int
+        Sub-blocks per frame.
+    clip_fraction : float
+        Fraction of samples at a rail that makes a frame clipped.
+    burst_ratio : float
+        Sub-block peak-to-peak over the frame's 75th percentile that makes a burst.
+
+    Returns
+    -------
+    ndarray of uint8, shape (nframes,)
+    """
+    x = np.asarray(frames)
+    nfr, n = x.shape
+    reason = np.zeros(nfr, dtype=np.uint8)
+    if x.dtype.kind == "f":
+        fin = np.isfinite(x).all(axis=1)
+        if not fin.all():
+            reason[~fin] = REASON_NONFINITE
+            x = np.where(fin[:, None], x, 0).astype(x.dtype)
+    n_sub = max(1, min(int(n_sub), n // 16))
+    L = n // n_sub
+    r = x[:, : n_sub * L].reshape(nfr, n_sub, L)
+    mn = r.min(axis=2)
+    mx = r.max(axis=2)
+    fmn = mn.min(axis=1)
+    fmx = mx.max(axis=1)
+    const = fmx == fmn
+    ptp = mx.astype(np.float64) - mn.astype(np.float64)
+    ref = np.percentile(ptp, 75, axis=1)
+    burst = ptp.max(axis=1) > burst_ratio * ref
+    dropout = (ptp == 0).any(axis=1) & ~const
+    need = max(8, int(clip_fraction * n))
+    clipped = np.zeros(nfr, dtype=bool)
+    for k in np.flatnonzero(~const & (reason == 0)):
+        row = x[k]
+        for rail, inward in ((fmx[k], np.less), (fmn[k], np.greater)):
+            c = int(np.count_nonzero(row == rail))
+            if c < need:
+                continue
+            rest = row[inward(row, rail)]
+            nxt = rest.max() if inward is np.less else rest.min()
+            if c > 4 * int(np.count_nonzero(row == nxt)):
+                clipped[k] = True
+                break
+    for code, hit in ((REASON_INTERFERENCE, burst), (REASON_DROPOUT, dropout),
+                      (REASON_CLIPPED, clipped), (REASON_CONSTANT, const)):
+        reason[hit & ((reason == 0) | (code == REASON_CONSTANT))] = code
+    return reason
 
 
 def _detections(f_hz, width_hz, freqs, psd, floor, k_eff, bin_corr, profile=None):
@@ -466,7 +579,7 @@ def floor_profile(psd, freqs_hz, *, keep=None, n_averages=None, rel=0.1, min_bin
 
 
 def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, welch=None,
-                   keep_psd=False, spectrogram_bins=0, start_index=0):
+                   keep_psd=False, spectrogram_bins=0, start_index=0, spurs=None):
     """Analyse a block of whole frames: Welch PSD, noise floor, full-band line candidate.
 
     A pure function of the samples (no state), so blocks can be analysed in
@@ -498,10 +611,22 @@ def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, wel
         If > 0, also return the PSD averaged into this many frequency bins.
     start_index : int
         Sample index of the block's first sample (recorded per frame).
+    spurs : sequence of ldvsig.spurs.Spur, optional
+        Spurs known from earlier blocks, masked besides those this block finds
+        (``config.detect_spurs``: stationary narrow lines in the whole-frame
+        periodograms of three probe frames, :mod:`ldvsig.spurs`).
 
     Returns
     -------
     FrameResults
+        With ``reason`` (per frame: 0, or the sample-level reason code of
+        :func:`frame_checks`), ``spurs`` (the spurs masked) and ``keep`` (the Welch
+        bins used).
+
+    Notes
+    -----
+    Bad frames (constant, non-finite, clipped, partly constant, interference
+    bursts) never raise: they get their reason code and no line (``ok`` False).
     """
     x = np.asarray(block)
     frame_len = int(round(fs / config.rate_hz))
@@ -517,6 +642,10 @@ def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, wel
     nfr, frame_len = x.shape
     if welch is None:
         welch = _welch(fs, config, frame_len, band_hz)
+    reason = frame_checks(x, clip_fraction=config.clip_fraction,
+                          burst_ratio=config.burst_ratio)
+    if np.any(reason == REASON_NONFINITE):  # no NaN into the FFT: zero those frames
+        x = np.where((reason == REASON_NONFINITE)[:, None], 0, x).astype(x.dtype)
     psd = welch(x)  # int16 counts are read directly, converted inside the window pass
     freqs = welch.freqs_hz
     df = welch.df_hz
@@ -529,13 +658,32 @@ def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, wel
     if i1 - i0 < 8:
         raise InputError("Doppler band holds fewer than 8 spectral bins; raise nperseg",
                          field="band_hz", value=(lo_e, hi_e))
+    # spurs: stationary narrow lines of this block's probe frames, and those known before
+    from .spurs import fill_masked, mask_bins, narrow_lines, probe_indices, stationary_lines
+
+    spur_list = list(spurs or ())
+    if config.detect_spurs:
+        clean = np.flatnonzero(reason == REASON_VALID)
+        probes = clean[probe_indices(len(clean), 3)]
+        if len(probes):
+            found = stationary_lines(narrow_lines(x[probes], fs, band_hz=(lo_e, hi_e)),
+                                     min_count=min(2, len(probes)))
+            tol = 2.0 * fs / frame_len
+            spur_list += [sp for sp in found
+                          if not any(abs(sp.f_hz - o.f_hz) <= tol for o in spur_list)]
+    extra = [zero_hz] if zero_hz > 0 else []  # the shifter's carrier leaks at zero speed
+    keep_all = mask_bins(freqs, spur_list, window=welch.window, extra_hz=extra)
+    if not keep_all.all():
+        psd = psd.copy()
+        psd[:, i0:i1] = fill_masked(psd[:, i0:i1], keep_all[i0:i1])
     sub = psd[:, i0:i1]
     fsub = freqs[i0:i1]
-    keep = np.ones(i1 - i0, dtype=bool)
+    keep = keep_all[i0:i1].copy()
     if hole_hz is not None:
-        keep = (fsub < hole_hz[0]) | (fsub > hole_hz[1])
+        keep &= (fsub < hole_hz[0]) | (fsub > hole_hz[1])
     prof = floor_profile(sub, fsub, keep=keep, n_averages=k_eff)
     bad = ~np.all(np.isfinite(prof) & (prof > 0), axis=1)
+    reason[bad & (reason == REASON_VALID)] = REASON_CONSTANT  # no noise at all: stuck
     prof_safe = np.where(bad[:, None], 1.0, prof)
     # matched filter: box of about +-expected line width, significance in noise sigmas
     h = np.maximum(1, np.rint(config.expected_rel_width * np.abs(fsub - zero_hz) / df))
@@ -571,15 +719,35 @@ def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, wel
             for key in cols:
                 cols[key][k] = float(np.asarray(getattr(est, key)))
             ok[k] = bool(np.asarray(est.ok))
+        # honest sigma: a tone interpolator on a speckle line errs by a fraction of the
+        # line's width (its peak bin wanders over the line), far above the tone bound;
+        # the Welch moment estimate gives the width and peak SNR of the frame's line
+        from .estimators import tone_speckle_sigma_hz
+
+        psd_safe = np.where(bad[:, None], floor_safe[:, None], psd) if bad.any() else psd
+        mom = _line(freqs, psd_safe, floor_safe, bands, config, lkw,
+                    mask=None if keep_all.all() else keep_all, method="moment")
+        w_line = np.where(np.asarray(mom.ok).reshape(nfr),
+                          np.asarray(mom.width_hz, float).reshape(nfr), 0.0)
+        r_peak = 10 ** (np.asarray(mom.snr_db, float).reshape(nfr) / 10)
+        spk = tone_speckle_sigma_hz(w_line, frame_len / fs, r_peak)
+        cols["sigma_f_hz"] = np.sqrt(cols["sigma_f_hz"] ** 2 + np.asarray(spk) ** 2)
+        cols["width_hz"] = w_line
+        # a tone picked on a masked spur is the spur, not the line
+        onspur = ~keep_all[np.clip(np.searchsorted(freqs, np.nan_to_num(cols["f_hz"])), 0,
+                                   len(freqs) - 1)]
+        ok &= ~onspur
     else:
         psd_safe = np.where(bad[:, None], floor_safe[:, None], psd) if bad.any() else psd
-        est = _line(freqs, psd_safe, floor_safe, bands, config, lkw)
+        est = _line(freqs, psd_safe, floor_safe, bands, config, lkw,
+                    mask=None if keep_all.all() else keep_all)
         cols = {k: np.asarray(getattr(est, k), dtype=np.float64).reshape(nfr)
                 for k in ("f_hz", "width_hz", "sigma_f_hz", "snr_db", "power")}
         ok = np.asarray(est.ok, dtype=bool).reshape(nfr) & ~bad
     det = _detections(cols["f_hz"], cols["width_hz"], freqs, psd, floor_safe, k_eff, bin_corr,
                       profile=(i0, prof_safe))
     det[bad] = 0.0
+    ok &= reason == REASON_VALID
     out = dict(cols, detection=det)
     spec = None
     if spectrogram_bins:
@@ -592,7 +760,8 @@ def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, wel
                         ok=ok, peak_hz=peak_hz, peak_detection=peak_det, floor=floor,
                         psd=psd if keep_psd else None, spectrogram=spec, freqs_hz=freqs,
                         n_averages=k_eff, floor_profile=prof_safe if keep_psd else None,
-                        band_start=i0, **out)
+                        band_start=i0, reason=reason, spurs=tuple(spur_list), keep=keep_all,
+                        **out)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -898,7 +1067,9 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
     diagnostics : bool
         Also return a dict of per-frame diagnostics: ``source`` (tracking.SOURCE_*),
         ``detection`` (line significance, sigmas), ``f_line_hz`` (candidate line
-        frequency, also for invalid frames).
+        frequency, also for invalid frames), ``reason`` (uint8, 0 for valid frames,
+        else why not: :data:`ldvsig.tracking.REASONS`; the track's ``reason_codes``
+        attribute spells the table).
 
     Returns
     -------
@@ -914,7 +1085,8 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
     InputError
         Bad capture files (see :func:`ldvsig.capture.open_capture`), captures
         shorter than a frame, a sample rate too low for the speed range,
-        non-finite samples, captures overlapping in time or of different geometry.
+        captures overlapping in time or of different geometry (bad samples make
+        invalid frames with a reason code, not an error).
     """
     from .capture import open_capture
     from .progress import progress_bar
@@ -933,8 +1105,14 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
                                reacquire_after=config.reacquire_after,
                                max_gap_s=max(1.5, config.reacquire_after) / config.rate_hz,
                                max_rate_hz_per_s=config.max_accel_mps2 / plans[0]["scale"],
-                               band_hz=None)
-    cols = {k: [] for k in ("t", "f", "sigma", "width", "snr", "valid", "source", "det")}
+                               band_hz=None, confirm_m=config.confirm_m,
+                               confirm_n=config.confirm_n)
+    from .spurs import SpurMemory, mask_bins
+
+    memory = SpurMemory()
+    cols = {k: [] for k in ("t", "f", "sigma", "width", "snr", "valid", "source", "det",
+                            "reason")}
+    spur_log = {}
     total = sum(int(inf.n_samples) // pl["frame_len"] for inf, pl in zip(infos, plans,
                                                                           strict=True))
     bar = progress_bar(total=total, desc="ldv process", unit="frame", enabled=progress)
@@ -971,22 +1149,30 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
                 # estimates do not depend on the scale)
                 start = f0 * frame_len
                 frames = rd.read_raw(start, nf * frame_len).reshape(nf, frame_len)
-                res = analyse_frames(frames, fs, config, band_hz=band, hole_hz=hole,
-                                     zero_hz=zero, welch=welch, keep_psd=True,
-                                     start_index=start)
-                if not np.all(np.isfinite(res.floor)):
-                    k = int(np.argmax(~np.isfinite(res.floor)))
-                    raise InputError(f"non-finite samples in the frame starting at sample "
-                                     f"{int(res.start_index[k])}", path=path,
-                                     field=f"{(inf.group or '').rstrip('/')}/adc",
-                                     show_value=False)
-                return res
+                # bad frames (constant, clipped, non-finite, bursts) come back with a
+                # reason code, never as an error
+                return analyse_frames(frames, fs, config, band_hz=band, hole_hz=hole,
+                                      zero_hz=zero, welch=welch, keep_psd=True,
+                                      start_index=start)
 
-            def consume(res, fs=fs, inf=inf, band_est=band_est, lkw=lkw, frame_len=frame_len):
+            def consume(res, fs=fs, inf=inf, band_est=band_est, lkw=lkw, frame_len=frame_len,
+                        welch=welch):
                 t = inf.start_time_s + (res.start_index + 0.5 * frame_len) / fs
+                pre = res.reason.copy()
+                # spurs seen in recent chunks but missed in this one: a candidate on one
+                # is the spur
+                memory.update(float(t[-1]), res.spurs)
+                for sp in res.spurs:
+                    spur_log.setdefault(round(sp.f_hz, -1), sp)
+                missing = memory.missing_from(res.spurs)
+                if missing:
+                    keep_m = mask_bins(res.freqs_hz, missing, window=welch.window)
+                    ib = np.clip(np.searchsorted(res.freqs_hz, np.nan_to_num(res.f_hz)), 0,
+                                 len(keep_m) - 1)
+                    pre[(pre == 0) & ~keep_m[ib]] = REASON_SPUR
                 cand = FrameCandidates(t=t, f_hz=res.f_hz, sigma_f_hz=res.sigma_f_hz,
                                        width_hz=res.width_hz, snr_db=res.snr_db,
-                                       detection=res.detection, ok=res.ok)
+                                       detection=res.detection, ok=res.ok, reason=pre)
                 dec = tracker.update(cand, reestimate=None if tone else
                                      _reestimator(res, fs, config, band_est, lkw))
                 cols["t"].append(t)
@@ -997,6 +1183,7 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
                 cols["valid"].append(dec.valid)
                 cols["source"].append(dec.source)
                 cols["det"].append(dec.detection)
+                cols["reason"].append(dec.reason)
                 bar.update(len(res))
 
             nframes = int(inf.n_samples) // frame_len
@@ -1051,6 +1238,8 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
         "frame_len": int(plans[0]["frame_len"]),
         "captures": "\n".join(str(Path(inf.path)) for inf in infos),
         "calibration_source": "" if cal is None else f"{cal.method} {cal.source}".strip(),
+        "reason_codes": reason_table(),
+        "spurs_hz": np.array(sorted(spur_log), dtype=float),
     }
     rate = float(info0.sample_rate_hz) / plans[0]["frame_len"]
     track = Track(t=t, velocity_mps=k * f_d, valid=valid, f_doppler_hz=f_d,
@@ -1060,5 +1249,5 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
                   attrs=attrs)
     if diagnostics:
         return track, {"source": cat("source", np.int8), "detection": cat("det"),
-                       "f_line_hz": f_line}
+                       "f_line_hz": f_line, "reason": cat("reason", np.uint8)}
     return track

@@ -94,7 +94,7 @@ from .hdf5 import open_h5_read
 
 __all__ = ["SimTruth", "FrameTruth", "simulate_capture", "write_simulated_capture",
            "read_truth", "write_truth", "frame_truth", "truth_path", "correlation_length_m",
-           "doppler_hz", "speed_profile_from_spec", "DEFAULTS"]
+           "doppler_hz", "speed_profile_from_spec", "DEFAULTS", "spur_tones", "parse_spur"]
 
 BLOCK = 1 << 20            # samples per generation block (unit of the noise RNG streams)
 FIELD_BLOCK = 1 << 16      # speckle grid points per field block
@@ -107,7 +107,7 @@ DEFAULTS = types.MappingProxyType(dict(
     start_time_s=0.0, f_shift_hz=0.0, signal_rms_v=None, full_scale_v=1.0, quantize=True,
     dc_v=0.0, rin_db_hz=None, flicker_corner_hz=0.0, flicker_min_hz=1.0, dropouts=(),
     dropout_rate_hz=0.0, dropout_mean_s=0.02, dropout_depth=0.0, dropout_ramp_s=2e-4,
-    truth_rate_hz=10000.0))
+    truth_rate_hz=10000.0, spurs=()))
 
 
 # --- small physics helpers ---------------------------------------------------------------------
@@ -426,6 +426,83 @@ def _merge_intervals(iv):
     return np.array(out, dtype=float).reshape(-1, 2)
 
 
+# --- spurs: fixed lines of the front end (a self-contained option) ----------------------------
+def parse_spur(text):
+    """``"FREQ:DB"`` -> ``(f_hz, level_db)`` (the ``--spur`` option of ``ldv simulate capture``).
+
+    Raises
+    ------
+    InputError
+        If ``text`` is not two numbers separated by a colon.
+    """
+    try:
+        f, db = (float(v) for v in str(text).split(":"))
+    except ValueError:
+        raise InputError("expected FREQ_HZ:DB (e.g. 3e6:10)", field="--spur",
+                         value=text) from None
+    return f, db
+
+
+def _check_spurs(spurs, fs):
+    out = []
+    for item in spurs or ():
+        try:
+            f, db = float(item[0]), float(item[1])
+        except (TypeError, ValueError, IndexError):
+            raise InputError("a spur is a (f_hz, level_db) pair", field="spurs",
+                             value=item) from None
+        if not (math.isfinite(f) and 0 <= f < fs / 2):
+            raise InputError(f"spur frequency must be in [0, Nyquist {fs / 2:g}) Hz",
+                             field="spurs", value=f)
+        if not (math.isfinite(db) and -80 <= db <= 80):
+            raise InputError("spur level must be -80..80 dB", field="spurs", value=db)
+        out.append((f, db))
+    return tuple(out)
+
+
+def spur_tones(start, n, fs, spurs, *, signal_rms_v, seed=0):
+    """Fixed tones of the front end (spurs) for samples ``start .. start + n - 1``, V.
+
+    Real LDV front ends carry steady narrow lines: switching-supply tones and their
+    harmonics, the acousto-optic driver leaking at the shift frequency, ADC clock
+    harmonics, and a reflection from the LDV window at zero Doppler (DC, or the
+    shift frequency with a frequency shifter).  Each spur is a constant tone
+    ``A cos(2 pi f t + phi)`` whose power ``A^2 / 2`` is ``level_db`` above the
+    speckle signal's mean power ``signal_rms_v^2`` (a spur at 0 Hz is a DC offset of
+    that power).  The phase ``phi`` is drawn from ``SeedSequence(seed, spawn_key=(5,
+    i))`` for spur ``i``, so blocks join seamlessly and the capture is reproducible.
+
+    Parameters
+    ----------
+    start, n : int
+        First sample index and number of samples.
+    fs : float
+        Sample rate, Hz.
+    spurs : sequence of (f_hz, level_db)
+        Spur frequencies (Hz) and powers over the signal power (dB).
+    signal_rms_v : float
+        RMS of the speckle signal, V.
+    seed : int
+        Seed of the phases.
+
+    Returns
+    -------
+    ndarray of float32, shape (n,)
+    """
+    out = np.zeros(n, dtype=np.float64)
+    idx = start + np.arange(n, dtype=np.float64)
+    for i, (f, db) in enumerate(spurs):
+        p = signal_rms_v ** 2 * 10 ** (db / 10)
+        rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(5, i)))
+        phi = rng.uniform(0, 2 * np.pi)
+        if f == 0:
+            out += math.sqrt(p)
+            continue
+        cyc = (f / fs) * idx  # exact in float64 for captures up to ~1e15 samples
+        out += math.sqrt(2 * p) * np.cos(2 * np.pi * (cyc - np.floor(cyc)) + phi)
+    return out.astype(np.float32)
+
+
 class _Plan:
     """Validated options and derived constants of one simulation."""
 
@@ -511,6 +588,7 @@ class _Plan:
                     break
                 iv.append((t, t + max(rng.exponential(mean), 2 * self.ramp)))
         self.dropouts = _merge_intervals(iv)
+        self.spurs = _check_spurs(o["spurs"], self.fs)
         self.opts = {k: o[k] for k in DEFAULTS}
         self.opts.update(dropout_rate_hz=rate, dropout_mean_s=mean)
 
@@ -564,6 +642,7 @@ class _Plan:
              "flicker_min_hz": self.f_min, "dropout_rate_hz": self.opts["dropout_rate_hz"],
              "dropout_mean_s": self.opts["dropout_mean_s"], "dropout_depth": self.depth,
              "dropout_ramp_s": self.ramp, "truth_rate_hz": self.truth_rate,
+             "spurs_hz_db": json.dumps([list(s) for s in self.spurs]),
              "correlation_length_m": self.L, "grid_step_m": self.L / GRID_PER_L,
              "control_step_samples": self.m, "speed_profile": self.profile.desc,
              "snr_definition": "signal power / white (shot+thermal) noise power over 0..fs/2",
@@ -727,6 +806,9 @@ def _generate(plan, *, progress=False, use_numba=True):
                              w_shift, psi0, amp, use_numba=use_numba)
             if flick is not None:
                 y += flick.block(b, n, pool=pool, use_numba=use_numba)
+            if plan.spurs:
+                y += spur_tones(s0, n, fs, plan.spurs, signal_rms_v=plan.sig_rms,
+                                seed=plan.seed)
             # white (shot + thermal + RIN) noise, DC, ADC
             w = noise.result() if noise is not None else np.zeros(n, np.float32)
             q, clipped = _finish_block(plan, y, w, use_numba=use_numba)
@@ -894,6 +976,9 @@ def simulate_capture(*, duration_s, sample_rate_hz, speed_mps, progress=False, _
         Raised-cosine fade at each end of a dropout, s (default 2e-4).
     truth_rate_hz : float, optional
         Rate of the truth samples, Hz (default 10 kHz).
+    spurs : sequence of (f_hz, level_db), optional
+        Fixed front-end tones (:func:`spur_tones`): frequency, Hz, and power over the
+        speckle signal's mean power, dB (default none).
     progress : bool, optional
         Show a progress bar.
 

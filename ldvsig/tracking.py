@@ -61,11 +61,41 @@ from collections import deque
 import numpy as np
 
 __all__ = ["FrameCandidates", "TrackDecision", "FrequencyTracker", "quality_ok",
-           "SOURCE_NONE", "SOURCE_FULL_BAND", "SOURCE_PREDICTED_BAND"]
+           "SOURCE_NONE", "SOURCE_FULL_BAND", "SOURCE_PREDICTED_BAND", "REASONS",
+           "REASON_VALID", "REASON_NO_LINE", "REASON_BAD_LINE", "REASON_GATED",
+           "REASON_UNCONFIRMED", "REASON_SPUR", "REASON_CONSTANT", "REASON_CLIPPED",
+           "REASON_NONFINITE", "REASON_DROPOUT", "REASON_INTERFERENCE", "reason_table"]
 
 SOURCE_NONE = 0
 SOURCE_FULL_BAND = 1
 SOURCE_PREDICTED_BAND = 2
+
+# Why a frame is invalid (the track's ``reason`` dataset, uint8; 0 = valid).  Codes 6..10
+# come from the frame's samples (:func:`ldvsig.pipeline.frame_checks`), 1..5 from the
+# line tests and the tracker.
+REASON_VALID = 0         # a trustworthy line (valid)
+REASON_NO_LINE = 1       # no significant line (a signal dropout, a fade, no surface)
+REASON_BAD_LINE = 2      # a line failing the quality tests (width, SNR, band, convergence)
+REASON_GATED = 3         # a line outside the tracking gate, none inside the predicted band
+REASON_UNCONFIRMED = 4   # a line on a new track not yet confirmed (M of N frames)
+REASON_SPUR = 5          # the only line is a stationary narrow line (spur, fixed tone)
+REASON_CONSTANT = 6      # constant samples (all zero, a stuck ADC)
+REASON_CLIPPED = 7       # saturated (clipped) samples
+REASON_NONFINITE = 8     # NaN or infinite samples
+REASON_DROPOUT = 9       # part of the frame is constant (sample dropout, lost data)
+REASON_INTERFERENCE = 10  # a burst of interference (amplitude far above the frame's)
+
+#: Code -> name of the ``reason`` codes.
+REASONS = {REASON_VALID: "valid", REASON_NO_LINE: "no_line", REASON_BAD_LINE: "bad_line",
+           REASON_GATED: "gated", REASON_UNCONFIRMED: "unconfirmed", REASON_SPUR: "spur",
+           REASON_CONSTANT: "constant", REASON_CLIPPED: "clipped",
+           REASON_NONFINITE: "nonfinite", REASON_DROPOUT: "dropout",
+           REASON_INTERFERENCE: "interference"}
+
+
+def reason_table():
+    """The reason codes as one string ``"0=valid,1=no_line,..."`` (the track's attribute)."""
+    return ",".join(f"{k}={v}" for k, v in REASONS.items())
 
 
 @dataclasses.dataclass(frozen=True)
@@ -85,6 +115,9 @@ class FrameCandidates:
         the noise standard deviation (about 0 without a line).
     ok : ndarray of bool
         The line estimator converged.
+    reason : ndarray of uint8, optional
+        Sample-level reason code per frame (:data:`REASONS`; nonzero: the frame is
+        bad and skipped, e.g. clipped); None: all frames fine.
     """
 
     t: np.ndarray
@@ -94,6 +127,7 @@ class FrameCandidates:
     snr_db: np.ndarray
     detection: np.ndarray
     ok: np.ndarray
+    reason: np.ndarray | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -110,6 +144,8 @@ class TrackDecision:
     source : ndarray of int8
         ``SOURCE_FULL_BAND`` (1), ``SOURCE_PREDICTED_BAND`` (2) or ``SOURCE_NONE``
         (0, invalid).
+    reason : ndarray of uint8
+        0 for valid frames, else why not (:data:`REASONS`).
     """
 
     f_hz: np.ndarray
@@ -119,6 +155,7 @@ class TrackDecision:
     detection: np.ndarray
     valid: np.ndarray
     source: np.ndarray
+    reason: np.ndarray | None = None
 
 
 def quality_ok(f_hz, width_hz, snr_db, detection, ok, *, min_snr_db, min_detection,
@@ -267,9 +304,16 @@ class FrequencyTracker:
     def __init__(self, *, min_snr_db=3.0, min_detection=8.0, max_rel_width=0.03,
                  max_jump_rel=0.02, gate_sigmas=6.0, search_rel=0.03, reacquire_after=5,
                  history=8, history_s=0.5, max_gap_s=0.2, max_rate_hz_per_s=0.0,
-                 band_hz=None, hole_hz=None, zero_hz=0.0, width_allowance_hz=0.0):
+                 band_hz=None, hole_hz=None, zero_hz=0.0, width_allowance_hz=0.0,
+                 confirm_m=1, confirm_n=1, stronger_ratio=2.0):
         if reacquire_after < 1:
             raise ValueError(f"reacquire_after must be >= 1, got {reacquire_after!r}")
+        if not 1 <= confirm_m <= confirm_n:
+            raise ValueError(f"need 1 <= confirm_m <= confirm_n, got {confirm_m!r}, "
+                             f"{confirm_n!r}")
+        self.confirm_m = int(confirm_m)
+        self.confirm_n = int(confirm_n)
+        self.stronger_ratio = float(stronger_ratio)
         self.min_snr_db = float(min_snr_db)
         self.min_detection = float(min_detection)
         self.max_rel_width = float(max_rel_width)
@@ -285,16 +329,37 @@ class FrequencyTracker:
         self._pred = _Predictor(history, window_s=history_s,
                                 max_rate_hz_per_s=max_rate_hz_per_s)
         self._misses = 0
+        self._confirmed = False
+        self._tent_hits = 0
+        self._tent_frames = 0
+        self._stronger = 0
 
     @property
     def locked(self):
         """True while the predictor has recent history (the track is not lost)."""
         return len(self._pred.points) > 0
 
+    @property
+    def confirmed(self):
+        """True while a confirmed (M-of-N) track is held."""
+        return self.locked and self._confirmed
+
     def reset(self):
         """Forget the track (the next frame is searched in the full band)."""
         self._pred.reset()
         self._misses = 0
+        self._confirmed = False
+        self._tent_hits = 0
+        self._tent_frames = 0
+        self._stronger = 0
+
+    def _fail_reason(self, c):
+        """Why candidate ``c`` = (f, sigma, width, snr, det, ok) fails the quality tests."""
+        f, _, w, snr, det, ok = c
+        if not ok or not np.isfinite(f) or not det >= self.min_detection \
+                or not snr >= self.min_snr_db:
+            return REASON_NO_LINE
+        return REASON_BAD_LINE
 
     def _quality(self, f, w, snr, det, ok):
         ref = self.zero_hz
@@ -319,6 +384,19 @@ class FrequencyTracker:
         Returns
         -------
         TrackDecision
+            With ``reason`` per frame.
+
+        Notes
+        -----
+        Confirmation: a line found with no track held starts a *tentative* track;
+        it becomes valid once ``confirm_m`` of its first ``confirm_n`` frames hold a
+        line inside the gate (frames before that are ``REASON_UNCONFIRMED``); a
+        tentative track that misses more than ``confirm_n - confirm_m`` of them is
+        dropped, so a passing artefact never locks the gate.  A held track whose
+        full-band candidate is, for ``reacquire_after`` frames running, a good line
+        outside the gate ``stronger_ratio`` times more significant than the line in
+        the gate is dropped too (a false lock on a weak line), and the strong line
+        is acquired anew.
         """
         n = len(cand.t)
         out_f = np.array(cand.f_hz, dtype=float, copy=True)
@@ -328,19 +406,31 @@ class FrequencyTracker:
         out_det = np.array(cand.detection, dtype=float, copy=True)
         valid = np.zeros(n, dtype=bool)
         source = np.zeros(n, dtype=np.int8)
+        reason = np.zeros(n, dtype=np.uint8)
+        pre = (np.zeros(n, dtype=np.uint8) if cand.reason is None
+               else np.asarray(cand.reason, dtype=np.uint8))
+        m_need, n_win = self.confirm_m, self.confirm_n
         for k in range(n):
             t = float(cand.t[k])
             last = self._pred.last_t
             if last is not None and t - last > self.max_gap_s:
                 self.reset()
+            if pre[k]:
+                reason[k] = pre[k]
+                self._miss()
+                continue
             c = (float(cand.f_hz[k]), float(cand.sigma_f_hz[k]), float(cand.width_hz[k]),
                  float(cand.snr_db[k]), float(cand.detection[k]), bool(cand.ok[k]))
             good = self._quality(c[0], c[2], c[3], c[4], c[5])
             pred = self._pred.predict(t)
             chosen = None
+            why = REASON_VALID if good else self._fail_reason(c)
             if pred is None:
                 if good:
                     chosen, src = c, SOURCE_FULL_BAND
+                    self._confirmed = m_need <= 1
+                    self._tent_hits = 0
+                    self._tent_frames = 0
             else:
                 f_p, s_p, extra = pred
                 s_c = c[1] if np.isfinite(c[1]) else 0.0
@@ -348,26 +438,54 @@ class FrequencyTracker:
                            self.max_jump_rel * abs(f_p - self.zero_hz)) + extra
                 if good and abs(c[0] - f_p) <= gate:
                     chosen, src = c, SOURCE_FULL_BAND
-                elif reestimate is not None:
-                    half = gate + self.search_rel * abs(f_p - self.zero_hz)
-                    c2 = reestimate(k, f_p - half, f_p + half)
-                    if c2 is not None:
-                        c2 = tuple(float(v) for v in c2[:5]) + (bool(c2[5]),)
-                        gate2 = max(self.gate_sigmas * math.hypot(
-                            c2[1] if np.isfinite(c2[1]) else 0.0, s_p),
-                            self.max_jump_rel * abs(f_p - self.zero_hz)) + extra
-                        if (self._quality(c2[0], c2[2], c2[3], c2[4], c2[5])
-                                and abs(c2[0] - f_p) <= gate2):
-                            chosen, src = c2, SOURCE_PREDICTED_BAND
+                else:
+                    if good:
+                        why = REASON_GATED
+                    if reestimate is not None:
+                        half = gate + self.search_rel * abs(f_p - self.zero_hz)
+                        c2 = reestimate(k, f_p - half, f_p + half)
+                        if c2 is not None:
+                            c2 = tuple(float(v) for v in c2[:5]) + (bool(c2[5]),)
+                            gate2 = max(self.gate_sigmas * math.hypot(
+                                c2[1] if np.isfinite(c2[1]) else 0.0, s_p),
+                                self.max_jump_rel * abs(f_p - self.zero_hz)) + extra
+                            if (self._quality(c2[0], c2[2], c2[3], c2[4], c2[5])
+                                    and abs(c2[0] - f_p) <= gate2):
+                                chosen, src = c2, SOURCE_PREDICTED_BAND
             if chosen is not None:
-                out_f[k], out_s[k], out_w[k], out_snr[k], out_det[k] = chosen[:5]
-                valid[k] = True
-                source[k] = src
+                # a much stronger good line outside the gate, frame after frame: false lock
+                if (src == SOURCE_PREDICTED_BAND and good
+                        and c[4] > self.stronger_ratio * max(chosen[4], 1e-9)):
+                    self._stronger += 1
+                else:
+                    self._stronger = 0
                 self._pred.add(t, chosen[0], chosen[1] if np.isfinite(chosen[1]) else 0.0)
                 self._misses = 0
-            else:
-                self._misses += 1
-                if self._misses >= self.reacquire_after:
+                if not self._confirmed:
+                    self._tent_hits += 1
+                    self._tent_frames += 1
+                    self._confirmed = self._tent_hits >= m_need
+                out_f[k], out_s[k], out_w[k], out_snr[k], out_det[k] = chosen[:5]
+                if self._confirmed:
+                    valid[k] = True
+                    source[k] = src
+                else:
+                    reason[k] = REASON_UNCONFIRMED
+                if self._stronger >= self.reacquire_after:
                     self.reset()
+            else:
+                reason[k] = why
+                self._miss()
         return TrackDecision(f_hz=out_f, sigma_f_hz=out_s, width_hz=out_w, snr_db=out_snr,
-                             detection=out_det, valid=valid, source=source)
+                             detection=out_det, valid=valid, source=source, reason=reason)
+
+    def _miss(self):
+        """A frame without the line: count it, drop a failing tentative or a lost track."""
+        self._misses += 1
+        if self.locked and not self._confirmed:
+            self._tent_frames += 1
+            if self._tent_frames - self._tent_hits > self.confirm_n - self.confirm_m:
+                self.reset()
+                return
+        if self._misses >= self.reacquire_after:
+            self.reset()
