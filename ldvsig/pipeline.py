@@ -143,7 +143,8 @@ class ProcessConfig:
         Calibrated scale factor / scale error / frequency offset.
     detect_spurs : bool
         Find stationary narrow lines (spurs) in every block and mask them
-        (:mod:`ldvsig.spurs`).
+        (:mod:`ldvsig.spurs`); speckle estimators only (a tone interpolator's bench
+        tone is itself a fixed line).
     clip_fraction, burst_ratio : float
         Bad-frame tests of :func:`frame_checks` (samples at a rail; burst amplitude).
     confirm_m, confirm_n : int
@@ -662,7 +663,8 @@ def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, wel
     from .spurs import fill_masked, mask_bins, narrow_lines, probe_indices, stationary_lines
 
     spur_list = list(spurs or ())
-    if config.detect_spurs:
+    # (not with the tone interpolators: their signal -- a bench tone -- is a fixed line)
+    if config.detect_spurs and config.estimator not in TONE_ESTIMATORS:
         clean = np.flatnonzero(reason == REASON_VALID)
         probes = clean[probe_indices(len(clean), 3)]
         if len(probes):
@@ -1184,6 +1186,16 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
                 cols["source"].append(dec.source)
                 cols["det"].append(dec.detection)
                 cols["reason"].append(dec.reason)
+                for row in dec.confirmed_earlier:  # a track confirmed now: its first frames
+                    for j in range(len(cols["t"]) - 2, -1, -1):
+                        hit = np.flatnonzero(cols["t"][j] == row[0])
+                        if hit.size:
+                            i = int(hit[0])
+                            (cols["f"][j][i], cols["sigma"][j][i], cols["width"][j][i],
+                             cols["snr"][j][i], cols["det"][j][i]) = row[1:6]
+                            cols["valid"][j][i], cols["source"][j][i] = True, row[6]
+                            cols["reason"][j][i] = 0
+                            break
                 bar.update(len(res))
 
             nframes = int(inf.n_samples) // frame_len

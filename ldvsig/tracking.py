@@ -146,6 +146,11 @@ class TrackDecision:
         (0, invalid).
     reason : ndarray of uint8
         0 for valid frames, else why not (:data:`REASONS`).
+    confirmed_earlier : tuple of tuple
+        Frames of *earlier* chunks that held the line of a tentative track confirmed
+        in this chunk: ``(t, f_hz, sigma_f_hz, width_hz, snr_db, detection, source)``
+        each; they are valid now (frames of this chunk are set valid directly).  A
+        caller that already wrote them out may patch them, or leave them invalid.
     """
 
     f_hz: np.ndarray
@@ -156,6 +161,7 @@ class TrackDecision:
     valid: np.ndarray
     source: np.ndarray
     reason: np.ndarray | None = None
+    confirmed_earlier: tuple = ()
 
 
 def quality_ok(f_hz, width_hz, snr_db, detection, ok, *, min_snr_db, min_detection,
@@ -333,6 +339,8 @@ class FrequencyTracker:
         self._tent_hits = 0
         self._tent_frames = 0
         self._stronger = 0
+        self._tent = []  # frames held by the tentative track: (chunk id, k, values, src)
+        self._chunk = 0
 
     @property
     def locked(self):
@@ -352,6 +360,7 @@ class FrequencyTracker:
         self._tent_hits = 0
         self._tent_frames = 0
         self._stronger = 0
+        self._tent = []
 
     def _fail_reason(self, c):
         """Why candidate ``c`` = (f, sigma, width, snr, det, ok) fails the quality tests."""
@@ -390,7 +399,10 @@ class FrequencyTracker:
         -----
         Confirmation: a line found with no track held starts a *tentative* track;
         it becomes valid once ``confirm_m`` of its first ``confirm_n`` frames hold a
-        line inside the gate (frames before that are ``REASON_UNCONFIRMED``); a
+        line inside the gate; then its earlier frames that held the line are valid
+        too (in this chunk directly, of earlier chunks via ``confirmed_earlier``),
+        while a tentative track that never confirms leaves them
+        ``REASON_UNCONFIRMED``; a
         tentative track that misses more than ``confirm_n - confirm_m`` of them is
         dropped, so a passing artefact never locks the gate.  A held track whose
         full-band candidate is, for ``reacquire_after`` frames running, a good line
@@ -409,7 +421,8 @@ class FrequencyTracker:
         reason = np.zeros(n, dtype=np.uint8)
         pre = (np.zeros(n, dtype=np.uint8) if cand.reason is None
                else np.asarray(cand.reason, dtype=np.uint8))
-        m_need, n_win = self.confirm_m, self.confirm_n
+        m_need = self.confirm_m
+        earlier = []
         for k in range(n):
             t = float(cand.t[k])
             last = self._pred.last_t
@@ -461,23 +474,34 @@ class FrequencyTracker:
                     self._stronger = 0
                 self._pred.add(t, chosen[0], chosen[1] if np.isfinite(chosen[1]) else 0.0)
                 self._misses = 0
+                just = False
                 if not self._confirmed:
                     self._tent_hits += 1
                     self._tent_frames += 1
-                    self._confirmed = self._tent_hits >= m_need
+                    self._confirmed = just = self._tent_hits >= m_need
                 out_f[k], out_s[k], out_w[k], out_snr[k], out_det[k] = chosen[:5]
                 if self._confirmed:
                     valid[k] = True
                     source[k] = src
+                    if just:  # the tentative frames held the line: valid after all
+                        for cid, kk, vals, s_ in self._tent:
+                            if cid == self._chunk:
+                                valid[kk], source[kk], reason[kk] = True, s_, REASON_VALID
+                            else:
+                                earlier.append((float(vals[0]),) + tuple(vals[1:]) + (s_,))
+                        self._tent = []
                 else:
                     reason[k] = REASON_UNCONFIRMED
+                    self._tent.append((self._chunk, k, (t,) + tuple(chosen[:5]), src))
                 if self._stronger >= self.reacquire_after:
                     self.reset()
             else:
                 reason[k] = why
                 self._miss()
+        self._chunk += 1
         return TrackDecision(f_hz=out_f, sigma_f_hz=out_s, width_hz=out_w, snr_db=out_snr,
-                             detection=out_det, valid=valid, source=source, reason=reason)
+                             detection=out_det, valid=valid, source=source, reason=reason,
+                             confirmed_earlier=tuple(earlier))
 
     def _miss(self):
         """A frame without the line: count it, drop a failing tentative or a lost track."""
