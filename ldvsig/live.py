@@ -74,6 +74,13 @@ class LiveRow:
         :data:`STATUS` code.
     received_wall_s : float
         Wall-clock time the frame's last sample was read, s (``time.time()``).
+    reason : int
+        The track's ``reason`` code (:data:`ldvsig.tracking.REASONS`).
+    row : int
+        Row of the track file.
+    revised : bool
+        A row printed before, changed by a later decision (M-of-N confirmation of a new
+        track validates its first frames; the chirp term of a neighbour's sigma).
     due_wall_s : float
         Wall-clock time the frame's last sample was due at the source (header
         ``wall_time_s``), NaN if unknown.
@@ -92,6 +99,9 @@ class LiveRow:
     status: int
     received_wall_s: float
     due_wall_s: float
+    reason: int = 0
+    row: int = 0
+    revised: bool = False
 
     def json(self, **extra):
         """The JSON line of the row (NaN -> null)."""
@@ -101,7 +111,10 @@ class LiveRow:
         d = {"t": num(self.t), "velocity_mps": num(self.velocity_mps),
              "valid": bool(self.valid), "velocity_sigma_mps": num(self.velocity_sigma_mps),
              "f_doppler_hz": num(self.f_doppler_hz), "snr_db": num(self.snr_db),
-             "frame": int(self.index), "status": STATUS[self.status]}
+             "frame": int(self.index), "status": STATUS[self.status],
+             "reason": _reason_name(self.reason)}
+        if self.revised:
+            d["revised"] = True
         d.update(extra)
         return json.dumps(d, separators=(",", ":"))
 
@@ -110,7 +123,13 @@ class LiveRow:
         v = f"{self.velocity_mps:9.4f}" if self.valid else "      nan"
         s = f"{self.velocity_sigma_mps:8.5f}" if self.valid else "     nan"
         return (f"{self.t:12.4f} {v} {s} {int(self.valid)} {self.snr_db:7.2f} "
-                f"{STATUS[self.status]}")
+                f"{STATUS[self.status]}{' revised' if self.revised else ''}")
+
+
+def _reason_name(code):
+    from .tracking import REASONS
+
+    return REASONS.get(int(code), str(int(code)))
 
 
 def stream_info(meta, *, source="stream"):
@@ -185,11 +204,13 @@ class LiveTrackWriter:
             mk(g, name, np.float64, np.nan)
         mk(g, "valid", np.bool_)
         mk(g, "source", np.int8)
+        mk(g, "reason", np.uint8)
         mk(lg, "status", np.int8)
         for name in self._LIVE:
             mk(lg, name, np.float64, np.nan)
         for k, v in attrs.items():
             g.attrs[k] = v
+        self.ds["reason"].attrs["codes"] = attrs.get("reason_codes", "")
         lg.attrs["status_names"] = json.dumps(STATUS)
         lg.attrs["note"] = ("velocity_sigma_mps of a row is revised when the next valid "
                             "frame arrives (central slope of the chirp term)")
@@ -206,6 +227,7 @@ class LiveTrackWriter:
                 for name in _FLOAT_COLS + ("received_wall_s", "due_wall_s")}
         cols["valid"] = np.array([r.valid for r in rows], dtype=bool)
         cols["source"] = np.array([r.source for r in rows], dtype=np.int8)
+        cols["reason"] = np.array([r.reason for r in rows], dtype=np.uint8)
         cols["status"] = np.array([r.status for r in rows], dtype=np.int8)
         for name, ds in self.ds.items():
             ds.id.set_extent((n1,))
@@ -217,9 +239,14 @@ class LiveTrackWriter:
         _put(self.ds["written_wall_s"], n0, np.full(m, now))  # visible with the next flush
         return now
 
-    def revise_sigma(self, row, value):
-        """Replace ``velocity_sigma_mps`` of an earlier row (flushed with the next append)."""
-        _put(self.ds["velocity_sigma_mps"], row, np.array([value], dtype=np.float64))
+    def rewrite(self, i, row):
+        """Replace row ``i`` (a :class:`LiveRow`; visible with the next flush)."""
+        for name in _FLOAT_COLS:
+            _put(self.ds[name], i, np.array([getattr(row, name)], dtype=np.float64))
+        _put(self.ds["valid"], i, np.array([row.valid]))
+        _put(self.ds["source"], i, np.array([row.source], dtype=np.int8))
+        _put(self.ds["reason"], i, np.array([row.reason], dtype=np.uint8))
+        _put(self.ds["status"], i, np.array([row.status], dtype=np.int8))
 
     def close(self):
         if self.f is not None:
@@ -291,8 +318,8 @@ class LiveTrack:
         self.n_samples = 0
         self.n_dropped_overlap = 0
         self.counts = dict.fromkeys(STATUS.values(), 0)
-        self._valid_hist = []          # (row, t, f_line, sigma_f, width) of the last 2 valid
-        self._revisions = []           # (row, sigma) to rewrite in the file
+        self.rec = {k: np.zeros(0, dt) for k, dt in self._REC.items()}  # every row so far
+        self.revised_count = 0
         self.latency_disk = []
         self.last_spectrogram = None
         self.spec_freqs_hz = None
@@ -326,7 +353,7 @@ class LiveTrack:
             if self.cur_fill == self.L:
                 if self.cur_partial:
                     self._flush_ready()
-                    self._emit([self._empty_row(self.cur_frame, _PARTIAL, wall_s)])
+                    self._empty(self.cur_frame, _PARTIAL, wall_s)
                 else:
                     self.ready.append((self.cur_frame, self.cur.copy(), wall_s))
                     if len(self.ready) >= self.max_batch:
@@ -342,14 +369,14 @@ class LiveTrack:
         lost = s0 - self.next_index
         self.note(f"{lost} sample(s) lost ({lost / self.fs:.3f} s) before sample {s0}")
         self._flush_ready()
-        rows = []
         target = s0 // self.L
         if target > self.cur_frame:
             first_gap = self.cur_frame
             if self.cur_fill:
-                rows.append(self._empty_row(self.cur_frame, _PARTIAL, wall_s))
+                self._empty(self.cur_frame, _PARTIAL, wall_s)
                 first_gap += 1
-            rows.extend(self._empty_row(k, _GAP, wall_s) for k in range(first_gap, target))
+            for k in range(first_gap, target):
+                self._empty(k, _GAP, wall_s)
             if target > first_gap:
                 self.note(f"{target - first_gap} frame(s) without samples marked invalid "
                           "(gap)")
@@ -360,7 +387,6 @@ class LiveTrack:
         if fill > self.cur_fill:
             self.cur_partial = True  # the frame misses some of its samples
         self.cur_fill = fill
-        self._emit(rows)
 
     # -- analysis -----------------------------------------------------------------------------
     def _flush_ready(self):
@@ -370,106 +396,154 @@ class LiveTrack:
 
         batch, self.ready = self.ready, []
         idx = np.array([b[0] for b in batch], dtype=np.int64)
-        walls = [b[2] for b in batch]
         frames = np.stack([b[1] for b in batch])
-        bad = np.zeros(len(batch), dtype=bool)
-        if frames.dtype.kind == "f":
-            bad = ~np.isfinite(frames).all(axis=1)
-        good = np.flatnonzero(~bad)
-        results = {}
-        if len(good):
-            # runs of consecutive good frames go through one analysis call each
-            res = analyse_frames(frames[good] if bad.any() else frames, self.fs, self.config,
-                                 band_hz=self.plan["band_hz"], hole_hz=self.plan["hole_hz"],
-                                 zero_hz=self.plan["shift_hz"] + self.plan["offset_hz"],
-                                 welch=self.welch, keep_psd=True,
-                                 spectrogram_bins=self.spec_bins, start_index=0)
-            res = dataclasses.replace(res, start_index=idx[good] * self.L)
-            t, dec = self.stepper.step(res)
-            for j, k in enumerate(good):
-                results[int(k)] = (t[j], dec, j, bool(np.isfinite(res.floor[j])))
-            if self.spec_bins and res.spectrogram is not None:
-                self.last_spectrogram = (t, res.spectrogram)
-                nb = res.spectrogram.shape[1]
-                self.spec_freqs_hz = (np.arange(nb) + 0.5) * (self.fs / 2) / nb
-        rows = []
-        for k in range(len(batch)):
-            if k not in results:
-                rows.append(self._empty_row(int(idx[k]), _BAD, walls[k]))
+        # bad frames (constant, clipped, non-finite, bursts) come back with a reason code
+        res = analyse_frames(frames, self.fs, self.config, band_hz=self.plan["band_hz"],
+                             hole_hz=self.plan["hole_hz"],
+                             zero_hz=self.plan["shift_hz"] + self.plan["offset_hz"],
+                             welch=self.welch, keep_psd=True, spectrogram_bins=self.spec_bins,
+                             start_index=0)
+        res = dataclasses.replace(res, start_index=idx * self.L)
+        t, dec = self.stepper.step(res)
+        if self.spec_bins and res.spectrogram is not None:
+            self.last_spectrogram = (t, res.spectrogram)
+            nb = res.spectrogram.shape[1]
+            self.spec_freqs_hz = (np.arange(nb) + 0.5) * (self.fs / 2) / nb
+        first = self.n_rows
+        for j in range(len(batch)):
+            self._store(self.n_rows + j, idx[j], t[j], dec.f_hz[j], dec.sigma_f_hz[j],
+                        dec.width_hz[j], dec.snr_db[j], dec.detection[j], dec.valid[j],
+                        dec.source[j], dec.reason[j], None, batch[j][2])
+        changed = [first]
+        for row in dec.confirmed_earlier:  # a track confirmed now: its first frames
+            i = self._row_of_time(row[0], first)
+            if i is None:
                 continue
-            t, dec, j, floor_ok = results[k]
-            rows.append(self._row(int(idx[k]), float(t), dec, j, floor_ok, walls[k],
-                                  self.n_rows + len(rows)))
-        self._emit(rows)
+            rc = self.rec
+            (rc["f_line"][i], rc["sigma_f"][i], rc["width"][i], rc["snr_db"][i],
+             rc["detection"][i]) = row[1:6]
+            rc["valid"][i], rc["source"][i], rc["reason"][i] = True, row[6], 0
+            rc["status"][i] = _OK
+            changed.append(i)
+        self._emit(first, len(batch), min(changed), confirmed=changed[1:])
 
-    def _row(self, index, t, dec, j, floor_ok, wall_s, row_no):
+    def _row_of_time(self, t, before):
+        rt = self.rec["t"]
+        lo = max(0, before - 64)
+        hit = np.flatnonzero(rt[lo:before] == t)
+        return int(lo + hit[-1]) if hit.size else None
+
+    _REC = {"index": np.int64, "t": np.float64, "f_line": np.float64, "sigma_f": np.float64,
+            "width": np.float64, "snr_db": np.float64, "detection": np.float64,
+            "valid": np.bool_, "source": np.int8, "reason": np.uint8, "status": np.int8,
+            "received_wall_s": np.float64, "f_doppler_hz": np.float64,
+            "velocity_mps": np.float64, "velocity_sigma_mps": np.float64}
+
+    def _store(self, i, index, t, f, sig, width, snr, det, valid, source, reason, status,
+               wall_s):
+        rc = self.rec
+        if i >= len(rc["t"]):
+            cap = max(1024, 2 * len(rc["t"]))
+            for k, dt in self._REC.items():
+                a = np.full(cap, np.nan) if np.dtype(dt).kind == "f" else np.zeros(cap, dt)
+                a[:len(rc[k])] = rc[k]
+                rc[k] = a
+        if status is None:
+            status = _OK if valid else (_BAD if reason >= 6 else _NO_LINE)
+        vals = {"index": index, "t": t, "f_line": f, "sigma_f": sig, "width": width,
+                "snr_db": snr, "detection": det, "valid": valid, "source": source,
+                "reason": reason, "status": status, "received_wall_s": wall_s}
+        for k, v in vals.items():
+            rc[k][i] = v
+
+    def _empty(self, index, status, wall_s):
+        """A frame whose samples did not all arrive: an invalid row, not tracked."""
+        from .tracking import REASON_DROPOUT
+
+        i = self.n_rows
+        t = self.info.start_time_s + (index * self.L + 0.5 * self.L) / self.fs
+        nan = math.nan
+        self._store(i, index, t, nan, nan, nan, nan, nan, False, 0, REASON_DROPOUT, status,
+                    wall_s)
+        self._emit(i, 1, i)
+
+    def _columns(self, a, b):
+        """Track columns of rows a..b-1 from the stored tracking values (``track_columns``
+        of ``ldv process`` on a window wide enough for the chirp term's slopes)."""
         from .pipeline import track_columns
 
-        valid = bool(dec.valid[j])
-        f_line = float(dec.f_hz[j])
-        sig_f = float(dec.sigma_f_hz[j])
-        width = float(dec.width_hz[j])
-        f_d = v = sig_v = math.nan
-        if valid:
-            hist = self._valid_hist + [(row_no, t, f_line, sig_f, width)]
-            arr = np.array([h[1:] for h in hist], dtype=np.float64)
-            fd_w, v_w, sv_w = track_columns(arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3],
-                                            np.ones(len(hist), bool), plan=self.plan,
-                                            frame_s=self.frame_s, tone=self.stepper.tone)
-            f_d, v, sig_v = float(fd_w[-1]), float(v_w[-1]), float(sv_w[-1])
-            if len(hist) >= 2:
-                self._revisions.append((hist[-2][0], float(sv_w[-2])))
-            self._valid_hist = hist[-2:]
-        status = _OK if valid else (_NO_LINE if floor_ok else _BAD)
-        due = math.nan
-        if self.wall0 is not None:
-            due = float(self.wall0) + (index + 1) * self.L / self.fs
-        return LiveRow(index=index, t=t, f_doppler_hz=f_d, velocity_mps=v,
-                       velocity_sigma_mps=sig_v, snr_db=float(dec.snr_db[j]), width_hz=width,
-                       detection=float(dec.detection[j]), valid=valid,
-                       source=int(dec.source[j]), status=status, received_wall_s=wall_s,
-                       due_wall_s=due)
+        rc = self.rec
+        v = rc["valid"][:b]
+        # the slope of a valid frame uses its valid neighbours: start 2 valid frames before a
+        vi = np.flatnonzero(v[:a])
+        lo = int(vi[-2]) if len(vi) >= 2 else (int(vi[0]) if len(vi) else a)
+        sl = slice(lo, b)
+        f_d, vel, sig = track_columns(rc["t"][sl], rc["f_line"][sl], rc["sigma_f"][sl],
+                                      rc["width"][sl], rc["valid"][sl], plan=self.plan,
+                                      frame_s=self.frame_s, tone=self.stepper.tone)
+        return lo, f_d, vel, sig
 
-    def _empty_row(self, index, status, wall_s):
-        t = self.info.start_time_s + (index * self.L + 0.5 * self.L) / self.fs
-        due = math.nan if self.wall0 is None else float(self.wall0) + (index + 1) * self.frame_s
-        nan = math.nan
-        return LiveRow(index=index, t=t, f_doppler_hz=nan, velocity_mps=nan,
-                       velocity_sigma_mps=nan, snr_db=nan, width_hz=nan, detection=nan,
-                       valid=False, source=0, status=status, received_wall_s=wall_s,
-                       due_wall_s=due)
+    def _emit(self, first, n, changed_from, confirmed=()):
+        """Rows first..first+n-1 are new; rows from ``changed_from`` on may have changed.
 
-
-    def _emit(self, rows):
-        if not rows:
-            return
-        rows = list(rows)
-        for r, val in self._revisions:
-            if r >= self.n_rows:   # a row of this batch: revise it before it is written
-                j = r - self.n_rows
-                rows[j] = dataclasses.replace(rows[j], velocity_sigma_mps=val)
-            elif self.writer is not None:
-                self.writer.revise_sigma(r, val)
-        self._revisions = []
+        Earlier rows that changed are rewritten in the file; the hooks (stdout) get them
+        again (``revised``) only when their validity changed (``confirmed``), not for a
+        refined sigma."""
+        rc = self.rec
+        end = first + n
+        # rows whose chirp-term slope may change: from the valid frame before the change on
+        vi = np.flatnonzero(rc["valid"][:changed_from])
+        start = int(vi[-1]) if len(vi) else changed_from
+        lo, f_d, vel, sig = self._columns(start, end)
+        old = {k: rc[k][start:end].copy() for k in ("f_doppler_hz", "velocity_mps",
+                                                      "velocity_sigma_mps")}
+        off = start - lo
+        rc["f_doppler_hz"][start:end] = f_d[off:]
+        rc["velocity_mps"][start:end] = vel[off:]
+        rc["velocity_sigma_mps"][start:end] = sig[off:]
+        revised = []
+        for i in range(start, first):   # earlier rows: rewrite the changed ones
+            if any(not _same(old[k][i - start], rc[k][i]) for k in old) or \
+                    i >= changed_from:
+                revised.append(i)
+        rows = [self._live_row(i) for i in range(first, end)]
         if self.writer is not None:
+            for i in revised:
+                self.writer.rewrite(i, self._live_row(i))
             done = self.writer.append(rows)
             self.latency_disk.extend(done - r.received_wall_s for r in rows)
-        self.n_rows += len(rows)
+        self.n_rows = end
         for r in rows:
             self.counts[STATUS[r.status]] += 1
-        self.last_frame_wall = rows[-1].received_wall_s
+        out = [self._live_row(i) for i in sorted(set(confirmed)) if i < first] + rows
+        self.revised_count += len(revised)
         for h in self.hooks:
-            h(rows, self)
+            h(out, self)
+
+    def _live_row(self, i):
+        rc = self.rec
+        index = int(rc["index"][i])
+        due = math.nan if self.wall0 is None else \
+            float(self.wall0) + (index + 1) * self.L / self.fs
+        return LiveRow(index=index, t=float(rc["t"][i]),
+                       f_doppler_hz=float(rc["f_doppler_hz"][i]),
+                       velocity_mps=float(rc["velocity_mps"][i]),
+                       velocity_sigma_mps=float(rc["velocity_sigma_mps"][i]),
+                       snr_db=float(rc["snr_db"][i]), width_hz=float(rc["width"][i]),
+                       detection=float(rc["detection"][i]), valid=bool(rc["valid"][i]),
+                       source=int(rc["source"][i]), status=int(rc["status"][i]),
+                       received_wall_s=float(rc["received_wall_s"][i]), due_wall_s=due,
+                       reason=int(rc["reason"][i]), row=i, revised=i < self.n_rows)
 
     def finish(self):
         """Analyse what is complete; a trailing partial frame is reported, not analysed."""
         self._flush_ready()
-        if self._revisions and self.writer is not None:
-            for r, val in self._revisions:
-                self.writer.revise_sigma(r, val)
-            self._revisions = []
         if self.cur_fill:
             self.note(f"{self.cur_fill} sample(s) of an incomplete last frame not analysed")
+
+
+def _same(a, b):
+    return (a == b) or (a != a and b != b)
 
 
 # ---------------------------------------------------------------------------------------------

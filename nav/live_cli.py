@@ -68,7 +68,8 @@ def _register_live(sub):
                    "writer (named pipe) (default: yes for TCP, no for a pipe)")
     pr = p.add_argument_group("processing (as ldv process)")
     pr.add_argument("--rate", type=float, default=50.0, help="output rate, Hz (default 50)")
-    pr.add_argument("--estimator", default="moment", choices=SPECKLE_ESTIMATORS + TONE_ESTIMATORS)
+    pr.add_argument("--estimator", default=None, choices=SPECKLE_ESTIMATORS + TONE_ESTIMATORS,
+                    help="line estimator (default: that of ldv process)")
     pr.add_argument("--max-speed", type=float, default=None,
                     help="max speed, m/s (default 40, or the sample rate's limit)")
     pr.add_argument("--min-speed", type=float, default=0.5)
@@ -116,7 +117,8 @@ def _config_for(args):
         except ValueError:
             raise InputError("window parameter must be a number", field="--window",
                              value=args.window) from None
-    cfg = ProcessConfig(rate_hz=args.rate, estimator=args.estimator,
+    extra = {} if args.estimator is None else {"estimator": args.estimator}
+    cfg = ProcessConfig(rate_hz=args.rate, **extra,
                         max_speed_mps=40.0 if args.max_speed is None else args.max_speed,
                         min_speed_mps=args.min_speed, frequency_shift_hz=args.frequency_shift,
                         calibration=cal, nperseg=args.nperseg, overlap=args.overlap,

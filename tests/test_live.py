@@ -67,13 +67,17 @@ def test_live_track_through_a_pipe_equals_ldv_process(capture, tmp_path):
         assert g.attrs["nperseg"] == ref.attrs["nperseg"]
         status = f["live/status"][()]
     np.testing.assert_array_equal(status == 0, ref.valid)
-    lines = p.stdout.splitlines()
-    assert len(lines) == len(ref)
-    rows = [json.loads(s) for s in lines]
-    assert {"t", "velocity_mps", "valid"} <= set(rows[0])
-    np.testing.assert_array_equal([r["t"] for r in rows], ref.t)
-    np.testing.assert_array_equal([r["valid"] for r in rows], ref.valid)
-    v = np.array([np.nan if r["velocity_mps"] is None else r["velocity_mps"] for r in rows])
+    rows = [json.loads(s) for s in p.stdout.splitlines()]
+    first = [r for r in rows if not r.get("revised")]
+    assert len(first) == len(ref)                # one line per frame as it is decided ...
+    assert {"t", "velocity_mps", "valid", "status", "reason"} <= set(first[0])
+    np.testing.assert_array_equal([r["frame"] for r in first], np.arange(len(ref)))
+    np.testing.assert_array_equal([r["t"] for r in first], ref.t)
+    final = {r["frame"]: r for r in rows}       # ... and again when a new track's
+    assert any(r.get("revised") for r in rows)  # confirmation validates its first frames
+    np.testing.assert_array_equal([final[k]["valid"] for k in range(len(ref))], ref.valid)
+    v = np.array([np.nan if final[k]["velocity_mps"] is None else final[k]["velocity_mps"]
+                  for k in range(len(ref))])
     np.testing.assert_array_equal(v, ref.velocity_mps)
     assert all(r["status"] in STATUS.values() for r in rows)
 
