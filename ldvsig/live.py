@@ -319,6 +319,19 @@ class LiveTrack:
         self.n_dropped_overlap = 0
         self.counts = dict.fromkeys(STATUS.values(), 0)
         self.rec = {k: np.zeros(0, dt) for k, dt in self._REC.items()}  # every row so far
+        # spurs: ldv process finds them per block of chunk_s (three probe frames of the
+        # block) and masks them in that block; live, the block's spurs are found when it
+        # is complete (in a worker thread: three whole-frame FFTs) and masked from the next
+        # block on -- one block later than ldv process where a spur appears
+        self.spur_search = bool(config.detect_spurs) and not self.stepper.tone
+        self.frame_config = config.replace(detect_spurs=False) if self.spur_search \
+            else config
+        self.fpc = max(1, int(round(config.chunk_s * config.rate_hz)))
+        self.block = []                # (frame index, samples, reason) of the current block
+        self.block_no = 0
+        self.known_spurs = []          # spurs of the last complete block
+        self._spur_job = None
+        self._pool = None
         self.revised_count = 0
         self.latency_disk = []
         self.last_spectrogram = None
@@ -398,11 +411,14 @@ class LiveTrack:
         idx = np.array([b[0] for b in batch], dtype=np.int64)
         frames = np.stack([b[1] for b in batch])
         # bad frames (constant, clipped, non-finite, bursts) come back with a reason code
-        res = analyse_frames(frames, self.fs, self.config, band_hz=self.plan["band_hz"],
+        self._collect_spurs()
+        res = analyse_frames(frames, self.fs, self.frame_config, band_hz=self.plan["band_hz"],
                              hole_hz=self.plan["hole_hz"],
                              zero_hz=self.plan["shift_hz"] + self.plan["offset_hz"],
                              welch=self.welch, keep_psd=True, spectrogram_bins=self.spec_bins,
-                             start_index=0)
+                             start_index=0, spurs=self.known_spurs)
+        if self.spur_search:
+            self._block_frames(idx, frames, res.reason)
         res = dataclasses.replace(res, start_index=idx * self.L)
         t, dec = self.stepper.step(res)
         if self.spec_bins and res.spectrogram is not None:
@@ -426,6 +442,41 @@ class LiveTrack:
             rc["status"][i] = _OK
             changed.append(i)
         self._emit(first, len(batch), min(changed), confirmed=changed[1:])
+
+    def _block_frames(self, idx, frames, reason):
+        """Keep the frames of the current spur block; search a complete block's spurs."""
+        for j, k in enumerate(idx):
+            b = int(k) // self.fpc
+            if b != self.block_no:
+                self._search_block()
+                self.block_no = b
+            self.block.append((int(k), frames[j], int(reason[j])))
+            if (int(k) + 1) % self.fpc == 0:
+                self._search_block()
+                self.block_no = b + 1
+
+    def _search_block(self):
+        if not self.block:
+            return
+        from .pipeline import _estimate_band, block_spurs
+
+        x = np.stack([b[1] for b in self.block])
+        reason = np.array([b[2] for b in self.block], dtype=np.uint8)
+        self.block = []
+        band = _estimate_band(self.plan["band_hz"], self.fs, self.config)
+        if self._pool is None:
+            import concurrent.futures
+
+            self._pool = concurrent.futures.ThreadPoolExecutor(max_workers=1)
+        if self._spur_job is not None:       # the previous search first (in order)
+            self.known_spurs = list(self._spur_job.result())
+        self._spur_job = self._pool.submit(block_spurs, x, reason, self.fs, band_hz=band)
+
+    def _collect_spurs(self):
+        job = self._spur_job
+        if job is not None and job.done():
+            self.known_spurs = list(job.result())
+            self._spur_job = None
 
     def _row_of_time(self, t, before):
         rt = self.rec["t"]
@@ -538,6 +589,8 @@ class LiveTrack:
     def finish(self):
         """Analyse what is complete; a trailing partial frame is reported, not analysed."""
         self._flush_ready()
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
         if self.cur_fill:
             self.note(f"{self.cur_fill} sample(s) of an incomplete last frame not analysed")
 
