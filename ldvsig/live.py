@@ -332,6 +332,7 @@ class LiveTrack:
         self.known_spurs = []          # spurs of the last complete block
         self._spur_job = None
         self._pool = None
+        self._first_block_done = False
         self.revised_count = 0
         self.latency_disk = []
         self.last_spectrogram = None
@@ -365,7 +366,7 @@ class LiveTrack:
             pos += take
             if self.cur_fill == self.L:
                 if self.cur_partial:
-                    self._flush_ready()
+                    self._flush_ready(final=True)
                     self._empty(self.cur_frame, _PARTIAL, wall_s)
                 else:
                     self.ready.append((self.cur_frame, self.cur.copy(), wall_s))
@@ -381,7 +382,7 @@ class LiveTrack:
         """Samples ``next_index .. s0 - 1`` never arrived."""
         lost = s0 - self.next_index
         self.note(f"{lost} sample(s) lost ({lost / self.fs:.3f} s) before sample {s0}")
-        self._flush_ready()
+        self._flush_ready(final=True)
         target = s0 // self.L
         if target > self.cur_frame:
             first_gap = self.cur_frame
@@ -402,11 +403,27 @@ class LiveTrack:
         self.cur_fill = fill
 
     # -- analysis -----------------------------------------------------------------------------
-    def _flush_ready(self):
+    def _flush_ready(self, final=False):
         if not self.ready:
             return
         from .pipeline import analyse_frames
 
+        if self.spur_search and not self._first_block_done:
+            # the first block waits for its own spur search, as in ldv process (0.5 s,
+            # at the start only): a spur present from the start is never acquired
+            if self.ready[-1][0] < self.fpc - 1 and not final:
+                return
+            self._first_block_done = True
+            first = [b for b in self.ready if b[0] < self.fpc]
+            if first:
+                from .pipeline import _estimate_band, block_spurs, frame_checks
+
+                x0 = np.stack([b[1] for b in first])
+                reason0 = frame_checks(x0, clip_fraction=self.config.clip_fraction,
+                                       burst_ratio=self.config.burst_ratio)
+                self.known_spurs = block_spurs(
+                    x0, reason0, self.fs,
+                    band_hz=_estimate_band(self.plan["band_hz"], self.fs, self.config))
         batch, self.ready = self.ready, []
         idx = np.array([b[0] for b in batch], dtype=np.int64)
         frames = np.stack([b[1] for b in batch])
@@ -588,7 +605,7 @@ class LiveTrack:
 
     def finish(self):
         """Analyse what is complete; a trailing partial frame is reported, not analysed."""
-        self._flush_ready()
+        self._flush_ready(final=True)
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
         if self.cur_fill:
