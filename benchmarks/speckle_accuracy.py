@@ -1,6 +1,12 @@
 """Speckle accuracy of the pipeline: RMS velocity error vs the centroid limit and the CRB.
 
-Run: ``python benchmarks/speckle_accuracy.py [--seconds 1] [--headline-seconds 10]``
+Run: ``python benchmarks/speckle_accuracy.py [--seconds 1] [--headline-seconds 10]
+[--model both|simulate|scatterers]``
+
+First a table on captures of an independent physical model (:mod:`ldvsig.scatterers`:
+discrete point scatterers crossing a Gaussian beam spot, wavefront curvature) over SNR
+-20..+10 dB and widths 0.2..1 %: the default estimator (the Whittle ML fit) against the
+moment estimator and three tone interpolators, with each one's sigma honesty.
 
 Realistic setting: 1550 nm, theta = 80 deg, 25 m/s (f_D = 5.60 MHz), 20 MS/s, 50 Hz
 frames (T = 20 ms), simulated by :mod:`ldvsig.simulate` (speckle as a complex Gaussian
@@ -87,6 +93,64 @@ def _cell(snr_db, rel, seconds, seed, estimators):
     return out
 
 
+def _scatterer_cell(snr_db, rel, seconds, seed, estimators, defocus_m=0.05):
+    """One cell on captures of the independent point-scatterer model (ldvsig.scatterers)."""
+    from ldvsig.ldv_params import nominal_scale_factor
+    from ldvsig.pipeline import ProcessConfig, analyse_frames, doppler_band
+    from ldvsig.scatterers import scatterer_capture
+    from ldvsig.tracking import quality_ok
+
+    x, truth = scatterer_capture(duration_s=seconds, sample_rate_hz=FS, speed_mps=SPEED,
+                                 rel_width=rel, snr_db=snr_db, seed=seed, wavelength_m=WL,
+                                 beam_angle_deg=THETA, defocus_m=defocus_m)
+    f_true = float(truth["f_doppler_hz"][0])
+    k = nominal_scale_factor(WL, THETA)
+    band = doppler_band(scale_mps_per_hz=k, min_speed_mps=0.5, max_speed_mps=40.0)
+    out = {}
+    for est in estimators:
+        cfg = ProcessConfig(estimator=est)
+        res = analyse_frames(x, FS, cfg, band_hz=band)
+        tone = est not in ("moment", "whittle")
+        good = quality_ok(res.f_hz, res.width_hz, res.snr_db, res.detection, res.ok,
+                          min_snr_db=-np.inf if tone else cfg.min_snr_db,
+                          min_detection=cfg.min_detection, max_rel_width=cfg.max_rel_width)
+        if not good.any():
+            out[est] = (float("nan"), float("nan"), 0.0)
+            continue
+        err = (res.f_hz - f_true)[good]
+        out[est] = (100 * float(np.sqrt(np.mean(err ** 2))) / f_true,
+                    float(np.std(err / res.sigma_f_hz[good])), 100 * float(good.mean()))
+    return out
+
+
+def scatterer_table(seconds, snrs, widths, tone_estimators=("aboutanios", "quinn2",
+                                                              "parabolic")):
+    """Default (whittle) against moment and the tone interpolators on the independent model."""
+    ests = ("moment", "whittle") + tuple(tone_estimators)
+    print(f"\nindependent model (ldvsig.scatterers: point scatterers through a Gaussian spot "
+          f"5 cm from the waist, 30 per spot radius), {seconds:g} s = {int(seconds * RATE)} "
+          "frames per cell")
+    print("RMS velocity error % of speed; moment/ML = moment RMS over the Whittle ML fit's; "
+          "std = std(error / reported sigma)")
+    head = " ".join(f"{e[:9]:>9s} {'std':>4s}" for e in tone_estimators)
+    print(f"{'SNR dB':>6s} {'width %':>7s} | {'CRB':>7s} | {'whittle':>7s} {'std':>4s} | "
+          f"{'moment':>7s} {'std':>4s} {'mom/ML':>6s} | {head}")
+    seed = 500
+    ratios = []
+    for snr in snrs:
+        for wpct in widths:
+            seed += 1
+            res = _scatterer_cell(snr, wpct / 100, seconds, seed, ests)
+            _, _, c = _bounds(snr, wpct / 100)
+            w, m = res["whittle"], res["moment"]
+            ratio = m[0] / w[0]
+            ratios.append(ratio)
+            tones = " ".join(f"{res[e][0]:9.4f} {res[e][1]:4.2f}" for e in tone_estimators)
+            print(f"{snr:6.0f} {wpct:7.2f} | {c:7.4f} | {w[0]:7.4f} {w[1]:4.2f} | "
+                  f"{m[0]:7.4f} {m[1]:4.2f} {ratio:6.2f} | {tones}", flush=True)
+    print(f"moment / whittle RMS over the grid: min {min(ratios):.2f}, max {max(ratios):.2f}")
+
+
 def _headline(seconds):
     from ldvsig.pipeline import ProcessConfig, process_capture
     from ldvsig.simulate import frame_truth, write_simulated_capture
@@ -125,7 +189,14 @@ def main():
     ap.add_argument("--snr", type=float, nargs="+", default=[-20, -15, -10, -5, 0, 10, 20])
     ap.add_argument("--widths", type=float, nargs="+", default=[0.2, 0.35, 0.5, 0.7, 1.0],
                     help="relative rms line widths, %%")
+    ap.add_argument("--model", choices=("both", "simulate", "scatterers"), default="both",
+                    help="capture generator of the tables (default both)")
+    ap.add_argument("--scatterer-seconds", type=float, default=1.0)
     args = ap.parse_args()
+    if args.model in ("both", "scatterers"):
+        scatterer_table(args.scatterer_seconds, [-20, -10, 0, 10], [0.2, 0.5, 1.0])
+        if args.model == "scatterers":
+            return
     f_d = 2 * SPEED * math.cos(math.radians(THETA)) / WL
     print(f"setting: {WL * 1e9:.0f} nm, theta {THETA:g} deg, {SPEED:g} m/s -> f_D "
           f"{f_d / 1e6:.3f} MHz, {FS / 1e6:g} MS/s, {RATE:g} Hz frames (T = {1e3 / RATE:g} ms)")

@@ -247,13 +247,16 @@ class CaptureReader:
             return f"{i.group.rstrip('/')}/adc"
         return "samples"
 
-    def read_raw(self, start, count):
+    def read_raw(self, start, count, *, check_finite=True):
         """Samples ``start .. start+count-1`` in their stored type (int16 or float32).
 
         Parameters
         ----------
         start, count : int
             First sample index and number of samples; must lie inside the capture.
+        check_finite : bool
+            Raise on NaN or infinite float samples (False: return them; the signal
+            pipeline marks such frames invalid instead).
 
         Returns
         -------
@@ -273,7 +276,7 @@ class CaptureReader:
                              field=self._field()) from None
         if raw.dtype.byteorder not in "=|":
             raw = raw.astype(raw.dtype.newbyteorder("="))
-        if self._is_float:
+        if self._is_float and check_finite:
             self._check_finite(raw, start)
         return raw
 

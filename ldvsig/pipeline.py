@@ -466,9 +466,10 @@ def frame_checks(frames, *, n_sub=64, clip_fraction=1e-3, burst_ratio=5.0):
             if c > 4 * int(np.count_nonzero(row == nxt)):
                 clipped[k] = True
                 break
+    fine = reason == 0
     for code, hit in ((REASON_INTERFERENCE, burst), (REASON_DROPOUT, dropout),
                       (REASON_CLIPPED, clipped), (REASON_CONSTANT, const)):
-        reason[hit & ((reason == 0) | (code == REASON_CONSTANT))] = code
+        reason[hit & fine] = code  # the later, the stronger (constant beats the rest)
     return reason
 
 
@@ -1150,7 +1151,8 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
                 # the Welch pass, in parallel (the PSD is then in counts^2/Hz: the line
                 # estimates do not depend on the scale)
                 start = f0 * frame_len
-                frames = rd.read_raw(start, nf * frame_len).reshape(nf, frame_len)
+                frames = rd.read_raw(start, nf * frame_len,
+                                     check_finite=False).reshape(nf, frame_len)
                 # bad frames (constant, clipped, non-finite, bursts) come back with a
                 # reason code, never as an error
                 return analyse_frames(frames, fs, config, band_hz=band, hole_hz=hole,

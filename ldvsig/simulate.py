@@ -552,9 +552,13 @@ class _Plan:
         rin_var = 0.0 if self.rin_db_hz is None else 10 ** (self.rin_db_hz / 10) * \
             self.dc ** 2 * self.fs / 2
         sig = o["signal_rms_v"]
+        self.spurs = _check_spurs(o["spurs"], self.fs)
         if sig is None:
             # total AC rms at full scale / 8 (-18 dBFS): no clipping of Gaussian noise
-            sig = math.sqrt(max((self.full_scale / 8) ** 2 - rin_var, 0.0) / (1 + nsr))
+            # (spurs included: a strong spur takes its share of the headroom)
+            spur_pow = sum(10 ** (db / 10) for _, db in self.spurs)
+            sig = math.sqrt(max((self.full_scale / 8) ** 2 - rin_var, 0.0)
+                            / (1 + nsr + spur_pow))
             if sig == 0.0:
                 raise InputError("RIN alone exceeds the ADC headroom", field="rin_db_hz",
                                  value=self.rin_db_hz)
@@ -588,7 +592,6 @@ class _Plan:
                     break
                 iv.append((t, t + max(rng.exponential(mean), 2 * self.ramp)))
         self.dropouts = _merge_intervals(iv)
-        self.spurs = _check_spurs(o["spurs"], self.fs)
         self.opts = {k: o[k] for k in DEFAULTS}
         self.opts.update(dropout_rate_hz=rate, dropout_mean_s=mean)
 
