@@ -189,6 +189,10 @@ def plot_track(track, *, spectrogram=None, fig=None, title=None):
         fig.colorbar(im, ax=ax, label="PSD, dB re V$^2$/Hz", pad=0.01)
         f_line = np.where(valid, track.f_doppler_hz + shift, np.nan)
         ax.plot(t, f_line / 1e6, ".", ms=ms, color="tab:red", label="track")
+        spurs = np.atleast_1d(np.asarray(track.attrs.get("spurs_hz", ()), dtype=float))
+        for j, fsp in enumerate(spurs):  # stationary narrow lines kept out of the search
+            ax.axhline(fsp / 1e6, color="white", ls=(0, (2, 3)), lw=0.9,
+                       label="spur (masked)" if j == 0 else None)
         ax.set_ylabel("frequency, MHz")
         ax.legend(loc="best", fontsize=8)
         i = 1

@@ -162,7 +162,7 @@ def test_clean_frames_are_not_flagged():
     from ldvsig.pipeline import frame_checks
 
     assert not frame_checks(x.reshape(10, -1)).any()
-    assert not frame_checks((x.reshape(10, -1) // 16)).any()
+    assert not frame_checks(x.reshape(10, -1) // 16).any()
 
 
 def test_process_cli_writes_reason_dataset(tmp_path, capsys):
