@@ -424,20 +424,29 @@ def test_cli_bad_input_exit_2_one_line(tmp_path):
     assert len(r.stderr.strip().splitlines()) == 1 and not out.exists()
 
 
-@pytest.mark.parametrize("case", ["text", "int32", "no_rate", "nan", "empty"])
+def test_nan_samples_make_an_invalid_frame_not_an_error(tmp_path):
+    """A NaN in one frame: ``ldv process`` succeeds, that frame invalid (reason 8)."""
+    p = tmp_path / "cap.h5"
+    adc = _float32(400_000)
+    write_capture(p, adc, **{**ATTRS, "sample_rate_hz": 20e6})
+    with h5py.File(p, "a") as f:
+        f["capture/adc"][300_000] = np.nan
+    out = tmp_path / "track.h5"
+    r = subprocess.run([sys.executable, "-m", "nav.cli", "process", str(p), "-o", str(out)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    with h5py.File(out) as f:
+        reason = f["track/reason"][()]
+        assert reason[0] == 8 and not f["track/valid"][0]
+
+
+@pytest.mark.parametrize("case", ["text", "int32", "no_rate", "empty"])
 def test_bad_capture_through_ldv_process(tmp_path, case):
     """A bad capture stops ``ldv process`` with exit 2, one line naming file and field."""
     p = tmp_path / "cap.h5"
     if case == "text":
         p.write_text("not hdf5\n")
         want = "cap.h5: not a readable HDF5 file"
-    elif case == "nan":
-        adc = _float32(400_000)
-        adc[300_000] = np.nan
-        write_capture(p, np.nan_to_num(adc), **{**ATTRS, "sample_rate_hz": 20e6})
-        with h5py.File(p, "a") as f:
-            f["capture/adc"][300_000] = np.nan
-        want = "cap.h5: /capture/adc: non-finite sample at index 300000"
     else:
         with h5py.File(p, "w") as f:
             g = f.create_group("capture")
