@@ -831,8 +831,9 @@ def _load_fftw_wisdom():
     try:
         import pickle
 
-        import pyfftw
+        from .spectrum import import_pyfftw
 
+        pyfftw = import_pyfftw()
         with open(_wisdom_path(), "rb") as fh:
             wisdom = pickle.load(fh)
         pyfftw.import_wisdom(wisdom)
@@ -846,9 +847,10 @@ def _save_fftw_wisdom(previous):
     try:
         import pickle
 
-        import pyfftw
-
         from .atomic import atomic_path
+        from .spectrum import import_pyfftw
+
+        pyfftw = import_pyfftw()
 
         wisdom = pyfftw.export_wisdom()
         if wisdom == previous:

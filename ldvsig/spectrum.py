@@ -34,9 +34,48 @@ from .errors import InputError
 # scipy.fft (~0.15 s to import) and pyfftw are imported where first used: the
 # pyfftw plans in Welch._machine, scipy.fft in the fallback and bandpass_fd.
 __all__ = ["Welch", "noise_floor", "band_mask", "bandpass_fd", "median_bias", "get_window",
-           "HAVE_PYFFTW"]
+           "HAVE_PYFFTW", "import_pyfftw"]
 
 HAVE_PYFFTW = importlib.util.find_spec("pyfftw") is not None
+
+# pyfftw's package __init__ imports its ``interfaces`` wrappers, which import dask.array
+# and scipy.fftpack when installed: about 0.5 s of a 1.4 s start-up, for modules the
+# workbench never uses (it calls pyfftw.FFTW and the wisdom functions only)
+_PYFFTW_SKIP = ("dask.array", "scipy.fftpack")
+_pyfftw_lock = threading.Lock()
+
+
+def import_pyfftw():
+    """``import pyfftw``, without the dask and scipy.fftpack wrappers it would load.
+
+    While pyfftw's package is first imported, ``dask.array`` and ``scipy.fftpack``
+    (if not imported already) are hidden, so its optional ``interfaces.dask_fft``
+    and ``interfaces.scipy_fftpack`` wrappers are skipped as when those packages
+    are absent; both stay importable afterwards.  ``pyfftw.FFTW``, the builders
+    and the wisdom functions are unaffected.
+
+    Returns
+    -------
+    module
+        The pyfftw package.
+    """
+    import sys
+
+    mod = sys.modules.get("pyfftw")
+    if mod is not None:
+        return mod
+    with _pyfftw_lock:
+        hidden = [name for name in _PYFFTW_SKIP if name not in sys.modules]
+        for name in hidden:
+            sys.modules[name] = None  # import of it raises ImportError
+        try:
+            import pyfftw
+        finally:
+            for name in hidden:
+                if sys.modules.get(name, 0) is None:
+                    del sys.modules[name]
+    return pyfftw
+
 
 _BLOCK_BYTES = 1 << 18  # FFT input rows per block: about 256 KiB, stays in L2
 # sample types the segment kernel reads directly (no float copy of the input)
@@ -287,8 +326,7 @@ class Welch:
             rows, nfft = self._block_rows, self.nfft
             cdtype = np.complex64 if self.dtype == np.float32 else np.complex128
             if self.use_pyfftw:
-                import pyfftw
-
+                pyfftw = import_pyfftw()
                 inbuf = pyfftw.empty_aligned((rows, nfft), dtype=self.dtype)
                 outbuf = pyfftw.empty_aligned((rows, self.nbins), dtype=cdtype)
                 plan = pyfftw.FFTW(inbuf, outbuf, axes=(-1,), direction="FFTW_FORWARD",
