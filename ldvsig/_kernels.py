@@ -156,19 +156,21 @@ __all__ += ["synth_speckle_block", "add_noise_quantize"]
 
 
 @numba.njit(cache=True, nogil=True, parallel=True, fastmath=True)
-def synth_speckle_block(n, m, fs, k, x_c, v_c, phi_c, g_c, field_re, field_im, j0, inv_dx,
-                        w_shift, psi0, amp, out):
+def synth_speckle_block(n, m, fs, k, x_c, v_c, vp_c, phi_c, g_c, field_re, field_im, j0,
+                        inv_dx, w_shift, psi0, amp, out):
     """Speckle signal ``amp g Re{a(x) exp(j phase)}`` for ``n`` samples into ``out``.
 
     The speed is piecewise linear between control points every ``m`` samples
     (``v_c``, m/s), so the displacement since control point ``i`` is
     ``d = v_i tau + (v_{i+1} - v_i) tau^2 / (2 h)`` (``h = m / fs``), the
     position ``x = x_c[i] + d`` (m) and the carrier phase
-    ``phi_c[i] + k d + psi0 + w_shift s`` (rad; ``k = 4 pi cos(theta) / lambda``,
-    rad/m).  The complex speckle field (``field_re + j field_im``, grid step
-    ``1 / inv_dx`` m, first point at grid index ``j0``, covering every ``x``
-    with 3 points to spare) is interpolated at ``x`` with a Catmull-Rom cubic;
-    the gain ``g_c`` is linear between control points.
+    ``phi_c[i] + k d_p + psi0 + w_shift s`` (rad; ``k = 4 pi cos(theta) / lambda``,
+    rad/m), ``d_p`` the same integral of the reading ``vp_c`` (the speed less
+    ``tan(theta)`` times any vertical motion, m/s).  The complex speckle field
+    (``field_re + j field_im``, grid step ``1 / inv_dx`` m, first point at grid
+    index ``j0``, covering every ``x`` with 3 points to spare) is interpolated at
+    ``x`` with a Catmull-Rom cubic; the gain ``g_c`` is linear between control
+    points.
 
     Position and phase are quadratic in the sample index within a control
     interval: the position is evaluated as a polynomial, ``exp(j phase)`` by a
@@ -181,10 +183,11 @@ def synth_speckle_block(n, m, fs, k, x_c, v_c, phi_c, g_c, field_re, field_im, j
     for i in numba.prange(n_int):
         q_end = min(m, n - i * m)
         dv = v_c[i + 1] - v_c[i]
+        dvp = vp_c[i + 1] - vp_c[i]
         # phase(q) = A + B q + C q^2 and grid position u(q) = u0 + u1 q + u2 q^2, s = i m + q
         a_ph = phi_c[i] + psi0 + w_shift * (i * m)
-        b_ph = k * v_c[i] / fs + w_shift
-        c_ph = 0.5 * k * dv / (h * fs * fs)
+        b_ph = k * vp_c[i] / fs + w_shift
+        c_ph = 0.5 * k * dvp / (h * fs * fs)
         zr = np.cos(a_ph)
         zi = np.sin(a_ph)
         rr = np.cos(b_ph + c_ph)

@@ -206,6 +206,20 @@ def _register_simulate_capture(simulate):
     p.add_argument("--start-time", type=float, default=0.0,
                    help="time of the first sample in the drive's time base, s")
     p.add_argument("--truth-rate", type=float, default=10000.0, help="truth rate, Hz")
+    p.add_argument("--line-model", choices=("gaussian", "beam"), default="gaussian",
+                   help="Doppler line shape: gaussian (--rel-width) or beam (from the ray "
+                   "geometry of a focused Gaussian beam: asymmetric, mean lowered by "
+                   "divergence^2 / 4; width from --spot-size / --divergence, else --rel-width)")
+    p.add_argument("--spot-size", type=float, default=None,
+                   help="beam waist at the surface, 1/e^2 radius, m (--line-model beam)")
+    p.add_argument("--divergence", type=float, default=None,
+                   help="far-field 1/e^2 half-angle divergence, rad (default "
+                   "wavelength / (pi spot size); --line-model beam)")
+    p.add_argument("--heave", type=float, default=0.0,
+                   help="vertical speed amplitude of the head, m/s (sinusoidal; the reading "
+                   "moves by -tan(theta) times it; default 0)")
+    p.add_argument("--heave-hz", type=float, default=1.5,
+                   help="heave frequency, Hz (default 1.5, body bounce)")
     p.set_defaults(func=_simulate_capture)
 
 
@@ -233,6 +247,8 @@ def _simulate_capture(args):
         flicker_corner_hz=args.flicker_corner, full_scale_v=args.full_scale,
         signal_rms_v=args.signal_rms, quantize=not args.float32, seed=args.seed,
         start_time_s=args.start_time, truth_rate_hz=args.truth_rate,
+        line_model=args.line_model, spot_size_m=args.spot_size,
+        divergence_rad=args.divergence, heave_mps=args.heave, heave_hz=args.heave_hz,
         progress=sys.stderr.isatty())
     fd = truth.f_doppler_hz
     print(f"wrote {info.path} ({info.format}, {info.n_samples} samples at "

@@ -39,6 +39,18 @@ w = 201 um.)  ``|a|`` is Rayleigh distributed and the intensity ``|a|^2``
 exponential with std/mean = 1 (Goodman 2007, ch. 3): the signal fades.  Road
 measurements of the NUDT LDV show a relative width of about 0.7 %.
 
+``line_model="beam"`` replaces the Gaussian correlation by the line of the
+beam's ray geometry (:func:`beam_line_spectrum`; Drain 1980; Albrecht et al.,
+*Laser Doppler and Phase Doppler Measurement Techniques*, Springer 2003): every
+plane-wave component of the focused beam (angles ``alpha``, ``beta`` about the
+axis, spread set by the divergence, at least ``lambda / (pi w0)`` for a spot
+``w0``) is Doppler shifted by its own ``2 v cos(angle to v) / lambda``, so the
+line is asymmetric (tail toward low frequency) and its mean sits
+``divergence^2 / 4`` below ``f_D`` -- a constant factor for every speed.  The
+field ``a(x)`` then has that spectrum (a complex zero-phase kernel).  Vertical
+motion (``heave_mps``, ``heave_hz``) adds ``-tan(theta) w`` to the carrier's
+speed within and across frames (formats.md, LDV beam and reading).
+
 Implementation
 --------------
 * ``a(x)`` is unit-power complex white Gaussian noise on a grid of spacing
@@ -94,7 +106,8 @@ from .hdf5 import open_h5_read
 
 __all__ = ["SimTruth", "FrameTruth", "simulate_capture", "write_simulated_capture",
            "read_truth", "write_truth", "frame_truth", "truth_path", "correlation_length_m",
-           "doppler_hz", "speed_profile_from_spec", "DEFAULTS"]
+           "doppler_hz", "speed_profile_from_spec", "DEFAULTS", "LINE_MODELS",
+           "BeamLine", "beam_line_spectrum"]
 
 BLOCK = 1 << 20            # samples per generation block (unit of the noise RNG streams)
 FIELD_BLOCK = 1 << 16      # speckle grid points per field block
@@ -107,7 +120,11 @@ DEFAULTS = types.MappingProxyType(dict(
     start_time_s=0.0, f_shift_hz=0.0, signal_rms_v=None, full_scale_v=1.0, quantize=True,
     dc_v=0.0, rin_db_hz=None, flicker_corner_hz=0.0, flicker_min_hz=1.0, dropouts=(),
     dropout_rate_hz=0.0, dropout_mean_s=0.02, dropout_depth=0.0, dropout_ramp_s=2e-4,
-    truth_rate_hz=10000.0))
+    truth_rate_hz=10000.0, line_model="gaussian", spot_size_m=None, divergence_rad=None,
+    heave_mps=0.0, heave_hz=1.5))
+
+#: Line models of :func:`simulate_capture` (see :func:`beam_line_spectrum`).
+LINE_MODELS = ("gaussian", "beam")
 
 
 # --- small physics helpers ---------------------------------------------------------------------
@@ -125,6 +142,188 @@ def correlation_length_m(*, wavelength_m, beam_angle_deg, rel_width):
     return wavelength_m / (4 * math.pi * math.cos(math.radians(beam_angle_deg)) * rel_width)
 
 
+@dataclasses.dataclass(frozen=True)
+class BeamLine:
+    """The Doppler line of a focused Gaussian beam, relative to its nominal frequency.
+
+    Attributes
+    ----------
+    kappa_rad_m : ndarray, shape (n,)
+        Spatial frequency of the backscattered field relative to the carrier
+        ``k0 = 4 pi cos(theta) / lambda``, rad per m of surface travel (the
+        Doppler frequency of a component is ``v (k0 + kappa) / (2 pi)``).
+    density : ndarray, shape (n,)
+        Mean power spectrum of the field over ``kappa`` (sums to 1 over the grid).
+    mean_ratio : float
+        Mean Doppler over nominal, ``1 + E[kappa] / k0`` (below 1: the ray-angle
+        spread lowers the mean Doppler frequency).
+    rel_width : float
+        Standard deviation of the line over its nominal frequency, ``std(kappa) / k0``.
+    skewness : float
+        Third standardised moment of the line (negative: tail toward low frequency).
+    divergence_rad : float
+        Far-field 1/e^2 half-angle divergence of the beam used, rad.
+    spot_size_m : float
+        1/e^2 intensity radius of the spot at the waist, m (``lambda / (pi divergence)``
+        if not given).
+    """
+
+    kappa_rad_m: np.ndarray
+    density: np.ndarray
+    mean_ratio: float
+    rel_width: float
+    skewness: float
+    divergence_rad: float
+    spot_size_m: float
+
+
+def beam_line_spectrum(*, wavelength_m, beam_angle_deg, spot_size_m=None, divergence_rad=None,
+                       rel_width=None, n_kappa=4096):
+    """Mean Doppler spectrum of a focused Gaussian beam from its ray geometry.
+
+    Geometry (Drain, *The Laser Doppler Technique*, Wiley 1980, ch. 3 and 5, on
+    the Doppler shift of scattered light and the broadening by the finite
+    aperture and transit time; Albrecht, Borys, Damaschke & Tropea, *Laser
+    Doppler and Phase Doppler Measurement Techniques*, Springer 2003, ch. 2 and
+    4, on Gaussian beams and the reference-beam/backscatter arrangement): a
+    TEM00 beam of waist ``w0`` (1/e^2 intensity radius) is a bundle of plane
+    waves whose intensity falls off with angle as ``exp(-2 alpha^2 / theta_d^2)``
+    in each transverse direction, ``theta_d = lambda / (pi w0)`` the far-field
+    half-angle divergence (diffraction-limited; defocus or M^2 > 1 make it
+    wider, never narrower).  A component tilted by ``alpha`` in the
+    beam/velocity plane and ``beta`` across it travels along
+    ``d = cos(beta) [cos(theta + alpha) u - sin(theta + alpha) w] + sin(beta) e``,
+    so light sent along ``d1`` and received (heterodyned with the same
+    local-oscillator mode) along ``d2`` is shifted by
+
+        f = v [cos(theta + alpha1) cos(beta1) + cos(theta + alpha2) cos(beta2)] / lambda
+
+    (Drain 1980, the Doppler difference of incident and scattered wave vectors
+    ``f = v . (k_s - k_i) / 2 pi``; backscatter: ``k_s = -k_i`` for the axial ray,
+    ``f = 2 v cos(theta) / lambda``).  Over a rough surface (delta-correlated
+    scatterers) the mean power spectrum is the distribution of ``f`` over
+    independent transmit and receive angles, each ``N(0, (theta_d / 2)^2)`` per
+    axis.  To first order ``f / f0 = 1 - tan(theta) (alpha1 + alpha2) / 2``: a
+    Gaussian line of relative width ``tan(theta) theta_d / (2 sqrt 2)`` -- the
+    transit-time broadening of a spot of size ``w0 / sin(theta)`` along the
+    motion, the same effect seen in the time domain (Drain 1980, transit-time
+    and geometric broadening are the same for a Gaussian beam at its waist).
+    The second-order terms (``-alpha^2 / 2``, ``-beta^2 / 2``) make the line
+    asymmetric, its tail toward low frequency, and lower its mean by
+    ``theta_d^2 / 4`` relative: a constant scale factor, since every ray's
+    Doppler is proportional to ``v``.
+
+    The spectrum is the one-way distribution (a fine quadrature over alpha, a
+    Gauss-Hermite one over beta, binned onto the kappa grid) convolved with
+    itself (transmit and receive angles independent).
+
+    Parameters
+    ----------
+    wavelength_m : float
+        Laser wavelength, m.
+    beam_angle_deg : float
+        Beam angle theta to the direction of motion, deg.
+    spot_size_m : float, optional
+        Waist (1/e^2 intensity radius) at the surface, m.
+    divergence_rad : float, optional
+        Far-field 1/e^2 half-angle divergence, rad (default ``lambda / (pi w0)``);
+        must be at least that.
+    rel_width : float, optional
+        Used when neither is given: the divergence giving this first-order
+        relative line width, ``theta_d = 2 sqrt(2) rel_width / tan(theta)``.
+    n_kappa : int, optional
+        Points of the kappa grid (spacing ``rel_width k0 / 64`` or finer).
+
+    Returns
+    -------
+    BeamLine
+    """
+    wl = _opt_float("wavelength_m", wavelength_m, positive=True)
+    theta = math.radians(_opt_float("beam_angle_deg", beam_angle_deg, lo=0.1, hi=89.9))
+    if spot_size_m is not None:
+        w0 = _opt_float("spot_size_m", spot_size_m, positive=True)
+        th_min = wl / (math.pi * w0)
+        th_d = th_min if divergence_rad is None else _opt_float(
+            "divergence_rad", divergence_rad, positive=True)
+        if th_d < th_min * (1 - 1e-9):
+            raise InputError(f"divergence below the diffraction limit lambda / (pi w0) = "
+                             f"{th_min:.6g} rad of a {w0:g} m spot", field="divergence_rad",
+                             value=th_d)
+    elif divergence_rad is not None:
+        th_d = _opt_float("divergence_rad", divergence_rad, positive=True)
+        w0 = wl / (math.pi * th_d)
+    else:
+        rw = _opt_float("rel_width", 0.005 if rel_width is None else rel_width, positive=True)
+        th_d = 2 * math.sqrt(2) * rw / math.tan(theta)
+        w0 = wl / (math.pi * th_d)
+    if th_d > 0.3:
+        raise InputError("divergence beyond the paraxial range of the model (0.3 rad)",
+                         field="divergence_rad", value=th_d)
+    sig = th_d / 2.0                                   # angular std per axis, rad
+    k1 = 2 * math.pi / wl                              # rad/m per unit direction cosine
+    k0 = 2 * k1 * math.cos(theta)
+    sig_k = math.sqrt(2) * k1 * math.sin(theta) * sig  # first-order two-way std, rad/m
+    # one-way kappa (relative to cos(theta)) on a fine alpha grid x Gauss-Hermite beta
+    a = np.linspace(-7 * sig, 7 * sig, 8001)
+    wa = np.exp(-0.5 * (a / sig) ** 2)
+    xb, wb = np.polynomial.hermite_e.hermegauss(24)
+    b = xb * sig
+    kap1 = k1 * (np.cos(theta + a)[:, None] * np.cos(b)[None, :] - math.cos(theta))
+    w1 = wa[:, None] * wb[None, :]
+    # grid: symmetric about 0, wide enough for +-9 first-order widths plus the mean shift
+    span = 9 * sig_k + 2 * k1 * sig ** 2 * 8
+    dk = 2 * span / n_kappa
+    edges = -span + dk * np.arange(n_kappa + 1)
+    # linear ("cloud in cell") binning: no aliasing ripple from the quadrature points
+    u = (kap1.ravel() + span) / dk - 0.5
+    i0 = np.floor(u).astype(np.int64)
+    fr = u - i0
+    one = np.zeros(n_kappa)
+    ok = (i0 >= 0) & (i0 + 1 < n_kappa)
+    np.add.at(one, i0[ok], (w1.ravel() * (1 - fr))[ok])
+    np.add.at(one, i0[ok] + 1, (w1.ravel() * fr)[ok])
+    one /= one.sum()
+    centres = 0.5 * (edges[:-1] + edges[1:])
+    # two-way: sum of independent transmit and receive kappas -> convolution (grid origin at
+    # centres[n/2] = dk/2, so the sum grid is offset by one half bin)
+    from scipy.signal import fftconvolve
+
+    two = np.clip(fftconvolve(one, one, mode="full"), 0.0, None)
+    kap2 = 2 * centres[0] + dk * np.arange(two.size)
+    keep = np.abs(kap2) <= span
+    kap2, two = kap2[keep], two[keep]
+    two /= two.sum()
+    mean = float(np.sum(two * kap2))
+    var = float(np.sum(two * (kap2 - mean) ** 2))
+    skew = float(np.sum(two * (kap2 - mean) ** 3) / var ** 1.5)
+    return BeamLine(kappa_rad_m=kap2, density=two, mean_ratio=1.0 + mean / k0,
+                    rel_width=math.sqrt(var) / k0, skewness=skew, divergence_rad=th_d,
+                    spot_size_m=w0)
+
+
+def _field_kernel_from_spectrum(line, dx):
+    """Complex kernel h on grid ``dx`` whose |FFT|^2 is the line's kappa spectrum (unit power).
+
+    Zero-phase (``h = IFFT(sqrt(S))``): white complex Gaussian noise convolved with
+    it is a circular Gaussian field of that mean spectrum; truncated where the
+    tails hold under 1e-9 of the energy.
+    """
+    n = 1 << 14
+    kap = 2 * np.pi * np.fft.fftfreq(n, d=dx)          # rad/m, FFT order
+    s = np.interp(kap, line.kappa_rad_m, line.density, left=0.0, right=0.0)
+    h = np.fft.fftshift(np.fft.ifft(np.sqrt(np.maximum(s, 0.0))))
+    e = np.abs(h) ** 2
+    c = n // 2
+    cum = np.cumsum(e[::-1])[::-1]  # energy beyond each index from the right
+    tot = e.sum()
+    half = 8
+    while half < c - 1 and (tot - e[c - half:c + half + 1].sum()) > 1e-9 * tot:
+        half += 8
+    del cum
+    h = h[c - half:c + half + 1]
+    return h / math.sqrt(np.sum(np.abs(h) ** 2)), half
+
+
 # --- results ---------------------------------------------------------------------------------
 @dataclasses.dataclass(frozen=True)
 class SimTruth:
@@ -135,7 +334,8 @@ class SimTruth:
     t : ndarray, shape (m,)
         Time in the drive's time base (``start_time_s`` + time since sample 0), s.
     speed_mps : ndarray, shape (m,)
-        Surface speed along the LDV's forward axis, m/s (signed).
+        Surface speed along the LDV's forward axis, m/s (signed); with heave, the
+        reading ``v - tan(theta) w`` the LDV should report.
     x_m : ndarray, shape (m,)
         Surface displacement since sample 0, m.
     f_doppler_hz : ndarray, shape (m,)
@@ -312,14 +512,17 @@ class _SpeckleField:
     noise of blocks ``b-1, b, b+1`` so the field is seamless.
     """
 
-    def __init__(self, L, seed):
+    def __init__(self, L, seed, line=None):
         self.L = float(L)
         self.dx = self.L / GRID_PER_L
         self.seed = int(seed)
-        half = int(math.ceil(4.5 * GRID_PER_L))
-        m = np.arange(-half, half + 1) * self.dx
-        h = np.exp(-(m / self.L) ** 2)
-        self.kernel = h / math.sqrt(np.sum(h * h))
+        if line is None:  # Gaussian correlation: the real Gaussian kernel
+            half = int(math.ceil(4.5 * GRID_PER_L))
+            m = np.arange(-half, half + 1) * self.dx
+            h = np.exp(-(m / self.L) ** 2)
+            self.kernel = h / math.sqrt(np.sum(h * h))
+        else:  # a measured or modelled line shape (BeamLine): complex kernel
+            self.kernel, half = _field_kernel_from_spectrum(line, self.dx)
         self.half = half
         self._cache = collections.OrderedDict()
         self._noise_cache = collections.OrderedDict()
@@ -358,17 +561,17 @@ class _SpeckleField:
 
 
 # --- per-sample synthesis (NumPy twin of the numba kernel) -----------------------------------
-def _synth_block_numpy(n, m, fs, k, x_c, v_c, phi_c, g_c, field, j0, inv_dx, w_shift, psi0,
-                       amp):
+def _synth_block_numpy(n, m, fs, k, x_c, v_c, vp_c, phi_c, g_c, field, j0, inv_dx, w_shift,
+                       psi0, amp):
     """Plain NumPy version of :func:`ldvsig._kernels.synth_speckle_block` (for tests)."""
     s = np.arange(n)
     i = s // m
     tau = (s - i * m) / fs
     h = m / fs
     dv = v_c[i + 1] - v_c[i]
-    d = v_c[i] * tau + 0.5 * dv * tau * tau / h
-    x = x_c[i] + d
-    ph = phi_c[i] + k * d + psi0 + w_shift * s
+    x = x_c[i] + v_c[i] * tau + 0.5 * dv * tau * tau / h
+    dvp = vp_c[i + 1] - vp_c[i]
+    ph = phi_c[i] + k * (vp_c[i] * tau + 0.5 * dvp * tau * tau / h) + psi0 + w_shift * s
     u = x * inv_dx - j0
     j = np.floor(u).astype(np.int64)
     mu = u - j
@@ -389,9 +592,9 @@ def _synth_block(*args, use_numba=True):
 
         n = args[0]
         out = np.empty(n, dtype=np.float32)
-        fld = args[8]
-        synth_speckle_block(*args[:8], np.ascontiguousarray(fld.real),
-                            np.ascontiguousarray(fld.imag), *args[9:], out)
+        fld = args[9]
+        synth_speckle_block(*args[:9], np.ascontiguousarray(fld.real),
+                            np.ascontiguousarray(fld.imag), *args[10:], out)
         return out
     return _synth_block_numpy(*args)
 
@@ -466,7 +669,25 @@ class _Plan:
                                      hi=self.fs)
         self.profile = _Profile(speed_mps)
         self.k = 4 * math.pi * math.cos(math.radians(self.theta)) / self.wl   # rad/m
+        self.line_model = o["line_model"]
+        if self.line_model not in LINE_MODELS:
+            raise InputError(f"must be one of {', '.join(LINE_MODELS)}", field="line_model",
+                             value=self.line_model)
+        self.line = None
+        if self.line_model == "beam":
+            self.line = beam_line_spectrum(
+                wavelength_m=self.wl, beam_angle_deg=self.theta, spot_size_m=o["spot_size_m"],
+                divergence_rad=o["divergence_rad"],
+                rel_width=None if (o["spot_size_m"] or o["divergence_rad"]) else self.rel)
+            self.rel = self.line.rel_width
+        elif o["spot_size_m"] is not None or o["divergence_rad"] is not None:
+            raise InputError("spot size and divergence need line_model='beam'",
+                             field="line_model", value=self.line_model)
         self.L = 1.0 / (self.k * self.rel)
+        # vertical motion of the head (heave), sinusoidal: the reading is u.v - tan(theta) w.v
+        self.heave = _opt_float("heave_mps", o["heave_mps"], nonneg=True)
+        self.heave_hz = _opt_float("heave_hz", o["heave_hz"], positive=True, hi=self.fs / 1e3)
+        self.tan_theta = math.tan(math.radians(self.theta))
         # control grid: every m samples, m a power of two dividing BLOCK, ~50-100 kHz
         self.m = int(min(BLOCK, max(1, 2 ** math.floor(math.log2(max(self.fs / 5e4, 1.0))))))
         self.h = self.m / self.fs
@@ -566,10 +787,22 @@ class _Plan:
              "dropout_ramp_s": self.ramp, "truth_rate_hz": self.truth_rate,
              "correlation_length_m": self.L, "grid_step_m": self.L / GRID_PER_L,
              "control_step_samples": self.m, "speed_profile": self.profile.desc,
+             "line_model": self.line_model, "heave_mps": self.heave,
+             "heave_hz": self.heave_hz,
              "snr_definition": "signal power / white (shot+thermal) noise power over 0..fs/2",
              "time_note": "t in the drive time base; dropouts and speed profiles are given "
                           "in time since sample 0"}
+        if self.line is not None:
+            a.update(spot_size_m=self.line.spot_size_m,
+                     divergence_rad=self.line.divergence_rad,
+                     line_mean_ratio=self.line.mean_ratio, line_skewness=self.line.skewness)
         return a
+
+    def reading(self, t, v):
+        """The LDV's reading ``v - tan(theta) w_heave(t)`` at times ``t`` since sample 0, m/s."""
+        if self.heave == 0.0:
+            return v
+        return v - self.tan_theta * self.heave * np.sin(2 * np.pi * self.heave_hz * t)
 
 
 # --- 1/f noise -------------------------------------------------------------------------------
@@ -689,12 +922,12 @@ def _generate(plan, *, progress=False, use_numba=True):
     from .progress import progress_bar
 
     fs, m, k = plan.fs, plan.m, plan.k
-    field = _SpeckleField(plan.L, plan.seed)
+    field = _SpeckleField(plan.L, plan.seed, line=plan.line)
     inv_dx = 1.0 / field.dx
     flick = _Flicker(plan) if plan.fc > 0 and plan.noise_rms > 0 else None
     amp = plan.sig_rms * math.sqrt(2.0)
     w_shift = 2 * math.pi * plan.f_shift / fs
-    x0, phi0 = 0.0, 0.0
+    x0, xp0, phi0 = 0.0, 0.0, 0.0
     n_tr = int(math.floor((plan.n - 1) / fs * plan.truth_rate)) + 1
     nblocks = -(-plan.n // BLOCK)
     bar = progress_bar(total=plan.n, desc="simulate", unit="S", enabled=progress,
@@ -709,9 +942,12 @@ def _generate(plan, *, progress=False, use_numba=True):
             ic = s0 // m + np.arange(nc)
             tc = ic * m / fs
             v_c = plan.profile(tc)
+            vp_c = plan.reading(tc, v_c)  # the carrier follows the reading (heave included)
             dxs = 0.5 * plan.h * (v_c[1:] + v_c[:-1])
             x_c = x0 + np.concatenate([[0.0], np.cumsum(dxs)])
-            phi_c = np.mod(phi0 + k * np.concatenate([[0.0], np.cumsum(dxs)]), 2 * np.pi)
+            dps = np.concatenate([[0.0], np.cumsum(0.5 * plan.h * (vp_c[1:] + vp_c[:-1]))])
+            xp_c = xp0 + dps
+            phi_c = np.mod(phi0 + k * dps, 2 * np.pi)
             g_c = plan.gain(tc)
             # speckle grid window covering the block (with the quadratic excursion margin)
             vmax = float(np.max(np.abs(v_c)))
@@ -723,7 +959,7 @@ def _generate(plan, *, progress=False, use_numba=True):
             psi0 = 2 * math.pi * ((plan.f_shift * s0 / fs) % 1.0)
             # draw this block's white noise in a worker thread while the kernel runs
             noise = pool.submit(_white_noise, plan.seed, b, n) if sigma_w > 0 else None
-            y = _synth_block(n, m, fs, k, x_c, v_c, phi_c, g_c, fld, float(j_lo), inv_dx,
+            y = _synth_block(n, m, fs, k, x_c, v_c, vp_c, phi_c, g_c, fld, float(j_lo), inv_dx,
                              w_shift, psi0, amp, use_numba=use_numba)
             if flick is not None:
                 y += flick.block(b, n, pool=pool, use_numba=use_numba)
@@ -737,14 +973,16 @@ def _generate(plan, *, progress=False, use_numba=True):
             u = (tt * fs - s0) / m
             i = np.minimum(np.floor(u).astype(np.int64), nc - 2)
             tau = (u - i) * plan.h
-            dv = v_c[i + 1] - v_c[i]
-            v_t = v_c[i] + dv * tau / plan.h
-            x_t = x_c[i] + v_c[i] * tau + 0.5 * dv * tau * tau / plan.h
+            # truth: the reading (surface speed, less tan(theta) times any heave)
+            dv = vp_c[i + 1] - vp_c[i]
+            v_t = vp_c[i] + dv * tau / plan.h
+            x_t = xp_c[i] + vp_c[i] * tau + 0.5 * dv * tau * tau / plan.h
             yield s0, q, clipped, (tt, v_t, x_t)
             # carry the state at the next block's first control point
             if n == BLOCK:
                 last = BLOCK // m
                 x0 = float(x_c[last])
+                xp0 = float(xp_c[last])
                 phi0 = float(phi_c[last])
             bar.update(n)
     finally:
@@ -894,6 +1132,22 @@ def simulate_capture(*, duration_s, sample_rate_hz, speed_mps, progress=False, _
         Raised-cosine fade at each end of a dropout, s (default 2e-4).
     truth_rate_hz : float, optional
         Rate of the truth samples, Hz (default 10 kHz).
+    line_model : {"gaussian", "beam"}, optional
+        ``"gaussian"`` (default): a Gaussian line of relative width ``rel_width``.
+        ``"beam"``: the line of a focused Gaussian beam from its ray geometry
+        (:func:`beam_line_spectrum`): slightly asymmetric, its mean lowered by
+        ``divergence^2 / 4`` relative (``truth.attrs["line_mean_ratio"]``; the
+        truth's Doppler frequency stays the axial ``2 v cos(theta) / lambda``).
+    spot_size_m, divergence_rad : float, optional
+        Beam waist (1/e^2 radius, m) and far-field half-angle divergence (rad) of
+        the beam model; either sets the other at the diffraction limit
+        ``divergence = lambda / (pi spot)``; neither: the divergence giving
+        ``rel_width``.
+    heave_mps, heave_hz : float, optional
+        Vertical motion of the head: speed ``heave_mps sin(2 pi heave_hz t)`` (m/s,
+        Hz; default 0 and 1.5 Hz).  The carrier follows the reading
+        ``v - tan(theta) w`` (``formats.md``), which the truth's ``speed_mps``
+        records; the speckle pattern moves with the surface speed ``v``.
     progress : bool, optional
         Show a progress bar.
 

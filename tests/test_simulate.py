@@ -58,7 +58,8 @@ def test_kernel_equals_numpy_twin():
     dx = 1.7e-5
     j0 = math.floor(x_c[0] / dx) - 3
     field = (rng.normal(size=5000) + 1j * rng.normal(size=5000))
-    args = (n, m, FS, k, x_c, v_c, phi_c, g_c, field, float(j0), 1 / dx, 0.3, 1.1, 0.7)
+    vp_c = v_c - 0.2 * np.sin(np.arange(nc) / 40.0)  # reading with heave
+    args = (n, m, FS, k, x_c, v_c, vp_c, phi_c, g_c, field, float(j0), 1 / dx, 0.3, 1.1, 0.7)
     a = sim._synth_block(*args, use_numba=True)
     b = sim._synth_block(*args, use_numba=False)
     np.testing.assert_allclose(a, b, rtol=0, atol=1e-5)
@@ -415,3 +416,54 @@ def test_cli_simulate_capture(tmp_path, capsys):
     rc = run(["simulate", "capture", "-o", str(tmp_path / "x.h5"), "--dropout", "5"],
              [register])
     assert rc == 2 and "--dropout: expected START:STOP" in capsys.readouterr().err
+
+
+def test_beam_line_model_shifts_and_skews_the_line_as_its_geometry_predicts():
+    # an exaggerated beam (45 deg, 0.1 rad divergence): the ray-angle spread lowers the mean
+    # Doppler by divergence^2 / 4 = 2500 ppm and gives a 3.5 % line with a low-frequency
+    # tail; the Gaussian model of the same width keeps its mean at f_D.  Centroids of the
+    # capture's averaged PSD: speckle scatter ~170 ppm per model, 2500 ppm apart.
+    from ldvsig.simulate import beam_line_spectrum
+    from ldvsig.spectrum import Welch
+
+    line = beam_line_spectrum(wavelength_m=1.55e-6, beam_angle_deg=45.0, divergence_rad=0.1)
+    assert line.mean_ratio - 1 == pytest.approx(-0.1 ** 2 / 4, rel=0.01)
+    assert line.rel_width == pytest.approx(0.1 / (2 * math.sqrt(2)), rel=0.01)
+    assert line.skewness < -0.05
+    kw = dict(duration_s=0.25, sample_rate_hz=8e6, speed_mps=1.5, beam_angle_deg=45.0,
+              snr_db=math.inf, seed=4, quantize=False)
+    beam, tb = simulate_capture(line_model="beam", divergence_rad=0.1, **kw)
+    gauss, tg = simulate_capture(rel_width=line.rel_width, **kw)
+    assert tb.attrs["line_mean_ratio"] == pytest.approx(line.mean_ratio)
+    assert tb.attrs["rel_width"] == pytest.approx(line.rel_width)
+    f0 = float(tb.f_doppler_hz[0])
+    w = Welch(8e6, nperseg=2048)
+    cents, skews = [], []
+    for x in (beam, gauss):
+        p = w(x).astype(float)
+        m = (w.freqs_hz > 0.7 * f0) & (w.freqs_hz < 1.3 * f0)
+        f, pm = w.freqs_hz[m], p[m]
+        c = np.sum(f * pm) / np.sum(pm)
+        cents.append(c / f0 - 1)
+        sd = math.sqrt(np.sum((f - c) ** 2 * pm) / np.sum(pm))
+        skews.append(np.sum((f - c) ** 3 * pm) / np.sum(pm) / sd ** 3)
+    assert abs(cents[1]) < 6e-4                               # Gaussian: mean at f_D
+    assert cents[0] - cents[1] == pytest.approx(line.mean_ratio - 1, abs=7e-4)
+    assert skews[0] < skews[1] - 0.03
+
+
+def test_heave_moves_the_carrier_by_tan_theta_and_the_truth_records_the_reading():
+    kw = dict(duration_s=0.2, sample_rate_hz=FS, speed_mps=3.0, seed=2, snr_db=math.inf)
+    x, tr = simulate_capture(heave_mps=0.05, heave_hz=5.0, **kw)
+    tan = math.tan(math.radians(80.0))
+    expect = 3.0 - tan * 0.05 * np.sin(2 * np.pi * 5.0 * (tr.t - tr.t[0]))
+    np.testing.assert_allclose(tr.speed_mps, expect, atol=1e-9)
+    # the carrier: the spectral centroid of the 10 ms frame at the heave's peak (t = 50 ms)
+    ft = frame_truth(tr, rate_hz=100.0)
+    k = int(np.argmin(ft.velocity_mps))
+    assert ft.velocity_mps[k] == pytest.approx(3.0 - tan * 0.05, abs=0.02)
+    seg = x[k * 20000:(k + 1) * 20000].astype(float)
+    spec = np.abs(np.fft.rfft(seg * np.hanning(seg.size), 1 << 16)) ** 2
+    f = np.fft.rfftfreq(1 << 16, 1 / FS)
+    cen = np.sum(f * spec) / np.sum(spec)
+    assert cen == pytest.approx(ft.f_doppler_hz[k], rel=0.01)
