@@ -34,7 +34,7 @@ from .errors import InputError
 # scipy.fft (~0.15 s to import) and pyfftw are imported where first used: the
 # pyfftw plans in Welch._machine, scipy.fft in the fallback and bandpass_fd.
 __all__ = ["Welch", "noise_floor", "band_mask", "bandpass_fd", "median_bias", "get_window",
-           "HAVE_PYFFTW", "import_pyfftw"]
+           "HAVE_PYFFTW", "import_pyfftw", "expected_psd"]
 
 HAVE_PYFFTW = importlib.util.find_spec("pyfftw") is not None
 
@@ -395,6 +395,65 @@ class Welch:
             _kernels.accumulate_power(outbuf, r0, nr, nseg, acc)
         acc *= self._scale / nseg
         return acc.astype(self.dtype, copy=False).reshape(lead + (self.nbins,))
+
+
+def expected_psd(welch, f_hz, weights, *, line_power, noise_density=0.0, oversample=32):
+    """Expected Welch PSD of a stationary line of given spectrum in white noise, V^2/Hz.
+
+    For a stationary process of one-sided spectrum ``S``, the expected
+    periodogram of a windowed segment is ``S`` convolved with the window's spectral
+    kernel: ``E[P_k] = int S(f) |W(f_k - f)|^2 df / (fs sum w^2)``, ``W`` the DTFT of
+    the window (Percival & Walden 1993, ch. 6, the expected value of a direct
+    spectral estimator; Welch 1967); overlap and averaging do not change it.
+    ``|W|^2`` is taken from a zero-padded FFT of the window (``oversample`` times
+    ``nfft``), the line as point masses on that grid (a smooth line sampled there
+    keeps its moments); the negative-frequency image is left out (lines far above
+    the kernel's width from 0 Hz).
+
+    Parameters
+    ----------
+    welch : Welch
+        The estimator whose expectation is wanted (window, nfft, fs, scaling "density").
+    f_hz : array_like, shape (m,)
+        Frequencies of the line's samples, Hz (rounded to the grid ``fs / (nfft
+        oversample)``).
+    weights : array_like, shape (m,)
+        The line's power fractions at ``f_hz`` (normalised to sum 1 here).
+    line_power : float
+        Line power, V^2.
+    noise_density : float
+        White one-sided noise density added, V^2/Hz.
+    oversample : int
+        Kernel grid refinement.
+
+    Returns
+    -------
+    ndarray, shape (nbins,)
+        Expected PSD at :attr:`Welch.freqs_hz`, V^2/Hz (float64).
+    """
+    if welch.scaling != "density":
+        raise InputError("expected_psd needs a density-scaled Welch", field="scaling",
+                         value=welch.scaling)
+    over = int(oversample)
+    win = welch._win64
+    nfine = welch.nfft * over
+    kern = getattr(welch, "_kern_cache", None)
+    if kern is None or kern.size != nfine:
+        kern = np.abs(np.fft.fft(win, nfine)) ** 2
+        welch._kern_cache = kern
+    p = np.asarray(weights, dtype=float)
+    p = p / p.sum()
+    j = np.rint(np.asarray(f_hz, dtype=float) / (welch.fs / nfine)).astype(np.int64)
+    out = np.full(welch.nbins, float(noise_density))
+    reach = 64 + (welch.nfft // max(welch.nperseg, 1)) * 64  # kernel tails kept, bins
+    lo = max(int(j.min() // over) - reach, 0)
+    hi = min(int(j.max() // over) + reach, welch.nbins)
+    k = np.arange(lo, hi)
+    idx = (k[:, None] * over - j[None, :]) % nfine
+    # E|X_k|^2 = (P / 2) sum_j p_j |W(f_k - f_j)|^2 for a real line of power P (its image
+    # at -f holds the other half); the PSD scale turns it into V^2/Hz
+    out[lo:hi] += float(line_power) * welch._scale[lo:hi] / 2.0 * (kern[idx] @ p)
+    return out
 
 
 def band_mask(freqs_hz, lo_hz=None, hi_hz=None):

@@ -1,0 +1,291 @@
+"""Linearity of the estimated Doppler frequency in speed, 1 to 30 m/s, for physical line shapes.
+
+Run: ``python benchmarks/linearity.py [--duration 8] [--speeds 1,2,3,5,10,20,30]
+[--no-monte-carlo]``
+
+Question (issue 12): does the frequency that ``ldv process`` estimates stay
+proportional to speed to 20 ppm from 1 to 30 m/s when the line is not the
+simulator's ideal Gaussian but the line of a real focused beam (asymmetric, its
+mean below the axial Doppler; ``ldvsig.simulate.beam_line_spectrum``), or with
+vertical motion of the head -- or is its bias at least a constant factor that the
+bench calibration (a scale factor; ``calib``) removes?
+
+Two measurements, with ``ldv process``'s defaults (``ProcessConfig()``, 20 MS/s,
+1550 nm, theta = 80 deg, speed range 0.5..40 m/s):
+
+1. *Ensemble (bias only).*  The pipeline's per-frame analysis
+   (``ldvsig.pipeline.analyse_frames``: floor profile, matched-filter peak, the
+   default estimator) run on the *expected* Welch PSD of each line -- the line's
+   mean spectrum convolved with the window's exact spectral kernel ``|W(f)|^2``
+   (from a 32x zero-padded FFT of the window), plus the white floor at -10 dB --
+   so the bias is measured without speckle scatter, to a fraction of a ppm.
+   Heave (vertical motion, 0.05 m/s at 1.5 Hz) is the frame's time-average of
+   the instantaneous lines, over 16 heave phases.
+2. *Monte Carlo through ``ldv process``.*  Captures simulated at each speed
+   (``--duration`` s each, fixed seeds, -10 dB), processed by the installed
+   ``ldv process`` command with its defaults; mean relative error of the valid
+   frames against the frame truth, with its standard error (speckle scatter).
+
+For each, the scale fit of a bench calibration (``f_est = s f_true``, least
+squares in relative terms) and the residual nonlinearity in ppm (max |residual|),
+and with an offset too (``f_est = s f_true + c``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ldvsig.spectrum import expected_psd
+
+FS = 20e6
+WL = 1.55e-6
+THETA = 80.0
+SNR_DB = -10.0
+BENCH = Path("/tmp/ldv-bench/linearity")
+
+
+# --- ensemble (expected PSD) ------------------------------------------------------------------
+class _ExpectedWelch:
+    """Stands in for ``ldvsig.spectrum.Welch``: returns given expected PSD rows."""
+
+    def __init__(self, welch, psd):
+        self._w = welch
+        self.psd = psd
+
+    def __getattr__(self, name):
+        return getattr(self._w, name)
+
+    def __call__(self, x):
+        return self.psd[: x.shape[0]].astype(np.float32)
+
+
+def _pmf_gaussian(f_d, rel, delta):
+    sig = rel * f_d
+    f = np.arange(math.floor((f_d - 9 * sig) / delta), math.ceil((f_d + 9 * sig) / delta)) * delta
+    p = np.exp(-0.5 * ((f - f_d) / sig) ** 2)
+    return f, p / p.sum()
+
+
+def _pmf_beam(line, v, delta):
+    k0 = 4 * math.pi * math.cos(math.radians(THETA)) / WL
+    f_lo = v * (k0 + line.kappa_rad_m[0]) / (2 * math.pi)
+    f_hi = v * (k0 + line.kappa_rad_m[-1]) / (2 * math.pi)
+    f = np.arange(math.ceil(f_lo / delta), math.floor(f_hi / delta)) * delta
+    kap = 2 * math.pi * f / v - k0
+    p = np.interp(kap, line.kappa_rad_m, line.density)
+    return f, p / p.sum()
+
+
+def _line_pmf(model, v, delta):
+    from ldvsig.simulate import doppler_hz
+
+    f_d = float(doppler_hz(v, wavelength_m=WL, beam_angle_deg=THETA))
+    if model[0] == "gaussian":
+        return _pmf_gaussian(f_d, model[1], delta)
+    return _pmf_beam(model[1], v, delta)
+
+
+def ensemble(config, models, speeds, *, heave=(0.05, 1.5), n_phase=16):
+    """Relative bias (f_est / f_true - 1) per model and speed from expected PSDs."""
+    from ldvsig.pipeline import _welch, analyse_frames, plan_capture
+    from ldvsig.simulate import doppler_hz
+
+    pl = plan_capture(_FakeInfo(), config)
+    frame_len = pl["frame_len"]
+    welch = _welch(FS, config, frame_len, pl["band_hz"])  # the Welch ldv process makes
+    delta = FS / (welch.nfft * 32)
+    noise_var = 1.0
+    n0 = noise_var / (FS / 2)
+    ps = noise_var * 10 ** (SNR_DB / 10)
+    t_frame = frame_len / FS
+    out = {}
+    for name, model, with_heave in models:
+        rows = []
+        for v in speeds:
+            if with_heave:
+                amp, fh = heave
+                tan = math.tan(math.radians(THETA))
+                ests, trues = [], []
+                for ph in np.arange(n_phase) / n_phase:
+                    t = (np.arange(64) + 0.5) / 64 * t_frame
+                    vr = v - tan * amp * np.sin(2 * np.pi * (fh * t + ph))
+                    parts = [_line_pmf(model, float(vi), delta) for vi in vr]
+                    j_lo = min(int(round(f[0] / delta)) for f, _ in parts)
+                    j_hi = max(int(round(f[-1] / delta)) for f, _ in parts)
+                    acc_f = np.arange(j_lo, j_hi + 1) * delta
+                    acc_p = np.zeros(acc_f.size)
+                    for f, p in parts:
+                        i0 = int(round(f[0] / delta)) - j_lo
+                        acc_p[i0:i0 + p.size] += p / len(parts)
+                    psd = expected_psd(welch, acc_f, acc_p, line_power=ps,
+                                       noise_density=n0)
+                    res = analyse_frames(np.zeros((1, frame_len), np.int16), FS, config,
+                                         band_hz=pl["band_hz"], zero_hz=0.0,
+                                         welch=_ExpectedWelch(welch, psd[None, :]))
+                    ests.append(float(res.f_hz[0]))
+                    trues.append(float(doppler_hz(vr.mean(), wavelength_m=WL,
+                                                  beam_angle_deg=THETA)))
+                rel = np.array(ests) / np.array(trues) - 1
+                rows.append((float(rel.mean()), float(rel.std())))
+            else:
+                f, p = _line_pmf(model, v, delta)
+                psd = expected_psd(welch, f, p, line_power=ps, noise_density=n0)
+                res = analyse_frames(np.zeros((1, frame_len), np.int16), FS, config,
+                                     band_hz=pl["band_hz"], zero_hz=0.0,
+                                     welch=_ExpectedWelch(welch, psd[None, :]))
+                f_true = float(doppler_hz(v, wavelength_m=WL, beam_angle_deg=THETA))
+                rows.append((float(res.f_hz[0]) / f_true - 1, 0.0))
+        out[name] = np.array(rows)
+    return out, welch
+
+
+class _FakeInfo:
+    """The capture geometry ``plan_capture`` needs (a 20 MS/s, 1 s capture)."""
+
+    path = "<ensemble>"
+    sample_rate_hz = FS
+    wavelength_m = WL
+    beam_angle_deg = THETA
+    frequency_shift_hz = 0.0
+    n_samples = int(FS)
+    start_time_s = 0.0
+    group = None
+
+
+def fit_scale(speeds, rel, sigma=None):
+    """Scale fit f_est = s f_true and scale+offset fit; residuals in ppm."""
+    v = np.asarray(speeds, float)
+    r = np.asarray(rel, float)
+    w = np.ones_like(r) if sigma is None else 1.0 / np.maximum(np.asarray(sigma), 1e-9) ** 2
+    s = float(np.sum(w * r) / np.sum(w))           # ratio - 1 common to all speeds
+    res1 = (r - s) / (1 + s)
+    # scale + offset: f_est / f_true - 1 = s' + c / f_true (f_true proportional to v)
+    a = np.stack([np.ones_like(v), 1.0 / v], axis=1)
+    sw = np.sqrt(w)
+    coef, *_ = np.linalg.lstsq(a * sw[:, None], r * sw, rcond=None)
+    res2 = (r - a @ coef) / (1 + coef[0])
+    return s, res1 * 1e6, coef, res2 * 1e6
+
+
+# --- Monte Carlo through ldv process ------------------------------------------------------------
+def _capture(model_name, v, duration, seed, sim_kw):
+    from ldvsig.simulate import write_simulated_capture
+
+    BENCH.mkdir(parents=True, exist_ok=True)
+    path = BENCH / f"{model_name}_{v:g}mps_{duration:g}s_s{seed}.h5"
+    if not path.exists():
+        write_simulated_capture(path, duration_s=duration, sample_rate_hz=FS, speed_mps=v,
+                                snr_db=SNR_DB, seed=seed, wavelength_m=WL,
+                                beam_angle_deg=THETA, **sim_kw)
+    return path
+
+
+def monte_carlo(models, speeds, duration, flags=()):
+    from ldvsig.simulate import frame_truth, read_truth
+    from ldvsig.track import load_track
+
+    out = {}
+    for name, sim_kw in models:
+        rows = []
+        for i, v in enumerate(speeds):
+            cap = _capture(name, v, duration, 100 + i, sim_kw)
+            trk = BENCH / f"track_{name}_{v:g}{''.join(flags)}.h5"
+            subprocess.run([sys.executable, "-m", "nav.cli", "process", str(cap), "-o",
+                            str(trk), *flags], check=True, stdout=subprocess.DEVNULL)
+            tr = load_track(trk)
+            ft = frame_truth(read_truth(cap), rate_hz=tr.rate_hz)
+            ok = tr.valid
+            rel = tr.f_doppler_hz[ok] / ft.f_doppler_hz[ok] - 1
+            rows.append((float(rel.mean()), float(rel.std() / math.sqrt(rel.size)),
+                         float(ok.mean())))
+        out[name] = np.array(rows)
+    return out
+
+
+def _print_table(title, speeds, table, with_sigma):
+    print(f"\n{title}")
+    names = list(table)
+    head = f"{'speed m/s':>9s}" + "".join(f"{n:>26s}" for n in names)
+    print(head)
+    for i, v in enumerate(speeds):
+        cells = []
+        for n in names:
+            m, s = table[n][i, 0], table[n][i, 1]
+            cells.append(f"{m * 1e6:+12.1f} ppm" + (f" +-{2 * s * 1e6:6.1f}" if with_sigma
+                                                     else f" (sd {s * 1e6:5.1f})"))
+        print(f"{v:9g}" + "".join(f"{c:>26s}" for c in cells))
+    print("fits over speeds (bench calibration):")
+    for n in names:
+        sig = table[n][:, 1] if with_sigma else None
+        s, r1, coef, r2 = fit_scale(speeds, table[n][:, 0], sig)
+        print(f"  {n:24s} scale {s * 1e6:+9.1f} ppm -> nonlinearity max |res| "
+              f"{np.max(np.abs(r1)):6.1f} ppm; scale+offset ({coef[0] * 1e6:+.1f} ppm, "
+              f"{coef[1] * 1e6:+.2f} ppm.m/s) -> {np.max(np.abs(r2)):6.1f} ppm")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--speeds", default="1,2,3,5,7,10,15,20,25,30")
+    ap.add_argument("--mc-speeds", default="1,3,10,30")
+    ap.add_argument("--duration", type=float, default=8.0,
+                    help="Monte-Carlo capture length per speed, s")
+    ap.add_argument("--no-monte-carlo", action="store_true")
+    args = ap.parse_args()
+    from ldvsig.pipeline import ProcessConfig
+    from ldvsig.simulate import beam_line_spectrum
+
+    speeds = [float(s) for s in args.speeds.split(",")]
+    nominal = beam_line_spectrum(wavelength_m=WL, beam_angle_deg=THETA, rel_width=0.005)
+    wide = beam_line_spectrum(wavelength_m=WL, beam_angle_deg=THETA,
+                              spot_size_m=nominal.spot_size_m,
+                              divergence_rad=3 * nominal.divergence_rad)
+    print(f"load average: {os.getloadavg()}")
+    print(f"beam, diffraction-limited: spot {nominal.spot_size_m * 1e6:.0f} um, divergence "
+          f"{nominal.divergence_rad * 1e3:.2f} mrad, width {nominal.rel_width * 100:.3f} %, "
+          f"mean {(nominal.mean_ratio - 1) * 1e6:+.2f} ppm, skewness {nominal.skewness:+.4f}")
+    print(f"beam, defocused (3x divergence): width {wide.rel_width * 100:.3f} %, mean "
+          f"{(wide.mean_ratio - 1) * 1e6:+.2f} ppm, skewness {wide.skewness:+.4f}")
+    default = ProcessConfig()
+    configs = [(est, default.replace(estimator=est), "")
+               for est in dict.fromkeys([default.estimator, "moment", "whittle"])]
+    configs.append(("whittle", default.replace(estimator="whittle", nperseg=16384),
+                    " --estimator whittle --nperseg 16384"))
+    for est, cfg, _ in configs:
+        models = [("gaussian 0.5 %", ("gaussian", 0.005), False),
+                  ("beam (diffraction-lim.)", ("beam", nominal), False),
+                  ("beam defocused 1.5 %", ("beam", wide), False),
+                  ("beam + heave 0.05 m/s", ("beam", nominal), True)]
+        t0 = time.perf_counter()
+        table, welch = ensemble(cfg, models, speeds)
+        _print_table(f"ensemble bias (expected PSD), estimator {est}"
+                     f"{' (default)' if cfg == default else ''}, nperseg "
+                     f"{welch.nperseg}, window {cfg.welch_window()[0]}; f_est / f_axial - 1 "
+                     f"[{time.perf_counter() - t0:.1f} s]", speeds, table, with_sigma=False)
+    if args.no_monte_carlo:
+        return
+    mc_speeds = [float(s) for s in args.mc_speeds.split(",")]
+    models = [("gaussian", {"rel_width": 0.005}),
+              ("beam", {"line_model": "beam", "spot_size_m": nominal.spot_size_m}),
+              ("beam_heave", {"line_model": "beam", "spot_size_m": nominal.spot_size_m,
+                              "heave_mps": 0.05, "heave_hz": 1.5})]
+    for flags in ("", " --estimator whittle --nperseg 16384"):
+        t0 = time.perf_counter()
+        table = monte_carlo(models, mc_speeds, args.duration, flags.split())
+        tab = {k: v[:, :2] for k, v in table.items()}
+        _print_table(f"Monte Carlo through `ldv process{flags}` (defaults otherwise), "
+                     f"{args.duration:g} s per speed, mean +- 2 SE "
+                     f"[{time.perf_counter() - t0:.0f} s; load {os.getloadavg()[0]:.2f}]",
+                     mc_speeds, tab, with_sigma=True)
+        for k, v in table.items():
+            print(f"  valid frames {k}: " + ", ".join(f"{x * 100:.1f} %" for x in v[:, 2]))
+
+if __name__ == "__main__":
+    main()

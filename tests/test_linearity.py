@@ -1,0 +1,91 @@
+"""Linearity of the estimated Doppler frequency in speed (bias only: expected Welch PSDs).
+
+The pipeline's per-frame analysis run on the *expected* PSD of a line (its mean
+spectrum through the window's kernel, :func:`ldvsig.spectrum.expected_psd`) has
+no speckle scatter, so a bias of a few ppm shows; ``benchmarks/linearity.py``
+prints the full tables and the Monte Carlo through ``ldv process``.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from ldvsig.pipeline import ProcessConfig, _welch, analyse_frames, plan_capture
+from ldvsig.simulate import beam_line_spectrum, doppler_hz
+from ldvsig.spectrum import Welch, expected_psd
+
+FS, WL, THETA = 20e6, 1.55e-6, 80.0
+
+
+def test_expected_psd_is_the_mean_welch_psd_of_a_line():
+    # a tone of random phase on the kernel grid: its mean Welch PSD is (A^2/2) |W|^2 scaled
+    fs, nper = 1e6, 256
+    w = Welch(fs, nperseg=nper, window=("tukey", 0.25), noverlap=32)
+    f0 = 1001 * fs / (nper * 32)
+    rng = np.random.default_rng(0)
+    t = np.arange(nper * 12) / fs
+    mean = np.mean([w(np.cos(2 * np.pi * f0 * t + rng.uniform(0, 2 * np.pi)))
+                    for _ in range(64)], axis=0)
+    e = expected_psd(w, [f0], [1.0], line_power=0.5, noise_density=0.0)
+    k = int(np.argmax(e))
+    np.testing.assert_allclose(mean[k - 4:k + 5], e[k - 4:k + 5], rtol=2e-3)
+    assert e.sum() * w.df_hz == pytest.approx(0.5, rel=1e-6)  # the line's power
+    white = expected_psd(w, [f0], [1.0], line_power=0.0, noise_density=3e-9)
+    np.testing.assert_allclose(white, 3e-9)
+
+
+class _Info:
+    path, sample_rate_hz, wavelength_m, beam_angle_deg = "<ensemble>", FS, WL, THETA
+    frequency_shift_hz, n_samples, start_time_s, group = 0.0, int(FS), 0.0, None
+
+
+def _bias(config, speeds, line=None, rel=0.005):
+    """f_est / f_D - 1 of analyse_frames on the expected PSD of each speed's line."""
+    pl = plan_capture(_Info(), config)
+    welch = _welch(FS, config, pl["frame_len"], pl["band_hz"])
+    delta = FS / (welch.nfft * 32)
+    k0 = 4 * math.pi * math.cos(math.radians(THETA)) / WL
+    out = []
+    for v in speeds:
+        fd = float(doppler_hz(v, wavelength_m=WL, beam_angle_deg=THETA))
+        if line is None:
+            f = np.arange(round(fd * (1 - 9 * rel) / delta), round(fd * (1 + 9 * rel) / delta))
+            f = f * delta
+            p = np.exp(-0.5 * ((f - fd) / (rel * fd)) ** 2)
+        else:
+            f = np.arange(math.ceil(v * (k0 + line.kappa_rad_m[0]) / (2 * math.pi) / delta),
+                          math.floor(v * (k0 + line.kappa_rad_m[-1]) / (2 * math.pi) / delta))
+            f = f * delta
+            p = np.interp(2 * math.pi * f / v - k0, line.kappa_rad_m, line.density)
+        psd = expected_psd(welch, f, p, line_power=0.1, noise_density=1.0 / (FS / 2))
+
+        class W:  # the pipeline's Welch, returning the expected PSD
+            def __getattr__(self, name):
+                return getattr(welch, name)
+
+            def __call__(self, x):
+                return psd[None, :].astype(np.float32)
+
+        res = analyse_frames(np.zeros((1, pl["frame_len"]), np.int16), FS, config,
+                             band_hz=pl["band_hz"], welch=W())
+        out.append(float(res.f_hz[0]) / fd - 1)
+    return np.array(out)
+
+
+def test_default_estimate_is_linear_in_speed_to_20_ppm_where_the_line_spans_bins():
+    # 5..30 m/s (line rms >= 1.1 bins of the default 4096-point Welch): after the scale
+    # fit of a bench calibration the nonlinearity stays under 20 ppm for the Gaussian line
+    # and the diffraction-limited beam's asymmetric line, whose mean sits divergence^2/4
+    # lower (1.6 ppm at 80 deg): a constant factor the calibration absorbs
+    speeds = [5.0, 7.5, 12.0, 20.0, 30.0]
+    cfg = ProcessConfig()
+    beam = beam_line_spectrum(wavelength_m=WL, beam_angle_deg=THETA, rel_width=0.005)
+    for line in (None, beam):
+        b = _bias(cfg, speeds, line=line)
+        assert np.max(np.abs(b - b.mean())) < 20e-6, b
+    # at 1-2 m/s the line (1.1 kHz rms at 1 m/s) is narrower than a 4.9 kHz bin and the
+    # estimate scallops with the line's position between bins (+-200 ppm, not a constant
+    # factor); 4x longer segments resolve it: the Whittle fit is then bias-free from 1 m/s
+    fine = _bias(cfg.replace(estimator="whittle", nperseg=16384), [1.0, 1.005, 3.0, 30.0])
+    assert np.max(np.abs(fine)) < 3e-6, fine
