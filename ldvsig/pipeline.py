@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import concurrent.futures
 import dataclasses
+import functools
 import math
 import os
 from collections import deque
@@ -57,7 +58,8 @@ from .tracking import FrameCandidates, FrequencyTracker
 
 __all__ = ["LINE_EDGE_SIGMAS", "ProcessConfig", "FrameResults", "analyse_frames", "doppler_band",
            "auto_nperseg", "window_samples", "plan_capture", "alias_speed_mps", "fit_max_speed",
-           "add_chirp_sigma_hz", "floor_profile", "process_capture",
+           "add_chirp_sigma_hz", "floor_profile", "process_capture", "analyse_block",
+           "analyse_block_file",
            "SPECKLE_ESTIMATORS", "TONE_ESTIMATORS"]
 
 SPECKLE_ESTIMATORS = ("moment", "whittle")
@@ -860,6 +862,75 @@ def _save_fftw_wisdom(previous):
     return True
 
 
+def analyse_block(reader, first_frame, n_frames, *, fs, config, band_hz, hole_hz, zero_hz,
+                  frame_len, welch=None):
+    """Read frames ``first_frame .. first_frame + n_frames - 1`` of a capture and analyse them.
+
+    The unit of work of :func:`process_capture`: the reading happens in the worker,
+    and the int16 -> float32 conversion once, inside the Welch pass (the PSD is then
+    in counts^2/Hz; the line estimates do not depend on the scale).
+
+    Parameters
+    ----------
+    reader : ldvsig.capture.CaptureReader
+        The open capture.
+    first_frame, n_frames : int
+        Block of whole frames of ``frame_len`` samples.
+    fs, config, band_hz, hole_hz, zero_hz, frame_len
+        As planned by :func:`plan_capture` (sample rate in Hz, Doppler band and its
+        excluded middle in Hz, zero-Doppler frequency in Hz, frame length in samples).
+    welch : ldvsig.spectrum.Welch, optional
+        Reusable spectral estimator (made from ``config`` when absent).
+
+    Returns
+    -------
+    FrameResults
+        With PSDs kept (the tracker re-estimates lines in its predicted band).
+
+    Raises
+    ------
+    InputError
+        Non-finite samples in the block.
+    """
+    if welch is None:
+        welch = _welch_cached(fs, config, frame_len, band_hz)
+    start = first_frame * frame_len
+    frames = reader.read_raw(start, n_frames * frame_len).reshape(n_frames, frame_len)
+    res = analyse_frames(frames, fs, config, band_hz=band_hz, hole_hz=hole_hz, zero_hz=zero_hz,
+                         welch=welch, keep_psd=True, start_index=start)
+    if not np.all(np.isfinite(res.floor)):
+        k = int(np.argmax(~np.isfinite(res.floor)))
+        info = reader.info
+        raise InputError(f"non-finite samples in the frame starting at sample "
+                         f"{int(res.start_index[k])}", path=info.path,
+                         field=f"{(info.group or '').rstrip('/')}/adc", show_value=False)
+    return res
+
+
+def analyse_block_file(path, group, first_frame, n_frames, **block):
+    """:func:`analyse_block` on a capture opened here, for tasks run in other processes.
+
+    ``block`` holds the keyword arguments of :func:`analyse_block` but ``welch``; the
+    spectral estimator (FFTW plans) and FFTW's wisdom are made once per process and
+    reused by every later task of the same geometry.
+    """
+    from .capture import open_capture
+
+    _fftw_wisdom_once()
+    with open_capture(path, group=group) as rd:
+        return analyse_block(rd, first_frame, n_frames, **block)
+
+
+@functools.lru_cache(maxsize=8)
+def _welch_cached(fs, config, frame_len, band_hz):
+    return _welch(fs, config, frame_len, tuple(band_hz))
+
+
+@functools.lru_cache(maxsize=1)
+def _fftw_wisdom_once():
+    return _load_fftw_wisdom() is not None
+
+
 def _capture_infos(paths, group):
     """CaptureInfo of every capture to process (a drive file may hold several)."""
     from .capture import capture_format, list_captures, open_capture
@@ -875,7 +946,7 @@ def _capture_infos(paths, group):
 
 
 def process_capture(path_or_paths, config=None, *, group=None, progress=False,
-                    diagnostics=False):
+                    diagnostics=False, executor=None, in_flight=None):
     """Process one or several captures of a drive into a velocity track.
 
     Captures are streamed in chunks of whole frames (``config.chunk_s``), analysed
@@ -899,6 +970,16 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
         Also return a dict of per-frame diagnostics: ``source`` (tracking.SOURCE_*),
         ``detection`` (line significance, sigmas), ``f_line_hz`` (candidate line
         frequency, also for invalid frames).
+    executor : concurrent.futures.Executor-like, optional
+        Where the blocks of frames are analysed: anything with ``submit(fn, *args,
+        **kwargs)`` returning futures with ``result()`` (a ``ProcessPoolExecutor``, a
+        Dask ``Client.get_executor()``).  Each task is :func:`analyse_block_file`: it
+        opens the capture itself and returns the block's :class:`FrameResults`; the
+        tracking then runs here, in time order, so the track is the same frame for
+        frame as with the default local threads (``config.workers``).
+    in_flight : int, optional
+        Blocks submitted ahead of the one being tracked (with ``executor``; default
+        ``4 * config.workers``): bounds the memory of results waiting for tracking.
 
     Returns
     -------
@@ -939,7 +1020,9 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
                                                                           strict=True))
     bar = progress_bar(total=total, desc="ldv process", unit="frame", enabled=progress)
     workers = int(config.workers)
-    pool = concurrent.futures.ThreadPoolExecutor(max_workers=workers) if workers > 1 else None
+    in_flight = max(1, int(in_flight or 4 * workers))
+    pool = (concurrent.futures.ThreadPoolExecutor(max_workers=workers)
+            if workers > 1 and executor is None else None)
     nperseg_used = None
     k_eff_used = None
     try:
@@ -964,23 +1047,11 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
 
             zero = pl["shift_hz"] + pl["offset_hz"]
 
-            def work(rd, f0, nf, fs=fs, band=band, hole=hole, zero=zero, welch=welch,
-                     path=inf.path, inf=inf, frame_len=frame_len):
-                # read in the worker: the int16 -> float32 conversion happens once, inside
-                # the Welch pass, in parallel (the PSD is then in counts^2/Hz: the line
-                # estimates do not depend on the scale)
-                start = f0 * frame_len
-                frames = rd.read_raw(start, nf * frame_len).reshape(nf, frame_len)
-                res = analyse_frames(frames, fs, config, band_hz=band, hole_hz=hole,
-                                     zero_hz=zero, welch=welch, keep_psd=True,
-                                     start_index=start)
-                if not np.all(np.isfinite(res.floor)):
-                    k = int(np.argmax(~np.isfinite(res.floor)))
-                    raise InputError(f"non-finite samples in the frame starting at sample "
-                                     f"{int(res.start_index[k])}", path=path,
-                                     field=f"{(inf.group or '').rstrip('/')}/adc",
-                                     show_value=False)
-                return res
+            block = {"fs": fs, "config": config, "band_hz": band, "hole_hz": hole,
+                     "zero_hz": zero, "frame_len": frame_len}
+
+            def work(rd, f0, nf, welch=welch, block=block):
+                return analyse_block(rd, f0, nf, welch=welch, **block)
 
             def consume(res, fs=fs, inf=inf, band_est=band_est, lkw=lkw, frame_len=frame_len):
                 t = inf.start_time_s + (res.start_index + 0.5 * frame_len) / fs
@@ -1001,6 +1072,19 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
 
             nframes = int(inf.n_samples) // frame_len
             chunks = [(f0, min(fpc, nframes - f0)) for f0 in range(0, nframes, fpc)]
+            if executor is not None:
+                # blocks analysed where the executor runs them (e.g. Dask workers); each
+                # task opens the capture itself, only the frame summaries travel back
+                group_i = inf.group or "/capture"
+                pending = deque()
+                for f0, nf in chunks:
+                    pending.append(executor.submit(analyse_block_file, inf.path, group_i,
+                                                   f0, nf, **block))
+                    while len(pending) > in_flight:
+                        consume(pending.popleft().result())
+                while pending:
+                    consume(pending.popleft().result())
+                continue
             with open_capture(inf.path, group=inf.group or "/capture") as rd:
                 if pool is None:
                     for f0, nf in chunks:
