@@ -14,7 +14,7 @@ import sys
 
 from .errors import InputError
 
-__all__ = ["run", "register"]
+__all__ = ["run", "register", "build_parser"]
 
 GROUPS = ("simulate", "plot", "calibrate")
 
@@ -32,6 +32,20 @@ def run(argv, registrars, *, prog="ldv"):
     int
         Exit status: 0 on success, 2 on bad input (one line on stderr).
     """
+    args = build_parser(registrars, prog=prog).parse_args(argv)
+    try:
+        status = args.func(args)
+    except InputError as e:
+        print(f"{prog}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return 130
+    return int(status or 0)
+
+
+def build_parser(registrars, *, prog="ldv"):
+    """The ``ldv`` argument parser with the subcommands of ``registrars`` (see :func:`run`)."""
     parser = argparse.ArgumentParser(prog=prog, description="LDV workbench: raw LDV captures "
                                      "-> velocity -> calibration -> SINS/LDV navigation.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
@@ -43,16 +57,7 @@ def run(argv, registrars, *, prog="ldv"):
         groups[name] = p.add_subparsers(dest=f"{name}_what", metavar="WHAT", required=True)
     for reg in registrars:
         reg(sub, groups)
-    args = parser.parse_args(argv)
-    try:
-        status = args.func(args)
-    except InputError as e:
-        print(f"{prog}: error: {e}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"{prog}: interrupted", file=sys.stderr)
-        return 130
-    return int(status or 0)
+    return parser
 
 
 def register(sub, groups):
@@ -147,8 +152,10 @@ def _cmd_process(args):
                   f"Nyquist limit; --max-speed to change)", file=sys.stderr)
         cfg = fitted
     # the bar only on a terminal: in logs and pipes tqdm's carriage returns are noise
+    # ``executor`` (set by ``ldv batch process``): where the blocks of frames are analysed
     track, diag = process_capture(args.capture, cfg, group=args.group,
-                                  progress=sys.stderr.isatty(), diagnostics=True)
+                                  progress=sys.stderr.isatty(), diagnostics=True,
+                                  executor=getattr(args, "executor", None))
     with atomic_path(args.output) as tmp, h5py.File(tmp, "w") as f:
         g = write_track(f, track)
         g.create_dataset("detection", data=diag["detection"])

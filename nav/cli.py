@@ -23,6 +23,7 @@ def register(sub, groups):
     _register_simulate_drive(groups["simulate"])
     _register_calibrate_road(groups["calibrate"])
     _register_demo(sub)
+    _register_batch(sub)
 
 
 # --- ldv navigate ----------------------------------------------------------------------------
@@ -405,10 +406,78 @@ def _not_yet(args):
     raise InputError("this subcommand is not built yet")
 
 
+# --- ldv batch -------------------------------------------------------------------------------
+def _register_batch(sub):
+    p = sub.add_parser(
+        "batch", help="many captures, drives or sessions on a Dask cluster",
+        description="Run ldv process, navigate or calibrate over many inputs on a Dask cluster "
+        "(a local one, one worker per core, unless --scheduler names a running one). Outputs "
+        "OUTDIR/NAME.h5 (process), NAME.nav.h5 (navigate), NAME.cal.json (calibrate), and "
+        "OUTDIR/summary.csv and summary.md with a row per input. A bad input fails its own "
+        "item; the rest completes (exit status 2 if any item failed).")
+    kinds = p.add_subparsers(dest="batch_what", metavar="WHAT", required=True)
+    helps = {"process": ("capture files (or drive files with raw captures) -> tracks",
+                         "ldv process"),
+             "navigate": ("drive files -> navigation results", "ldv navigate"),
+             "calibrate": ("bench sessions (/bench) and drives -> calibration JSON",
+                           "ldv calibrate bench|road")}
+    for kind, (text, cmd) in helps.items():
+        q = kinds.add_parser(kind, help=text, description=f"{text}, as {cmd} makes them.")
+        q.add_argument("inputs", nargs="+", metavar="INPUT", help="input files")
+        q.add_argument("-o", "--output", required=True, metavar="OUTDIR",
+                       help="output folder (created if absent)")
+        q.add_argument("--options", default="", metavar="'OPTS'",
+                       help=f"options of {cmd} for every item, quoted as one argument, e.g. "
+                       f"--options='--mode ins+ldv --smooth' (default: none, its defaults)")
+        q.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="address of a running Dask scheduler, tcp://HOST:8786 (default: "
+                       "a local cluster)")
+        q.add_argument("--workers", type=int, default=None,
+                       help="workers of the local cluster (default: one per core)")
+        q.add_argument("--resume", action="store_true",
+                       help="skip inputs whose output is already done and valid")
+        q.add_argument("--force", action="store_true",
+                       help="redo inputs whose output is already there (replaces only "
+                       "this batch's own outputs)")
+        q.set_defaults(func=_cmd_batch)
+
+
+def _cmd_batch(args):
+    from .batch import check_batch, open_client, run_batch, split_options, write_summary
+
+    options = split_options(args.options)
+    if args.resume and args.force:
+        raise InputError("--resume and --force exclude each other", field="--resume")
+    check_batch(args.batch_what, args.inputs, args.output, options=options,
+                resume=args.resume, force=args.force)
+    with open_client(args.scheduler, n_workers=args.workers) as client:
+        link = getattr(client, "dashboard_link", None)
+        if link and getattr(client.cluster, "dashboard_link", None) is not None:
+            print(f"ldv batch: Dask dashboard at {link}", file=sys.stderr)
+        results = run_batch(args.batch_what, args.inputs, args.output, options=options,
+                            client=client, resume=args.resume, force=args.force,
+                            progress=sys.stderr.isatty())
+    csv_path, _ = write_summary(results, args.output)
+    failed = [r for r in results if r.status == "failed"]
+    for r in failed:
+        print(f"ldv batch: failed: {r.message}", file=sys.stderr)
+    n_skip = sum(r.status == "skipped" for r in results)
+    print(f"ldv batch {args.batch_what}: {len(results) - len(failed)} of {len(results)} done "
+          f"({n_skip} already done), summary in {csv_path}", file=sys.stderr)
+    return 2 if failed else 0
+
+
+REGISTRARS = (ldvsig.cli.register, calib.cli.register, register)
+
+
+def build_parser():
+    """The whole ``ldv`` argument parser (every subcommand)."""
+    return ldvsig.cli.build_parser(REGISTRARS)
+
+
 def main(argv=None):
     """Entry point of ``ldv``; returns through ``sys.exit`` with the exit status."""
-    status = ldvsig.cli.run(sys.argv[1:] if argv is None else argv,
-                            [ldvsig.cli.register, calib.cli.register, register])
+    status = ldvsig.cli.run(sys.argv[1:] if argv is None else argv, list(REGISTRARS))
     sys.exit(status)
 
 
