@@ -57,7 +57,7 @@ def main():
         p = tmp / f"cap{i}.h5"
         if not p.exists():
             write_simulated_capture(p, duration_s=a.seconds, sample_rate_hz=a.fs,
-                                    speed_mps=("ramp", 8.0 + i, 20.0 + i), seed=100 + i,
+                                    speed_mps=("ramp", 6.0 + i, 15.0 + i), seed=100 + i,
                                     snr_db=-10.0, wavelength_m=1.55e-6, beam_angle_deg=80.0)
         caps.append(p)
     n_samples = a.captures * int(a.seconds * a.fs)
@@ -148,8 +148,8 @@ def main():
     data = fs2 * dur * 2
     summ = summary_bytes * (fs2 / a.fs) * frames2  # the PSD grows with the frame length
     print()
-    print("On paper, 2 h at 20 MS/s int16 (%.0f GB, %.0f frames), finished in 10 min:" %
-          (data / 1e9, frames2))
+    print(f"On paper, 2 h at 20 MS/s int16 ({data / 1e9:.0f} GB, {frames2:.0f} frames), "
+          "finished in 10 min:")
     print(f"- analysis: {core_s / 3600:.1f} core-hours at the measured "
           f"{1 / core_s_per_sample / 1e6:.1f} MS/s per core -> {workers:.0f} single-core "
           f"workers ({workers / 2:.0f} machines like this one) with no idle time; "

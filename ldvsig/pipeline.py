@@ -907,18 +907,28 @@ def analyse_block(reader, first_frame, n_frames, *, fs, config, band_hz, hole_hz
     return res
 
 
-def analyse_block_file(path, group, first_frame, n_frames, **block):
+def analyse_block_file(path, group, first_frame, n_frames, *, chunk_frames=None, **block):
     """:func:`analyse_block` on a capture opened here, for tasks run in other processes.
 
     ``block`` holds the keyword arguments of :func:`analyse_block` but ``welch``; the
     spectral estimator (FFTW plans) and FFTW's wisdom are made once per process and
     reused by every later task of the same geometry.
+
+    Returns
+    -------
+    list of FrameResults
+        One per sub-block of ``chunk_frames`` frames (default: all ``n_frames`` in one),
+        so that a long task is analysed in the very blocks a local run uses, and gives
+        the same numbers to the last bit (vectorised maths may round the tail of an
+        array differently from its body).
     """
     from .capture import open_capture
 
     _fftw_wisdom_once()
+    step = int(chunk_frames or n_frames)
     with open_capture(path, group=group) as rd:
-        return analyse_block(rd, first_frame, n_frames, **block)
+        return [analyse_block(rd, f0, min(step, first_frame + n_frames - f0), **block)
+                for f0 in range(first_frame, first_frame + n_frames, step)]
 
 
 @functools.lru_cache(maxsize=8)
@@ -946,7 +956,7 @@ def _capture_infos(paths, group):
 
 
 def process_capture(path_or_paths, config=None, *, group=None, progress=False,
-                    diagnostics=False, executor=None, in_flight=None):
+                    diagnostics=False, executor=None, in_flight=None, task_s=4.0):
     """Process one or several captures of a drive into a velocity track.
 
     Captures are streamed in chunks of whole frames (``config.chunk_s``), analysed
@@ -980,6 +990,11 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
     in_flight : int, optional
         Blocks submitted ahead of the one being tracked (with ``executor``; default
         ``4 * config.workers``): bounds the memory of results waiting for tracking.
+    task_s : float
+        Capture time per task with ``executor``, s (default 4, rounded to whole
+        ``config.chunk_s`` blocks: long enough that the overhead of a task, tens of ms,
+        stays small against its work).  Each task analyses its frames in the blocks of
+        the local run, so the track does not depend on it, to the last bit.
 
     Returns
     -------
@@ -1076,14 +1091,21 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
                 # blocks analysed where the executor runs them (e.g. Dask workers); each
                 # task opens the capture itself, only the frame summaries travel back
                 group_i = inf.group or "/capture"
+                fpt = fpc * max(1, int(round(task_s / config.chunk_s)))
                 pending = deque()
-                for f0, nf in chunks:
+
+                def drain(fut):
+                    for res in fut.result():
+                        consume(res)
+
+                for f0 in range(0, nframes, fpt):
+                    nf = min(fpt, nframes - f0)
                     pending.append(executor.submit(analyse_block_file, inf.path, group_i,
-                                                   f0, nf, **block))
+                                                   f0, nf, chunk_frames=fpc, **block))
                     while len(pending) > in_flight:
-                        consume(pending.popleft().result())
+                        drain(pending.popleft())
                 while pending:
-                    consume(pending.popleft().result())
+                    drain(pending.popleft())
                 continue
             with open_capture(inf.path, group=inf.group or "/capture") as rd:
                 if pool is None:

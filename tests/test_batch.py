@@ -197,3 +197,17 @@ def test_batch_navigate_cli_summary(tmp_path):
     head = rows[0].split(",")
     row = dict(zip(head, rows[1].split(","), strict=True))
     assert 0.0 < float(row["max_error_m"]) < 20.0 and float(row["distance_m"]) > 100.0
+
+
+def test_blocks_anywhere_same_track(captures, client):
+    """Blocks of any size, analysed in other processes, give the track of the local run."""
+    from ldvsig.pipeline import ProcessConfig, process_capture
+
+    cfg = ProcessConfig(max_speed_mps=4.3)
+    ref = process_capture(captures[2], cfg)
+    ex = client.get_executor()
+    for task_s in (0.1, 1.0, 10.0):  # one block, two blocks, the whole capture per task
+        got = process_capture(captures[2], cfg, executor=ex, task_s=task_s, in_flight=3)
+        for k in ("t", "velocity_mps", "valid", "snr_db", "width_hz", "velocity_sigma_mps"):
+            assert np.array_equal(getattr(ref, k), getattr(got, k), equal_nan=True), k
+    assert ref.valid.mean() > 0.9
