@@ -93,8 +93,8 @@ def main():
             sizes.append(len(pickle.dumps(res, protocol=5)) / fpc)
         analysis = time.perf_counter() - t0
     per_capture = direct / a.captures
-    analysis_share = min(analysis / per_capture, 1.0)
     frames_per_capture = int(info.n_samples) // plan["frame_len"]
+    analysis_share = min(analysis / per_capture, 1.0)
     per_frame_s = per_capture / frames_per_capture
     tracking_per_frame_s = max(per_capture - analysis, 0.0) / frames_per_capture
     summary_bytes = sum(sizes) / len(sizes)
@@ -115,8 +115,9 @@ def main():
         finally:
             client.close()
             cluster.close()
-    blocks = a.captures * max(nblocks, 1)
-    overhead = (walls[1] - direct) / blocks
+    fpt = fpc * max(1, int(round(4.0 / cfg.chunk_s)))  # process_capture's default task_s
+    tasks = a.captures * -(-frames_per_capture // fpt)
+    overhead = (walls[1] - direct) / tasks
 
     rt = a.captures * a.seconds
     print()
@@ -130,8 +131,9 @@ def main():
               f"{n_samples / walls[n] / 1e6:.1f} | {eff:.2f} |")
     print()
     print(f"direct CPU time {direct_cpu:.2f} s for {direct:.2f} s wall")
-    print(f"blocks: {blocks} of {fpc} frames; overhead per task against the direct run: "
-          f"{overhead * 1e3:.1f} ms ({100 * overhead * blocks / direct:.1f} % of the work)")
+    print(f"tasks: {tasks} of up to {fpt} frames ({fpt // fpc} blocks of {fpc}); overhead per "
+          f"task against the direct run: {overhead * 1e3:.1f} ms "
+          f"({100 * overhead * tasks / direct:.1f} % of the work)")
     print(f"per frame ({plan['frame_len']} samples): {per_frame_s * 1e3:.2f} ms in all, "
           f"analysis {analysis_share * 100:.0f} %, tracking and assembly "
           f"{tracking_per_frame_s * 1e3:.3f} ms")
