@@ -1,27 +1,40 @@
-"""Throughput of ``ldv process`` at 20 MS/s: Ms/s, vs a bare FFT pass, vs real time, memory.
+"""Throughput of ``ldv process``: Ms/s, x real time, CPU, peak memory, against bare FFT passes.
 
-Run: ``python benchmarks/throughput.py [--duration 10] [--workers 2] [--repeat 2]``
+Run: ``python benchmarks/throughput.py [--duration 10] [--long 60] [--duration-100 4]
+[--workers 2] [--repeat 2] [--profile]``
 
-Simulates (once, cached in /tmp/ldv-bench/) a realistic capture: 1550 nm, theta = 80 deg,
-20 -> 28 m/s ramp (f_D 4.5 - 6.3 MHz), 0.5 % line, -10 dB, a 0.5 s dropout, int16 at
-20 MS/s; and a 2 s capture to measure the fixed start-up cost.  Then runs the installed
-``ldv process`` command (a child process) on both, timing the wall clock and reading the
-child's peak resident memory (``os.wait4`` rusage), and compares with
+Simulates (once, cached in /tmp/ldv-bench/) realistic int16 captures:
 
-* a bare FFT pass: the same samples read from the same file (int16), converted to
-  float32 and real-FFTed by pyfftw in non-overlapping segments of the pipeline's
-  ``nperseg``, one thread; and the same with the pipeline's 50 % overlap (the FFT work
-  Welch must do);
-* real time (capture duration / wall time).  Target: >= 5x real time, < 1 GiB.
+* 20 MS/s: 1550 nm, theta = 80 deg, 20 -> 28 m/s ramp (f_D 4.5 - 6.3 MHz), 0.5 % line,
+  -10 dB, a 0.5 s dropout; ``--duration`` s and ``--long`` s (memory flat in length);
+* 100 MS/s: theta = 60 deg (a steeper beam), 20 -> 28 m/s (f_D 12.9 - 18.1 MHz), same
+  line and noise, ``--duration-100`` s;
+* a 0.2 s capture at each rate, for the fixed start-up cost.
 
-Each timing is the best of ``--repeat`` runs.  Prints the machine's load average too:
-other jobs on the 2 cores slow everything.
+Each is processed by the installed ``ldv process`` command (a child process, its
+defaults), timing the wall clock and reading the child's CPU time and peak resident
+memory (``os.wait4`` rusage).  In the same run, over the same samples read from the
+same file (int16, in chunks as the pipeline reads them), bare FFT passes with pyfftw
+(float32 rfft, ``FFTW_MEASURE``): no overlap on one thread; the pipeline's window
+and overlap (the FFT work Welch must do) on one thread; and that on two threads (two
+workers, one plan each: what two cores of float32 FFTs allow).
+
+Timings are the best of ``--repeat`` runs; the machine is shared, so the load average
+is printed beside them, and CPU time as well as wall time: x real time on two free
+cores is at best ``2 / (CPU s per s of capture)``.
+
+``--profile`` also runs the pipeline in-process on one thread under cProfile and
+prints the share of its time in reading, conversion + window, FFT, |X|^2,
+noise floor, estimation and tracking.
 """
 
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
+import cProfile
 import os
+import pstats
 import subprocess
 import sys
 import time
@@ -30,20 +43,21 @@ from pathlib import Path
 import numpy as np
 
 BENCH = Path("/tmp/ldv-bench")
-FS = 20e6
 
 
-def _capture(duration):
+def _capture(duration, fs):
     from ldvsig.simulate import write_simulated_capture
 
     BENCH.mkdir(parents=True, exist_ok=True)
-    path = BENCH / f"throughput_{duration:g}s.h5"
+    tag = "" if fs == 20e6 else f"_{fs / 1e6:g}MSps"
+    path = BENCH / f"throughput_{duration:g}s{tag}.h5"
     if not path.exists():
         t0 = time.perf_counter()
         drop = [(0.4 * duration, 0.4 * duration + 0.5)] if duration > 2 else []
-        write_simulated_capture(path, duration_s=duration, sample_rate_hz=FS,
+        write_simulated_capture(path, duration_s=duration, sample_rate_hz=fs,
                                 speed_mps=("ramp", 20.0, 28.0), rel_width=0.005, snr_db=-10.0,
-                                seed=7, dropouts=drop)
+                                seed=7, dropouts=drop,
+                                beam_angle_deg=80.0 if fs == 20e6 else 60.0)
         print(f"  simulated {path} ({path.stat().st_size / 1e9:.2f} GB) in "
               f"{time.perf_counter() - t0:.0f} s", file=sys.stderr)
     return path
@@ -61,34 +75,58 @@ def _run_ldv(capture, out, workers):
     p.stderr.close()
     if p.returncode != 0:
         raise SystemExit(f"ldv process failed ({p.returncode}): {err}")
-    return wall, ru.ru_maxrss / 1024.0, ru.ru_utime + ru.ru_stime
+    return wall, ru.ru_utime + ru.ru_stime, ru.ru_maxrss / 1024.0
 
 
-def _bare_fft(capture, nperseg, step):
-    import pyfftw
+def _bare_fft(capture, nperseg, step, window, frame_len, threads=1):
+    """Bare FFT pass: int16 chunks read, windowed (or copied), float32 rfft of every
+    segment; the capture split in ``threads`` contiguous parts, one plan per thread.
 
+    Returns (wall s, CPU s).
+    """
     from ldvsig.capture import open_capture
 
+    with open_capture(capture) as rd:
+        n = rd.info.n_samples
+    nfr = n // frame_len
+    edges = [nfr * i // threads * frame_len for i in range(threads + 1)]
+    t0 = time.perf_counter()
+    c0 = time.process_time()
+    if threads == 1:
+        _bare_fft_range(capture, nperseg, step, window, frame_len, 0, edges[1])
+    else:
+        with concurrent.futures.ThreadPoolExecutor(threads) as pool:
+            futs = [pool.submit(_bare_fft_range, capture, nperseg, step, window, frame_len,
+                                edges[i], edges[i + 1]) for i in range(threads)]
+            for f in futs:
+                f.result()
+    return time.perf_counter() - t0, time.process_time() - c0
+
+
+def _bare_fft_range(capture, nperseg, step, window, frame_len, start, stop):
+    from ldvsig.capture import open_capture
+    from ldvsig.spectrum import import_pyfftw
+
+    pyfftw = import_pyfftw()
     rows = 64
     a = pyfftw.empty_aligned((rows, nperseg), dtype=np.float32)
     b = pyfftw.empty_aligned((rows, nperseg // 2 + 1), dtype=np.complex64)
     plan = pyfftw.FFTW(a, b, axes=(-1,), flags=("FFTW_MEASURE",), threads=1)
-    chunk = 1 << 23
-    t0 = time.perf_counter()
-    c0 = time.process_time()
+    win = None if window is None else window.astype(np.float32)
+    chunk = 25 * frame_len  # the pipeline's 0.5 s chunks of whole frames
     with open_capture(capture) as rd:
-        n = rd.info.n_samples
-        for s in range(0, n - nperseg + 1, chunk):
-            raw = rd.read_raw(s, min(chunk + nperseg, n - s))
-            x = raw.astype(np.float32)
-            starts = np.arange(0, len(x) - nperseg + 1, step)
-            starts = starts[starts < chunk]
-            view = np.lib.stride_tricks.sliding_window_view(x, nperseg)[::step]
-            for r0 in range(0, len(starts), rows):
-                m = min(rows, len(starts) - r0)
-                a[:m] = view[r0:r0 + m]
-                plan()
-    return time.perf_counter() - t0, time.process_time() - c0
+        for s in range(start, stop - frame_len + 1, chunk):
+            raw = rd.read_raw(s, min(chunk, stop - s))
+            for f in range(raw.size // frame_len):
+                x = raw[f * frame_len:(f + 1) * frame_len]
+                view = np.lib.stride_tricks.sliding_window_view(x, nperseg)[::step]
+                for r0 in range(0, len(view), rows):
+                    nr = min(rows, len(view) - r0)
+                    if win is None:
+                        a[:nr] = view[r0:r0 + nr]
+                    else:
+                        np.multiply(view[r0:r0 + nr], win, out=a[:nr])
+                    plan()
 
 
 def _accuracy(capture, track_path):
@@ -98,61 +136,138 @@ def _accuracy(capture, track_path):
     tr = load_track(track_path)
     ft = frame_truth(read_truth(capture), rate_hz=tr.rate_hz)
     clear = ft.dropout_fraction == 0
-    inside = ft.dropout_fraction == 1.0
     v = tr.valid & clear
     rel = (tr.velocity_mps[v] - ft.velocity_mps[v]) / ft.velocity_mps[v]
-    return (100 * float(np.sqrt(np.mean(rel ** 2))), 100 * float(tr.valid[clear].mean()),
-            int(tr.valid[inside].sum()), int(inside.sum()))
+    return 100 * float(np.sqrt(np.mean(rel ** 2))), 100 * float(tr.valid[clear].mean())
 
 
-def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--duration", type=float, default=10.0, help="capture length, s (>= 10)")
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--repeat", type=int, default=2, help="runs of each timing (best kept)")
-    args = ap.parse_args()
-    big = _capture(args.duration)
-    small = _capture(2.0)
+def _profile(capture):
+    """Shares of one-thread pipeline time by stage (cProfile, in-process)."""
+    from ldvsig.pipeline import ProcessConfig, process_capture
+
+    cfg = ProcessConfig(workers=1)
+    process_capture(capture, cfg)  # warm: plans, numba caches, page cache
+    pr = cProfile.Profile()
+    c0 = time.process_time()
+    pr.enable()
+    process_capture(capture, cfg)
+    pr.disable()
+    total = time.process_time() - c0
+    st = pstats.Stats(pr).stats
+    own = {}
+    cum = {}
+    for (file, _line, func), (_cc, _nc, tt, ct, _callers) in st.items():
+        key = (Path(file).name, func)
+        own[key] = own.get(key, 0.0) + tt
+        cum[key] = max(cum.get(key, 0.0), ct)
+
+    def c(file, func):
+        return cum.get((file, func), 0.0)
+
+    read = c("dataset.py", "__getitem__")
+    conv = c("_kernels.py", "segment_fill")
+    power = c("_kernels.py", "accumulate_power")
+    welch = c("spectrum.py", "__call__")
+    fft = welch - conv - power
+    floor = c("pipeline.py", "floor_profile")
+    analyse = c("pipeline.py", "analyse_frames")
+    estimate = analyse - welch - floor
+    track = c("tracking.py", "update")
+    other = total - (read + welch + floor + estimate + track)
+    print(f"\nprofile, one thread, {capture.name} (cProfile, {total:.2f} CPU s):")
+    for name, t in (("reading (h5py)", read), ("int16 -> float32 + window (numba)", conv),
+                    ("FFT (pyfftw, float32 rfft)", fft), ("|X|^2 accumulation (numba)", power),
+                    ("noise-floor profile", floor),
+                    ("peak search + line estimation + detection", estimate),
+                    ("tracking (main thread)", track), ("other (I/O set-up, track output)",
+                                                        other)):
+        print(f"  {name:44s} {t:6.3f} s  {100 * t / total:5.1f} %")
+
+
+def _section(label, big, small, fs, duration, args):
     out = BENCH / "track.h5"
-    print(f"load average before: {os.getloadavg()[0]:.2f} (2 cores)")
-    w_small, rss_small, _ = min(_run_ldv(small, BENCH / "track_small.h5", args.workers)
-                                for _ in range(args.repeat))
-    w_big, rss_big, cpu_big = min(_run_ldv(big, out, args.workers) for _ in range(args.repeat))
+    w_small, c_small, rss_small = min(_run_ldv(small, BENCH / "track_small.h5", args.workers)
+                                      for _ in range(args.repeat))
+    w_big, c_big, rss_big = min(_run_ldv(big, out, args.workers) for _ in range(args.repeat))
+    from ldvsig.spectrum import get_window
     from ldvsig.track import load_track
 
     tr = load_track(out)
     nperseg = int(tr.attrs["nperseg"])
     step = nperseg - int(round(float(tr.attrs["overlap"]) * nperseg))
-    f_wall, f_cpu = min(_bare_fft(big, nperseg, nperseg) for _ in range(args.repeat))
-    o_wall, o_cpu = min(_bare_fft(big, nperseg, step) for _ in range(args.repeat))
-    n = args.duration * FS
-    steady = (w_big - w_small) / (args.duration - 2.0)
-    rms, valid_pct, valid_in, n_in = _accuracy(big, out)
-    print(f"load average after: {os.getloadavg()[0]:.2f}")
-    print(f"\nldv process, {args.duration:g} s at {FS / 1e6:g} MS/s int16 "
-          f"({n / 1e6:.0f} Ms), nperseg {nperseg}, overlap {tr.attrs['overlap']}, "
-          f"{args.workers} workers, estimator {tr.estimator}")
+    frame_len = int(tr.attrs["frame_len"])
+    win_name = tr.attrs["window"]
+    if win_name.startswith("("):  # "('tukey', 0.25)"
+        name, par = win_name.strip("()").split(",")
+        window = get_window((name.strip(" '\""), float(par)), nperseg)
+    else:
+        window = get_window(win_name, nperseg)
+    f1 = min(_bare_fft(big, nperseg, nperseg, None, frame_len) for _ in range(args.repeat))
+    o1 = min(_bare_fft(big, nperseg, step, window, frame_len) for _ in range(args.repeat))
+    o2 = min(_bare_fft(big, nperseg, step, window, frame_len, threads=2)
+             for _ in range(args.repeat))
+    n = duration * fs
+    steady = (w_big - w_small) / (duration - 0.2)
+    steady_cpu = (c_big - c_small) / (duration - 0.2)
+    rms, valid_pct = _accuracy(big, out)
+    print(f"\n{label}: ldv process, {duration:g} s at {fs / 1e6:g} MS/s int16 "
+          f"({n / 1e6:.0f} Ms), nperseg {nperseg}, window {win_name}, overlap "
+          f"{tr.attrs['overlap']}, {args.workers} workers, estimator {tr.estimator}; "
+          f"load {os.getloadavg()[0]:.2f}")
     rows = [
-        ("ldv process (end to end)", w_big, n / w_big / 1e6, args.duration / w_big),
-        ("  per s of capture, start-up removed", steady * args.duration, FS / steady / 1e6,
-         1.0 / steady),
-        ("bare FFT pass, no overlap, 1 thread", f_wall, n / f_wall / 1e6, args.duration / f_wall),
-        ("bare FFT pass, Welch's overlap, 1 thread", o_wall, n / o_wall / 1e6,
-         args.duration / o_wall),
+        ("ldv process (end to end)", w_big, c_big, rss_big),
+        ("  per capture s, start-up removed", steady * duration, steady_cpu * duration, None),
+        ("bare FFT, no overlap, 1 thread", f1[0], f1[1], None),
+        ("bare FFT, Welch's window+overlap, 1 thread", o1[0], o1[1], None),
+        ("bare FFT, Welch's window+overlap, 2 threads", o2[0], o2[1], None),
     ]
-    print(f"{'':44s} {'wall s':>8s} {'Ms/s':>8s} {'x real time':>12s}")
-    for name, wall, rate, rt in rows:
-        print(f"{name:44s} {wall:8.2f} {rate:8.1f} {rt:12.2f}")
-    print(f"ratio ldv process / bare FFT (no overlap):      {w_big / f_wall:6.2f}")
-    print(f"ratio ldv process / bare FFT (Welch's overlap): {w_big / o_wall:6.2f}")
-    print(f"start-up (2 s capture end to end): {w_small:.2f} s; child CPU time for the big "
-          f"one {cpu_big:.1f} s ({cpu_big / args.duration:.3f} CPU-s per s of capture)")
-    print(f"peak memory of the child: {rss_big:.0f} MiB ({args.duration:g} s capture), "
-          f"{rss_small:.0f} MiB (2 s capture); limit 1024 MiB")
-    print(f"quality: RMS velocity error {rms:.4f} % of speed, {valid_pct:.1f} % of clear frames "
-          f"valid, {valid_in}/{n_in} frames inside the dropout valid")
-    ok = args.duration / w_big >= 5 and rss_big < 1024
-    print(f"target >= 5x real time and < 1 GiB: {'met' if ok else 'NOT met'}")
+    print(f"{'':46s} {'wall s':>7s} {'CPU s':>7s} {'Ms/s':>7s} {'x real':>7s} "
+          f"{'Ms/CPU-s':>9s} {'peak MiB':>9s}")
+    for name, wall, cpu, rss in rows:
+        print(f"{name:46s} {wall:7.2f} {cpu:7.2f} {n / wall / 1e6:7.1f} "
+              f"{duration / wall:7.2f} {n / cpu / 1e6:9.1f} "
+              f"{'' if rss is None else f'{rss:.0f}':>9s}")
+    print(f"ratio ldv process / bare 2-thread Welch-work FFT: wall {w_big / o2[0]:.2f}, "
+          f"CPU {c_big / o2[1]:.2f}")
+    print(f"start-up (0.2 s capture end to end): {w_small:.2f} s wall, {c_small:.2f} CPU s; "
+          f"peak memory {rss_big:.0f} MiB ({duration:g} s), {rss_small:.0f} MiB (0.2 s)")
+    print(f"quality: RMS velocity error {rms:.4f} % of speed, {valid_pct:.1f} % of clear "
+          f"frames valid")
+    return duration / w_big, rss_big
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=10.0, help="20 MS/s capture, s")
+    ap.add_argument("--long", type=float, default=60.0,
+                    help="long 20 MS/s capture, s (0: skip)")
+    ap.add_argument("--duration-100", type=float, default=4.0,
+                    help="100 MS/s capture, s (0: skip)")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--repeat", type=int, default=2, help="runs of each timing (best kept)")
+    ap.add_argument("--profile", action="store_true")
+    args = ap.parse_args()
+    print(f"load average before: {os.getloadavg()} (2 cores)")
+    small = _capture(0.2, 20e6)
+    results = []
+    for d in (args.duration, args.long):
+        if d > 0:
+            results.append((f"20 MS/s, {d:g} s",
+                            _section("20 MS/s", _capture(d, 20e6), small, 20e6, d, args)))
+    if args.duration_100 > 0:
+        small100 = _capture(0.2, 100e6)
+        big100 = _capture(args.duration_100, 100e6)
+        results.append((f"100 MS/s, {args.duration_100:g} s",
+                        _section("100 MS/s", big100, small100, 100e6, args.duration_100,
+                                 args)))
+    if args.profile:
+        _profile(_capture(args.duration, 20e6))
+        if args.duration_100 > 0:
+            _profile(_capture(args.duration_100, 100e6))
+    print(f"\nload average after: {os.getloadavg()}")
+    print("targets: >= 10x real time at 20 MS/s, >= 2x at 100 MS/s, memory flat:")
+    for label, (rt, rss) in results:
+        print(f"  {label:18s} {rt:6.2f}x real time, peak {rss:.0f} MiB")
 
 
 if __name__ == "__main__":
