@@ -97,6 +97,9 @@ def _register_process(sub):
                    help="validity: min spectral peak over floor, dB (default -10)")
     p.add_argument("--min-detection", type=float, default=8.0,
                    help="validity: min line significance, noise sigmas")
+    p.add_argument("--no-spur-search", action="store_true",
+                   help="do not look for stationary narrow lines (spurs) to mask (saves "
+                   "two whole-frame FFTs per 25 frames)")
     p.add_argument("--workers", type=int, default=2, help="analysis threads (default 2)")
     p.add_argument("--group", default=None, help="HDF5 group of the capture (default "
                    "/capture, or every /ldv/captures/* of a drive file)")
@@ -141,7 +144,8 @@ def _cmd_process(args):
                         nperseg=args.nperseg, overlap=args.overlap, window=window,
                         reverse=False if args.forward_only else None,
                         min_snr_db=args.min_snr,
-                        min_detection=args.min_detection, workers=args.workers)
+                        min_detection=args.min_detection, workers=args.workers,
+                        detect_spurs=not args.no_spur_search)
     if args.max_speed is None:  # the default range, capped by what the captures can hold
         fitted = fit_max_speed(cfg, _check_geometry(_capture_infos(args.capture, args.group)))
         if fitted.max_speed_mps != cfg.max_speed_mps:

@@ -616,7 +616,8 @@ def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, wel
     spurs : sequence of ldvsig.spurs.Spur, optional
         Spurs known from earlier blocks, masked besides those this block finds
         (``config.detect_spurs``: stationary narrow lines in the whole-frame
-        periodograms of three probe frames, :mod:`ldvsig.spurs`).
+        periodograms of two probe frames, the block's first and last clean ones,
+        :mod:`ldvsig.spurs`).
 
     Returns
     -------
@@ -667,7 +668,7 @@ def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, wel
     # (not with the tone interpolators: their signal -- a bench tone -- is a fixed line)
     if config.detect_spurs and config.estimator not in TONE_ESTIMATORS:
         clean = np.flatnonzero(reason == REASON_VALID)
-        probes = clean[probe_indices(len(clean), 3)]
+        probes = clean[probe_indices(len(clean), 2)]
         if len(probes):
             found = stationary_lines(narrow_lines(x[probes], fs, band_hz=(lo_e, hi_e)),
                                      min_count=min(2, len(probes)))

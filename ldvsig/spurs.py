@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import threading
 
 import numpy as np
 
@@ -69,8 +70,8 @@ class Spur:
         return self.excess * self.df_hz / df_welch_hz
 
 
-def probe_indices(nframes, n_probes=3):
-    """Frames of a block used as spur probes: first, middle and last (evenly spread)."""
+def probe_indices(nframes, n_probes=2):
+    """Frames of a block used as spur probes: first and last (``n_probes`` evenly spread)."""
     if nframes <= 0:
         return np.zeros(0, dtype=int)
     n = min(int(n_probes), nframes)
@@ -78,13 +79,60 @@ def probe_indices(nframes, n_probes=3):
 
 
 def _block_floor(p, block=256):
-    """Noise floor per bin of a periodogram ``p`` (nb,): block medians / ln 2, interpolated."""
+    """Noise floor per bin of a periodogram ``p`` (nb,): medians of 256-bin blocks / ln 2.
+
+    Piecewise constant (a threshold needs no more: coloured noise changes little
+    over a block).
+    """
     nb = p.shape[-1]
     nblk = max(1, nb // block)
     L = nb // nblk
-    med = np.median(p[: nblk * L].reshape(nblk, L), axis=1)
-    centres = (np.arange(nblk) + 0.5) * L
-    return np.maximum(np.interp(np.arange(nb), centres, med) / math.log(2.0), 1e-300)
+    # the median of every 4th bin: as good a level, a quarter of the partition work
+    med = np.median(p[: nblk * L].reshape(nblk, L)[:, ::4], axis=1) / math.log(2.0)
+    out = np.repeat(med, L)
+    if out.size < nb:
+        out = np.concatenate([out, np.full(nb - out.size, med[-1])])
+    return np.maximum(out, 1e-30)
+
+
+_FFT = threading.local()
+
+
+def _hann32(n):
+    """Periodic Hann window of ``n`` samples, float32 (kept per thread and size)."""
+    wins = getattr(_FFT, "wins", None)
+    if wins is None:
+        wins = _FFT.wins = {}
+    w = wins.get(n)
+    if w is None:
+        if len(wins) > 4:
+            wins.clear()
+        w = wins[n] = (0.5 - 0.5 * np.cos(2 * np.pi * np.arange(n) / n)).astype(np.float32)
+    return w
+
+
+def _rfft(x):
+    """Real FFT of a float32 frame: pyfftw (plan kept per thread and size), else scipy."""
+    n = x.shape[-1]
+    plans = getattr(_FFT, "plans", None)
+    if plans is None:
+        plans = _FFT.plans = {}
+    plan = plans.get(n)
+    if plan is None:
+        try:
+            import pyfftw
+
+            a = pyfftw.empty_aligned(n, dtype=np.float32)
+            plan = pyfftw.builders.rfft(a, threads=1, planner_effort="FFTW_ESTIMATE",
+                                        avoid_copy=False)
+        except ImportError:  # pragma: no cover - pyfftw is a core dependency
+            import scipy.fft
+
+            plan = scipy.fft.rfft
+        if len(plans) > 4:
+            plans.clear()
+        plans[n] = plan
+    return plan(x)
 
 
 def narrow_lines(frames, fs, *, band_hz, threshold=25.0, ring_bins=(4, 20), ring_tol=1.0,
@@ -113,23 +161,22 @@ def narrow_lines(frames, fs, *, band_hz, threshold=25.0, ring_bins=(4, 20), ring
     list of list of Spur
         Per probe frame, the narrow lines found (``df_hz = fs / n``).
     """
-    import scipy.fft
-
     x = np.asarray(frames)
     if x.ndim != 2 or x.shape[1] < 64:
         return [[] for _ in range(x.shape[0] if x.ndim == 2 else 0)]
     m, n = x.shape
-    xf = x.astype(np.float32)
-    xf -= xf.mean(axis=1, keepdims=True)
-    w = (0.5 - 0.5 * np.cos(2 * np.pi * np.arange(n) / n)).astype(np.float32)
+    w = _hann32(n)
     df = fs / n
     a, b = ring_bins
     k0 = max(int(math.floor(band_hz[0] / df)) - b - 2, 1)
     k1 = min(int(math.ceil(band_hz[1] / df)) + b + 3, n // 2)
     out = []
     for j in range(m):
-        X = scipy.fft.rfft(xf[j] * w)[k0:k1]
-        p = X.real.astype(np.float64) ** 2 + X.imag.astype(np.float64) ** 2
+        xj = x[j].astype(np.float32)
+        xj -= np.float32(xj.mean(dtype=np.float64))
+        xj *= w
+        X = _rfft(xj)[k0:k1]
+        p = X.real ** 2 + X.imag ** 2
         if not np.all(np.isfinite(p)):
             out.append([])
             continue
@@ -139,7 +186,7 @@ def narrow_lines(frames, fs, *, band_hz, threshold=25.0, ring_bins=(4, 20), ring
         cand = cand[(e[cand] >= e[cand - 1]) & (e[cand] >= e[cand + 1])]
         found = []
         if cand.size:
-            cs = np.concatenate([[0.0], np.cumsum(e)])
+            cs = np.concatenate([[0.0], np.cumsum(e, dtype=np.float64)])
             lo1, hi1 = np.clip(cand - b, 0, nb), np.clip(cand - a + 1, 0, nb)
             lo2, hi2 = np.clip(cand + a, 0, nb), np.clip(cand + b + 1, 0, nb)
             cnt = (hi1 - lo1) + (hi2 - lo2)
