@@ -585,8 +585,8 @@ def floor_profile(psd, freqs_hz, *, keep=None, n_averages=None, rel=0.1, min_bin
 def block_spurs(frames, reason, fs, *, band_hz):
     """Spurs of a block of frames: stationary narrow lines in three of its clean frames.
 
-    The probes are the first, middle and last frames whose ``reason`` is 0
-    (:func:`ldvsig.spurs.probe_indices`); a line found in at least two of them
+    The probes are the first and last frames whose ``reason`` is 0
+    (:func:`ldvsig.spurs.probe_indices`); a line found in both
     (:func:`ldvsig.spurs.stationary_lines` of :func:`ldvsig.spurs.narrow_lines` in
     ``band_hz``) is a spur.
 
@@ -608,7 +608,7 @@ def block_spurs(frames, reason, fs, *, band_hz):
     from .spurs import narrow_lines, probe_indices, stationary_lines
 
     clean = np.flatnonzero(np.asarray(reason) == REASON_VALID)
-    probes = clean[probe_indices(len(clean), 3)]
+    probes = clean[probe_indices(len(clean), 2)]
     if not len(probes):
         return []
     return stationary_lines(narrow_lines(np.asarray(frames)[probes], fs, band_hz=band_hz),
@@ -651,7 +651,8 @@ def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, wel
     spurs : sequence of ldvsig.spurs.Spur, optional
         Spurs known from earlier blocks, masked besides those this block finds
         (``config.detect_spurs``: stationary narrow lines in the whole-frame
-        periodograms of three probe frames, :mod:`ldvsig.spurs`).
+        periodograms of two probe frames, the block's first and last clean ones,
+        :mod:`ldvsig.spurs`).
 
     Returns
     -------

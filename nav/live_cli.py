@@ -82,6 +82,8 @@ def _register_live(sub):
     pr.add_argument("--forward-only", action="store_true")
     pr.add_argument("--min-snr", type=float, default=-10.0)
     pr.add_argument("--min-detection", type=float, default=8.0)
+    pr.add_argument("--no-spur-search", action="store_true",
+                    help="do not look for stationary narrow lines (spurs) to mask")
     n = p.add_argument_group("navigation (forward SINS/LDV filter)")
     n.add_argument("--imu", default=None,
                    help="IMU stream: '-'... as --input (records t, dtheta, dvel; header "
@@ -123,7 +125,8 @@ def _config_for(args):
                         min_speed_mps=args.min_speed, frequency_shift_hz=args.frequency_shift,
                         calibration=cal, nperseg=args.nperseg, overlap=args.overlap,
                         window=window, reverse=False if args.forward_only else None,
-                        min_snr_db=args.min_snr, min_detection=args.min_detection, workers=1)
+                        min_snr_db=args.min_snr, min_detection=args.min_detection, workers=1,
+                        detect_spurs=not args.no_spur_search)
 
     def config_for(info):
         if args.max_speed is None:
