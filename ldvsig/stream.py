@@ -536,7 +536,8 @@ class Pacer:
             time.sleep(d)
 
 
-def serve_stream(dest, meta, blocks, *, speed=1.0, chunk=None, header=True, note=print):
+def serve_stream(dest, meta, blocks, *, speed=1.0, chunk=None, header=True, note=print,
+                 wall_time_s=None):
     """Send ``blocks`` (iterable of sample arrays) to ``dest`` paced at real time.
 
     Parameters
@@ -557,6 +558,9 @@ def serve_stream(dest, meta, blocks, *, speed=1.0, chunk=None, header=True, note
         Send the header line.
     note : callable
         Where status lines go.
+    wall_time_s : float, optional
+        Wall-clock time (``time.time()``) at which sample 0 is due (default: now); two
+        streams given the same one (e.g. the LDV and the IMU) are paced in step.
 
     Returns
     -------
@@ -568,7 +572,7 @@ def serve_stream(dest, meta, blocks, *, speed=1.0, chunk=None, header=True, note
     dtype = IMU_RECORD if imu else _DTYPES[meta["dtype"]]
     first_key = "first_record" if imu else "first_sample"
     chunk = int(chunk or (1 if imu else max(1, round(fs * 1e-3))))
-    pacer = Pacer(fs, speed)
+    pacer = Pacer(fs, speed, t_wall0=wall_time_s)
     meta = dict(meta, wall_time_s=pacer.t_wall0 if pacer.rate else None)
     is_h5 = dest.endswith((".h5", ".hdf5")) and not imu
     sent = 0
@@ -703,18 +707,29 @@ def simulated_stream(*, duration_s, sample_rate_hz, speed_mps, loop_s=None, **op
 
 
 def replay_stream(path, *, group=None, chunk=1 << 20):
-    """Stream attributes and sample blocks of an existing capture file (any format)."""
-    from .capture import open_capture
+    """Stream attributes and sample blocks of an existing capture file (any format), or of
+    every capture of a drive file (``/ldv/captures/*``, one after the other; they must
+    follow each other without a gap)."""
+    from .capture import capture_format, list_captures, open_capture
 
-    rd = open_capture(path, group=group or "/capture")
-    inf = rd.info
+    if group is None and capture_format(path) == "hdf5":
+        infos = sorted(list_captures(path), key=lambda i: i.start_time_s)
+    else:
+        with open_capture(path, group=group or "/capture") as rd:
+            infos = [rd.info]
+    inf = infos[0]
+    for a, b in zip(infos[:-1], infos[1:], strict=True):
+        if abs(b.start_time_s - a.end_time_s) > 0.5 / a.sample_rate_hz:
+            raise InputError("captures of a replayed drive must follow each other",
+                             path=b.path, field="start_time_s", value=b.start_time_s)
     meta = {"kind": "ldv", "dtype": inf.dtype, "sample_rate_hz": inf.sample_rate_hz,
             "wavelength_m": inf.wavelength_m, "beam_angle_deg": inf.beam_angle_deg,
             "start_time_s": inf.start_time_s, "frequency_shift_hz": inf.frequency_shift_hz}
 
     def gen():
-        with rd:
-            for a in range(0, inf.n_samples, chunk):
-                yield rd.read_raw(a, min(chunk, inf.n_samples - a))
+        for i in infos:
+            with open_capture(i.path, group=i.group or "/capture") as rd:
+                for a in range(0, i.n_samples, chunk):
+                    yield rd.read_raw(a, min(chunk, i.n_samples - a), check_finite=False)
 
     return meta, gen()

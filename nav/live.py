@@ -423,6 +423,8 @@ class LiveNavHook:
         out = []
         tick = time.perf_counter()
         for r in rows:
+            if r.revised:  # a frame confirmed later (M-of-N): too late to apply, skipped
+                continue
             out.extend(self.nav.add_frame(r.t, r.velocity_mps, r.velocity_sigma_mps, r.valid,
                                           r.received_wall_s))
         if out:
@@ -480,5 +482,5 @@ def serve_imu(drive_path, dest, *, speed=1.0, wall_time_s=None):
             for k in ("mount_yaw_deg", "mount_pitch_deg"):
                 if k in f["ldv"].attrs:
                     meta[k] = float(f["ldv"].attrs[k])
-    return serve_stream(dest, meta, [rec], speed=speed, chunk=1,
+    return serve_stream(dest, meta, [rec], speed=speed, chunk=1, wall_time_s=wall_time_s,
                         note=lambda s: print(f"ldv simulate imu: {s}", file=sys.stderr))

@@ -170,6 +170,7 @@ def _cmd_live(args):
         view = LiveView(args.view, rate_hz=args.view_rate, span_s=args.view_span,
                         nav=nav_hook)
         hooks.append(view)
+    _warm_up()
     reader = open_source(args.input, meta, stall_s=args.stall, follow=args.follow,
                          idle_exit_s=args.idle_exit, reconnect=args.reconnect)
     fmt = "jsonl" if args.jsonl else ("text" if args.text else None)
@@ -192,6 +193,20 @@ def _cmd_live(args):
     return 0 if sig is None else 128 + int(sig)
 
 
+def _warm_up():
+    """Import what the first frames need before the source is opened (the spur search's
+    FFT interface alone takes seconds to import on a loaded machine): the first frames
+    then do not wait for imports while their samples queue."""
+    import importlib
+
+    for name in ("ldvsig.pipeline", "ldvsig.estimators", "ldvsig.spurs", "ldvsig.spectrum",
+                 "scipy.fft", "scipy.special", "pyfftw", "pyfftw.builders"):
+        try:
+            importlib.import_module(name)
+        except ImportError:
+            pass
+
+
 # --- ldv simulate capture --stream ----------------------------------------------------------
 def _register_capture_stream(simulate):
     p = simulate.choices["capture"]
@@ -209,7 +224,11 @@ def _register_capture_stream(simulate):
     g.add_argument("--no-header", action="store_true",
                    help="raw samples only (ldv live then needs --dtype --sample-rate ...)")
     g.add_argument("--replay", default=None, metavar="CAP",
-                   help="stream this capture file's samples instead of simulating")
+                   help="stream this capture file's samples instead of simulating (a drive "
+                   "file: all its /ldv/captures, one after the other)")
+    g.add_argument("--wall-time", type=float, default=None,
+                   help="wall-clock time (time.time()) at which sample 0 is due (default: "
+                   "now); give the IMU stream the same to pace both in step")
     g.add_argument("--replay-group", default=None, help="HDF5 group of --replay")
     orig = p.get_default("func")
 
@@ -253,7 +272,7 @@ def _stream_capture(args):
             signal_rms_v=args.signal_rms, quantize=not args.float32, seed=args.seed,
             start_time_s=args.start_time, truth_rate_hz=args.truth_rate)
     n = serve_stream(args.output, meta, blocks, speed=args.realtime,
-                     header=not args.no_header, note=note)
+                     header=not args.no_header, note=note, wall_time_s=args.wall_time)
     note(f"{n} samples sent ({n / meta['sample_rate_hz']:.3f} s)")
 
 
