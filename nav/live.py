@@ -209,7 +209,8 @@ class LiveNavigator:
 
     def _drain_pending(self):
         out = []
-        while self.pending and self.t_imu is not None and self.pending[0][0] <= self.t_imu:
+        while self.pending and self.t_imu is not None and \
+                self.pending[0][0] <= self.t_imu + 1e-6:  # (time stamps a rounding apart)
             fr = self.pending.popleft()
             out.append(self._frame(*fr))
         return out
@@ -221,7 +222,7 @@ class LiveNavigator:
         f = self.filt
         if t > self.t_prev:
             k = 0
-            while k < len(self.imu) and self.imu[k][0] <= t + 1e-9:
+            while k < len(self.imu) and self.imu[k][0] <= t + 1e-6:
                 k += 1
             if k:
                 rows = [self.imu.popleft() for _ in range(k)]

@@ -223,3 +223,48 @@ def test_sigterm_closes_a_readable_track(tmp_path):
         assert len(set(lens.values())) == 1 and lens["t"] >= n
         assert np.all(np.diff(f["track/t"][()]) > 0)
         assert f["track/valid"][()].mean() > 0.9
+
+
+def test_live_navigator_matches_the_batch_forward_filter(tmp_path):
+    """The live SINS/LDV filter (alignment on the stand-still, then one LDV update and one
+    solution row per frame, fed IMU and frames in time order) stays as close to the truth
+    as ldv navigate's forward filter on the same drive."""
+    from nav.drive import load_drive
+    from nav.earth import radii
+    from nav.live import LiveNavigator
+    from nav.navigate import navigate
+
+    drive = tmp_path / "d.h5"
+    subprocess.run(LDV + ["simulate", "drive", "--scenario", "short", "--duration", "100",
+                          "-o", str(drive), "--seed", "2"], check=True, capture_output=True)
+    with h5py.File(drive) as f:
+        imu_t, dth, dv = f["imu/t"][()], f["imu/dtheta"][()], f["imu/dvel"][()]
+        lt, lv, lval = f["ldv/t"][()], f["ldv/velocity_mps"][()], f["ldv/valid"][()]
+        init = {k: float(v) for k, v in f["init"].attrs.items()}
+        tt, tl = f["truth/t"][()], f["truth/lla"][()]
+    nav = LiveNavigator(lat_deg=init["lat_deg"], lon_deg=init["lon_deg"],
+                        height_m=init["height_m"], static_s=init["static_s"])
+    rows, j = [], 0
+    for k in range(len(lt)):
+        b = int(np.searchsorted(imu_t, lt[k] + 1e-9, side="right"))
+        rows += nav.add_imu(imu_t[j:b], dth[j:b], dv[j:b])
+        j = b
+        rows += nav.add_frame(lt[k], lv[k], np.nan, lval[k])
+    after = lt > imu_t[0] + init["static_s"]
+    assert len(rows) == int(after.sum())                  # a row per frame after alignment
+    assert nav.stats["ldv_accepted"] >= 0.9 * int((after & lval).sum())
+
+    def horizontal_error(t, lat, lon):
+        la, lo = np.interp(t, tt, tl[:, 0]), np.interp(t, tt, tl[:, 1])
+        rm, rn = radii(np.radians(la))
+        return np.hypot(np.radians(lat - la) * rm, np.radians(lon - lo) * rn
+                        * np.cos(np.radians(la)))
+
+    r = np.array([x[:3] for x in rows])
+    e_live = horizontal_error(r[:, 0], r[:, 1], r[:, 2])
+    res = navigate(load_drive(drive)).result
+    e_batch = horizontal_error(res.t, res.lla_deg[:, 0], res.lla_deg[:, 1])
+    assert e_live.max() < 1.3 * e_batch.max() + 0.05, (e_live.max(), e_batch.max())
+    assert e_live[-1] < 1.3 * e_batch[-1] + 0.05
+    # pure INS from the same alignment drifts far more over the same 40 s
+    assert e_batch.max() < 1.0
