@@ -239,8 +239,14 @@ class LiveTrackWriter:
         _put(self.ds["written_wall_s"], n0, np.full(m, now))  # visible with the next flush
         return now
 
-    def rewrite(self, i, row):
-        """Replace row ``i`` (a :class:`LiveRow`; visible with the next flush)."""
+    def rewrite(self, i, row, cols=None):
+        """Replace row ``i`` (a :class:`LiveRow`; visible with the next flush), or only
+        its columns ``cols``."""
+        if cols is not None:
+            for name in cols:
+                _put(self.ds[name], i, np.array([getattr(row, name)],
+                                                dtype=self.ds[name].dtype))
+            return
         for name in _FLOAT_COLS:
             _put(self.ds[name], i, np.array([getattr(row, name)], dtype=np.float64))
         _put(self.ds["valid"], i, np.array([row.valid]))
@@ -576,8 +582,12 @@ class LiveTrack:
                 revised.append(i)
         rows = [self._live_row(i) for i in range(first, end)]
         if self.writer is not None:
+            conf = set(confirmed)
             for i in revised:
-                self.writer.rewrite(i, self._live_row(i))
+                if i in conf:
+                    self.writer.rewrite(i, self._live_row(i))
+                else:  # only the chirp term of the sigma moved
+                    self.writer.rewrite(i, self._live_row(i), cols=("velocity_sigma_mps",))
             done = self.writer.append(rows)
             self.latency_disk.extend(done - r.received_wall_s for r in rows)
         self.n_rows = end

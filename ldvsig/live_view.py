@@ -50,12 +50,23 @@ def render_view(state, *, fig=None, span_s=20.0):
     spec_t, spec = state.get("spec_t"), state.get("spec")
     if spec is not None and len(spec_t):
         fr = state["spec_f_hz"]
-        db = 10.0 * np.log10(np.maximum(spec.astype(np.float64), 1e-30))
-        lo, hi = np.percentile(db, [5, 99.8])
-        dt = float(np.median(np.diff(spec_t))) if len(spec_t) > 1 else 0.02
-        ax_s.imshow(db.T, origin="lower", aspect="auto", cmap="viridis", vmin=lo, vmax=hi,
-                    extent=[spec_t[0] - dt / 2, spec_t[-1] + dt / 2, 0, fr[-1] * 1e-6 +
-                            0.5 * (fr[1] - fr[0]) * 1e-6], interpolation="nearest")
+        keep = spec_t >= t0
+        spec_t, spec = spec_t[keep], spec[keep]
+    if spec is not None and len(spec_t):
+        # rows on a regular time grid (updates the drawer dropped leave gaps, not shifts)
+        d = np.diff(spec_t)
+        dt = float(d[d > 0].min()) if np.any(d > 0) else 0.02
+        col = np.rint((spec_t - spec_t[0]) / dt).astype(int)
+        img = np.full((col[-1] + 1, spec.shape[1]), np.nan)
+        img[col] = 10.0 * np.log10(np.maximum(spec.astype(np.float64), 1e-30))
+        for k in np.flatnonzero(np.isnan(img[:, 0]))[:2000]:  # short holes: hold the row
+            if k > 0 and k - (col[np.searchsorted(col, k) - 1]) <= 3:
+                img[k] = img[k - 1]
+        lo, hi = np.nanpercentile(img, [5, 99.8])
+        ax_s.imshow(img.T, origin="lower", aspect="auto", cmap="viridis", vmin=lo, vmax=hi,
+                    extent=[spec_t[0] - dt / 2, spec_t[0] + (col[-1] + 0.5) * dt, 0,
+                            (fr[-1] + 0.5 * (fr[1] - fr[0])) * 1e-6],
+                    interpolation="nearest")
         fmax = state.get("f_max_hz")
         if fmax:
             ax_s.set_ylim(0, min(fmax * 1.15, fr[-1]) * 1e-6)
@@ -63,8 +74,9 @@ def render_view(state, *, fig=None, span_s=20.0):
     ax_s.plot(t[valid], state["f_hz"][valid] * 1e-6, ".", color="w", ms=2.5,
               label="track (valid frames)")
     ax_s.set_ylabel("frequency (MHz)")
-    ax_s.set_title(f"live LDV: t = {t_end:.2f} s, {int(valid.sum())} of {len(t)} frames "
-                   f"valid in view", loc="left", fontsize=10)
+    inview = t >= t0
+    ax_s.set_title(f"live LDV: t = {t_end:.2f} s, {int(valid[inview].sum())} of "
+                   f"{int(inview.sum())} frames valid in view", loc="left", fontsize=10)
     ax_s.legend(loc="upper left", fontsize=8, framealpha=0.6)
     ax_v.plot(t, np.where(valid, state["v"], np.nan), "-", color="C0", lw=1.2)
     if len(t) and (~valid).any():
