@@ -243,7 +243,7 @@ def main():
             print_run(r)
             if args.find_max:
                 best = None
-                for fs in (20e6, 30e6, 40e6, 60e6, 80e6):
+                for fs in (5e6, 10e6, 20e6, 40e6, 80e6):
                     q = stream_run(fs, args.max_seconds, tmp, warmup_s=args.warmup)
                     print_run(q)
                     ok = (q["gap_or_partial"] == 0 and q["frames"] == q["frames_expected"]
@@ -253,7 +253,8 @@ def main():
                         break
                     best = fs
                 print(f"  highest rate sustained (no loss, p99 < 5 frames after warm-up): "
-                      f"{'none tried' if best is None else f'{best / 1e6:g} MS/s'}")
+                      f"{'below 5 MS/s' if best is None else f'{best / 1e6:g} MS/s'} "
+                      f"(the next rate tried failed; load {os.getloadavg()[0]:.2f})")
         if not args.skip_nav:
             print("live SINS/LDV filter (200 Hz IMU, 50 Hz LDV, a row per frame, real time):")
             n = nav_run(args.nav_seconds, tmp)
