@@ -48,7 +48,8 @@ def _score(track, f_true, f_spur):
     near = np.abs(f_true - f_spur) < 3 * 0.005 * f_true
     taken = v & (np.abs(z) > 5) & (np.abs(track.f_doppler_hz - f_spur) < 3 * 0.005 * f_true)
     inside = float(v[near].mean()) if near.any() else float("nan")
-    return (100 * float(v[~near].mean()), 100 * inside, int(near.sum()), int(taken.sum()),
+    outside = float(v[~near].mean()) if (~near).any() else float("nan")
+    return (100 * outside, 100 * inside, int(near.sum()), int(taken.sum()),
             float(np.nanmax(np.abs(z[v]))) if v.any() else float("nan"))
 
 

@@ -3,6 +3,13 @@
 Per output frame (``rate_hz``, 50 Hz by default) of ``frame_len = round(fs /
 rate_hz)`` samples:
 
+0. Sample checks (:func:`frame_checks`): constant, clipped, non-finite, partly
+   constant (lost samples) and interference-burst frames get a reason code and
+   no line -- never a capture error.  Spurs (:mod:`ldvsig.spurs`): stationary
+   narrow lines in the whole-frame periodograms of two probe frames per block
+   are masked in the Welch spectra (the shift frequency always), so a fixed tone
+   is neither acquired nor pulls the estimate, and the line crossing it keeps its
+   track.
 1. Welch-averaged, windowed real FFT (:class:`ldvsig.spectrum.Welch`: pyfftw
    plans made once, float32, mean removed per segment).  DC and low-frequency
    removal and the band-pass are done in the frequency domain: every later

@@ -31,11 +31,21 @@ walks through the frames in time order and only *chooses*:
    the predictor forgets its history and the next frame whose full-band
    candidate passes the quality tests re-acquires the line.
 
-Frames that fail are marked invalid (their candidate's values stay in the
-decision for diagnosis; the pipeline writes NaN frequency and velocity); the
-tracker never invents a frequency for them (no coasting): a frame inside a
-signal dropout has no line, so its detection significance is at noise level and
-it is rejected.
+5. Confirmation (M of N): a line found while no track is held starts a
+   *tentative* track, valid once ``confirm_m`` of its first ``confirm_n`` frames
+   hold the line inside the gate (then its earlier tentative frames are valid
+   too); a tentative track that fails is dropped, so a passing artefact (a burst,
+   a spur that escaped the mask) cannot lock the gate and shut out the true line.
+   A held track whose full-band candidate is, frame after frame, a much more
+   significant good line outside the gate is dropped as a false lock.
+
+Frames that fail are marked invalid with a reason code (:data:`REASONS`: no
+line, bad line, gated, unconfirmed, spur, and the sample-level codes of bad
+frames handed in with the candidates: constant, clipped, non-finite, dropout,
+interference); their candidate's values stay in the decision for diagnosis (the
+pipeline writes NaN frequency and velocity); the tracker never invents a
+frequency for them (no coasting): a frame inside a signal dropout has no line,
+so its detection significance is at noise level and it is rejected.
 
 Why this split: the alternative -- analysing each frame only in the band the
 track predicts -- would make the FFT stage sequential (each frame would wait for

@@ -244,8 +244,9 @@ def test_bad_input(tmp_path, steady):
     with h5py.File(nan, "w") as f:  # the capture writer refuses NaN: write it by hand
         f.create_dataset("/capture/adc", data=x)
         f["capture"].attrs.update(sample_rate_hz=FS, start_time_s=0.0, **GEOM)
-    with pytest.raises(InputError, match="50000"):
-        process_capture(nan)
+    # ... are no capture error (issue 12): their frame is invalid with its reason code
+    tr, diag = process_capture(nan, diagnostics=True)
+    assert not tr.valid[1] and diag["reason"][1] == 8  # frame 1 holds sample 50000
     # captures overlapping in time, and of another geometry
     write_capture(tmp_path / "o.h5", np.zeros(80000, np.int16), sample_rate_hz=FS,
                   start_time_s=0.5, **GEOM)

@@ -145,9 +145,8 @@ def _bad_inputs(tmp, good):
                                  sample_rate_hz=FS, start_time_s=0.0, wavelength_m=1.55e-6)], [])
     cases["wrong dtype"] = ([h5("int32.h5", np.zeros(80000, np.int32), **full)], [])
     cases["empty"] = ([h5("empty.h5", np.zeros(0, np.int16), **full)], [])
-    x = np.random.default_rng(0).normal(size=160000).astype(np.float32)
-    x[123456] = np.nan
-    cases["nan"] = ([h5("nan.h5", x, **full)], [])
+    # (NaN samples are no longer bad input: that frame is invalid, reason "nonfinite";
+    # tests/test_robustness.py)
     cases["aliasing"] = ([good], ["--max-speed", "60"])
     short = tmp / "short.h5"
     write_capture(short, np.zeros(1000, np.int16), sample_rate_hz=FS, start_time_s=0.0, **GEOM)
