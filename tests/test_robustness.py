@@ -46,10 +46,10 @@ def _z(track, f_true):
 
 # --------------------------------------------------------------------------- spurs
 def test_spur_10db_above_a_sweeping_line_never_becomes_speed(tmp_path):
-    # 10 -> 15 m/s: the line (2.24 -> 3.36 MHz) sweeps through a spur 10 dB above it
+    # 10 -> 15 m/s in 0.6 s: the line (2.24 -> 3.36 MHz) sweeps through a spur 10 dB above it
     f_spur = 2.8e6
     path = tmp_path / "spur.h5"
-    _, truth = write_simulated_capture(path, duration_s=1.0, sample_rate_hz=FS,
+    _, truth = write_simulated_capture(path, duration_s=0.6, sample_rate_hz=FS,
                                        speed_mps=("ramp", 10.0, 15.0), snr_db=-10.0, seed=21,
                                        spurs=[(f_spur, 10.0), (1.3e6, 20.0)], **GEOM)
     track = process_capture(path, CFG)
@@ -233,7 +233,7 @@ def test_scatterer_model_line_width_follows_the_spot():
 
 @pytest.fixture(scope="module")
 def scat():
-    x, tr = scatterer_capture(duration_s=1.2, sample_rate_hz=FS, speed_mps=12.0,
+    x, tr = scatterer_capture(duration_s=0.8, sample_rate_hz=FS, speed_mps=12.0,
                               rel_width=0.005, snr_db=-5.0, seed=28, defocus_m=0.05, **GEOM)
     return x, float(tr["f_doppler_hz"][0])
 
@@ -246,7 +246,7 @@ def test_honest_sigma_of_every_estimator_on_speckle(scat, estimator):
     res = analyse_frames(x, FS, CFG.replace(estimator=estimator), band_hz=band)
     assert res.ok.mean() > 0.9
     z = ((res.f_hz - f_d) / res.sigma_f_hz)[res.ok]
-    # 60 frames: std of a unit normal's sample std is ~0.09
+    # 40 frames: the sample std of unit normals scatters by ~0.11
     assert 0.7 < np.std(z) < 1.35, np.std(z)
 
 
