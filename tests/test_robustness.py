@@ -259,3 +259,10 @@ def test_default_estimator_is_the_ml_fit_and_beats_moment(scat):
         res = analyse_frames(x, FS, CFG.replace(estimator=est), band_hz=band)
         rms[est] = math.sqrt(np.mean((res.f_hz - f_d)[res.ok] ** 2))
     assert rms["whittle"] <= 1.05 * rms["moment"], rms
+    # and the ML fit is near the speckle Cramer-Rao bound (Whittle information of the line)
+    from ldvsig.estimators import speckle_crb_hz
+
+    sig = 0.005 * f_d
+    r = 10 ** (-5.0 / 10) * (FS / 2) / (math.sqrt(2 * math.pi) * sig)
+    crb = speckle_crb_hz(sig, 0.02, r)
+    assert 0.7 * crb < rms["whittle"] < 1.35 * crb, (rms, crb)
