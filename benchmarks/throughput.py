@@ -147,7 +147,7 @@ def _profile(capture):
 
     cfg = ProcessConfig(workers=1)
     process_capture(capture, cfg)  # warm: plans, numba caches, page cache
-    pr = cProfile.Profile()
+    pr = cProfile.Profile(time.process_time)  # CPU time: the machine is shared
     c0 = time.process_time()
     pr.enable()
     process_capture(capture, cfg)
@@ -174,7 +174,7 @@ def _profile(capture):
     estimate = analyse - welch - floor
     track = c("tracking.py", "update")
     other = total - (read + welch + floor + estimate + track)
-    print(f"\nprofile, one thread, {capture.name} (cProfile, {total:.2f} CPU s):")
+    print(f"\nprofile, one thread, {capture.name} (cProfile on CPU time, {total:.2f} CPU s):")
     for name, t in (("reading (h5py)", read), ("int16 -> float32 + window (numba)", conv),
                     ("FFT (pyfftw, float32 rfft)", fft), ("|X|^2 accumulation (numba)", power),
                     ("noise-floor profile", floor),

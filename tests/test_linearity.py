@@ -40,6 +40,19 @@ class _Info:
     frequency_shift_hz, n_samples, start_time_s, group = 0.0, int(FS), 0.0, None
 
 
+class _Expected:
+    """The pipeline's Welch, returning a given expected PSD."""
+
+    def __init__(self, welch, psd):
+        self._welch, self._psd = welch, psd
+
+    def __getattr__(self, name):
+        return getattr(self._welch, name)
+
+    def __call__(self, x):
+        return self._psd[None, :].astype(np.float32)
+
+
 def _bias(config, speeds, line=None, rel=0.005):
     """f_est / f_D - 1 of analyse_frames on the expected PSD of each speed's line."""
     pl = plan_capture(_Info(), config)
@@ -60,15 +73,8 @@ def _bias(config, speeds, line=None, rel=0.005):
             p = np.interp(2 * math.pi * f / v - k0, line.kappa_rad_m, line.density)
         psd = expected_psd(welch, f, p, line_power=0.1, noise_density=1.0 / (FS / 2))
 
-        class W:  # the pipeline's Welch, returning the expected PSD
-            def __getattr__(self, name):
-                return getattr(welch, name)
-
-            def __call__(self, x):
-                return psd[None, :].astype(np.float32)
-
         res = analyse_frames(np.zeros((1, pl["frame_len"]), np.int16), FS, config,
-                             band_hz=pl["band_hz"], welch=W())
+                             band_hz=pl["band_hz"], welch=_Expected(welch, psd))
         out.append(float(res.f_hz[0]) / fd - 1)
     return np.array(out)
 
