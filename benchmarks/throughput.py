@@ -23,18 +23,16 @@ Timings are the best of ``--repeat`` runs; the machine is shared, so the load av
 is printed beside them, and CPU time as well as wall time: x real time on two free
 cores is at best ``2 / (CPU s per s of capture)``.
 
-``--profile`` also runs the pipeline in-process on one thread under cProfile and
-prints the share of its time in reading, conversion + window, FFT, |X|^2,
-noise floor, estimation and tracking.
+``--profile`` also runs the pipeline in-process on one thread and prints the share
+of its CPU time in reading, conversion + window, FFT, |X|^2, noise floor,
+estimation and tracking.
 """
 
 from __future__ import annotations
 
 import argparse
 import concurrent.futures
-import cProfile
 import os
-import pstats
 import subprocess
 import sys
 import time
@@ -142,46 +140,74 @@ def _accuracy(capture, track_path):
 
 
 def _profile(capture):
-    """Shares of one-thread pipeline time by stage (cProfile, in-process)."""
-    from ldvsig.pipeline import ProcessConfig, process_capture
+    """CPU time of one-thread ``process_capture`` by stage.
 
-    cfg = ProcessConfig(workers=1)
-    process_capture(capture, cfg)  # warm: plans, numba caches, page cache
-    pr = cProfile.Profile(time.process_time)  # CPU time: the machine is shared
+    The stage functions are wrapped (module attributes replaced for the run) to
+    add up their own CPU time; nested stages are subtracted from their callers.
+    cProfile is avoided: its per-call overhead inflates the many small NumPy
+    calls of the per-frame analysis several times over.
+    """
+    import ldvsig.capture as capture_mod
+    import ldvsig.pipeline as pl
+    import ldvsig.spectrum as sp
+    import ldvsig.tracking as tk
+    from ldvsig import _kernels
+
+    cfg = pl.ProcessConfig(workers=1)
+    pl.process_capture(capture, cfg)  # warm: plans, numba caches, page cache
+    spent = {}
+    saved = []
+
+    def wrap(owner, name, key):
+        fn = getattr(owner, name)
+        saved.append((owner, name, fn))
+
+        def timed(*a, **k):
+            c0 = time.process_time()
+            try:
+                return fn(*a, **k)
+            finally:
+                spent[key] = spent.get(key, 0.0) + time.process_time() - c0
+        setattr(owner, name, timed)
+
+    wrap(capture_mod.CaptureReader, "read_raw", "read")
+    wrap(_kernels, "segment_fill", "conv")
+    wrap(_kernels, "accumulate_power", "power")
+    wrap(sp.Welch, "__call__", "welch")
+    wrap(pl, "floor_profile", "floor")
+    wrap(pl, "_line", "line")
+    wrap(pl, "_detections", "detect")
+    wrap(pl, "analyse_frames", "analyse")
+    wrap(tk.FrequencyTracker, "update", "track")
     c0 = time.process_time()
-    pr.enable()
-    process_capture(capture, cfg)
-    pr.disable()
-    total = time.process_time() - c0
-    st = pstats.Stats(pr).stats
-    own = {}
-    cum = {}
-    for (file, _line, func), (_cc, _nc, tt, ct, _callers) in st.items():
-        key = (Path(file).name, func)
-        own[key] = own.get(key, 0.0) + tt
-        cum[key] = max(cum.get(key, 0.0), ct)
-
-    def c(file, func):
-        return cum.get((file, func), 0.0)
-
-    read = c("dataset.py", "__getitem__")
-    conv = c("_kernels.py", "segment_fill")
-    power = c("_kernels.py", "accumulate_power")
-    welch = c("spectrum.py", "__call__")
-    fft = welch - conv - power
-    floor = c("pipeline.py", "floor_profile")
-    analyse = c("pipeline.py", "analyse_frames")
-    estimate = analyse - welch - floor
-    track = c("tracking.py", "update")
-    other = total - (read + welch + floor + estimate + track)
-    print(f"\nprofile, one thread, {capture.name} (cProfile on CPU time, {total:.2f} CPU s):")
-    for name, t in (("reading (h5py)", read), ("int16 -> float32 + window (numba)", conv),
-                    ("FFT (pyfftw, float32 rfft)", fft), ("|X|^2 accumulation (numba)", power),
-                    ("noise-floor profile", floor),
-                    ("peak search + line estimation + detection", estimate),
-                    ("tracking (main thread)", track), ("other (I/O set-up, track output)",
-                                                        other)):
-        print(f"  {name:44s} {t:6.3f} s  {100 * t / total:5.1f} %")
+    try:
+        pl.process_capture(capture, cfg)
+    finally:
+        total = time.process_time() - c0
+        for owner, name, fn in saved:
+            setattr(owner, name, fn)
+    g = spent.get
+    welch = g("welch", 0.0)
+    analyse = g("analyse", 0.0)
+    track = g("track", 0.0)
+    rows = [
+        ("reading (h5py, int16)", g("read", 0.0)),
+        ("int16 -> float32, mean, window (numba)", g("conv", 0.0)),
+        ("FFT (pyfftw float32 rfft) + Welch loop", welch - g("conv", 0.0) - g("power", 0.0)),
+        ("|X|^2 accumulation (numba)", g("power", 0.0)),
+        ("noise-floor profile", g("floor", 0.0)),
+        ("line estimation (in analysis)", g("line", 0.0) - 0.0),
+        ("detection significance", g("detect", 0.0)),
+        ("peak search, bad-frame checks, rest of analysis",
+         analyse - welch - g("floor", 0.0) - g("line", 0.0) - g("detect", 0.0)),
+        ("tracking (incl. band re-estimation)", track),
+        ("other (set-up, chunking, track output)", total - g("read", 0.0) - analyse - track),
+    ]
+    print(f"\nCPU time by stage, one thread, {capture.name} ({total:.3f} CPU s, "
+          f"{capture.stat().st_size / 2 / total / 1e6:.0f} Ms/CPU-s, estimator "
+          f"{cfg.estimator}; load {os.getloadavg()[0]:.2f}):")
+    for name, t in rows:
+        print(f"  {name:48s} {t:7.3f} s  {100 * t / total:5.1f} %")
 
 
 def _section(label, big, small, fs, duration, args):
@@ -222,11 +248,14 @@ def _section(label, big, small, fs, duration, args):
         ("bare FFT, Welch's window+overlap, 2 threads", o2[0], o2[1], None),
     ]
     print(f"{'':46s} {'wall s':>7s} {'CPU s':>7s} {'Ms/s':>7s} {'x real':>7s} "
-          f"{'Ms/CPU-s':>9s} {'peak MiB':>9s}")
+          f"{'Ms/CPU-s':>9s} {'x real@2':>9s} {'peak MiB':>9s}")
     for name, wall, cpu, rss in rows:
         print(f"{name:46s} {wall:7.2f} {cpu:7.2f} {n / wall / 1e6:7.1f} "
               f"{duration / wall:7.2f} {n / cpu / 1e6:9.1f} "
+              f"{2 * duration / cpu:9.2f} "
               f"{'' if rss is None else f'{rss:.0f}':>9s}")
+    print("(x real@2: 2 * duration / CPU s, the real-time factor if both cores were free and "
+          "fully used -- an upper bound, for a loaded machine)")
     print(f"ratio ldv process / bare 2-thread Welch-work FFT: wall {w_big / o2[0]:.2f}, "
           f"CPU {c_big / o2[1]:.2f}")
     print(f"start-up (0.2 s capture end to end): {w_small:.2f} s wall, {c_small:.2f} CPU s; "
