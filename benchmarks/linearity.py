@@ -199,7 +199,7 @@ def monte_carlo(models, speeds, duration, flags=()):
             cap = _capture(name, v, duration, 100 + i, sim_kw)
             trk = BENCH / f"track_{name}_{v:g}{''.join(flags)}.h5"
             subprocess.run([sys.executable, "-m", "nav.cli", "process", str(cap), "-o",
-                            str(trk), *flags], check=True, stdout=subprocess.DEVNULL)
+                            str(trk), *flags], check=True, capture_output=True)
             tr = load_track(trk)
             ft = frame_truth(read_truth(cap), rate_hz=tr.rate_hz)
             ok = tr.valid

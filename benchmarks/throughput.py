@@ -62,18 +62,27 @@ def _capture(duration, fs):
 
 
 def _run_ldv(capture, out, workers):
+    """Run ``ldv process``; (wall s, CPU s, peak RSS MiB) of the child.
+
+    Launched through ``/usr/bin/time``: Linux keeps a process's peak RSS across
+    exec, so a child forked straight from this (large) benchmark would report at
+    least the benchmark's own size.
+    """
     cmd = [sys.executable, "-m", "nav.cli", "process", str(capture), "-o", str(out),
            "--workers", str(workers)]
+    timer = Path("/usr/bin/time")
+    if timer.exists():
+        cmd = [str(timer), "-f", "@@ %M %U %S"] + cmd
     t0 = time.perf_counter()
-    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    _, status, ru = os.wait4(p.pid, 0)
+    p = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     wall = time.perf_counter() - t0
-    p.returncode = os.waitstatus_to_exitcode(status)
-    err = p.stderr.read().decode()
-    p.stderr.close()
     if p.returncode != 0:
-        raise SystemExit(f"ldv process failed ({p.returncode}): {err}")
-    return wall, ru.ru_utime + ru.ru_stime, ru.ru_maxrss / 1024.0
+        raise SystemExit(f"ldv process failed ({p.returncode}): {p.stderr}")
+    line = [x for x in p.stderr.splitlines() if x.startswith("@@ ")]
+    if line:
+        rss_kb, user, sys_s = line[-1].split()[1:]
+        return wall, float(user) + float(sys_s), float(rss_kb) / 1024.0
+    return wall, float("nan"), float("nan")
 
 
 def _bare_fft(capture, nperseg, step, window, frame_len, threads=1):
