@@ -443,6 +443,13 @@ def frame_checks(frames, *, n_sub=64, clip_fraction=1e-3, burst_ratio=5.0):
     ndarray of uint8, shape (nframes,)
     """
     x = np.asarray(frames)
+    if x.dtype.kind == "c":  # I/Q: each channel checked; one dead channel is a dropout
+        kw = dict(n_sub=n_sub, clip_fraction=clip_fraction, burst_ratio=burst_ratio)
+        ri, rq = frame_checks(x.real, **kw), frame_checks(x.imag, **kw)
+        one_dead = (ri == REASON_CONSTANT) != (rq == REASON_CONSTANT)
+        out = np.where(ri != 0, ri, rq).astype(np.uint8)
+        out[one_dead & (out == REASON_CONSTANT)] = REASON_DROPOUT
+        return out
     nfr, n = x.shape
     reason = np.zeros(nfr, dtype=np.uint8)
     if x.dtype.kind == "f":

@@ -162,7 +162,7 @@ def narrow_lines(frames, fs, *, band_hz, threshold=25.0, ring_bins=(4, 20), ring
         Per probe frame, the narrow lines found (``df_hz = fs / n``).
     """
     x = np.asarray(frames)
-    if x.ndim != 2 or x.shape[1] < 64:
+    if x.ndim != 2 or x.shape[1] < 64 or x.dtype.kind == "c":  # (I/Q: not searched yet)
         return [[] for _ in range(x.shape[0] if x.ndim == 2 else 0)]
     m, n = x.shape
     w = _hann32(n)

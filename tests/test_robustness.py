@@ -266,3 +266,15 @@ def test_default_estimator_is_the_ml_fit_and_beats_moment(scat):
     r = 10 ** (-5.0 / 10) * (FS / 2) / (math.sqrt(2 * math.pi) * sig)
     crb = speckle_crb_hz(sig, 0.02, r)
     assert 0.7 * crb < rms["whittle"] < 1.35 * crb, (rms, crb)
+
+
+def test_frame_checks_of_iq_frames():
+    from ldvsig.pipeline import frame_checks
+
+    rng = np.random.default_rng(0)
+    z = (rng.normal(size=(4, 40000)) + 1j * rng.normal(size=(4, 40000))).astype(np.complex64)
+    z[1] = 0             # both channels dead
+    z[2].real = 0        # I dead, Q alive
+    z[3, :5000] = 0      # lost samples
+    np.testing.assert_array_equal(frame_checks(z), [0, REASON_CONSTANT, REASON_DROPOUT,
+                                                    REASON_DROPOUT])
