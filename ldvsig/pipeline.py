@@ -77,7 +77,7 @@ from .tracking import (
 __all__ = ["LINE_EDGE_SIGMAS", "ProcessConfig", "FrameResults", "analyse_frames", "doppler_band",
            "auto_nperseg", "window_samples", "plan_capture", "alias_speed_mps", "fit_max_speed",
            "add_chirp_sigma_hz", "floor_profile", "process_capture", "frame_checks",
-           "analyse_block", "analyse_block_file",
+           "block_spurs", "analyse_block", "analyse_block_file",
            "SPECKLE_ESTIMATORS", "TONE_ESTIMATORS"]
 
 SPECKLE_ESTIMATORS = ("moment", "whittle")
@@ -596,6 +596,39 @@ def floor_profile(psd, freqs_hz, *, keep=None, n_averages=None, rel=0.1, min_bin
     return out
 
 
+def block_spurs(frames, reason, fs, *, band_hz):
+    """Spurs of a block of frames: stationary narrow lines in two of its clean frames.
+
+    The probes are the first and last frames whose ``reason`` is 0
+    (:func:`ldvsig.spurs.probe_indices`); a line found in both
+    (:func:`ldvsig.spurs.stationary_lines` of :func:`ldvsig.spurs.narrow_lines` in
+    ``band_hz``) is a spur.
+
+    Parameters
+    ----------
+    frames : ndarray, shape (nframes, frame_len)
+        Samples.
+    reason : ndarray of uint8, shape (nframes,)
+        Sample-level reason codes (:func:`frame_checks`).
+    fs : float
+        Sample rate, Hz.
+    band_hz : (float, float)
+        Band searched, Hz.
+
+    Returns
+    -------
+    list of ldvsig.spurs.Spur
+    """
+    from .spurs import narrow_lines, probe_indices, stationary_lines
+
+    clean = np.flatnonzero(np.asarray(reason) == REASON_VALID)
+    probes = clean[probe_indices(len(clean), 2)]
+    if not len(probes):
+        return []
+    return stationary_lines(narrow_lines(np.asarray(frames)[probes], fs, band_hz=band_hz),
+                            min_count=min(2, len(probes)))
+
+
 def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, welch=None,
                    keep_psd=False, spectrogram_bins=0, start_index=0, spurs=None):
     """Analyse a block of whole frames: Welch PSD, noise floor, full-band line candidate.
@@ -678,19 +711,15 @@ def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, wel
         raise InputError("Doppler band holds fewer than 8 spectral bins; raise nperseg",
                          field="band_hz", value=(lo_e, hi_e))
     # spurs: stationary narrow lines of this block's probe frames, and those known before
-    from .spurs import fill_masked, mask_bins, narrow_lines, probe_indices, stationary_lines
+    from .spurs import fill_masked, mask_bins
 
     spur_list = list(spurs or ())
     # (not with the tone interpolators: their signal -- a bench tone -- is a fixed line)
     if config.detect_spurs and config.estimator not in TONE_ESTIMATORS:
-        clean = np.flatnonzero(reason == REASON_VALID)
-        probes = clean[probe_indices(len(clean), 2)]
-        if len(probes):
-            found = stationary_lines(narrow_lines(x[probes], fs, band_hz=(lo_e, hi_e)),
-                                     min_count=min(2, len(probes)))
-            tol = 2.0 * fs / frame_len
-            spur_list += [sp for sp in found
-                          if not any(abs(sp.f_hz - o.f_hz) <= tol for o in spur_list)]
+        found = block_spurs(x, reason, fs, band_hz=(lo_e, hi_e))
+        tol = 2.0 * fs / frame_len
+        spur_list += [sp for sp in found
+                      if not any(abs(sp.f_hz - o.f_hz) <= tol for o in spur_list)]
     extra = [zero_hz] if zero_hz > 0 else []  # the shifter's carrier leaks at zero speed
     keep_all = mask_bins(freqs, spur_list, window=welch.window, extra_hz=extra)
     if not keep_all.all():
