@@ -3,6 +3,13 @@
 Per output frame (``rate_hz``, 50 Hz by default) of ``frame_len = round(fs /
 rate_hz)`` samples:
 
+0. Sample checks (:func:`frame_checks`): constant, clipped, non-finite, partly
+   constant (lost samples) and interference-burst frames get a reason code and
+   no line -- never a capture error.  Spurs (:mod:`ldvsig.spurs`): stationary
+   narrow lines in the whole-frame periodograms of two probe frames per block
+   are masked in the Welch spectra (the shift frequency always), so a fixed tone
+   is neither acquired nor pulls the estimate, and the line crossing it keeps its
+   track.
 1. Welch-averaged, windowed real FFT (:class:`ldvsig.spectrum.Welch`: pyfftw
    plans made once, float32, mean removed per segment).  DC and low-frequency
    removal and the band-pass are done in the frequency domain: every later
@@ -69,8 +76,9 @@ from .tracking import (
 
 __all__ = ["LINE_EDGE_SIGMAS", "ProcessConfig", "FrameResults", "analyse_frames", "doppler_band",
            "auto_nperseg", "window_samples", "plan_capture", "alias_speed_mps", "fit_max_speed",
-           "add_chirp_sigma_hz", "floor_profile", "process_capture", "frame_checks", "block_spurs",
-           "TrackStepper", "track_columns", "track_attrs", "analyse_block", "analyse_block_file",
+           "add_chirp_sigma_hz", "floor_profile", "process_capture", "frame_checks",
+           "block_spurs", "analyse_block", "analyse_block_file", "TrackStepper",
+           "track_columns", "track_attrs",
            "SPECKLE_ESTIMATORS", "TONE_ESTIMATORS"]
 
 SPECKLE_ESTIMATORS = ("moment", "whittle")
@@ -436,6 +444,13 @@ def frame_checks(frames, *, n_sub=64, clip_fraction=1e-3, burst_ratio=5.0):
     ndarray of uint8, shape (nframes,)
     """
     x = np.asarray(frames)
+    if x.dtype.kind == "c":  # I/Q: each channel checked; one dead channel is a dropout
+        kw = dict(n_sub=n_sub, clip_fraction=clip_fraction, burst_ratio=burst_ratio)
+        ri, rq = frame_checks(x.real, **kw), frame_checks(x.imag, **kw)
+        one_dead = (ri == REASON_CONSTANT) != (rq == REASON_CONSTANT)
+        out = np.where(ri != 0, ri, rq).astype(np.uint8)
+        out[one_dead & (out == REASON_CONSTANT)] = REASON_DROPOUT
+        return out
     nfr, n = x.shape
     reason = np.zeros(nfr, dtype=np.uint8)
     if x.dtype.kind == "f":
@@ -583,7 +598,7 @@ def floor_profile(psd, freqs_hz, *, keep=None, n_averages=None, rel=0.1, min_bin
 
 
 def block_spurs(frames, reason, fs, *, band_hz):
-    """Spurs of a block of frames: stationary narrow lines in three of its clean frames.
+    """Spurs of a block of frames: stationary narrow lines in two of its clean frames.
 
     The probes are the first and last frames whose ``reason`` is 0
     (:func:`ldvsig.spurs.probe_indices`); a line found in both
@@ -1231,16 +1246,18 @@ def analyse_block(reader, first_frame, n_frames, *, fs, config, band_hz, hole_hz
     Returns
     -------
     FrameResults
-        With PSDs kept (the tracker re-estimates lines in its predicted band) and a
-        reason code per frame (bad frames are not errors).
+        With PSDs kept (the tracker re-estimates lines in its predicted band).
+
+    Notes
+    -----
+    Bad frames (constant, clipped, non-finite, bursts) come back with a reason code
+    (``FrameResults.reason``), never as an error.
     """
     if welch is None:
         welch = _welch_cached(fs, config, frame_len, band_hz)
     start = first_frame * frame_len
     frames = reader.read_raw(start, n_frames * frame_len,
                              check_finite=False).reshape(n_frames, frame_len)
-    # bad frames (constant, clipped, non-finite, bursts) come back with a reason code,
-    # never as an error
     return analyse_frames(frames, fs, config, band_hz=band_hz, hole_hz=hole_hz, zero_hz=zero_hz,
                           welch=welch, keep_psd=True, start_index=start)
 

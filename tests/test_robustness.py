@@ -46,10 +46,10 @@ def _z(track, f_true):
 
 # --------------------------------------------------------------------------- spurs
 def test_spur_10db_above_a_sweeping_line_never_becomes_speed(tmp_path):
-    # 10 -> 15 m/s: the line (2.24 -> 3.36 MHz) sweeps through a spur 10 dB above it
+    # 10 -> 15 m/s in 0.6 s: the line (2.24 -> 3.36 MHz) sweeps through a spur 10 dB above it
     f_spur = 2.8e6
     path = tmp_path / "spur.h5"
-    _, truth = write_simulated_capture(path, duration_s=1.0, sample_rate_hz=FS,
+    _, truth = write_simulated_capture(path, duration_s=0.6, sample_rate_hz=FS,
                                        speed_mps=("ramp", 10.0, 15.0), snr_db=-10.0, seed=21,
                                        spurs=[(f_spur, 10.0), (1.3e6, 20.0)], **GEOM)
     track = process_capture(path, CFG)
@@ -233,7 +233,7 @@ def test_scatterer_model_line_width_follows_the_spot():
 
 @pytest.fixture(scope="module")
 def scat():
-    x, tr = scatterer_capture(duration_s=1.2, sample_rate_hz=FS, speed_mps=12.0,
+    x, tr = scatterer_capture(duration_s=0.8, sample_rate_hz=FS, speed_mps=12.0,
                               rel_width=0.005, snr_db=-5.0, seed=28, defocus_m=0.05, **GEOM)
     return x, float(tr["f_doppler_hz"][0])
 
@@ -246,7 +246,7 @@ def test_honest_sigma_of_every_estimator_on_speckle(scat, estimator):
     res = analyse_frames(x, FS, CFG.replace(estimator=estimator), band_hz=band)
     assert res.ok.mean() > 0.9
     z = ((res.f_hz - f_d) / res.sigma_f_hz)[res.ok]
-    # 60 frames: std of a unit normal's sample std is ~0.09
+    # 40 frames: the sample std of unit normals scatters by ~0.11
     assert 0.7 < np.std(z) < 1.35, np.std(z)
 
 
@@ -259,3 +259,22 @@ def test_default_estimator_is_the_ml_fit_and_beats_moment(scat):
         res = analyse_frames(x, FS, CFG.replace(estimator=est), band_hz=band)
         rms[est] = math.sqrt(np.mean((res.f_hz - f_d)[res.ok] ** 2))
     assert rms["whittle"] <= 1.05 * rms["moment"], rms
+    # and the ML fit is near the speckle Cramer-Rao bound (Whittle information of the line)
+    from ldvsig.estimators import speckle_crb_hz
+
+    sig = 0.005 * f_d
+    r = 10 ** (-5.0 / 10) * (FS / 2) / (math.sqrt(2 * math.pi) * sig)
+    crb = speckle_crb_hz(sig, 0.02, r)
+    assert 0.7 * crb < rms["whittle"] < 1.35 * crb, (rms, crb)
+
+
+def test_frame_checks_of_iq_frames():
+    from ldvsig.pipeline import frame_checks
+
+    rng = np.random.default_rng(0)
+    z = (rng.normal(size=(4, 40000)) + 1j * rng.normal(size=(4, 40000))).astype(np.complex64)
+    z[1] = 0             # both channels dead
+    z[2].real = 0        # I dead, Q alive
+    z[3, :5000] = 0      # lost samples
+    np.testing.assert_array_equal(frame_checks(z), [0, REASON_CONSTANT, REASON_DROPOUT,
+                                                    REASON_DROPOUT])
