@@ -5,7 +5,11 @@ Layout::
     /imu/t, /imu/dtheta (N,3) rad, /imu/dvel (N,3) m/s      body RFU increments over the
                                                             interval ending at t
     /ldv/...  a velocity track (the datasets of /track) or /ldv/captures/<name>/ groups
-    /ldv  attrs: wavelength_m, beam_angle_deg, mount_pitch_deg, mount_yaw_deg (nominal)
+    /ldv  attrs: wavelength_m, beam_angle_deg, mount_pitch_deg, mount_yaw_deg (nominal);
+              optional lever_arm_m (3,) m body RFU (IMU to LDV head), latency_s (nominal, s),
+              beam ("forward", default, or "aft")
+    /ldv_aft/... optional second (aft-down) beam of a Janus pair: a velocity track laid out
+              as /ldv, attrs beam="aft"; nominal attrs it leaves out are those of /ldv
     /gnss/t, /gnss/lla (K,3 deg, deg, m), /gnss/sigma_m (K,)  optional
     /truth/t, /truth/lla, /truth/vel_enu, /truth/att_deg      simulated drives only
     /init attrs: lat_deg, lon_deg, height_m, static_s
@@ -35,6 +39,20 @@ each repair is reported as one line in ``Drive.repairs``:
   an error of order jerk * gap^3 in velocity).
 
 Longer gaps raise :class:`InputError`.
+
+LDV head and beams
+------------------
+The spec's beam model (``shared/spec/formats.md``, "LDV beam and reading"): a
+forward beam reads ``(1 + k)(u . v_L - tan(theta) w . v_L)``, an aft beam
+``(1 + k)(u . v_L + tan(theta) w . v_L)``, both forward-positive, with
+``v_L = v_b + omega_eb^b x r`` at the lever arm r and the frame tagged t measuring
+the interval centred on ``t - latency``.  :class:`Drive` carries the nominal
+``ldv_lever_arm_m``, ``ldv_latency_s`` and ``ldv_beam`` of /ldv (zero, zero and
+"forward" when the file does not state them, so files without them read as
+before) and, for a Janus pair, ``ldv_aft_track`` with ``ldv_aft_nominal``,
+``ldv_aft_lever_arm_m`` and ``ldv_aft_latency_s`` (each taken from /ldv where
+/ldv_aft does not state it).  :func:`write_drive` writes these attributes only
+where they differ from the defaults.
 """
 
 from __future__ import annotations
@@ -50,13 +68,20 @@ from ldvsig.errors import InputError
 from ldvsig.hdf5 import open_h5_read
 from ldvsig.track import Track, read_track, write_track
 
-__all__ = ["Drive", "load_drive", "write_drive", "PARTS", "GAP_FACTOR", "MAX_BRIDGE_S"]
+__all__ = ["Drive", "load_drive", "write_drive", "PARTS", "GAP_FACTOR", "MAX_BRIDGE_S",
+           "BEAMS", "MAX_LEVER_ARM_M", "MAX_LATENCY_S"]
 
 PARTS = ("imu", "ldv", "init", "gnss", "truth")
 GAP_FACTOR = 1.5
 MAX_BRIDGE_S = 0.05
 _NOMINAL_KEYS = ("wavelength_m", "beam_angle_deg", "mount_pitch_deg", "mount_yaw_deg")
 _TRUTH_KEYS = ("t", "lla", "vel_enu", "att_deg")
+_HEAD_KEYS = ("lever_arm_m", "latency_s", "beam")
+BEAMS = ("forward", "aft")
+#: Plausibility limits of the head attributes (a lever arm longer than a lorry, a latency
+#: of seconds are taken as unit mistakes).
+MAX_LEVER_ARM_M = 30.0
+MAX_LATENCY_S = 5.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -78,6 +103,24 @@ class Drive:
     ldv_nominal : dict
         Nominal LDV parameters known to the user: wavelength_m (m),
         beam_angle_deg, mount_pitch_deg, mount_yaw_deg (deg).
+    ldv_lever_arm_m : ndarray, shape (3,)
+        Nominal lever arm from the IMU to the LDV head, body RFU, m (/ldv@lever_arm_m;
+        zeros if absent).
+    ldv_latency_s : float
+        Nominal latency of the /ldv track, s: a frame tagged t measures the interval
+        centred on t - latency (/ldv@latency_s; 0 if absent).
+    ldv_beam : str
+        Direction of the /ldv beam, "forward" (forward-down, the default) or "aft"
+        (aft-down); both report forward-positive speeds.
+    ldv_aft_track : ldvsig.track.Track or None
+        Second, aft-down beam of a Janus pair (/ldv_aft), None if the file has none.
+    ldv_aft_nominal : dict
+        Nominal parameters of the aft beam (keys of ``ldv_nominal``), those of /ldv where
+        /ldv_aft does not state them; empty without /ldv_aft.
+    ldv_aft_lever_arm_m : ndarray, shape (3,), or None
+        Lever arm of the aft beam's head, m (that of /ldv unless /ldv_aft states one).
+    ldv_aft_latency_s : float or None
+        Nominal latency of the aft track, s (that of /ldv unless /ldv_aft states one).
     gnss_t, gnss_lla, gnss_sigma_m : ndarray or None
         GNSS reference: time (s), (k, 3) lat deg, lon deg, height m; 1-sigma m.
     truth : dict or None
@@ -102,6 +145,13 @@ class Drive:
     ldv_track: Track | None = None
     ldv_captures: list = dataclasses.field(default_factory=list)
     ldv_nominal: dict = dataclasses.field(default_factory=dict)
+    ldv_lever_arm_m: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
+    ldv_latency_s: float = 0.0
+    ldv_beam: str = "forward"
+    ldv_aft_track: Track | None = None
+    ldv_aft_nominal: dict = dataclasses.field(default_factory=dict)
+    ldv_aft_lever_arm_m: np.ndarray | None = None
+    ldv_aft_latency_s: float | None = None
     gnss_t: np.ndarray | None = None
     gnss_lla: np.ndarray | None = None
     gnss_sigma_m: np.ndarray | None = None
@@ -125,6 +175,11 @@ class Drive:
         if len(dt) == 0:
             return np.array([])
         return np.concatenate([[np.median(dt)], dt])
+
+    @property
+    def janus(self):
+        """True when the drive holds a second (aft) beam, /ldv_aft."""
+        return self.ldv_aft_track is not None
 
     @property
     def static_s(self):
@@ -291,12 +346,43 @@ def _read_init(f, path, *, min_static_s):
     return init
 
 
-def _read_ldv(f, path, repairs):
-    if "ldv" not in f:
-        raise InputError("missing group /ldv (velocity track or captures)", path=path,
-                         field="/ldv")
-    g = f["ldv"]
-    a = g.attrs
+def _read_head(a, path, where, *, default_beam, inherit=None):
+    """Lever arm (3,), latency and beam of the attrs ``a`` of group ``where``."""
+    if inherit is None:
+        lever, latency, beam = np.zeros(3), 0.0, default_beam
+    else:
+        lever, latency, beam = inherit[0].copy(), inherit[1], default_beam
+    if "lever_arm_m" in a:
+        try:
+            lever = np.asarray(a["lever_arm_m"], dtype=np.float64).copy()
+        except (TypeError, ValueError):
+            raise InputError("not numeric", path=path, field=f"{where}@lever_arm_m",
+                             value=_attr_value(a["lever_arm_m"])) from None
+        if lever.shape != (3,):
+            raise InputError(f"shape {lever.shape}, expected (3,) (x right, y forward, z up)",
+                             path=path, field=f"{where}@lever_arm_m", value=lever.tolist())
+        if not np.all(np.isfinite(lever)) or np.abs(lever).max() > MAX_LEVER_ARM_M:
+            raise InputError(f"lever arm must be finite and within {MAX_LEVER_ARM_M:g} m",
+                             path=path, field=f"{where}@lever_arm_m", value=lever.tolist())
+    if "latency_s" in a:
+        try:
+            latency = float(np.asarray(a["latency_s"]).reshape(()))
+        except (TypeError, ValueError):
+            raise InputError("not a number", path=path, field=f"{where}@latency_s",
+                             value=_attr_value(a["latency_s"])) from None
+        if not np.isfinite(latency) or abs(latency) > MAX_LATENCY_S:
+            raise InputError(f"latency must be finite and within {MAX_LATENCY_S:g} s",
+                             path=path, field=f"{where}@latency_s", value=latency)
+    if "beam" in a:
+        beam = _attr_value(a["beam"])
+        if isinstance(beam, np.ndarray) or str(beam) not in BEAMS:
+            raise InputError(f"beam must be one of {BEAMS}", path=path, field=f"{where}@beam",
+                             value=beam)
+        beam = str(beam)
+    return lever, latency, beam
+
+
+def _read_nominal(a, path, where, repairs, *, inherit=None):
     nominal = {}
     for key in _NOMINAL_KEYS:
         if key in a:
@@ -306,30 +392,67 @@ def _read_ldv(f, path, repairs):
                 raise InputError("not a number", path=path, field=f"/ldv@{key}",
                                  value=a[key]) from None
             if not np.isfinite(nominal[key]):
-                raise InputError("not finite", path=path, field=f"/ldv@{key}",
+                raise InputError("not finite", path=path, field=f"{where}@{key}",
                                  value=nominal[key])
+        elif inherit is not None:
+            nominal[key] = inherit[key]
         elif key.startswith("mount_"):
             nominal[key] = 0.0
-            repairs.append(f"/ldv@{key} missing: nominal {key} taken as 0")
+            repairs.append(f"{where}@{key} missing: nominal {key} taken as 0")
         else:
             raise InputError("missing attribute (nominal LDV parameter)", path=path,
-                             field=f"/ldv@{key}")
+                             field=f"{where}@{key}")
     if not 0.0 <= nominal["beam_angle_deg"] < 90.0:
         raise InputError("beam angle must be in [0, 90) deg", path=path,
-                         field="/ldv@beam_angle_deg", value=nominal["beam_angle_deg"])
+                         field=f"{where}@beam_angle_deg", value=nominal["beam_angle_deg"])
     if nominal["wavelength_m"] <= 0:
-        raise InputError("wavelength must be positive", path=path, field="/ldv@wavelength_m",
+        raise InputError("wavelength must be positive", path=path, field=f"{where}@wavelength_m",
                          value=nominal["wavelength_m"])
+    return nominal
+
+
+def _read_valid_track(g, path, where):
+    track = read_track(g, path=str(path))
+    v = track.velocity_mps
+    bad = track.valid & ~np.isfinite(v)
+    if bad.any():
+        i = _first_bad(bad)
+        raise InputError(f"non-finite velocity in a valid frame at index {i}", path=path,
+                         field=f"{where}/velocity_mps", value=float(v[i]))
+    for key in _HEAD_KEYS:  # carried by the Drive's own fields, not the track's attrs
+        track.attrs.pop(key, None)
+    return track
+
+
+def _read_ldv_aft(f, path, repairs, nominal, head):
+    """The Janus pair's aft beam: (track, nominal, lever arm, latency) or Nones."""
+    if "ldv_aft" not in f:
+        return None, {}, None, None
+    g = f["ldv_aft"]
+    if not isinstance(g, h5py.Group) or not ("t" in g or "velocity_mps" in g):
+        raise InputError("/ldv_aft must be a velocity track (t, velocity_mps, valid)",
+                         path=path, field="/ldv_aft",
+                         value=sorted(g.keys()) if isinstance(g, h5py.Group) else "dataset")
+    nom = _read_nominal(g.attrs, path, "/ldv_aft", repairs, inherit=nominal)
+    lever, latency, beam = _read_head(g.attrs, path, "/ldv_aft", default_beam="aft",
+                                      inherit=head)
+    if beam != "aft":
+        raise InputError("the second beam of a Janus pair must be the aft beam",
+                         path=path, field="/ldv_aft@beam", value=beam)
+    return _read_valid_track(g, path, "/ldv_aft"), nom, lever, latency
+
+
+def _read_ldv(f, path, repairs):
+    if "ldv" not in f:
+        raise InputError("missing group /ldv (velocity track or captures)", path=path,
+                         field="/ldv")
+    g = f["ldv"]
+    nominal = _read_nominal(g.attrs, path, "/ldv", repairs)
+    head = _read_head(g.attrs, path, "/ldv", default_beam="forward")
     track, captures = None, []
     has_track = "t" in g or "velocity_mps" in g
     if has_track:
-        track = read_track(g, path=str(path))
-        v = track.velocity_mps
-        bad = track.valid & ~np.isfinite(v)
-        if bad.any():
-            i = _first_bad(bad)
-            raise InputError(f"non-finite velocity in a valid frame at index {i}", path=path,
-                             field="/ldv/velocity_mps", value=float(v[i]))
+        track = _read_valid_track(g, path, "/ldv")
     elif "captures" in g:
         try:
             from ldvsig.capture import list_captures
@@ -342,7 +465,16 @@ def _read_ldv(f, path, repairs):
     else:
         raise InputError("/ldv is neither a velocity track (t, velocity_mps, valid) nor a "
                          "/ldv/captures group", path=path, field="/ldv", value=sorted(g.keys()))
-    return track, captures, nominal
+    if head[2] == "aft" and "ldv_aft" in f:
+        raise InputError("/ldv is the aft beam but /ldv_aft holds a second aft beam; "
+                         "a Janus pair keeps the forward beam in /ldv", path=path,
+                         field="/ldv@beam", value="aft")
+    aft = _read_ldv_aft(f, path, repairs, nominal, head)
+    kw = {"ldv_track": track, "ldv_captures": captures, "ldv_nominal": nominal,
+          "ldv_lever_arm_m": head[0], "ldv_latency_s": head[1], "ldv_beam": head[2],
+          "ldv_aft_track": aft[0], "ldv_aft_nominal": aft[1], "ldv_aft_lever_arm_m": aft[2],
+          "ldv_aft_latency_s": aft[3]}
+    return kw
 
 
 def _read_gnss(f, path):
@@ -440,7 +572,7 @@ def load_drive(path, *, parts=("imu", "ldv", "init"), min_static_s=None, repair_
             except (TypeError, ValueError):
                 pass
         if "ldv" in parts:
-            kw["ldv_track"], kw["ldv_captures"], kw["ldv_nominal"] = _read_ldv(f, path, repairs)
+            kw.update(_read_ldv(f, path, repairs))
         if "gnss" in parts:
             kw["gnss_t"], kw["gnss_lla"], kw["gnss_sigma_m"] = _read_gnss(f, path)
         if "truth" in parts:
@@ -448,6 +580,23 @@ def load_drive(path, *, parts=("imu", "ldv", "init"), min_static_s=None, repair_
         attrs = {k: _attr_value(v) for k, v in f.attrs.items()}
     return Drive(imu_t=t, dtheta=dth, dvel=dv, attrs=attrs, repairs=tuple(repairs),
                  path=str(path), **kw)
+
+
+def _write_head(g, lever, latency, beam, *, default_beam):
+    """Head attributes of an /ldv or /ldv_aft group, where they differ from the defaults
+    (and the beam always when ``default_beam`` is None)."""
+    for key in _HEAD_KEYS:  # a track's own attrs must not contradict the Drive's fields
+        if key in g.attrs:
+            del g.attrs[key]
+    lever = np.zeros(3) if lever is None else np.asarray(lever, np.float64).reshape(3)
+    if np.any(lever != 0):
+        g.attrs["lever_arm_m"] = lever
+    if latency:
+        g.attrs["latency_s"] = float(latency)
+    if beam not in BEAMS:
+        raise ValueError(f"beam must be one of {BEAMS}, got {beam!r}")
+    if default_beam is None or beam != default_beam:
+        g.attrs["beam"] = str(beam)
 
 
 def write_drive(path, drive, *, extra=None, compression=None):
@@ -459,7 +608,9 @@ def write_drive(path, drive, *, extra=None, compression=None):
         File to write (replaced if it exists, only once complete).
     drive : Drive
         What to write.  ``ldv_track`` goes to /ldv as a track with the
-        ``ldv_nominal`` attributes; ``truth`` (dict of arrays) to /truth with
+        ``ldv_nominal`` attributes and the head attributes (``ldv_lever_arm_m``,
+        ``ldv_latency_s``, ``ldv_beam``, where not the defaults); ``ldv_aft_track`` to
+        /ldv_aft (beam="aft"); ``truth`` (dict of arrays) to /truth with
         ``truth_attrs``; None parts are left out.  Raw captures
         (``ldv_captures``) are *not* copied: write them with ``extra``
         (e.g. ``ldvsig.capture.write_capture_group`` or ``link_capture``).
@@ -497,6 +648,17 @@ def write_drive(path, drive, *, extra=None, compression=None):
             if gl is not None:
                 for key, val in drive.ldv_nominal.items():
                     gl.attrs[key] = float(val)
+                _write_head(gl, drive.ldv_lever_arm_m, drive.ldv_latency_s, drive.ldv_beam,
+                            default_beam="forward")
+            if drive.ldv_aft_track is not None:
+                ga = write_track(f, drive.ldv_aft_track, name="ldv_aft")
+                for key, val in (drive.ldv_aft_nominal or drive.ldv_nominal).items():
+                    ga.attrs[key] = float(val)
+                lever = (drive.ldv_lever_arm_m if drive.ldv_aft_lever_arm_m is None
+                         else drive.ldv_aft_lever_arm_m)
+                latency = (drive.ldv_latency_s if drive.ldv_aft_latency_s is None
+                           else drive.ldv_aft_latency_s)
+                _write_head(ga, lever, latency, "aft", default_beam=None)
             if drive.gnss_t is not None:
                 gg = f.create_group("gnss")
                 gg.create_dataset("t", data=np.asarray(drive.gnss_t, np.float64))

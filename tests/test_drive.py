@@ -288,3 +288,99 @@ def test_gnss_and_truth_errors(good):
     with pytest.raises(InputError, match="missing dataset") as e:
         load_drive(good, parts=("truth",))
     assert "/truth/att_deg" in str(e.value)
+
+
+# ---- LDV head: lever arm, latency, beam, Janus pair (/ldv_aft) ---------------------------
+def test_old_file_reads_head_defaults(good):
+    with h5py.File(good, "r") as f:
+        assert not {"lever_arm_m", "latency_s", "beam"} & set(f["ldv"].attrs)
+        assert "ldv_aft" not in f
+    d = load_drive(good)
+    np.testing.assert_array_equal(d.ldv_lever_arm_m, np.zeros(3))
+    assert d.ldv_latency_s == 0.0 and d.ldv_beam == "forward"
+    assert d.ldv_aft_track is None and not d.janus and d.ldv_aft_nominal == {}
+    assert d.ldv_aft_lever_arm_m is None and d.ldv_aft_latency_s is None
+    assert "lever_arm_m" not in d.ldv_track.attrs
+    assert d.repairs == ()
+
+
+def _aft_track(ref):
+    tr = ref.ldv_track
+    return Track(t=tr.t, velocity_mps=tr.velocity_mps * 1.001, valid=tr.valid, rate_hz=50.0,
+                 wavelength_m=1.55e-6, beam_angle_deg=80.0)
+
+
+def test_janus_round_trip(tmp_path):
+    ref = _drive()
+    ref = _drive(ldv_lever_arm_m=np.array([0.1, 1.2, -0.4]), ldv_latency_s=0.004,
+                 ldv_aft_track=_aft_track(ref))
+    p = write_drive(tmp_path / "j.h5", ref)
+    with h5py.File(p, "r") as f:
+        np.testing.assert_array_equal(f["ldv"].attrs["lever_arm_m"], [0.1, 1.2, -0.4])
+        assert f["ldv"].attrs["latency_s"] == 0.004
+        assert "beam" not in f["ldv"].attrs  # default: forward
+        assert f["ldv_aft"].attrs["beam"] == "aft"
+        assert f["ldv_aft"].attrs["mount_yaw_deg"] == -0.2
+    d = load_drive(p)
+    np.testing.assert_array_equal(d.ldv_lever_arm_m, [0.1, 1.2, -0.4])
+    assert d.ldv_latency_s == 0.004 and d.ldv_beam == "forward" and d.janus
+    np.testing.assert_array_equal(d.ldv_aft_track.velocity_mps,
+                                  ref.ldv_aft_track.velocity_mps)
+    assert d.ldv_aft_nominal == ref.ldv_nominal
+    np.testing.assert_array_equal(d.ldv_aft_lever_arm_m, [0.1, 1.2, -0.4])
+    assert d.ldv_aft_latency_s == 0.004
+    assert d.ldv_nominal == ref.ldv_nominal  # the head attrs are not nominal mount entries
+
+
+def test_aft_beam_own_attrs_and_single_aft_beam(tmp_path):
+    ref = _drive()
+    p = write_drive(tmp_path / "j.h5", _drive(ldv_aft_track=_aft_track(ref)))
+    with h5py.File(p, "r+") as f:
+        f["ldv_aft"].attrs["mount_pitch_deg"] = 0.3
+        f["ldv_aft"].attrs["latency_s"] = 0.01
+    d = load_drive(p)
+    assert d.ldv_aft_nominal["mount_pitch_deg"] == 0.3
+    assert d.ldv_aft_nominal["mount_yaw_deg"] == -0.2  # inherited from /ldv
+    assert d.ldv_aft_latency_s == 0.01 and d.ldv_latency_s == 0.0
+    p2 = write_drive(tmp_path / "aft.h5", _drive(ldv_beam="aft"))
+    with h5py.File(p2, "r") as f:
+        assert f["ldv"].attrs["beam"] == "aft"
+    assert load_drive(p2).ldv_beam == "aft"
+
+
+def test_head_attrs_of_a_read_track_do_not_override_the_fields(tmp_path):
+    p = write_drive(tmp_path / "a.h5", _drive(ldv_lever_arm_m=np.array([0.0, 1.0, 0.0])))
+    d = load_drive(p)
+    import dataclasses
+    p2 = write_drive(tmp_path / "b.h5", dataclasses.replace(d, ldv_lever_arm_m=np.zeros(3)))
+    with h5py.File(p2, "r") as f:
+        assert "lever_arm_m" not in f["ldv"].attrs
+
+
+@pytest.mark.parametrize("where, key, value, match", [
+    ("ldv", "lever_arm_m", [0.0, 1.0], r"shape \(2,\)"),
+    ("ldv", "lever_arm_m", [0.0, np.nan, 0.0], "finite"),
+    ("ldv", "lever_arm_m", [0.0, 100.0, 0.0], "within 30 m"),
+    ("ldv", "latency_s", np.inf, "finite"),
+    ("ldv", "latency_s", 20.0, "within 5 s"),
+    ("ldv", "latency_s", "soon", "not a number"),
+    ("ldv", "beam", "sideways", "beam must be one of"),
+    ("ldv_aft", "beam", "forward", "must be the aft beam"),
+    ("ldv_aft", "lever_arm_m", [1.0, 2.0, 3.0, 4.0], r"shape \(4,\)"),
+])
+def test_bad_head_attrs(tmp_path, where, key, value, match):
+    ref = _drive()
+    p = write_drive(tmp_path / "j.h5", _drive(ldv_aft_track=_aft_track(ref)))
+    _edit(p, lambda f: f[where].attrs.__setitem__(key, value))
+    with pytest.raises(InputError, match=match) as e:
+        load_drive(p)
+    assert f"/{where}@{key}" in str(e.value)
+
+
+def test_bad_aft_group(tmp_path, good):
+    _edit(good, lambda f: f.create_group("ldv_aft").create_dataset("x", data=[1.0]))
+    with pytest.raises(InputError, match="/ldv_aft must be a velocity track"):
+        load_drive(good)
+    p = write_drive(tmp_path / "j.h5", _drive(ldv_beam="aft", ldv_aft_track=_aft_track(_drive())))
+    with pytest.raises(InputError, match="keeps the forward beam in /ldv"):
+        load_drive(p)
