@@ -106,7 +106,9 @@ def test_ldv_track_relation_to_truth(short_file):
                                (1 + e) * s_mean[ok], rtol=2e-3, atol=1e-3)
     fn, truth = ldv_reading_of(d)
     assert truth["scale_error"] == e and truth["beam_angle_deg"] == 80.0
-    np.testing.assert_array_equal(fn(tr.t), ldv_speed_profile(traj, tr.t, scale_error=e))
+    # (the beam model of nav.sim.ldv: (1 + e) s to rounding for the ideal vehicle)
+    np.testing.assert_allclose(fn(tr.t), ldv_speed_profile(traj, tr.t, scale_error=e),
+                               rtol=1e-13, atol=1e-13)
     k = 2 * math.cos(math.radians(tr.beam_angle_deg)) / tr.wavelength_m
     np.testing.assert_allclose(tr.f_doppler_hz[ok], tr.velocity_mps[ok] * k)
 

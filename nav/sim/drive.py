@@ -1,69 +1,86 @@
-"""Simulated drives with known truth: IMU, LDV velocity track, GNSS reference and /truth.
+"""Simulated drives with known truth: IMU, LDV track(s), GNSS reference and /truth.
 
-The vehicle frame v moves along its forward axis (vel_v = [0, s, 0], see
-:mod:`nav.sim.trajectory`).  The LDV is fixed to the vehicle and looks along the
-direction of motion; the IMU body frame b is mounted on the same vehicle with a
-small misalignment.  In the spec's mount model (``shared/spec/formats.md``) the
-direction of motion in body coordinates is
+Two vehicles (``vehicle=``):
 
-    u = [sin(yaw) cos(pitch), cos(yaw) cos(pitch), sin(pitch)],   vel_b = s u,
+* ``"ideal"`` (the default; the earlier simulator, kept so that old drives and the
+  figures measured on them do not change): the vehicle frame v moves exactly along
+  the road, and the IMU body frame b is turned against v by the TRUE LDV mount, so
+  that in body coordinates the vehicle moves exactly along the LDV axis
+  ``u = [sin(yaw) cos(pitch), cos(yaw) cos(pitch), sin(pitch)]``
+  (C_v^b = :func:`nav.sim.imu.mount_matrix`); no lever arm, no latency.  The LDV
+  then reads ``(1 + scale_error) s`` (the spec's first special case).
+* ``"real"``: a car.  The IMU is aligned with the car's body (C_v^b = I), which moves
+  along its own forward axis plus lateral slip in turns, suspension heave, pitch and
+  roll vibration (:class:`nav.sim.trajectory.BodyMotion`); the LDV head sits at a
+  lever arm (default ``REAL_VEHICLE["lever_arm_m"]``, 1.08 m), its frames lag by a
+  true latency (default 5 ms) while the file states a nominal one (default 0), and its
+  noise has a coloured (Gauss-Markov) part besides the white one.  A mount pitch p now
+  reads as a scale change of about tan(theta) p, as on a real car.
 
-so the simulator takes the *true* mount angles (nominal + mount error) as the
-rotation C_v^b = :func:`nav.sim.imu.mount_matrix` (yaw, pitch) between the
-vehicle and the IMU: the IMU increments, the truth attitude (of b) and the LDV
-are then exactly consistent with the spec's model, and a filter estimating
-``ldv_mount_yaw_rad`` should find the values stored in /truth attrs.
+Options given explicitly override the vehicle's defaults, for either vehicle.
 
-LDV track (/ldv, a track of the spec): frames of 1/``ldv_rate_hz`` s from t = 0,
-``t`` at the frame centre; each frame reads the mean over the frame of
+LDV (/ldv, and /ldv_aft with ``janus=True``): :mod:`nav.sim.ldv` computes the
+readings from the spec's beam model, from the trajectory's truth alone: head
+velocity with the lever arm, forward beam ``(1 + k)(u . v_L - tan(theta) w . v_L)``
+and aft beam ``(1 + k)(u . v_L + tan(theta) w . v_L)`` with u, w from the TRUE
+mount, each frame the mean over its interval shifted by the TRUE latency; white
+plus coloured noise; invalid frames at stand-still, in the scenario's scheduled
+dropouts and in random dropouts (Poisson starts at ``ldv_dropout_rate_hz``,
+exponential lengths of mean ``ldv_dropout_mean_s``; by default none where the
+scenario schedules its own).  ``f_doppler_hz`` = v 2 cos(theta) / wavelength with
+the nominal parameters; ``snr_db`` (20 dB + 1 dB jitter) and ``width_hz`` (0.5 % of
+f_D, a speckle-limited line) are plausible placeholders.
 
-    v_ldv(t) = (1 + scale_error) s(t)            (:func:`ldv_speed_profile`)
-
-(exact, by 8-node Gauss-Legendre quadrature) plus white noise of 1-sigma
-``sqrt((ldv_noise * v)^2 + ldv_noise_floor_mps^2)`` (also written as
-``velocity_sigma_mps``).  Frames with a true speed below ``ldv_min_speed_mps``
-(stand-still: no Doppler line) and frames in random dropouts (Poisson starts
-at ``ldv_dropout_rate_hz``, exponential lengths of mean ``ldv_dropout_mean_s``)
-are invalid with NaN velocity.  ``f_doppler_hz`` = v 2 cos(theta) / wavelength
-with the nominal parameters; ``snr_db`` (20 dB + 1 dB jitter) and ``width_hz``
-(0.5 % of f_D, a speckle-limited line) are plausible placeholders.
+IMU: exact increments of the trajectory (:func:`nav.sim.imu.exact_increments`) with
+the errors of the preset (:func:`nav.sim.imu.apply_imu_errors`); presets with a
+datasheet 1-sigma draw their turn-on biases from ``seed``.
 
 GNSS (/gnss): positions at ``gnss_rate_hz`` from t = 1/rate, truth plus white
 noise of ``gnss_sigma_m`` per ENU axis, plus optionally a first-order
 Gauss-Markov error of ``gnss_walk_sigma_m`` and ``gnss_walk_tau_s``.
 
 Truth (/truth) at ``truth_rate_hz`` from t = 0: ``lla`` (deg, deg, m),
-``vel_enu`` (m/s), ``att_deg`` (pitch, roll, heading of the IMU body frame b),
-``att_vehicle_deg`` (of v), ``speed_mps``, ``gyro_bias_radps`` and
-``accel_bias_mps2`` (constant + Gauss-Markov bias at the nearest IMU sample).
-/truth attrs: ``ldv_scale_error``, ``ldv_mount_yaw_rad``, ``ldv_mount_pitch_rad``
-(true minus nominal, what a filter estimates), ``ldv_mount_yaw_true_deg``,
-``ldv_mount_pitch_true_deg``, the IMU's constant errors (``gyro_bias_radps``,
+``vel_enu`` (m/s, of the IMU), ``att_deg`` (pitch, roll, heading of the IMU body
+frame b), ``att_vehicle_deg`` (of v), ``speed_mps``, ``vel_body_mps`` (velocity of
+the IMU in b), ``slip_mps``, ``heave_m``, ``gyro_bias_radps`` and
+``accel_bias_mps2`` (constant + Gauss-Markov bias at the nearest IMU sample); at the
+LDV frame tags ``ldv_t``: ``ldv_clean_mps`` (and ``ldv_aft_clean_mps``), the
+noise-free frame readings.  /truth attrs: ``ldv_scale_error``,
+``ldv_mount_yaw_rad``, ``ldv_mount_pitch_rad`` (true minus nominal, what a filter
+estimates), ``ldv_mount_yaw_true_deg``, ``ldv_mount_pitch_true_deg``,
+``ldv_latency_true_s``, ``ldv_latency_error_s`` (true minus nominal),
+``ldv_lever_arm_true_m``, the IMU's realised errors (``gyro_bias_radps``,
 ``accel_bias_mps2``, ``gyro_scale``, ``accel_scale``, ``gyro_misalign_rad``,
-``accel_misalign_rad``), the IMU spec (``imu_*``), ``ldv_noise``,
-``gnss_sigma_m``.
+``accel_misalign_rad``), the IMU datasheet (``imu_*``), ``ldv_noise``,
+``ldv_gm_noise``, ``gnss_sigma_m``, ``vehicle`` and the body motion (``body_*``).
 
-Random streams (IMU, LDV, GNSS) are independent children of
-``numpy.random.SeedSequence(seed)``; the scenario's own random choices use
-``seed`` too (:func:`nav.sim.trajectory.scenario`).
+Random streams (IMU, LDV, GNSS, coloured LDV noise, aft beam) are independent
+children of ``numpy.random.SeedSequence(seed)``; the scenario's own random choices
+and the body motion's tones use ``seed`` too.
+
+:func:`simulate_drive` is the one Python entry point (e.g. per Monte-Carlo seed)::
+
+    simulate_drive("paper-climb", imu="residual", vehicle="real", janus=True, seed=k)
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
-
-from ldvsig.track import Track
 
 from .. import earth
 from ..drive import Drive, write_drive
 from ..rotations import mat_nb_to_euler
 from .imu import ImuSpec, apply_imu_errors, exact_increments, imu_preset, mount_matrix
+from .ldv import BeamReading, LdvHead, simulate_ldv_tracks
+from .trajectory import BodyMotion
 from .trajectory import scenario as make_scenario
 
 __all__ = ["simulate_drive", "write_simulated_drive", "ldv_speed_profile", "simulate_ldv_track",
-           "simulate_gnss", "trajectory_of", "ldv_reading_of", "DEFAULTS"]
+           "simulate_gnss", "trajectory_of", "ldv_reading_of", "DEFAULTS", "VEHICLES",
+           "REAL_VEHICLE"]
 
 #: Defaults of :func:`simulate_drive` for the LDV and GNSS.
 DEFAULTS = dict(ldv_rate_hz=50.0, ldv_noise=0.001, ldv_noise_floor_mps=0.002,
@@ -101,57 +118,25 @@ def simulate_ldv_track(traj, rng, *, rate_hz=50.0, scale_error=0.0, noise=0.001,
                        noise_floor_mps=0.0, min_speed_mps=0.3, dropout_rate_hz=0.0,
                        dropout_mean_s=1.0, wavelength_m=1.55e-6, beam_angle_deg=80.0,
                        duration_s=None):
-    """The LDV velocity track of a trajectory (module docstring for the model).
+    """The LDV track of an LDV that reads ``(1 + scale_error) s(t)`` (the ideal vehicle:
+    motion along the LDV axis, no lever arm, no latency), white noise only.
 
-    Parameters
-    ----------
-    traj : nav.sim.trajectory.Trajectory
-    rng : numpy.random.Generator
-    rate_hz : float
-        Frame rate, Hz.
-    scale_error, noise, noise_floor_mps, min_speed_mps : float
-        True scale error, relative white noise (1-sigma fraction of speed), noise
-        floor (m/s) and the speed below which frames are invalid (m/s).
-    dropout_rate_hz, dropout_mean_s : float
-        Dropout start rate (1/s) and mean dropout length (s).
-    wavelength_m, beam_angle_deg : float
-        Nominal LDV parameters (for ``f_doppler_hz``).
-    duration_s : float, optional
-        End time (default the trajectory's), s.
+    A shortcut of :func:`nav.sim.ldv.simulate_ldv_tracks` (same model and draws as
+    :func:`simulate_drive` with ``vehicle="ideal"``).
 
     Returns
     -------
     ldvsig.track.Track
     """
-    end = traj.duration_s if duration_s is None else duration_s
-    m = int(math.floor(end * rate_hz + 1e-9))
-    dt = 1.0 / rate_hz
-    t0 = np.arange(m) * dt
-    x, w = np.polynomial.legendre.leggauss(8)
-    nodes = t0[:, None] + 0.5 * dt * (1.0 + x[None, :])
-    s_true = ldv_speed_profile(traj, nodes, scale_error=0.0) @ (0.5 * w)
-    v_true = (1.0 + scale_error) * s_true
-    sigma = np.sqrt((noise * v_true) ** 2 + noise_floor_mps ** 2)
-    v = v_true + sigma * rng.standard_normal(m)
-    valid = s_true >= min_speed_mps
-    if dropout_rate_hz > 0 and m:
-        n_drop = rng.poisson(dropout_rate_hz * end)
-        starts = rng.uniform(0.0, end, n_drop)
-        lengths = rng.exponential(dropout_mean_s, n_drop)
-        tc = t0 + 0.5 * dt
-        for a, L in zip(starts, lengths, strict=True):
-            i0, i1 = np.searchsorted(tc, [a, a + L])
-            valid[i0:i1] = False
-    v = np.where(valid, v, np.nan)
-    sigma = np.sqrt((noise * np.abs(v)) ** 2 + noise_floor_mps ** 2)
-    k = 2.0 * math.cos(math.radians(beam_angle_deg)) / wavelength_m
-    f = v * k
-    snr = np.where(valid, 20.0 + rng.standard_normal(m), np.nan)
-    width = 0.005 * np.abs(f)
-    return Track(t=t0 + 0.5 * dt, velocity_mps=v, valid=valid, f_doppler_hz=f, snr_db=snr,
-                 width_hz=width, velocity_sigma_mps=sigma, rate_hz=rate_hz,
-                 wavelength_m=wavelength_m, beam_angle_deg=beam_angle_deg,
-                 estimator="simulated", attrs={"source": "nav.sim.drive"})
+    head = LdvHead(beam_angle_deg=beam_angle_deg, scale_error=scale_error)
+    track, _, _ = simulate_ldv_tracks(traj, head, [rng, None, None, None],
+                                      mat_bv=mount_matrix(0.0, 0.0), rate_hz=rate_hz,
+                                      noise=noise, noise_floor_mps=noise_floor_mps,
+                                      min_speed_mps=min_speed_mps,
+                                      dropout_rate_hz=dropout_rate_hz,
+                                      dropout_mean_s=dropout_mean_s, wavelength_m=wavelength_m,
+                                      duration_s=duration_s)
+    return track
 
 
 def simulate_gnss(traj, rng, *, rate_hz=1.0, sigma_m=5.0, walk_sigma_m=0.0, walk_tau_s=300.0,
@@ -185,26 +170,50 @@ def simulate_gnss(traj, rng, *, rate_hz=1.0, sigma_m=5.0, walk_sigma_m=0.0, walk
     return t, lla, np.full(k, float(np.hypot(sigma_m, walk_sigma_m)))
 
 
+VEHICLES = ("ideal", "real")
+
+#: Defaults of the "real" vehicle (SI units; body motion: :class:`BodyMotion`'s defaults).
+REAL_VEHICLE = dict(lever_arm_m=(0.0, 1.0, -0.4), latency_s=0.005, latency_nominal_s=0.0,
+                    ldv_gm_noise=2e-4, ldv_gm_tau_s=2.0)
+
+
+def _vehicle_setup(vehicle, seed, body):
+    if isinstance(vehicle, str):
+        if vehicle not in VEHICLES:
+            raise ValueError(f"unknown vehicle {vehicle!r}, expected one of {VEHICLES}")
+        name = vehicle
+    else:
+        raise ValueError(f"vehicle must be one of {VEHICLES}, got {vehicle!r}")
+    if name == "ideal":
+        return name, body
+    return name, BodyMotion(seed=int(seed)) if body is None else body
+
+
 def simulate_drive(scenario="short", *, imu="paper", imu_overrides=None, imu_rate_hz=200.0,
-                   seed=1, duration_s=None, truth_rate_hz=10.0,
+                   seed=1, duration_s=None, truth_rate_hz=10.0, vehicle="ideal", body=None,
+                   lever_arm_m=None, lever_arm_nominal_m=None, latency_s=None,
+                   latency_nominal_s=None, janus=False,
                    ldv_rate_hz=DEFAULTS["ldv_rate_hz"], ldv_noise=DEFAULTS["ldv_noise"],
-                   ldv_noise_floor_mps=DEFAULTS["ldv_noise_floor_mps"],
+                   ldv_noise_floor_mps=DEFAULTS["ldv_noise_floor_mps"], ldv_gm_noise=None,
+                   ldv_gm_tau_s=None,
                    ldv_scale_error=DEFAULTS["ldv_scale_error"],
                    ldv_mount_yaw_deg=DEFAULTS["ldv_mount_yaw_deg"],
                    ldv_mount_pitch_deg=DEFAULTS["ldv_mount_pitch_deg"],
                    ldv_nominal_yaw_deg=0.0, ldv_nominal_pitch_deg=0.0,
                    ldv_min_speed_mps=DEFAULTS["ldv_min_speed_mps"],
-                   ldv_dropout_rate_hz=DEFAULTS["ldv_dropout_rate_hz"],
+                   ldv_dropouts=None, ldv_dropout_rate_hz=None,
                    ldv_dropout_mean_s=DEFAULTS["ldv_dropout_mean_s"],
                    wavelength_m=DEFAULTS["wavelength_m"], beam_angle_deg=DEFAULTS["beam_angle_deg"],
                    gnss_sigma_m=DEFAULTS["gnss_sigma_m"], gnss_rate_hz=DEFAULTS["gnss_rate_hz"],
                    gnss_walk_sigma_m=0.0, gnss_walk_tau_s=300.0, start=None, progress=False):
-    """Simulate a drive: exact IMU increments with errors, LDV track, GNSS and truth.
+    """Simulate a drive: exact IMU increments with errors, LDV track(s), GNSS and truth.
 
     Parameters
     ----------
     scenario : str or nav.sim.trajectory.Trajectory
-        Built-in scenario name (``paper``, ``city``, ``loop``, ``short``) or a trajectory.
+        Built-in scenario name (:data:`nav.sim.trajectory.SCENARIOS`: ``paper``,
+        ``paper-climb``, ``paper-flat``, ``hilly``, ``city``, ``loop``, ``short``) or a
+        trajectory (its body motion, if any, is kept with ``vehicle="ideal"``).
     imu : str or ImuSpec
         IMU preset name (:data:`nav.sim.imu.PRESETS`) or spec.
     imu_overrides : dict, optional
@@ -212,15 +221,43 @@ def simulate_drive(scenario="short", *, imu="paper", imu_overrides=None, imu_rat
     imu_rate_hz : float
         IMU rate, Hz (default 200).
     seed : int
-        Seed of the scenario's choices and of every random error.
+        Seed of the scenario's shape, the body motion and every random error.
     duration_s : float, optional
         Truncate the drive at this time, s.
     truth_rate_hz : float
         Rate of the /truth datasets, Hz (default 10).
-    ldv_* , wavelength_m, beam_angle_deg :
-        LDV model (module docstring; mount angles and errors in deg; the nominal
-        mount written to /ldv attrs is ``ldv_nominal_*_deg``, the true mount is
-        nominal + ``ldv_mount_*_deg``).
+    vehicle : {"ideal", "real"}
+        The vehicle (module docstring); "real" sets the defaults of :data:`REAL_VEHICLE`.
+    body : nav.sim.trajectory.BodyMotion, optional
+        Body motion of the real vehicle (default ``BodyMotion(seed=seed)``).
+    lever_arm_m : (3,) float, optional
+        True lever arm IMU -> LDV head, body frame, m (ideal: 0; real: (0, 1, -0.4)).
+    lever_arm_nominal_m : (3,) float, optional
+        Lever arm written to /ldv@lever_arm_m, m (default the true one: surveyed).
+    latency_s, latency_nominal_s : float, optional
+        True LDV latency and the nominal one written to /ldv@latency_s, s (ideal: 0 and
+        0; real: 0.005 and 0).
+    janus : bool
+        Add the aft beam of a Janus pair (/ldv_aft).
+    ldv_rate_hz, ldv_noise, ldv_noise_floor_mps : float
+        Frame rate (Hz), white noise (1-sigma fraction of the reading) and floor (m/s).
+    ldv_gm_noise, ldv_gm_tau_s : float, optional
+        Coloured (Gauss-Markov) noise: 1-sigma fraction of the reading and correlation
+        time, s (ideal: 0; real: 2e-4 and 2 s).
+    ldv_scale_error, ldv_mount_yaw_deg, ldv_mount_pitch_deg : float
+        True scale error and true mount minus nominal, deg.
+    ldv_nominal_yaw_deg, ldv_nominal_pitch_deg : float
+        Nominal mount written to /ldv attrs, deg (true mount = nominal + error).
+    ldv_min_speed_mps : float
+        Frames slower than this are invalid, m/s.
+    ldv_dropouts : sequence of (start_s, length_s), optional
+        Scheduled dropouts (default the scenario's, e.g. 2.5, 1 and 4 s in
+        ``paper-climb``).
+    ldv_dropout_rate_hz, ldv_dropout_mean_s : float
+        Random dropouts per second (default 0 where the scenario schedules dropouts, else
+        0.002) and their mean length, s.
+    wavelength_m, beam_angle_deg : float
+        LDV optics (m, deg; nominal = true, the scale error stands for their errors).
     gnss_sigma_m, gnss_rate_hz, gnss_walk_sigma_m, gnss_walk_tau_s :
         GNSS model (m, Hz, m, s).
     start : (lat_deg, lon_deg, height_m), optional
@@ -231,8 +268,9 @@ def simulate_drive(scenario="short", *, imu="paper", imu_overrides=None, imu_rat
     Returns
     -------
     nav.drive.Drive
-        With ``truth``, ``truth_attrs``, ``gnss_*``, ``ldv_track``, ``init`` and
-        ``attrs`` (scenario, seed, imu preset, rates).
+        With ``truth``, ``truth_attrs``, ``gnss_*``, ``ldv_track`` (and ``ldv_aft_track``),
+        the head attributes (``ldv_lever_arm_m``, ``ldv_latency_s``), ``init`` and ``attrs``
+        (simulator, scenario, seed, imu preset, vehicle, rates).
     """
     from .trajectory import DEFAULT_START, Trajectory
 
@@ -243,27 +281,54 @@ def simulate_drive(scenario="short", *, imu="paper", imu_overrides=None, imu_rat
     else:
         traj = make_scenario(scenario, seed=seed, start=start or DEFAULT_START,
                              duration_s=duration_s)
+    vname, body = _vehicle_setup(vehicle, seed, body)
+    real = vname == "real"
+    if real or body is not None:
+        traj = traj.with_body(body)
+    dflt = REAL_VEHICLE if real else dict(lever_arm_m=(0.0, 0.0, 0.0), latency_s=0.0,
+                                          latency_nominal_s=0.0, ldv_gm_noise=0.0,
+                                          ldv_gm_tau_s=2.0)
+    lever = np.asarray(dflt["lever_arm_m"] if lever_arm_m is None else lever_arm_m,
+                       float).reshape(3)
+    lever_nom = lever if lever_arm_nominal_m is None else \
+        np.asarray(lever_arm_nominal_m, float).reshape(3)
+    tau = float(dflt["latency_s"] if latency_s is None else latency_s)
+    tau_nom = float(dflt["latency_nominal_s"] if latency_nominal_s is None
+                    else latency_nominal_s)
+    gm_noise = float(dflt["ldv_gm_noise"] if ldv_gm_noise is None else ldv_gm_noise)
+    gm_tau = float(dflt["ldv_gm_tau_s"] if ldv_gm_tau_s is None else ldv_gm_tau_s)
+    if not gm_tau > 0:
+        raise ValueError(f"ldv_gm_tau_s must be positive, got {gm_tau!r}")
+    drops = traj.ldv_dropouts if ldv_dropouts is None else tuple(
+        (float(a), float(b)) for a, b in np.asarray(ldv_dropouts, float).reshape(-1, 2))
+    if ldv_dropout_rate_hz is None:
+        ldv_dropout_rate_hz = 0.0 if traj.ldv_dropouts else DEFAULTS["ldv_dropout_rate_hz"]
+
     spec = imu if isinstance(imu, ImuSpec) else imu_preset(imu, **(imu_overrides or {}))
     if isinstance(imu, ImuSpec) and imu_overrides:
-        import dataclasses
         spec = dataclasses.replace(spec, **imu_overrides)
     ss = np.random.SeedSequence(int(seed))
     s_imu, s_ldv, s_gnss = ss.spawn(3)
+    s_ldv_gm, s_aft, s_aft_gm = ss.spawn(3)
 
     yaw_true = math.radians(ldv_nominal_yaw_deg + ldv_mount_yaw_deg)
     pitch_true = math.radians(ldv_nominal_pitch_deg + ldv_mount_pitch_deg)
-    mat_bv = mount_matrix(yaw_true, pitch_true)
+    mat_bv = np.eye(3) if real else mount_matrix(yaw_true, pitch_true)
 
-    t, dth, dv = exact_increments(traj, imu_rate_hz, mat_bv=mat_bv, progress=progress)
+    t, dth, dv = exact_increments(traj, imu_rate_hz, mat_bv=None if real else mat_bv,
+                                  progress=progress)
     dth, dv, errors = apply_imu_errors(dth, dv, imu_rate_hz, spec, seed=s_imu)
 
-    track = simulate_ldv_track(traj, np.random.default_rng(s_ldv), rate_hz=ldv_rate_hz,
-                               scale_error=ldv_scale_error, noise=ldv_noise,
-                               noise_floor_mps=ldv_noise_floor_mps,
-                               min_speed_mps=ldv_min_speed_mps,
-                               dropout_rate_hz=ldv_dropout_rate_hz,
-                               dropout_mean_s=ldv_dropout_mean_s, wavelength_m=wavelength_m,
-                               beam_angle_deg=beam_angle_deg)
+    head = LdvHead(mount_yaw_rad=yaw_true, mount_pitch_rad=pitch_true,
+                   beam_angle_deg=beam_angle_deg, scale_error=ldv_scale_error,
+                   lever_arm_m=tuple(lever), latency_s=tau)
+    rngs = [np.random.default_rng(x) for x in (s_ldv, s_ldv_gm, s_aft, s_aft_gm)]
+    track, aft, clean = simulate_ldv_tracks(
+        traj, head, rngs, mat_bv=None if real else mat_bv, janus=janus, rate_hz=ldv_rate_hz,
+        noise=ldv_noise, noise_floor_mps=ldv_noise_floor_mps, gm_noise=gm_noise,
+        gm_tau_s=gm_tau, min_speed_mps=ldv_min_speed_mps, dropouts=drops,
+        dropout_rate_hz=ldv_dropout_rate_hz, dropout_mean_s=ldv_dropout_mean_s,
+        wavelength_m=wavelength_m)
     g_t, g_lla, g_sig = simulate_gnss(traj, np.random.default_rng(s_gnss), rate_hz=gnss_rate_hz,
                                       sigma_m=gnss_sigma_m, walk_sigma_m=gnss_walk_sigma_m,
                                       walk_tau_s=gnss_walk_tau_s)
@@ -278,15 +343,31 @@ def simulate_drive(scenario="short", *, imu="paper", imu_overrides=None, imu_rat
     bg, ba = errors.total_bias()
     truth = {"t": tt, "lla": traj.lla_deg(tt), "vel_enu": kin.vel_n, "att_deg": att_b,
              "att_vehicle_deg": att_v, "speed_mps": kin.speed,
+             "vel_body_mps": kin.vel_v @ mat_bv.T, "slip_mps": kin.slip, "heave_m": kin.heave,
              "gyro_bias_radps": np.broadcast_to(bg, (len(t), 3))[idx],
-             "accel_bias_mps2": np.broadcast_to(ba, (len(t), 3))[idx]}
+             "accel_bias_mps2": np.broadcast_to(ba, (len(t), 3))[idx],
+             "ldv_t": clean["t"], "ldv_clean_mps": clean["forward"]}
+    if janus:
+        truth["ldv_aft_clean_mps"] = clean["aft"]
+    body_attrs = {}
+    if traj.body is not None:
+        b = traj.body
+        body_attrs = {f"body_{f.name}": (np.asarray(getattr(b, f.name), float)
+                                         if isinstance(getattr(b, f.name), tuple)
+                                         else getattr(b, f.name))
+                      for f in dataclasses.fields(b) if not f.name.startswith("_")}
     truth_attrs = {"ldv_scale_error": float(ldv_scale_error),
                    "ldv_mount_yaw_rad": math.radians(ldv_mount_yaw_deg),
                    "ldv_mount_pitch_rad": math.radians(ldv_mount_pitch_deg),
                    "ldv_mount_yaw_true_deg": math.degrees(yaw_true),
                    "ldv_mount_pitch_true_deg": math.degrees(pitch_true),
+                   "ldv_latency_true_s": tau, "ldv_latency_error_s": tau - tau_nom,
+                   "ldv_lever_arm_true_m": lever.copy(),
                    "ldv_noise": float(ldv_noise), "ldv_noise_floor_mps": float(ldv_noise_floor_mps),
-                   "gnss_sigma_m": float(gnss_sigma_m), **errors.as_attrs(), **spec.as_attrs()}
+                   "ldv_gm_noise": gm_noise, "ldv_gm_tau_s": gm_tau,
+                   "ldv_dropouts_s": np.asarray(drops, float).reshape(-1),
+                   "gnss_sigma_m": float(gnss_sigma_m), "vehicle": vname, **body_attrs,
+                   **errors.as_attrs(), **spec.as_attrs()}
     lat0, lon0, h0 = traj.position(0.0)
     init = {"lat_deg": math.degrees(float(lat0)), "lon_deg": math.degrees(float(lon0)),
             "height_m": float(h0), "static_s": float(traj.static_s)}
@@ -296,8 +377,13 @@ def simulate_drive(scenario="short", *, imu="paper", imu_overrides=None, imu_rat
     attrs = {"simulator": "nav.sim.drive", "scenario": traj.name, "seed": int(seed),
              "duration_s": float(traj.duration_s), "imu_preset": spec.name,
              "imu_rate_hz": float(imu_rate_hz), "ldv_rate_hz": float(ldv_rate_hz),
-             "gnss_rate_hz": float(gnss_rate_hz), "truth_rate_hz": float(truth_rate_hz)}
+             "gnss_rate_hz": float(gnss_rate_hz), "truth_rate_hz": float(truth_rate_hz),
+             "vehicle": vname, "janus": bool(janus), **body_attrs}
     return Drive(imu_t=t, dtheta=dth, dvel=dv, init=init, ldv_track=track, ldv_nominal=nominal,
+                 ldv_lever_arm_m=lever_nom.copy(), ldv_latency_s=tau_nom, ldv_beam="forward",
+                 ldv_aft_track=aft, ldv_aft_nominal=dict(nominal) if janus else {},
+                 ldv_aft_lever_arm_m=lever_nom.copy() if janus else None,
+                 ldv_aft_latency_s=tau_nom if janus else None,
                  gnss_t=g_t, gnss_lla=g_lla, gnss_sigma_m=g_sig, truth=truth,
                  truth_attrs=truth_attrs, attrs=attrs)
 
@@ -310,11 +396,20 @@ def write_simulated_drive(path, *, progress=False, **kwargs):
     nav.drive.Drive
         The simulated drive (with ``path`` set).
     """
-    import dataclasses
-
     drive = simulate_drive(progress=progress, **kwargs)
     write_drive(path, drive)
     return dataclasses.replace(drive, path=str(path))
+
+
+def _body_of(attrs):
+    """The BodyMotion recorded in ``body_*`` attrs (None if there are none)."""
+    kw = {}
+    for f in dataclasses.fields(BodyMotion):
+        key = f"body_{f.name}"
+        if key in attrs:
+            v = attrs[key]
+            kw[f.name] = tuple(float(x) for x in v) if isinstance(f.default, tuple) else v
+    return BodyMotion(**kw) if kw else None
 
 
 def trajectory_of(drive):
@@ -324,7 +419,8 @@ def trajectory_of(drive):
     ----------
     drive : nav.drive.Drive
         A drive written by :func:`write_simulated_drive` (attrs ``scenario``, ``seed``,
-        ``duration_s``); its /init gives the start position.
+        ``duration_s``, and ``body_*`` for a real vehicle); its /init gives the start
+        position.
 
     Returns
     -------
@@ -336,34 +432,54 @@ def trajectory_of(drive):
                          f"simulator/scenario): {sorted(a)}")
     init = drive.init
     start = (init["lat_deg"], init["lon_deg"], init["height_m"])
-    return make_scenario(str(a["scenario"]), seed=int(a["seed"]), start=start,
+    traj = make_scenario(str(a["scenario"]), seed=int(a["seed"]), start=start,
                          duration_s=float(a["duration_s"]))
+    body = _body_of(a)
+    return traj if body is None else traj.with_body(body)
 
 
-def ldv_reading_of(drive):
+def _truth_head(drive):
+    """(LdvHead, C_v^b) of a simulated drive from its /truth attrs."""
+    ta = drive.truth_attrs
+    yaw = math.radians(float(ta["ldv_mount_yaw_true_deg"]))
+    pitch = math.radians(float(ta["ldv_mount_pitch_true_deg"]))
+    head = LdvHead(mount_yaw_rad=yaw, mount_pitch_rad=pitch,
+                   beam_angle_deg=float(drive.ldv_nominal["beam_angle_deg"]),
+                   scale_error=float(ta["ldv_scale_error"]),
+                   lever_arm_m=tuple(np.asarray(ta.get("ldv_lever_arm_true_m", np.zeros(3)),
+                                                float)),
+                   latency_s=float(ta.get("ldv_latency_true_s", 0.0)))
+    real = drive.attrs.get("vehicle", "ideal") == "real"
+    return head, (np.eye(3) if real else mount_matrix(yaw, pitch))
+
+
+def ldv_reading_of(drive, *, beam="forward"):
     """The noise-free LDV reading of a simulated drive as a function of time (raw-ADC hook).
 
     Parameters
     ----------
     drive : nav.drive.Drive
         A simulated drive loaded with ``parts="all"`` (needs /truth attrs and /init).
+    beam : {"forward", "aft"}
+        Which beam of the head.
 
     Returns
     -------
-    speed_fn : callable
-        ``speed_fn(t)`` -> (1 + true scale error) * s(t), m/s, for any times t (s): the
-        speed an LDV with the drive's *nominal* wavelength and beam angle reports, i.e.
-        what ``ldvsig.simulate.simulate_capture(speed_mps=speed_fn, ...)`` should turn into
-        Doppler frequencies f = 2 v cos(theta) / wavelength.
+    speed_fn : nav.sim.ldv.BeamReading
+        ``speed_fn(t)`` -> the point reading of the spec's beam model at times t (s), m/s,
+        without latency ((1 + true scale error) s(t) for an ideal vehicle): what an LDV
+        with the drive's *nominal* wavelength and beam angle reports, i.e. what
+        ``ldvsig.simulate.simulate_capture(speed_mps=speed_fn, ...)`` should turn into
+        Doppler frequencies f = 2 v cos(theta) / wavelength.  Picklable.
     truth : dict
         ``scale_error``, ``mount_yaw_rad``, ``mount_pitch_rad`` (true minus nominal) and the
         nominal ``wavelength_m``, ``beam_angle_deg``.
     """
     traj = trajectory_of(drive)
     ta = drive.truth_attrs
-    e = float(ta["ldv_scale_error"])
-    truth = {"scale_error": e, "mount_yaw_rad": float(ta["ldv_mount_yaw_rad"]),
+    head, mat_bv = _truth_head(drive)
+    truth = {"scale_error": head.scale_error, "mount_yaw_rad": float(ta["ldv_mount_yaw_rad"]),
              "mount_pitch_rad": float(ta["ldv_mount_pitch_rad"]),
              "wavelength_m": float(drive.ldv_nominal.get("wavelength_m", float("nan"))),
              "beam_angle_deg": float(drive.ldv_nominal.get("beam_angle_deg", float("nan")))}
-    return (lambda t: ldv_speed_profile(traj, t, scale_error=e)), truth
+    return BeamReading(traj, head, mat_bv=mat_bv, beam=beam), truth

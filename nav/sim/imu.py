@@ -108,7 +108,7 @@ def body_rates(traj, t, *, mat_bv=None):
     return omega_v, f_v
 
 
-def exact_increments(traj, rate_hz, *, mat_bv=None, duration_s=None, nodes=4, chunk=100_000,
+def exact_increments(traj, rate_hz, *, mat_bv=None, duration_s=None, nodes=None, chunk=100_000,
                      progress=False):
     """Exact IMU angle and velocity increments of a trajectory.
 
@@ -122,8 +122,9 @@ def exact_increments(traj, rate_hz, *, mat_bv=None, duration_s=None, nodes=4, ch
         C_v^b, vehicle to IMU body rotation (identity).
     duration_s : float, optional
         End time (default the trajectory's duration), s.
-    nodes : int
-        Gauss-Legendre nodes per interval.
+    nodes : int, optional
+        Gauss-Legendre nodes per interval (default 4; 3 for a trajectory with body motion,
+        whose 2.5 Hz vibration they integrate over 5 ms to 1e-15 relative).
     chunk : int
         Intervals computed at once (bounds memory).
     progress : bool
@@ -142,6 +143,8 @@ def exact_increments(traj, rate_hz, *, mat_bv=None, duration_s=None, nodes=4, ch
         raise ValueError(f"rate_hz must be positive, got {rate_hz!r}")
     end = traj.duration_s if duration_s is None else float(duration_s)
     n = int(math.floor(end * rate_hz + 1e-9))
+    if nodes is None:
+        nodes = 4 if getattr(traj, "body", None) is None else 3
     x, w = np.polynomial.legendre.leggauss(int(nodes))
     t_end = np.arange(1, n + 1) / rate_hz
     dtheta = np.empty((n, 3))

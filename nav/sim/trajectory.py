@@ -44,7 +44,26 @@ Scenarios (:func:`scenario`): ``paper`` (the seed's experiment: 300 s stand-
 still, 4300 s non-stop drive in one general direction, mean about 15 m/s, top
 27 m/s), ``city`` (turns and stops, 10 min after a 120 s stand-still),
 ``loop`` (a 300 m radius circle, 15 min of driving after 60 s), ``short``
-(alias ``test``: 60 s stand-still + 120 s of driving, for tests).
+(alias ``test``: 60 s stand-still + 120 s of driving, for tests), and the drives of
+issue 9: ``paper-climb`` (4600 s of the paper's shape on knots: speed 6-26.5 m/s,
+heading within +-25 deg, a sustained +0.4 deg average grade, about 69 km and 480 m
+of climb, three scheduled LDV dropouts of 2.5, 1 and 4 s), ``paper-flat`` (its flat
+twin: the same drive for the same seed with zero grade) and ``hilly`` (960 s once
+round a 10.5 km loop, grade +0.4 deg on average varying about 1.2 deg a minute,
+about 75 m of climb).  Their shape is drawn from the seed.
+
+Body motion
+-----------
+Without body motion the vehicle frame v moves exactly along the road (the
+"ideal" vehicle).  A :class:`BodyMotion` (``Trajectory.body``, or
+:meth:`Trajectory.with_body`) adds a real car's lateral slip in turns,
+suspension heave and pitch and roll vibration: the velocity is then
+``vel_n = C_r^n [slip, s, heave_rate]`` in the road frame r (heading, grade and
+cross slope of the channels) and the body's Euler angles are the road's plus the
+vibration, with the angular rate from the same formula applied to the body's
+angles and the acceleration ``C_r^n (d/dt vel_r + omega_nr^r x vel_r)``.  All terms
+are analytic, so the IMU increments stay exact and consistent with the position
+and attitude.
 """
 
 from __future__ import annotations
@@ -56,6 +75,7 @@ import numpy as np
 
 from .. import earth
 from ..rotations import euler_to_mat_nb
+from ._kernels import tone_sums
 
 __all__ = ["Channel", "Trajectory", "ScenarioBuilder", "scenario", "SCENARIOS",
            "shape_s", "shape_ds", "shape_i", "DEFAULT_START"]
@@ -64,6 +84,7 @@ __all__ = ["Channel", "Trajectory", "ScenarioBuilder", "scenario", "SCENARIOS",
 DEFAULT_START = (28.2, 112.9, 50.0)
 _TWO_PI = 2.0 * math.pi
 _GL8 = np.polynomial.legendre.leggauss(8)
+_GL4 = np.polynomial.legendre.leggauss(4)
 
 
 def shape_s(u):
@@ -157,6 +178,32 @@ class Channel:
             x, xd = xs, xds
         return x.reshape(shape), xd.reshape(shape)
 
+    def second(self, t):
+        """Second derivative at times ``t`` (s), shape of ``t`` (unit/s^2; continuous: the
+        steps are C2)."""
+        t = np.asarray(t, dtype=float)
+        shape = t.shape
+        flat = t.ravel()
+        order = None
+        if flat.size > 1 and np.any(np.diff(flat) < 0):
+            order = np.argsort(flat, kind="stable")
+            flat = flat[order]
+        out = np.zeros(flat.shape)
+        for steps, is_rate in ((self.value_steps, False), (self.rate_steps, True)):
+            for t0, dur, d in steps:
+                i0, i1 = np.searchsorted(flat, [t0, t0 + dur], side="left")
+                if i1 > i0:
+                    u = np.clip((flat[i0:i1] - t0) / dur, 0.0, 1.0)
+                    if is_rate:  # r S'(u) / T
+                        out[i0:i1] += d / dur * (1.0 - np.cos(_TWO_PI * u))
+                    else:        # D S''(u) / T^2
+                        out[i0:i1] += d / (dur * dur) * _TWO_PI * np.sin(_TWO_PI * u)
+        if order is not None:
+            o = np.empty_like(out)
+            o[order] = out
+            out = o
+        return out.reshape(shape)
+
     def breakpoints(self):
         """Sorted unique start and end times of all steps (s)."""
         a = np.concatenate([self.value_steps[:, 0], self.value_steps[:, 0] + self.value_steps[:, 1],
@@ -184,6 +231,15 @@ class Kinematics:
         C_v^n, vehicle to navigation frame.
     omega_nv_v : ndarray, (..., 3)
         Angular rate of the vehicle frame over n, in v (rad/s).
+    vel_v : ndarray, (..., 3)
+        Velocity over the earth in the vehicle frame, m/s: ``[slip, s, 0]`` rotated by the
+        body's vibration, plus the heave rate (``[0, s, 0]`` without body motion).
+    slip, heave, heave_rate : ndarray
+        Lateral slip velocity (m/s, + right), suspension heave (m) and its rate (m/s);
+        zeros without body motion.
+    road_pitch, road_roll : ndarray
+        Road grade and cross slope (the road frame's Euler angles), rad; ``pitch`` and
+        ``roll`` are those of the body and include its vibration.
     """
 
     t: np.ndarray
@@ -199,6 +255,167 @@ class Kinematics:
     acc_n: np.ndarray
     mat_nv: np.ndarray
     omega_nv_v: np.ndarray
+    vel_v: np.ndarray | None = None
+    slip: np.ndarray | None = None
+    heave: np.ndarray | None = None
+    heave_rate: np.ndarray | None = None
+    road_pitch: np.ndarray | None = None
+    road_roll: np.ndarray | None = None
+
+
+def _euler_rates_to_omega(th, ph, thd, phd, psid):
+    """omega_nv^v from Euler angles and rates (module docstring), (..., 3)."""
+    cth, sth = np.cos(th), np.sin(th)
+    cph, sph = np.cos(ph), np.sin(ph)
+    return np.stack([cph * thd + sph * cth * psid,
+                     phd - sth * psid,
+                     sph * thd - cph * cth * psid], -1)
+
+
+def _mat_columns(th, ph, psi):
+    """The three columns of C = R_z(-psi) R_x(th) R_y(ph) (:func:`euler_to_mat_nb`), each
+    (..., 3): the frame's x (right), y (forward) and z (up) axes in n."""
+    ct, st = np.cos(th), np.sin(th)
+    cf, sf = np.cos(ph), np.sin(ph)
+    cp, sp = np.cos(psi), np.sin(psi)
+    ex = np.stack([cp * cf + sp * st * sf, -sp * cf + cp * st * sf, -ct * sf], -1)
+    ey = np.stack([sp * ct, cp * ct, st], -1)
+    ez = np.stack([cp * sf - sp * st * cf, -sp * sf - cp * st * cf, ct * cf], -1)
+    return ex, ey, ez
+
+
+@dataclasses.dataclass(frozen=True)
+class BodyMotion:
+    """How a real car's body moves on its road: slip, suspension heave, pitch and roll
+    vibration.
+
+    The road frame r has the trajectory's heading, grade (``pitch`` channel) and
+    cross slope (``roll`` channel); the car's velocity over the ground in r is
+
+        vel_r = [slip, s, heave_rate]
+
+    and its body (the vehicle frame v) has the Euler angles of r plus the vibration
+    (pitch + dpitch, roll + droll, same heading).  So the body moves along its own
+    forward axis, up to the slip, the heave rate and the vibration angles.
+
+    * Slip: ``slip = -c s^2 psi' + g(s) n(t)``: a sideslip angle of
+      ``sideslip_deg_per_g`` per g of lateral acceleration ``s psi'``, outward (a car
+      turning right slides to the left of its nose), plus a random lateral velocity
+      (road crown, wind, steering corrections) n(t) of rms ``slip_mps``.
+    * Heave: ``z = g(s) q_h(t)``, rms ``heave_m``; pitch and roll vibration
+      ``g(s) q_p(t)``, ``g(s) q_r(t)``, rms ``pitch_vib_deg`` and ``roll_vib_deg``.
+    * ``g(s) = s / ref_speed_mps``: all grow with speed and vanish at stand-still.
+    * q_h, q_p, q_r are sums of ``tones`` sinusoids of common random frequencies in
+      ``vib_band_hz`` (the suspension's bounce and pitch modes, 1-2.5 Hz for a car) with
+      independent random amplitudes (Rayleigh, normalised to the rms) and phases; n(t)
+      uses ``slip_tones`` in ``slip_band_hz``.  Frequencies, amplitudes and phases come
+      from ``seed``.
+
+    Everything is analytic (values and the derivatives the IMU needs), so the IMU
+    increments of :mod:`nav.sim.imu` stay exact.
+
+    Parameters
+    ----------
+    sideslip_deg_per_g : float
+        Sideslip angle per g of lateral acceleration, deg/g (0.5: about 1 cm/s at 20 m/s
+        and 0.55 m/s^2).
+    slip_mps, heave_m, pitch_vib_deg, roll_vib_deg : float
+        rms at ``ref_speed_mps`` of the random lateral velocity (m/s), heave (m), pitch and
+        roll vibration (deg).
+    ref_speed_mps : float
+        Speed at which the rms values hold, m/s.
+    vib_band_hz, slip_band_hz : (float, float)
+        Frequency bands of the vibration and of the random slip, Hz.
+    tones, slip_tones : int
+        Sinusoids per process.
+    seed : int
+        Seed of the frequencies, amplitudes and phases.
+    """
+
+    sideslip_deg_per_g: float = 0.5
+    slip_mps: float = 0.002
+    heave_m: float = 0.003
+    pitch_vib_deg: float = 0.1
+    roll_vib_deg: float = 0.05
+    ref_speed_mps: float = 20.0
+    vib_band_hz: tuple = (1.0, 2.5)
+    slip_band_hz: tuple = (0.02, 0.3)
+    tones: int = 4
+    slip_tones: int = 2
+    seed: int = 0
+    _tones: dict = dataclasses.field(default=None, repr=False, compare=False)
+
+    def __post_init__(self):
+        for name in ("sideslip_deg_per_g", "slip_mps", "heave_m", "pitch_vib_deg",
+                     "roll_vib_deg"):
+            v = float(getattr(self, name))
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"BodyMotion.{name} must be finite and >= 0, got {v!r}")
+        if not self.ref_speed_mps > 0:
+            raise ValueError(f"BodyMotion.ref_speed_mps must be positive, got "
+                             f"{self.ref_speed_mps!r}")
+        for name in ("vib_band_hz", "slip_band_hz"):
+            lo, hi = (float(x) for x in getattr(self, name))
+            if not 0 < lo <= hi:
+                raise ValueError(f"BodyMotion.{name} must be 0 < low <= high, got "
+                                 f"{getattr(self, name)!r}")
+        if self.tones < 1 or self.slip_tones < 1:
+            raise ValueError("BodyMotion.tones and slip_tones must be >= 1")
+        if self._tones is None:
+            object.__setattr__(self, "_tones", self._draw())
+
+    def _draw(self):
+        rng = np.random.default_rng([int(self.seed), 0xB0D1])
+
+        def amps(n, rms, k):
+            a = rng.rayleigh(1.0, (k, n))
+            return a * (rms * math.sqrt(2.0) / np.sqrt((a * a).sum(axis=1, keepdims=True)))
+
+        n, m = int(self.tones), int(self.slip_tones)
+        w = _TWO_PI * rng.uniform(*self.vib_band_hz, n)
+        # rows: heave (m), pitch (rad), roll (rad); one amplitude and phase per tone
+        rms = np.array([self.heave_m, math.radians(self.pitch_vib_deg),
+                        math.radians(self.roll_vib_deg)])
+        a = amps(n, 1.0, 3) * rms[:, None]
+        ph = rng.uniform(0.0, _TWO_PI, (3, n))
+        ws = _TWO_PI * rng.uniform(*self.slip_band_hz, m)
+        a_s = amps(m, self.slip_mps, 1)[0]
+        ph_s = rng.uniform(0.0, _TWO_PI, m)
+        # a sin(w t + ph) = (a cos ph) sin(w t) + (a sin ph) cos(w t)
+        return {"w": w, "c": a * np.cos(ph), "d": a * np.sin(ph), "ws": ws,
+                "cs": a_s * np.cos(ph_s), "ds": a_s * np.sin(ph_s)}
+
+    @property
+    def is_still(self):
+        """True when every term is zero (the body moves exactly along the road)."""
+        return (self.sideslip_deg_per_g == 0 and self.slip_mps == 0 and self.heave_m == 0
+                and self.pitch_vib_deg == 0 and self.roll_vib_deg == 0)
+
+    def evaluate(self, t, s, sd, sdd, psid, psidd):
+        """Body motion at times ``t`` from the speed (s, s', s'') and heading rate (psi',
+        psi'') of the trajectory.
+
+        Returns
+        -------
+        dict of ndarray (shape of t)
+            ``slip``, ``slip_rate`` (m/s, m/s^2), ``heave``, ``heave_rate``,
+            ``heave_acc`` (m, m/s, m/s^2), ``dpitch``, ``dpitch_rate``, ``droll``,
+            ``droll_rate`` (rad, rad/s).
+        """
+        tn = self._tones
+        g = s / self.ref_speed_mps
+        gd = sd / self.ref_speed_mps
+        gdd = sdd / self.ref_speed_mps
+        x, xd, xdd = tone_sums(tn["w"], tn["c"], tn["d"], t)
+        q, qd, _ = tone_sums(tn["ws"], tn["cs"][None], tn["ds"][None], t)
+        c = math.radians(self.sideslip_deg_per_g) / 9.80665
+        slip = -c * s * s * psid + g * q[0]
+        slip_rate = -c * (2.0 * s * sd * psid + s * s * psidd) + gd * q[0] + g * qd[0]
+        return {"slip": slip, "slip_rate": slip_rate,
+                "heave": g * x[0], "heave_rate": gd * x[0] + g * xd[0],
+                "heave_acc": gdd * x[0] + 2.0 * gd * xd[0] + g * xdd[0],
+                "dpitch": g * x[1], "dpitch_rate": gd * x[1] + g * xd[1],
+                "droll": g * x[2], "droll_rate": gd * x[2] + g * xd[2]}
 
 
 def _hermite(tg, yg, dyg, t):
@@ -236,8 +453,16 @@ class Trajectory:
         Length of the initial stand-still, s.
     name : str
         Scenario name.
-    grid_dt : float
-        Position grid step, s (default 0.1).
+    grid_dt : float, optional
+        Position grid step, s (default 0.1 with 8 Gauss-Legendre nodes per step; with body
+        motion 0.05 s and 4 nodes, the quadrature still exact to 1e-12 m per step for the
+        1-2.5 Hz heave, the cubic Hermite interpolation between grid points within 10 um;
+        the grid points themselves, where /truth is sampled, are exact).
+    body : BodyMotion, optional
+        Slip, heave and vibration of a real car's body (None: the body moves exactly
+        along the road, the simulator's "ideal" vehicle).
+    ldv_dropouts : tuple of (start_s, length_s)
+        Scheduled LDV dropouts of the scenario (e.g. bridges, wet patches), s.
     """
 
     speed: Channel
@@ -250,12 +475,21 @@ class Trajectory:
     duration_s: float
     static_s: float = 0.0
     name: str = "custom"
-    grid_dt: float = 0.1
+    grid_dt: float | None = None
+    body: BodyMotion | None = None
+    ldv_dropouts: tuple = ()
     _grid: dict = dataclasses.field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
         if not self.duration_s > 0:
             raise ValueError(f"duration_s must be positive, got {self.duration_s!r}")
+        if self.body is not None and self.body.is_still:
+            object.__setattr__(self, "body", None)
+        if self.grid_dt is None:
+            object.__setattr__(self, "grid_dt", 0.1 if self.body is None else 0.05)
+        drops = tuple((float(a), float(b)) for a, b in
+                      np.asarray(self.ldv_dropouts, dtype=float).reshape(-1, 2))
+        object.__setattr__(self, "ldv_dropouts", drops)
         if self._grid is None:
             object.__setattr__(self, "_grid", self._integrate_position())
 
@@ -263,6 +497,8 @@ class Trajectory:
     def kinematics(self, t):
         """Speed, attitude, their rates, ENU velocity and acceleration at times ``t`` (s)."""
         t = np.asarray(t, dtype=float)
+        if self.body is not None:
+            return self._body_kinematics(t)
         s, sd = self.speed(t)
         psi, psid = self.heading(t)
         th, thd = self.pitch(t)
@@ -279,13 +515,53 @@ class Trajectory:
         omega = np.stack([cph * thd + sph * cth * psid,
                           phd - sth * psid,
                           sph * thd - cph * cth * psid], -1)
+        z = np.zeros_like(s)
         return Kinematics(t=t, speed=s, accel=sd, pitch=th, roll=ph, heading=np.mod(psi, _TWO_PI),
                           pitch_rate=thd, roll_rate=phd, heading_rate=psid, vel_n=vel_n,
-                          acc_n=acc_n, mat_nv=euler_to_mat_nb(th, ph, psi), omega_nv_v=omega)
+                          acc_n=acc_n, mat_nv=euler_to_mat_nb(th, ph, psi), omega_nv_v=omega,
+                          vel_v=np.stack([z, s, z], -1), slip=z, heave=z, heave_rate=z,
+                          road_pitch=th, road_roll=ph)
+
+    def _body_parts(self, t, *, full=True):
+        s, sd = self.speed(t)
+        psi, psid = self.heading(t)
+        th, thd = self.pitch(t)
+        ph, phd = self.roll(t)
+        sdd = self.speed.second(t)
+        psidd = self.heading.second(t)
+        b = self.body.evaluate(t, s, sd, sdd, psid, psidd)
+        ex, ey, ez = _mat_columns(th, ph, psi)  # road frame axes in n
+        vel_n = (b["slip"][..., None] * ex + s[..., None] * ey
+                 + b["heave_rate"][..., None] * ez)
+        if not full:
+            return vel_n
+        return s, sd, psi, psid, th, thd, ph, phd, b, ex, ey, ez, vel_n
+
+    def _body_kinematics(self, t):
+        """Kinematics with body motion (:class:`BodyMotion`: road frame r, body v)."""
+        s, sd, psi, psid, th, thd, ph, phd, b, ex, ey, ez, vel_n = self._body_parts(t)
+        w_r = _euler_rates_to_omega(th, ph, thd, phd, psid)  # omega_nr^r
+        v_r = np.stack([b["slip"], s, b["heave_rate"]], -1)
+        a_r = np.stack([b["slip_rate"], sd, b["heave_acc"]], -1) + np.cross(w_r, v_r)
+        acc_n = a_r[..., :1] * ex + a_r[..., 1:2] * ey + a_r[..., 2:] * ez
+        thb = th + b["dpitch"]
+        phb = ph + b["droll"]
+        mat_nv = euler_to_mat_nb(thb, phb, psi)
+        omega = _euler_rates_to_omega(thb, phb, thd + b["dpitch_rate"],
+                                      phd + b["droll_rate"], psid)
+        vel_v = np.einsum("...ji,...j->...i", mat_nv, vel_n)
+        return Kinematics(t=t, speed=s, accel=sd, pitch=thb, roll=phb,
+                          heading=np.mod(psi, _TWO_PI), pitch_rate=thd + b["dpitch_rate"],
+                          roll_rate=phd + b["droll_rate"], heading_rate=psid, vel_n=vel_n,
+                          acc_n=acc_n, mat_nv=mat_nv, omega_nv_v=omega, vel_v=vel_v,
+                          slip=b["slip"], heave=b["heave"], heave_rate=b["heave_rate"],
+                          road_pitch=th, road_roll=ph)
 
     def vel_n(self, t):
         """ENU velocity over the earth at ``t`` (s), m/s, shape (..., 3)."""
         t = np.asarray(t, dtype=float)
+        if self.body is not None:
+            return self._body_parts(t, full=False)
         s, _ = self.speed(t)
         psi, _ = self.heading(t)
         th, _ = self.pitch(t)
@@ -296,7 +572,7 @@ class Trajectory:
     def _integrate_position(self):
         n = max(1, int(math.ceil(self.duration_s / self.grid_dt - 1e-9)))
         tg = np.arange(n + 1) * self.grid_dt
-        x, w = _GL8
+        x, w = _GL8 if self.body is None else _GL4
         half = 0.5 * self.grid_dt
         tn = (tg[:-1, None] + half * (1.0 + x[None, :]))  # (n, 8) nodes
         v_nodes = self.vel_n(tn)
@@ -345,9 +621,17 @@ class Trajectory:
         """The same trajectory ending at ``duration_s`` (s)."""
         if not 0 < duration_s <= self.duration_s:
             raise ValueError(f"duration_s must be in (0, {self.duration_s}], got {duration_s!r}")
+        drops = tuple((a, b) for a, b in self.ldv_dropouts if a < duration_s)
         return Trajectory(self.speed, self.heading, self.pitch, self.roll, self.lat0, self.lon0,
                           self.h0, float(duration_s), min(self.static_s, float(duration_s)),
-                          self.name, self.grid_dt)
+                          self.name, self.grid_dt, self.body, drops)
+
+    def with_body(self, body):
+        """The same road and speed driven by a car whose body moves as ``body``
+        (:class:`BodyMotion`, or None for none); the position is integrated anew."""
+        return Trajectory(self.speed, self.heading, self.pitch, self.roll, self.lat0, self.lon0,
+                          self.h0, self.duration_s, self.static_s, self.name, None, body,
+                          self.ldv_dropouts)
 
 
 # ------------------------------------------------------------------------------------------
@@ -609,7 +893,94 @@ def _paper(seed, start):
     return b.build("paper", duration_s=end)
 
 
-SCENARIOS = {"paper": _paper, "city": _city, "loop": _loop, "short": _short, "test": _short}
+def _knot_steps(times, values):
+    """Value steps moving a channel from knot to knot: rows (t_i, t_{i+1} - t_i, dv)."""
+    times = np.asarray(times, float)
+    values = np.asarray(values, float)
+    return [(float(a), float(b - a), float(d)) for a, b, d in
+            zip(times[:-1], times[1:], np.diff(values), strict=True) if d != 0.0]
+
+
+def _paper_knots(seed, start, *, climb):
+    """The issue-9 drive of the paper's shape (``paper-climb``, ``paper-flat``).
+
+    300 s stand-still, then 4300 s of driving: speed on knots 120 s apart, uniform in
+    6-26.5 m/s (about 69 km); heading within +-25 deg of its (random) start on knots
+    300 s apart (few, gentle turns); pitch N(0.4, 1.2) deg (knot deviations of zero mean,
+    so the grade averages +0.4 deg: about 480 m of height gain) and roll N(-0.3, 0.6) deg
+    on knots 60 s apart; a stop in the last 100 s.  ``climb=False`` keeps everything but
+    the grade (flat road, pitch 0).  Three scheduled LDV dropouts of 2.5 s, 1 s and 4 s
+    at random times while moving.  Every channel moves knot to knot by the raised-cosine
+    step (C2), on whole seconds."""
+    rng = np.random.default_rng([seed, 3])
+    static, end = 300.0, 4600.0
+    last = end - 100.0  # last knot; then stop at end - 10 and stand
+    heading0 = float(rng.uniform(0.0, 360.0))
+    tv = np.arange(static, last + 1e-9, 120.0)
+    v = rng.uniform(6.0, 26.5, len(tv))
+    v[0] = 0.0
+    speed = _knot_steps(tv, v) + [(float(tv[-1]), end - 10.0 - float(tv[-1]), -float(v[-1]))]
+    th = np.arange(static, last + 1e-9, 300.0)
+    hv = rng.uniform(-25.0, 25.0, len(th))
+    hv[0] = 0.0
+    tp = np.arange(static, last + 1e-9, 60.0)
+    dev = rng.normal(0.0, 1.2, len(tp))
+    pv = np.clip(0.4 + dev - dev.mean(), -4.0, 4.0)
+    rv = np.clip(rng.normal(-0.3, 0.6, len(tp)), -2.5, 2.5)
+    starts = np.sort(rng.uniform(static + 300.0, last - 300.0, 3))
+    starts += np.array([0.0, 30.0, 60.0])  # keep them apart
+    drops = tuple(zip(starts.tolist(), (2.5, 1.0, 4.0), strict=True))
+    if not climb:
+        pv = np.zeros_like(pv)
+    lat, lon, h = start
+    return Trajectory(speed=Channel(0.0, speed),
+                      heading=Channel(math.radians(heading0),
+                                      _knot_steps(th, np.radians(heading0 + hv))),
+                      pitch=Channel(math.radians(pv[0]), _knot_steps(tp, np.radians(pv))),
+                      roll=Channel(math.radians(rv[0]), _knot_steps(tp, np.radians(rv))),
+                      lat0=math.radians(lat), lon0=math.radians(lon), h0=h, duration_s=end,
+                      static_s=static, name="paper-climb" if climb else "paper-flat",
+                      ldv_dropouts=drops)
+
+
+def _paper_climb(seed, start):
+    return _paper_knots(seed, start, climb=True)
+
+
+def _paper_flat(seed, start):
+    return _paper_knots(seed, start, climb=False)
+
+
+def _hilly(seed, start):
+    """The issue-9 hilly loop: 60 s stand-still, 890 s of driving at 10-14 m/s (knots 60 s
+    apart) once round a loop of about 10.5 km, the grade +0.4 deg on average with knot
+    deviations N(0, 1) deg 60 s apart (about 1.2 deg a minute; about 75 m of climb), roll
+    N(0, 0.4) deg; stop at 950 s, 960 s in all."""
+    rng = np.random.default_rng([seed, 4])
+    static, end = 60.0, 960.0
+    tv = np.arange(static, end - 60.0 + 1e-9, 60.0)   # 60 ... 900
+    v = rng.uniform(10.0, 14.0, len(tv))
+    v[0] = 0.0
+    speed = _knot_steps(tv, v) + [(float(tv[-1]), end - 10.0 - float(tv[-1]), -float(v[-1]))]
+    heading0 = float(rng.uniform(0.0, 360.0))
+    t_in, t_out, entry = static + 20.0, end - 40.0, 20.0
+    rate = _TWO_PI / (t_out - t_in) * float(rng.choice([-1.0, 1.0]))
+    tp = np.arange(static, end - 60.0 + 1e-9, 60.0)
+    dev = rng.normal(0.0, 1.0, len(tp))
+    pv = 0.4 + dev - dev.mean()
+    rv = rng.normal(0.0, 0.4, len(tp))
+    lat, lon, h = start
+    return Trajectory(speed=Channel(0.0, speed),
+                      heading=Channel(math.radians(heading0),
+                                      rate_steps=[(t_in, entry, rate), (t_out, entry, -rate)]),
+                      pitch=Channel(math.radians(pv[0]), _knot_steps(tp, np.radians(pv))),
+                      roll=Channel(math.radians(rv[0]), _knot_steps(tp, np.radians(rv))),
+                      lat0=math.radians(lat), lon0=math.radians(lon), h0=h, duration_s=end,
+                      static_s=static, name="hilly")
+
+
+SCENARIOS = {"paper": _paper, "city": _city, "loop": _loop, "short": _short, "test": _short,
+             "paper-climb": _paper_climb, "paper-flat": _paper_flat, "hilly": _hilly}
 
 
 def scenario(name, *, seed=1, start=DEFAULT_START, duration_s=None):
@@ -618,9 +989,10 @@ def scenario(name, *, seed=1, start=DEFAULT_START, duration_s=None):
     Parameters
     ----------
     name : str
-        ``"paper"``, ``"city"``, ``"loop"``, ``"short"`` (alias ``"test"``).
+        ``"paper"``, ``"city"``, ``"loop"``, ``"short"`` (alias ``"test"``),
+        ``"paper-climb"``, ``"paper-flat"``, ``"hilly"``.
     seed : int
-        Seed of the random choices (``paper`` and ``city``).
+        Seed of the random choices (all but ``loop`` and ``short``).
     start : (lat_deg, lon_deg, height_m)
         Start position (default near Changsha, 28.2 N 112.9 E, 50 m).
     duration_s : float, optional
