@@ -126,7 +126,7 @@ def main():
 
     from ldvsig.track import load_track
     from nav.drive import load_drive
-    from nav.raw_ldv import capture_folder
+    from nav.sim.raw import capture_folder
 
     work = Path(a.workdir)
     if work.exists():

@@ -156,10 +156,16 @@ def _register_simulate_drive(simulate):
         "IMU increments with datasheet errors, a 50 Hz LDV track with scale and mount errors, "
         "GNSS positions and /truth (true sensor errors in /truth attrs).")
     p.add_argument("--scenario", default="short",
-                   help="paper | city | loop | short (default short)")
+                   help="paper | paper-climb | paper-flat | hilly | city | loop | short "
+                   "(default short); paper-climb: the 4600 s, 69 km drive of issue 9 with "
+                   "+0.4 deg average grade and three LDV dropouts, paper-flat its flat twin, "
+                   "hilly the 960 s loop with 75 m of climb; shapes drawn from --seed")
     p.add_argument("-o", "--output", required=True, help="drive file to write (HDF5)")
-    p.add_argument("--imu", default="paper", help="IMU preset: ideal, paper, paper-constant, "
-                   "paper-residual, navigation, tactical, mems (default paper)")
+    p.add_argument("--imu", default="paper", help="IMU preset: datasheet presets whose "
+                   "turn-on biases are drawn from --seed (seed-spec: 0.008 deg/h, 0.4 mg; "
+                   "residual: 0.001 deg/h, 0.05 mg, 0.001 deg/sqrt(h); navigation-grade), or "
+                   "fixed presets (ideal, paper, paper-constant, paper-residual, navigation, "
+                   "tactical, mems) (default paper)")
     p.add_argument("--imu-set", action="append", default=[], metavar="FIELD=VALUE",
                    help="override an ImuSpec field, e.g. gyro_arw_dpsh=0.002 or "
                    "gyro_bias_dph=0.01,0,0 (repeatable)")
@@ -169,6 +175,39 @@ def _register_simulate_drive(simulate):
                    help="LDV white noise, 1-sigma fraction of speed (default 0.001)")
     p.add_argument("--ldv-noise-floor", type=float, default=0.002,
                    help="LDV noise floor, m/s (default 0.002)")
+    p.add_argument("--ldv-gm-noise", type=float, default=None, metavar="FRACTION",
+                   help="LDV coloured (Gauss-Markov) noise, 1-sigma fraction of the reading "
+                   "(default 0; 2e-4 with --vehicle real)")
+    p.add_argument("--ldv-gm-tau", type=float, default=None, metavar="S",
+                   help="correlation time of the coloured LDV noise, s (default 2)")
+    p.add_argument("--vehicle", choices=("ideal", "real"), default="ideal",
+                   help="ideal: the vehicle moves exactly along the LDV axis, no lever arm, "
+                   "no latency (the earlier simulator); real: a car moving along its own "
+                   "forward axis with slip in turns, suspension heave (1-2.5 Hz, 3 mm rms at "
+                   "20 m/s), pitch and roll vibration (0.1, 0.05 deg rms), the LDV head at "
+                   "a lever arm of (0, 1, -0.4) m with 5 ms true latency against 0 nominal "
+                   "and coloured noise (default ideal; the options below override)")
+    p.add_argument("--body-set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="override a body-motion field (nav.sim.trajectory.BodyMotion: "
+                   "sideslip_deg_per_g=0.5, slip_mps=0.002, heave_m=0.003, "
+                   "pitch_vib_deg=0.1, roll_vib_deg=0.05, ref_speed_mps=20), e.g. "
+                   "heave_m=0.005 (repeatable; adds body motion to --vehicle ideal too)")
+    p.add_argument("--lever-arm", type=float, nargs=3, default=None,
+                   metavar=("X", "Y", "Z"), help="true lever arm IMU -> LDV head, body "
+                   "right/forward/up, m (default 0 0 0; 0 1 -0.4 with --vehicle real)")
+    p.add_argument("--lever-arm-nominal", type=float, nargs=3, default=None,
+                   metavar=("X", "Y", "Z"), help="lever arm written to /ldv@lever_arm_m, m "
+                   "(default the true one)")
+    p.add_argument("--latency", type=float, default=None, metavar="S",
+                   help="true LDV latency: a frame tagged t measures the interval centred on "
+                   "t - S, s (default 0; 0.005 with --vehicle real)")
+    p.add_argument("--latency-nominal", type=float, default=None, metavar="S",
+                   help="nominal latency written to /ldv@latency_s, s (default 0)")
+    p.add_argument("--janus", action="store_true",
+                   help="add the aft-down beam of a Janus pair (/ldv_aft)")
+    p.add_argument("--ldv-dropout", action="append", default=None, metavar="START:LENGTH",
+                   help="scheduled LDV dropout, s (repeatable; default the scenario's: "
+                   "2.5, 1 and 4 s in paper-climb/paper-flat, none elsewhere)")
     p.add_argument("--ldv-scale-error", type=float, default=0.002,
                    help="true LDV scale error (default 0.002)")
     p.add_argument("--ldv-mount-yaw-deg", type=float, default=0.3,
@@ -179,24 +218,27 @@ def _register_simulate_drive(simulate):
                    help="nominal mount yaw written to /ldv, deg")
     p.add_argument("--ldv-nominal-pitch-deg", type=float, default=0.0,
                    help="nominal mount pitch written to /ldv, deg")
-    p.add_argument("--ldv-dropout-rate", type=float, default=0.002,
-                   help="LDV dropouts per second (default 0.002)")
+    p.add_argument("--ldv-dropout-rate", type=float, default=None,
+                   help="random LDV dropouts per second (default 0.002; 0 in scenarios with "
+                   "scheduled dropouts)")
     p.add_argument("--ldv-dropout-mean", type=float, default=2.0,
                    help="mean LDV dropout length, s")
     p.add_argument("--wavelength-nm", type=float, default=1550.0, help="laser wavelength, nm")
-    p.add_argument("--beam-angle-deg", type=float, default=80.0, help="beam angle theta, deg")
+    p.add_argument("--beam-angle-deg", "--beam-angle", type=float, default=80.0,
+                   dest="beam_angle_deg", help="beam angle theta, deg (default 80)")
     p.add_argument("--gnss-sigma", type=float, default=5.0,
                    help="GNSS 1-sigma per axis, m (default 5)")
     p.add_argument("--gnss-walk", type=float, default=0.0,
                    help="GNSS slow (Gauss-Markov, 300 s) error, 1-sigma m (default 0)")
     p.add_argument("--gnss-rate", type=float, default=1.0, help="GNSS rate, Hz")
     p.add_argument("--truth-rate", type=float, default=10.0, help="/truth rate, Hz")
-    p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
+    p.add_argument("--seed", type=int, default=1, help="random seed of the scenario's shape, "
+                   "the body motion and every sensor error (default 1)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="truncate the drive at S seconds")
     p.add_argument("--start", type=float, nargs=3, default=None,
                    metavar=("LAT_DEG", "LON_DEG", "H_M"), help="start position")
-    # E2E hook: raw ADC captures instead of the LDV track (nav.raw_ldv)
+    # E2E hook: raw ADC captures instead of the LDV track (nav.sim.raw)
     p.add_argument("--raw", nargs="?", const="auto", default=None, metavar="FS_HZ",
                    help="record the LDV as raw photodetector captures (int16, 30 s files in "
                    "DRIVE.ldv/, external links at /ldv/captures; -10 dB SNR, 0.5 %% speckle "
@@ -234,6 +276,58 @@ def _parse_imu_set(items):
     return out
 
 
+def _parse_dropout(item):
+    import math
+
+    a, sep, b = str(item).partition(":")
+    try:
+        start, length = float(a), float(b)
+    except ValueError:
+        start = length = float("nan")
+    if not sep or not (math.isfinite(start) and math.isfinite(length) and start >= 0
+                       and length > 0):
+        raise InputError("expected START:LENGTH in seconds (start >= 0, length > 0)",
+                         field="--ldv-dropout", value=item)
+    return start, length
+
+
+def _parse_body_set(items, seed):
+    """BodyMotion from --body-set FIELD=VALUE items (None without any)."""
+    import dataclasses
+
+    from .sim.trajectory import BodyMotion
+
+    if not items:
+        return None
+    fields = {f.name: f for f in dataclasses.fields(BodyMotion) if not f.name.startswith("_")
+              and f.name != "seed"}
+    kw = {}
+    for item in items:
+        key, sep, val = item.partition("=")
+        key = key.strip().replace("-", "_")
+        if not sep or key not in fields:
+            raise InputError(f"expected FIELD=VALUE with FIELD one of {sorted(fields)}",
+                             field="--body-set", value=item)
+        try:
+            nums = [float(x) for x in val.split(",")]
+        except ValueError:
+            raise InputError("not a number (or comma-separated numbers)", field="--body-set",
+                             value=item) from None
+        if isinstance(fields[key].default, tuple):
+            if len(nums) != 2:
+                raise InputError("expected two numbers LOW,HIGH", field="--body-set",
+                                 value=item)
+            kw[key] = tuple(nums)
+        elif key in ("tones", "slip_tones"):
+            kw[key] = int(nums[0])
+        else:
+            kw[key] = nums[0]
+    try:
+        return BodyMotion(seed=int(seed), **kw)
+    except ValueError as e:
+        raise InputError(str(e), field="--body-set", value=items) from None
+
+
 def _simulate_drive(args):
     import math
 
@@ -256,7 +350,14 @@ def _simulate_drive(args):
               ("--ldv-scale-error", args.ldv_scale_error, -0.5, 0.5),
               ("--ldv-mount-yaw-deg", args.ldv_mount_yaw_deg, -45.0, 45.0),
               ("--ldv-mount-pitch-deg", args.ldv_mount_pitch_deg, -45.0, 45.0),
-              ("--ldv-dropout-rate", args.ldv_dropout_rate, 0.0, 100.0),
+              ("--ldv-dropout-rate", 0.0 if args.ldv_dropout_rate is None
+               else args.ldv_dropout_rate, 0.0, 100.0),
+              ("--ldv-gm-noise", 0.0 if args.ldv_gm_noise is None else args.ldv_gm_noise,
+               0.0, 1.0),
+              ("--ldv-gm-tau", 1.0 if args.ldv_gm_tau is None else args.ldv_gm_tau, 1e-3, 1e6),
+              ("--latency", 0.0 if args.latency is None else args.latency, -1.0, 1.0),
+              ("--latency-nominal", 0.0 if args.latency_nominal is None
+               else args.latency_nominal, -1.0, 1.0),
               ("--ldv-dropout-mean", args.ldv_dropout_mean, 1e-6, 1e6),
               ("--wavelength-nm", args.wavelength_nm, 100.0, 20_000.0),
               ("--beam-angle-deg", args.beam_angle_deg, 0.0, 89.9),
@@ -268,13 +369,20 @@ def _simulate_drive(args):
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise InputError("must be positive", field="--duration", value=args.duration)
     overrides = _parse_imu_set(args.imu_set)
+    for name, arm in (("--lever-arm", args.lever_arm),
+                      ("--lever-arm-nominal", args.lever_arm_nominal)):
+        if arm is not None and not all(math.isfinite(x) and abs(x) <= 30.0 for x in arm):
+            raise InputError("each component must be finite and within 30 m", field=name,
+                             value=arm)
+    drops = None if args.ldv_dropout is None else [_parse_dropout(x) for x in args.ldv_dropout]
+    body = _parse_body_set(args.body_set, args.seed)
     from pathlib import Path
     if Path(args.output).is_dir():
         raise InputError("is a folder, expected a drive file name", path=args.output,
                          field="-o/--output")
     writer = write_simulated_drive
-    if args.raw is not None:  # E2E hook: raw ADC captures (nav.raw_ldv)
-        from .raw_ldv import raw_drive_writer
+    if args.raw is not None:  # E2E hook: raw ADC captures (nav.sim.raw)
+        from .sim.raw import raw_drive_writer
         writer = raw_drive_writer(args.raw)
     try:
         drive = writer(
@@ -287,6 +395,10 @@ def _simulate_drive(args):
             ldv_nominal_yaw_deg=args.ldv_nominal_yaw_deg,
             ldv_nominal_pitch_deg=args.ldv_nominal_pitch_deg,
             ldv_dropout_rate_hz=args.ldv_dropout_rate, ldv_dropout_mean_s=args.ldv_dropout_mean,
+            ldv_dropouts=drops, ldv_gm_noise=args.ldv_gm_noise, ldv_gm_tau_s=args.ldv_gm_tau,
+            vehicle=args.vehicle, body=body, lever_arm_m=args.lever_arm,
+            lever_arm_nominal_m=args.lever_arm_nominal, latency_s=args.latency,
+            latency_nominal_s=args.latency_nominal, janus=args.janus,
             wavelength_m=args.wavelength_nm * 1e-9, beam_angle_deg=args.beam_angle_deg,
             gnss_sigma_m=args.gnss_sigma, gnss_rate_hz=args.gnss_rate,
             gnss_walk_sigma_m=args.gnss_walk, start=tuple(args.start) if args.start else None)
@@ -302,7 +414,9 @@ def _simulate_drive(args):
           f"{n} IMU samples at {args.imu_rate:g} Hz ({args.imu}), "
           + (f"{len(drive.ldv_track)} LDV frames" if drive.ldv_track is not None else
              f"{len(drive.ldv_captures)} raw LDV captures")  # E2E hook (--raw)
-          + f", {len(drive.gnss_t)} GNSS fixes; stand-still {drive.init['static_s']:g} s")
+          + (" (+ aft beam, Janus pair)" if drive.ldv_aft_track is not None else "")
+          + f", {len(drive.gnss_t)} GNSS fixes; stand-still {drive.init['static_s']:g} s; "
+          f"vehicle {drive.attrs.get('vehicle', 'ideal')}")
 
 
 # --- ldv calibrate road ----------------------------------------------------------------------

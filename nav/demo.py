@@ -2,7 +2,7 @@
 
 Steps (each timed; progress on stderr):
 
-1. **Simulate** a drive with raw photodetector captures (:func:`nav.raw_ldv.
+1. **Simulate** a drive with raw photodetector captures (:func:`nav.sim.raw.
    simulate_raw_drive`): the ``short`` scenario (60 s stand-still, 135 s of
    driving with turns, grades and stops, top speed 15 m/s), the seed's sensors
    (``paper`` IMU preset), GNSS at 5 m, the LDV at 1550 nm.  To keep the
@@ -261,9 +261,10 @@ def run_demo(out_dir, *, settings=None, quick=False, seed=1, keep_raw=False, pro
     from . import report as nav_report
     from .drive import load_drive, write_drive
     from .navigate import NavOptions, navigate, tuning_from_imu_spec
-    from .raw_ldv import simulate_raw_drive, track_from_captures, with_track
+    from .raw_ldv import track_from_captures, with_track
     from .result import save_nav
     from .sim.imu import imu_preset
+    from .sim.raw import simulate_raw_drive
 
     s = settings or (QUICK if quick else DEMO)
     out_dir = Path(out_dir)

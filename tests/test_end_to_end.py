@@ -24,17 +24,15 @@ from ldvsig.track import load_track
 from nav.demo import quick_trajectory
 from nav.drive import load_drive
 from nav.navigate import NavOptions, navigate
-from nav.raw_ldv import (
+from nav.raw_ldv import process_config_for, track_from_captures, with_track
+from nav.sim.drive import ldv_speed_profile
+from nav.sim.raw import (
     alias_speed_mps,
     auto_sample_rate,
     capture_folder,
     dropout_intervals,
-    process_config_for,
     simulate_raw_drive,
-    track_from_captures,
-    with_track,
 )
-from nav.sim.drive import ldv_speed_profile
 
 FS = 5e5
 THETA = 89.0
@@ -272,7 +270,7 @@ def test_raw_synthesis_failure_leaves_nothing(tmp_path):
 
 
 def test_parallel_capture_writing_is_identical(tmp_path):
-    from nav.raw_ldv import LdvSpeed, _Shifted, write_raw_captures
+    from nav.sim.raw import LdvSpeed, _Shifted, write_raw_captures
 
     kw = dict(duration_s=2.0, sample_rate_hz=FS, wavelength_m=1.55e-6, beam_angle_deg=THETA,
               capture_s=1.0, dropouts=[(0.5, 0.7), (0.9, 1.2)], seed=3)

@@ -40,13 +40,23 @@ force f), sample k over the interval dt:
   started from its stationary distribution.
 * ``q``: angle / velocity random walk, deg/sqrt(h) and m/s/sqrt(h) (white rate
   or force noise of that spectral density; the increment noise is q sqrt(dt)).
-* ``scale``: scale-factor errors, ppm per axis (fixed values).
+* ``scale``: scale-factor errors, ppm per axis (fixed values), plus, if
+  ``*_scale_sigma_ppm`` > 0, a seeded N(0, sigma^2) draw per axis.
 * ``M``: axis misalignment, six off-diagonal small angles (rad), seeded
   N(0, sigma^2) draws with sigma = ``*_misalign_arcsec``.
 
-Random numbers come from ``numpy.random.default_rng(seed)``; the constant
-parts of the presets are fixed (no draw) so that filter acceptance figures do
-not depend on a seed.  See :data:`PRESETS` for each preset's exact values.
+Datasheet presets and fixed presets
+-----------------------------------
+A datasheet states a class (1-sigma values), never the values one unit has: the
+*datasheet presets* (``seed-spec``, ``residual``, ``navigation-grade``) give every
+constant error as a 1-sigma and draw the realised turn-on biases and scale factors
+from the seed, so a filter tuned from the datasheet (``ldv navigate --imu-spec``)
+never meets its own numbers.  The older *fixed presets* (``paper``,
+``paper-constant``, ``paper-residual``, ``navigation``, ``tactical``, ``mems``) keep
+fixed constant biases so that the figures measured on them do not depend on a seed;
+their datasheet equals their realisation, so they cannot show whether a filter's
+tuning holds.  Random numbers come from ``numpy.random.default_rng(seed)``.  See
+:data:`PRESETS` for each preset's values.
 """
 
 from __future__ import annotations
@@ -60,8 +70,9 @@ from scipy.signal import lfilter
 from .. import earth
 from ..rotations import euler_to_mat_nb
 
-__all__ = ["ImuSpec", "ImuErrors", "PRESETS", "imu_preset", "body_rates", "exact_increments",
-           "apply_imu_errors", "mount_matrix", "DPH", "MG", "DPSH", "MPSPSH", "ARCSEC", "G0"]
+__all__ = ["ImuSpec", "ImuErrors", "PRESETS", "DATASHEET_PRESETS", "imu_preset", "body_rates",
+           "exact_increments", "apply_imu_errors", "mount_matrix", "DPH", "MG", "DPSH",
+           "MPSPSH", "ARCSEC", "G0"]
 
 #: Unit conversions to SI: deg/h -> rad/s, mg -> m/s^2, deg/sqrt(h) -> rad/sqrt(s),
 #: m/s/sqrt(h) -> m/s/sqrt(s), arcsec -> rad.  Standard gravity G0 = 9.80665 m/s^2.
@@ -220,6 +231,8 @@ class ImuSpec:
         Angle random walk, deg/sqrt(h).
     gyro_scale_ppm : tuple of 3 float
         Gyro scale-factor errors, ppm.
+    gyro_scale_sigma_ppm : float
+        1-sigma of a seeded random scale-factor error added per axis, ppm.
     gyro_misalign_arcsec : float
         1-sigma of the gyro axis misalignment angles, arcsec.
     accel_bias_mg, accel_bias_sigma_mg, accel_instability_mg, accel_corr_s :
@@ -227,6 +240,7 @@ class ImuSpec:
     accel_vrw_mpspsh : float
         Velocity random walk, m/s/sqrt(h).
     accel_scale_ppm : tuple of 3 float
+    accel_scale_sigma_ppm : float
     accel_misalign_arcsec : float
     """
 
@@ -237,6 +251,7 @@ class ImuSpec:
     gyro_corr_s: float = 3600.0
     gyro_arw_dpsh: float = 0.0
     gyro_scale_ppm: tuple = (0.0, 0.0, 0.0)
+    gyro_scale_sigma_ppm: float = 0.0
     gyro_misalign_arcsec: float = 0.0
     accel_bias_mg: tuple = (0.0, 0.0, 0.0)
     accel_bias_sigma_mg: float = 0.0
@@ -244,6 +259,7 @@ class ImuSpec:
     accel_corr_s: float = 3600.0
     accel_vrw_mpspsh: float = 0.0
     accel_scale_ppm: tuple = (0.0, 0.0, 0.0)
+    accel_scale_sigma_ppm: float = 0.0
     accel_misalign_arcsec: float = 0.0
 
     def __post_init__(self):
@@ -278,7 +294,8 @@ class ImuSpec:
         return out
 
 
-#: Presets.  Constant biases are FIXED values (no random draw) with the signs given:
+#: Presets (module docstring: datasheet presets and fixed presets).  In the fixed presets
+#: the constant biases are FIXED values (no random draw) with the signs given:
 #:
 #: ``ideal``          no errors at all.
 #: ``paper-constant`` the seed's spec (Ying et al. 2017, sec. 3: gyro bias stability
@@ -297,6 +314,21 @@ class ImuSpec:
 #:                    instability 0.5 deg/h and 0.05 mg over 300 s, 100/300 ppm, 20 arcsec.
 #: ``mems``           an automotive MEMS IMU: 10 deg/h, 0.3 deg/sqrt(h), 5 mg, 0.1 m/s/sqrt(h),
 #:                    instability 5 deg/h and 0.1 mg over 100 s, 1000/1000 ppm, 200 arcsec.
+#:
+#: Datasheet presets (1-sigma values; every realised constant error drawn from the seed):
+#:
+#: ``seed-spec``      the seed's IMU as a datasheet (Ying et al. 2017, sec. 3: gyro bias
+#:                    stability 0.008 deg/h, random walk 0.001 deg/sqrt(h), quartz
+#:                    accelerometers' bias within 0.5 mg, read as 1-sigma 0.4 mg): turn-on
+#:                    biases 1-sigma 0.008 deg/h and 0.4 mg, Gauss-Markov instability 0.002
+#:                    deg/h and 0.01 mg (1 h), ARW 0.001 deg/sqrt(h), VRW 0.002 m/s/sqrt(h),
+#:                    scale factors 1-sigma 5 ppm (gyro) and 20 ppm (accel), misalignment
+#:                    2 arcsec.
+#: ``residual``       the residual class of issue 9: turn-on biases 1-sigma 0.001 deg/h and
+#:                    0.05 mg, ARW 0.001 deg/sqrt(h), nothing else.
+#: ``navigation-grade`` a generic navigation-grade datasheet: 0.005 deg/h and 0.025 mg
+#:                    (1-sigma turn-on), 0.003 deg/sqrt(h), 0.003 m/s/sqrt(h), instability
+#:                    0.002 deg/h and 0.005 mg (1 h), 10/30 ppm, 5 arcsec.
 PRESETS = {
     "ideal": ImuSpec(name="ideal"),
     "paper-constant": ImuSpec(name="paper-constant", gyro_bias_dph=(0.008, -0.008, 0.008),
@@ -323,7 +355,24 @@ PRESETS = {
                     gyro_misalign_arcsec=200.0, accel_bias_mg=(5.0, -5.0, 5.0),
                     accel_instability_mg=0.1, accel_corr_s=100.0, accel_vrw_mpspsh=0.1,
                     accel_scale_ppm=(1000.0, -1000.0, 1000.0), accel_misalign_arcsec=200.0),
+    "seed-spec": ImuSpec(name="seed-spec", gyro_bias_sigma_dph=0.008,
+                         gyro_instability_dph=0.002, gyro_corr_s=3600.0, gyro_arw_dpsh=0.001,
+                         gyro_scale_sigma_ppm=5.0, gyro_misalign_arcsec=2.0,
+                         accel_bias_sigma_mg=0.4, accel_instability_mg=0.01,
+                         accel_corr_s=3600.0, accel_vrw_mpspsh=0.002,
+                         accel_scale_sigma_ppm=20.0, accel_misalign_arcsec=2.0),
+    "residual": ImuSpec(name="residual", gyro_bias_sigma_dph=0.001, gyro_arw_dpsh=0.001,
+                        accel_bias_sigma_mg=0.05),
+    "navigation-grade": ImuSpec(name="navigation-grade", gyro_bias_sigma_dph=0.005,
+                                gyro_instability_dph=0.002, gyro_arw_dpsh=0.003,
+                                gyro_scale_sigma_ppm=10.0, gyro_misalign_arcsec=5.0,
+                                accel_bias_sigma_mg=0.025, accel_instability_mg=0.005,
+                                accel_vrw_mpspsh=0.003, accel_scale_sigma_ppm=30.0,
+                                accel_misalign_arcsec=5.0),
 }
+
+#: Presets whose constant errors are drawn from the seed (datasheet 1-sigma values).
+DATASHEET_PRESETS = ("seed-spec", "residual", "navigation-grade")
 
 
 def imu_preset(name, **overrides):
@@ -427,6 +476,10 @@ def apply_imu_errors(dtheta, dvel, rate_hz, spec, *, seed=0):
     ma = _misalign(r_mis, spec.accel_misalign_arcsec * ARCSEC)
     sg = np.asarray(spec.gyro_scale_ppm) * 1e-6
     sa = np.asarray(spec.accel_scale_ppm) * 1e-6
+    if spec.gyro_scale_sigma_ppm > 0:
+        sg = sg + spec.gyro_scale_sigma_ppm * 1e-6 * r_const.standard_normal(3)
+    if spec.accel_scale_sigma_ppm > 0:
+        sa = sa + spec.accel_scale_sigma_ppm * 1e-6 * r_const.standard_normal(3)
     gm_g = _gauss_markov(r_gm, n, dt, spec.gyro_instability_dph * DPH, spec.gyro_corr_s)
     gm_a = _gauss_markov(r_gm, n, dt, spec.accel_instability_mg * MG, spec.accel_corr_s)
     kg = np.eye(3) + np.diag(sg) + mg

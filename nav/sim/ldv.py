@@ -168,15 +168,20 @@ def beam_reading(v_l_b, u, w, beam_angle_deg, *, beam="forward", scale_error=0.0
 class BeamReading:
     """The noise-free reading of one beam as a picklable callable of time (raw synthesis).
 
-    ``BeamReading(traj, head, mat_bv=None, beam="forward")(t)``: the point reading at times
-    t (s), m/s, without latency (a raw capture records the surface as it moves).
+    ``BeamReading(traj, head, mat_bv=None, beam="forward", delay_s=0)(t)``: the point
+    reading at times ``t - delay_s`` (s), m/s (a raw capture sample stamped t that sees the
+    surface at t - tau has ``delay_s = tau``).
     """
 
-    def __init__(self, traj, head, *, mat_bv=None, beam="forward"):
+    def __init__(self, traj, head, *, mat_bv=None, beam="forward", delay_s=0.0):
         self.traj, self.head, self.beam = traj, head, beam
         self.mat_bv = None if mat_bv is None else np.asarray(mat_bv, dtype=float)
+        self.delay_s = float(delay_s)
 
     def __call__(self, t):
+        t = np.asarray(t, dtype=float)
+        if self.delay_s:
+            t = np.clip(t - self.delay_s, 0.0, self.traj.duration_s)
         v_l, _ = head_velocity(self.traj, t, lever_arm_m=self.head.lever_arm_m,
                                mat_bv=self.mat_bv)
         u, w = self.head.axes
