@@ -1,6 +1,11 @@
 """Time to simulate the paper drive (4600 s) against real time, stage by stage.
 
-Run:  python benchmarks/simulate_drive_speed.py [--rate 200] [--also-1000]
+Run:  python benchmarks/simulate_drive_speed.py [--rate 200] [--also-1000] [--issue9]
+
+``--issue9`` also times the issue-9 Monte-Carlo drives side by side: ``paper-climb``
+with the ``residual`` datasheet IMU on the ideal vehicle, the real vehicle (slip,
+heave, vibration, lever arm, latency) and the real vehicle with a Janus pair, each
+against real time and against the ideal vehicle, with the load average beside it.
 
 Prints, for the 4600 s ``paper`` scenario with the ``paper`` IMU preset: the wall
 time of each stage (trajectory + exact position, exact IMU increments, IMU
@@ -73,11 +78,41 @@ def run(rate):
           f"   -> vectorised increments {naive / dt_inc:.0f}x faster")
 
 
+def run_issue9(rate, seed=1):
+    import os
+
+    real = 4600.0
+    rows = []
+    for label, kw in (("ideal vehicle", dict(vehicle="ideal")),
+                      ("real vehicle", dict(vehicle="real")),
+                      ("real vehicle + Janus pair", dict(vehicle="real", janus=True))):
+        load = os.getloadavg()[0]
+        c0 = time.process_time()
+        dt, _ = _t(simulate_drive, "paper-climb", imu="residual", imu_rate_hz=rate, seed=seed,
+                   **kw)
+        rows.append((label, dt, time.process_time() - c0, load))
+    print(f"\npaper-climb, {real:.0f} s at {rate:g} Hz IMU, residual IMU "
+          f"(simulate_drive, seed {seed}; 1-min load average before each run)")
+    print("(CPU s: this process's CPU time, close to the wall time of an idle machine)")
+    print(f"{'drive':32s} {'wall s':>8s} {'CPU s':>7s} {'x real time':>12s} {'/ ideal':>8s} "
+          f"{'load':>6s}")
+    for label, dt, cpu, load in rows:
+        print(f"{label:32s} {dt:8.2f} {cpu:7.2f} {real / dt:12.0f} {dt / rows[0][1]:8.2f} "
+              f"{load:6.2f}")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rate", type=float, default=200.0)
     ap.add_argument("--also-1000", action="store_true", help="also time a 1000 Hz IMU")
+    ap.add_argument("--issue9", action="store_true",
+                    help="also time the issue-9 drives (ideal, real, real + Janus)")
+    ap.add_argument("--only-issue9", action="store_true", help="time only the issue-9 drives")
     a = ap.parse_args()
+    if a.issue9 or a.only_issue9:
+        run_issue9(a.rate)
+    if a.only_issue9:
+        return
     run(a.rate)
     if a.also_1000:
         run(1000.0)

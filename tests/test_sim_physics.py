@@ -38,6 +38,14 @@ def test_kernel_matches_numpy_twin():
     t = rng.uniform(0, 5000, (300, 3))
     for a, b in zip(tone_sums(w, c, d, t), tone_sums_reference(w, c, d, t), strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-9)
+    # the body-motion kinematics kernel against its NumPy twin
+    tr = scenario("short").with_body(BodyMotion(seed=2, heave_m=0.005))
+    t = rng.uniform(0, 180, (200, 3))
+    k, r = tr._body_kinematics(t), tr._body_kinematics_reference(t)
+    for name in ("vel_n", "acc_n", "mat_nv", "omega_nv_v", "vel_v", "slip", "heave",
+                 "heave_rate", "pitch", "roll", "pitch_rate", "roll_rate"):
+        np.testing.assert_allclose(getattr(k, name), getattr(r, name), rtol=1e-12,
+                                   atol=1e-13, err_msg=name)
 
 
 def test_channel_second_derivative():

@@ -134,8 +134,11 @@ def exact_increments(traj, rate_hz, *, mat_bv=None, duration_s=None, nodes=None,
     duration_s : float, optional
         End time (default the trajectory's duration), s.
     nodes : int, optional
-        Gauss-Legendre nodes per interval (default 4; 3 for a trajectory with body motion,
-        whose 2.5 Hz vibration they integrate over 5 ms to 1e-15 relative).
+        Gauss-Legendre nodes per interval (default 4; 2 for a trajectory with body motion,
+        for speed: against 5 nodes, on 900 s of ``paper-climb`` with a real car's body
+        motion at 200 Hz, the increments differ by at most 1.3e-12 rad and 4.7e-11 m/s per
+        sample and 1.9e-11 rad and 6.3e-10 m/s summed over the drive; 3 nodes are exact
+        to rounding).
     chunk : int
         Intervals computed at once (bounds memory).
     progress : bool
@@ -155,7 +158,7 @@ def exact_increments(traj, rate_hz, *, mat_bv=None, duration_s=None, nodes=None,
     end = traj.duration_s if duration_s is None else float(duration_s)
     n = int(math.floor(end * rate_hz + 1e-9))
     if nodes is None:
-        nodes = 4 if getattr(traj, "body", None) is None else 3
+        nodes = 4 if getattr(traj, "body", None) is None else 2
     x, w = np.polynomial.legendre.leggauss(int(nodes))
     t_end = np.arange(1, n + 1) / rate_hz
     dtheta = np.empty((n, 3))

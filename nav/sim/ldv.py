@@ -14,8 +14,9 @@ and is computed from the trajectory's truth only, never from navigation code:
   ``(1 + k)(u . v_L + tan(theta) w . v_L)``.
 * Frames: frame i is tagged ``t_i = (i + 1/2) / rate`` and, with the TRUE latency
   tau, reads the mean of the reading over ``[t_i - tau - dt/2, t_i - tau + dt/2]``
-  (4-node Gauss-Legendre over the 20 ms frame: exact for the trajectory's C2
-  pieces and, to 1e-12 relative, for 2.5 Hz heave), not a point sample.
+  (4-node Gauss-Legendre over the 20 ms frame, 3 nodes with body motion: exact for
+  the trajectory's C2 pieces and, to 1e-12 m/s, for 2.5 Hz heave), not a point
+  sample.
 * Noise per beam: white, 1-sigma ``sqrt((noise v)^2 + floor^2)``, plus coloured noise,
   a first-order Gauss-Markov fraction of the speed (``gm_noise``, correlation time
   ``gm_tau_s``; speckle and surface texture change slowly along the road).
@@ -190,7 +191,7 @@ class BeamReading:
 
 
 def frame_readings(traj, head, *, rate_hz=50.0, duration_s=None, mat_bv=None,
-                   beams=("forward",), nodes=4, chunk=50_000):
+                   beams=("forward",), nodes=None, chunk=50_000):
     """Noise-free frame means of the readings (module docstring: frames and latency).
 
     Returns
@@ -206,6 +207,8 @@ def frame_readings(traj, head, *, rate_hz=50.0, duration_s=None, mat_bv=None,
     m = int(math.floor(end * rate_hz + 1e-9))
     dt = 1.0 / rate_hz
     t0 = np.arange(m) * dt
+    if nodes is None:
+        nodes = 4 if getattr(traj, "body", None) is None else 3
     x, wq = np.polynomial.legendre.leggauss(int(nodes))
     wq = 0.5 * wq
     u, w = head.axes
@@ -270,7 +273,7 @@ def simulate_ldv_tracks(traj, head, rngs, *, mat_bv=None, janus=False, rate_hz=5
                         noise=0.001, noise_floor_mps=0.0, gm_noise=0.0, gm_tau_s=1.0,
                         min_speed_mps=0.3, dropouts=(), dropout_rate_hz=0.0,
                         dropout_mean_s=1.0, wavelength_m=1.55e-6, beam_angle_deg=None,
-                        duration_s=None, nodes=4):
+                        duration_s=None, nodes=None):
     """The LDV track(s) of a trajectory (module docstring for the model).
 
     Parameters
@@ -304,8 +307,9 @@ def simulate_ldv_tracks(traj, head, rngs, *, mat_bv=None, janus=False, rate_hz=5
         Nominal beam angle written to the track (default the head's true one), deg.
     duration_s : float, optional
         End time (default the trajectory's), s.
-    nodes : int
-        Gauss-Legendre nodes per frame.
+    nodes : int, optional
+        Gauss-Legendre nodes per frame (default 4; 3 with body motion: over a 20 ms frame
+        exact to 1e-12 m/s for 2.5 Hz heave).
 
     Returns
     -------

@@ -75,7 +75,7 @@ import numpy as np
 
 from .. import earth
 from ..rotations import euler_to_mat_nb
-from ._kernels import tone_sums
+from ._kernels import body_points, tone_sums
 
 __all__ = ["Channel", "Trajectory", "ScenarioBuilder", "scenario", "SCENARIOS",
            "shape_s", "shape_ds", "shape_i", "DEFAULT_START"]
@@ -538,7 +538,26 @@ class Trajectory:
         return s, sd, psi, psid, th, thd, ph, phd, b, ex, ey, ez, vel_n
 
     def _body_kinematics(self, t):
-        """Kinematics with body motion (:class:`BodyMotion`: road frame r, body v)."""
+        """Kinematics with body motion (:class:`BodyMotion`: road frame r, body v), by the
+        compiled kernel :func:`nav.sim._kernels.body_points`."""
+        s, sd = self.speed(t)
+        psi, psid = self.heading(t)
+        th, thd = self.pitch(t)
+        ph, phd = self.roll(t)
+        sdd = self.speed.second(t)
+        psidd = self.heading.second(t)
+        b = self.body
+        k = body_points(t, (s, sd, sdd, psi, psid, psidd, th, thd, ph, phd), b._tones,
+                        math.radians(b.sideslip_deg_per_g) / 9.80665, b.ref_speed_mps)
+        return Kinematics(t=t, speed=s, accel=sd, pitch=k["pitch"], roll=k["roll"],
+                          heading=np.mod(psi, _TWO_PI), pitch_rate=k["pitch_rate"],
+                          roll_rate=k["roll_rate"], heading_rate=psid, vel_n=k["vel_n"],
+                          acc_n=k["acc_n"], mat_nv=k["mat_nv"], omega_nv_v=k["omega"],
+                          vel_v=k["vel_v"], slip=k["slip"], heave=k["heave"],
+                          heave_rate=k["heave_rate"], road_pitch=th, road_roll=ph)
+
+    def _body_kinematics_reference(self, t):
+        """Plain-NumPy twin of :meth:`_body_kinematics` (tests compare them)."""
         s, sd, psi, psid, th, thd, ph, phd, b, ex, ey, ez, vel_n = self._body_parts(t)
         w_r = _euler_rates_to_omega(th, ph, thd, phd, psid)  # omega_nr^r
         v_r = np.stack([b["slip"], s, b["heave_rate"]], -1)
@@ -561,7 +580,7 @@ class Trajectory:
         """ENU velocity over the earth at ``t`` (s), m/s, shape (..., 3)."""
         t = np.asarray(t, dtype=float)
         if self.body is not None:
-            return self._body_parts(t, full=False)
+            return self._body_kinematics(t).vel_n
         s, _ = self.speed(t)
         psi, _ = self.heading(t)
         th, _ = self.pitch(t)
