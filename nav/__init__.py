@@ -14,6 +14,11 @@ files) and height in m.  IMU samples are increments over the interval ending
 at ``t``: ``dtheta`` (rad) and ``dvel`` (m/s) in b.  Stacks are (n, 3) and
 (n, 3, 3).  SI units inside.
 
-The LDV mount: the vehicle moves along the LDV's forward axis, which in body
-coordinates is u = [sin(yaw) cos(pitch), cos(yaw) cos(pitch), sin(pitch)].
+The LDV (spec: "LDV frame", "LDV beam and reading"): its forward and up axes in
+body coordinates are u = [sin(yaw) cos(pitch), cos(yaw) cos(pitch), sin(pitch)] and
+w = [-sin(yaw) sin(pitch), -cos(yaw) sin(pitch), cos(pitch)]; the head at the lever
+arm r moves at v_L = v_b + omega_eb^b x r and a beam at theta reads
+(1 + k)(u . v_L -+ tan(theta) w . v_L) (forward / aft beam), a frame tagged t
+measuring the interval centred on t - latency.  The drive simulator that makes data
+with this physics lives apart, in :mod:`nav.sim`.
 """
