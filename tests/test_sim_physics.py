@@ -313,3 +313,49 @@ def test_ldv_axes_are_the_spec_frame():
     m = mount_matrix(math.radians(0.4), math.radians(-0.3))
     np.testing.assert_allclose(u, m[:, 1], atol=1e-15)
     np.testing.assert_allclose(w, m[:, 2], atol=1e-15)
+
+
+def test_raw_synthesis_hook_follows_the_beam_model(real_short, tmp_path):
+    """The callable that raw-capture synthesis feeds to the capture simulator is the beam
+    model's point reading delayed by the true latency (picklable for worker processes), and
+    a Janus pair cannot be synthesised raw."""
+    import pickle
+
+    from ldvsig.errors import InputError
+    from nav.sim.drive import ldv_reading_of
+    from nav.sim.raw import simulate_raw_drive
+
+    d = real_short
+    fn, truth = ldv_reading_of(d)
+    fn = pickle.loads(pickle.dumps(fn))
+    fn.delay_s = d.truth_attrs["ldv_latency_true_s"]
+    tags = d.truth["ldv_t"]
+    sel = np.flatnonzero(tags > 62.0)[::50]
+    x, w = np.polynomial.legendre.leggauss(4)
+    mean = fn(tags[sel, None] + 0.01 * x[None, :]) @ (0.5 * w)
+    np.testing.assert_allclose(mean, d.truth["ldv_clean_mps"][sel], atol=1e-9)
+    assert truth["scale_error"] == d.truth_attrs["ldv_scale_error"]
+    with pytest.raises(InputError, match="Janus"):
+        simulate_raw_drive(tmp_path / "r.h5", scenario="short", janus=True, sample_rate_hz=5e5,
+                           beam_angle_deg=89.0, duration_s=62.0)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_spec_special_case_of_a_car_moving_along_its_own_axis():
+    """Spec: a vehicle moving along its own forward axis with the LDV at mount yaw y and
+    pitch p reads (1 + k) s cos(y) cos(theta - p) / cos(theta)."""
+    still = BodyMotion(sideslip_deg_per_g=0, slip_mps=0, heave_m=0, pitch_vib_deg=0,
+                       roll_vib_deg=0)
+    d = simulate_drive("short", imu="ideal", vehicle="real", body=still, seed=1,
+                       duration_s=120.0, lever_arm_m=(0, 0, 0), latency_s=0.0,
+                       ldv_mount_yaw_deg=0.5, ldv_mount_pitch_deg=0.3, beam_angle_deg=60.0,
+                       ldv_scale_error=0.001, **QUIET)
+    tr = d.ldv_track
+    x, w = np.polynomial.legendre.leggauss(8)
+    s = trajectory_of(d).speed(tr.t[:, None] + 0.01 * x[None, :])[0] @ (0.5 * w)
+    y, p, th = math.radians(0.5), math.radians(0.3), math.radians(60.0)
+    want = 1.001 * s * math.cos(y) * math.cos(th - p) / math.cos(th)
+    np.testing.assert_allclose(tr.velocity_mps[tr.valid], want[tr.valid], rtol=1e-12)
+    # about (1 + k)(1 + tan(theta) p): 0.3 deg at 60 deg is a 0.9 % apparent scale change
+    assert np.nanmedian(tr.velocity_mps / s) == pytest.approx(1.001 * (1 + math.tan(th) * p),
+                                                               rel=1e-4)
