@@ -181,9 +181,11 @@ def _register_simulate_drive(simulate):
                    "(default 0; 2e-4 with --vehicle real)")
     p.add_argument("--ldv-gm-tau", type=float, default=None, metavar="S",
                    help="correlation time of the coloured LDV noise, s (default 2)")
-    p.add_argument("--vehicle", choices=("ideal", "real"), default="ideal",
+    p.add_argument("--vehicle", choices=("ideal", "rigid", "real"), default="ideal",
                    help="ideal: the vehicle moves exactly along the LDV axis, no lever arm, "
-                   "no latency (the earlier simulator); real: a car moving along its own "
+                   "no latency (the earlier simulator); rigid: a car moving exactly along its "
+                   "own forward axis, the LDV at the IMU, no latency; real: a car moving along "
+                   "its own "
                    "forward axis with slip in turns, suspension heave (1-2.5 Hz, 3 mm rms at "
                    "20 m/s), pitch and roll vibration (0.1, 0.05 deg rms), the LDV head at "
                    "a lever arm of (0, 1, -0.4) m with 5 ms true latency against 0 nominal "

@@ -344,10 +344,7 @@ def test_raw_synthesis_hook_follows_the_beam_model(real_short, tmp_path):
 def test_spec_special_case_of_a_car_moving_along_its_own_axis():
     """Spec: a vehicle moving along its own forward axis with the LDV at mount yaw y and
     pitch p reads (1 + k) s cos(y) cos(theta - p) / cos(theta)."""
-    still = BodyMotion(sideslip_deg_per_g=0, slip_mps=0, heave_m=0, pitch_vib_deg=0,
-                       roll_vib_deg=0)
-    d = simulate_drive("short", imu="ideal", vehicle="real", body=still, seed=1,
-                       duration_s=120.0, lever_arm_m=(0, 0, 0), latency_s=0.0,
+    d = simulate_drive("short", imu="ideal", vehicle="rigid", seed=1, duration_s=120.0,
                        ldv_mount_yaw_deg=0.5, ldv_mount_pitch_deg=0.3, beam_angle_deg=60.0,
                        ldv_scale_error=0.001, **QUIET)
     tr = d.ldv_track
@@ -359,3 +356,12 @@ def test_spec_special_case_of_a_car_moving_along_its_own_axis():
     # about (1 + k)(1 + tan(theta) p): 0.3 deg at 60 deg is a 0.9 % apparent scale change
     assert np.nanmedian(tr.velocity_mps / s) == pytest.approx(1.001 * (1 + math.tan(th) * p),
                                                                rel=1e-4)
+    # the same with a real car whose body motion is switched off
+    still = BodyMotion(sideslip_deg_per_g=0, slip_mps=0, heave_m=0, pitch_vib_deg=0,
+                       roll_vib_deg=0)
+    r = simulate_drive("short", imu="ideal", vehicle="real", body=still, seed=1,
+                       duration_s=120.0, lever_arm_m=(0, 0, 0), latency_s=0.0,
+                       ldv_mount_yaw_deg=0.5, ldv_mount_pitch_deg=0.3, beam_angle_deg=60.0,
+                       ldv_scale_error=0.001, **QUIET)
+    np.testing.assert_allclose(r.ldv_track.velocity_mps, tr.velocity_mps, rtol=1e-13)
+    np.testing.assert_array_equal(r.dtheta, d.dtheta)

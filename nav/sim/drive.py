@@ -9,6 +9,10 @@ Two vehicles (``vehicle=``):
   ``u = [sin(yaw) cos(pitch), cos(yaw) cos(pitch), sin(pitch)]``
   (C_v^b = :func:`nav.sim.imu.mount_matrix`); no lever arm, no latency.  The LDV
   then reads ``(1 + scale_error) s`` (the spec's first special case).
+* ``"rigid"``: a car without body motion: the IMU is aligned with the car's body,
+  which moves exactly along its own forward axis (the spec's second special case:
+  a mount pitch p reads as a scale change of about tan(theta) p); the LDV head at the
+  IMU, no latency, white noise only.  The clean reference of a real car.
 * ``"real"``: a car.  The IMU is aligned with the car's body (C_v^b = I), which moves
   along its own forward axis plus lateral slip in turns, suspension heave, pitch and
   roll vibration (:class:`nav.sim.trajectory.BodyMotion`); the LDV head sits at a
@@ -170,7 +174,7 @@ def simulate_gnss(traj, rng, *, rate_hz=1.0, sigma_m=5.0, walk_sigma_m=0.0, walk
     return t, lla, np.full(k, float(np.hypot(sigma_m, walk_sigma_m)))
 
 
-VEHICLES = ("ideal", "real")
+VEHICLES = ("ideal", "rigid", "real")
 
 #: Defaults of the "real" vehicle (SI units; body motion: :class:`BodyMotion`'s defaults).
 REAL_VEHICLE = dict(lever_arm_m=(0.0, 1.0, -0.4), latency_s=0.005, latency_nominal_s=0.0,
@@ -184,7 +188,7 @@ def _vehicle_setup(vehicle, seed, body):
         name = vehicle
     else:
         raise ValueError(f"vehicle must be one of {VEHICLES}, got {vehicle!r}")
-    if name == "ideal":
+    if name != "real":
         return name, body
     return name, BodyMotion(seed=int(seed)) if body is None else body
 
@@ -226,7 +230,7 @@ def simulate_drive(scenario="short", *, imu="paper", imu_overrides=None, imu_rat
         Truncate the drive at this time, s.
     truth_rate_hz : float
         Rate of the /truth datasets, Hz (default 10).
-    vehicle : {"ideal", "real"}
+    vehicle : {"ideal", "rigid", "real"}
         The vehicle (module docstring); "real" sets the defaults of :data:`REAL_VEHICLE`.
     body : nav.sim.trajectory.BodyMotion, optional
         Body motion of the real vehicle (default ``BodyMotion(seed=seed)``).
@@ -282,10 +286,10 @@ def simulate_drive(scenario="short", *, imu="paper", imu_overrides=None, imu_rat
         traj = make_scenario(scenario, seed=seed, start=start or DEFAULT_START,
                              duration_s=duration_s)
     vname, body = _vehicle_setup(vehicle, seed, body)
-    real = vname == "real"
-    if real or body is not None:
+    real = vname in ("real", "rigid")   # the car's own geometry: IMU aligned with the body
+    if vname == "real" or body is not None:
         traj = traj.with_body(body)
-    dflt = REAL_VEHICLE if real else dict(lever_arm_m=(0.0, 0.0, 0.0), latency_s=0.0,
+    dflt = REAL_VEHICLE if vname == "real" else dict(lever_arm_m=(0.0, 0.0, 0.0), latency_s=0.0,
                                           latency_nominal_s=0.0, ldv_gm_noise=0.0,
                                           ldv_gm_tau_s=2.0)
     lever = np.asarray(dflt["lever_arm_m"] if lever_arm_m is None else lever_arm_m,
@@ -449,7 +453,7 @@ def _truth_head(drive):
                    lever_arm_m=tuple(np.asarray(ta.get("ldv_lever_arm_true_m", np.zeros(3)),
                                                 float)),
                    latency_s=float(ta.get("ldv_latency_true_s", 0.0)))
-    real = drive.attrs.get("vehicle", "ideal") == "real"
+    real = drive.attrs.get("vehicle", "ideal") in ("real", "rigid")
     return head, (np.eye(3) if real else mount_matrix(yaw, pitch))
 
 
