@@ -65,6 +65,7 @@ and the body motion's tones use ``seed`` too.
 :func:`simulate_drive` is the one Python entry point (e.g. per Monte-Carlo seed)::
 
     simulate_drive("paper-climb", imu="residual", vehicle="real", janus=True, seed=k)
+    simulate_drive("paper-climb", imu="seed-spec", seed=k, **MONTE_CARLO["b"])
 """
 
 from __future__ import annotations
@@ -84,7 +85,7 @@ from .trajectory import scenario as make_scenario
 
 __all__ = ["simulate_drive", "write_simulated_drive", "ldv_speed_profile", "simulate_ldv_track",
            "simulate_gnss", "trajectory_of", "ldv_reading_of", "DEFAULTS", "VEHICLES",
-           "REAL_VEHICLE"]
+           "REAL_VEHICLE", "MONTE_CARLO", "ISSUE9_LDV"]
 
 #: Defaults of :func:`simulate_drive` for the LDV and GNSS.
 DEFAULTS = dict(ldv_rate_hz=50.0, ldv_noise=0.001, ldv_noise_floor_mps=0.002,
@@ -179,6 +180,18 @@ VEHICLES = ("ideal", "rigid", "real")
 #: Defaults of the "real" vehicle (SI units; body motion: :class:`BodyMotion`'s defaults).
 REAL_VEHICLE = dict(lever_arm_m=(0.0, 1.0, -0.4), latency_s=0.005, latency_nominal_s=0.0,
                     ldv_gm_noise=2e-4, ldv_gm_tau_s=2.0)
+
+
+#: The issue-9 Monte-Carlo rows as :func:`simulate_drive` keywords: the LDV errors of the
+#: issue (true scale error 1000 ppm, mount yaw 0.05 deg, mount pitch 0.1 deg, 0.1 % white
+#: noise) on (a) the clean car, (b) the real car (slip, heave, vibration, lever arm, 5 ms
+#: true latency against 0 nominal, coloured noise) and (c) the real car with a Janus pair.
+#: Use as ``simulate_drive("paper-climb", imu="residual", seed=k, **MONTE_CARLO["b"])``.
+ISSUE9_LDV = dict(ldv_scale_error=1e-3, ldv_mount_yaw_deg=0.05, ldv_mount_pitch_deg=0.1,
+                  ldv_noise=1e-3)
+MONTE_CARLO = {"a": dict(vehicle="rigid", **ISSUE9_LDV),
+               "b": dict(vehicle="real", **ISSUE9_LDV),
+               "c": dict(vehicle="real", janus=True, **ISSUE9_LDV)}
 
 
 def _vehicle_setup(vehicle, seed, body):
