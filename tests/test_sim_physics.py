@@ -74,6 +74,12 @@ def test_body_kinematics_consistent():
     # the velocity in the body frame, and the slip and heave it carries
     np.testing.assert_allclose(k.vel_v, np.einsum("kji,kj->ki", k.mat_nv, k.vel_n), atol=1e-12)
     assert np.abs(k.heave).max() > 2e-3 and np.abs(k.slip).max() > 3e-3
+    # the tones follow the seed, also through dataclasses.replace
+    import dataclasses
+
+    b2 = dataclasses.replace(tr.body, seed=3)
+    np.testing.assert_array_equal(b2._tones["w"], BodyMotion(seed=3, heave_m=0.005)._tones["w"])
+    assert not np.array_equal(b2._tones["w"], tr.body._tones["w"])
     # position derivative is the velocity (ENU metres; between the 0.05 s grid points the
     # cubic Hermite interpolation of the 2.5 Hz heave is good to 10 um and 0.5 mm/s)
     lp, lm = tr.lla_deg(t + 1e-3), tr.lla_deg(t - 1e-3)

@@ -343,7 +343,7 @@ class BodyMotion:
     tones: int = 4
     slip_tones: int = 2
     seed: int = 0
-    _tones: dict = dataclasses.field(default=None, repr=False, compare=False)
+    _tones: dict = dataclasses.field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self):
         for name in ("sideslip_deg_per_g", "slip_mps", "heave_m", "pitch_vib_deg",
@@ -361,8 +361,7 @@ class BodyMotion:
                                  f"{getattr(self, name)!r}")
         if self.tones < 1 or self.slip_tones < 1:
             raise ValueError("BodyMotion.tones and slip_tones must be >= 1")
-        if self._tones is None:
-            object.__setattr__(self, "_tones", self._draw())
+        object.__setattr__(self, "_tones", self._draw())
 
     def _draw(self):
         rng = np.random.default_rng([int(self.seed), 0xB0D1])
