@@ -371,3 +371,20 @@ def test_spec_special_case_of_a_car_moving_along_its_own_axis():
                        ldv_scale_error=0.001, **QUIET)
     np.testing.assert_allclose(r.ldv_track.velocity_mps, tr.velocity_mps, rtol=1e-13)
     np.testing.assert_array_equal(r.dtheta, d.dtheta)
+
+
+def test_coloured_ldv_noise_is_gauss_markov():
+    from nav.sim.ldv import _gauss_markov_1d
+
+    e = _gauss_markov_1d(np.random.default_rng(4), 200_000, 0.02, 1e-3, 2.0)
+    assert np.std(e) == pytest.approx(1e-3, rel=0.05)
+    lag = 100  # 2 s = one correlation time
+    assert np.corrcoef(e[:-lag], e[lag:])[0, 1] == pytest.approx(math.exp(-1.0), abs=0.05)
+    # in a track: relative to the clean reading, with no white part
+    d = simulate_drive("short", imu="ideal", duration_s=150.0, seed=2, ldv_noise=0.0,
+                       ldv_noise_floor_mps=0.0, ldv_gm_noise=1e-3, ldv_gm_tau_s=0.5,
+                       ldv_dropout_rate_hz=0.0)
+    ok = d.ldv_track.valid
+    rel = (d.ldv_track.velocity_mps - d.truth["ldv_clean_mps"])[ok] / d.truth["ldv_clean_mps"][ok]
+    assert np.std(rel) == pytest.approx(1e-3, rel=0.25)
+    assert np.corrcoef(rel[:-1], rel[1:])[0, 1] > 0.9  # coloured: 20 ms << 0.5 s
