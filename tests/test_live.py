@@ -268,3 +268,41 @@ def test_live_navigator_matches_the_batch_forward_filter(tmp_path):
     assert e_live[-1] < 1.3 * e_batch[-1] + 0.05
     # pure INS from the same alignment drifts far more over the same 40 s
     assert e_batch.max() < 1.0
+
+
+def test_growing_swmr_capture_is_read_while_it_grows(tmp_path):
+    """A capture written by another writer in SWMR mode is read as it grows, to its end."""
+    from ldvsig.stream import SwmrCaptureWriter
+
+    path = tmp_path / "grow.h5"
+    data = (np.arange(50000) % 3000 - 1500).astype(np.int16)
+    meta = {"dtype": "int16", "sample_rate_hz": FS, "start_time_s": 1.5, **GEOM}
+    w = SwmrCaptureWriter(path, meta)
+    rd = open_source(str(path), stall_s=5.0)
+
+    def write():
+        for a in range(0, len(data), 10000):
+            w.write(data[a:a + 10000])
+            time.sleep(0.1)
+        w.close()
+
+    th = threading.Thread(target=write)
+    th.start()
+    got, metas, end = [], [], None
+    t_end = time.monotonic() + 30
+    while end is None and time.monotonic() < t_end:
+        try:
+            ev = rd.events.get(timeout=0.5)
+        except Exception:  # noqa: BLE001 - queue.Empty
+            continue
+        if ev[0] == "data":
+            got.append((ev[1], ev[2]))
+        elif ev[0] == "meta":
+            metas.append(ev[1])
+        elif ev[0] == "end":
+            end = ev[1]
+    th.join()
+    assert end == "end of capture" and len(got) >= 3      # read in pieces, as it grew
+    assert metas[0]["start_time_s"] == 1.5 and metas[0]["sample_rate_hz"] == FS
+    np.testing.assert_array_equal(np.concatenate([g[1] for g in got]), data)
+    assert [g[0] for g in got] == list(np.cumsum([0] + [len(g[1]) for g in got])[:-1])
