@@ -454,6 +454,7 @@ class FrequencyTracker:
                     self._confirmed = m_need <= 1
                     self._tent_hits = 0
                     self._tent_frames = 0
+                    self._tent = []
             else:
                 f_p, s_p, extra = pred
                 s_c = c[1] if np.isfinite(c[1]) else 0.0
