@@ -18,10 +18,12 @@ edges (captures, tracks) follow ``shared/spec/formats.md``.
 Modules
 -------
 capture     read/write/stream captures (HDF5, SigMF, .npy + JSON sidecar)
-simulate    faithful speckle capture simulator (truth beside the capture)
+simulate    faithful speckle capture simulator (truth beside the capture), front-end spurs
+scatterers  an independent speckle model: point scatterers crossing a Gaussian spot
+spurs       stationary narrow lines (spurs): found, masked out of the Doppler search
 spectrum    Welch-averaged windowed real FFTs (pyfftw plans), noise floor
 estimators  line estimators: spectral moments, Whittle ML, tone interpolators
-tracking    sequential frequency tracking and validity decision
+tracking    sequential frequency tracking, M-of-N confirmation, validity reason codes
 pipeline    capture -> frames -> track, streaming, in parallel
 track       the velocity track dataclass and its file
 ldv_params  the LDV's parameters and the calibration JSON
