@@ -34,7 +34,7 @@ from .errors import InputError
 # scipy.fft (~0.15 s to import) and pyfftw are imported where first used: the
 # pyfftw plans in Welch._machine, scipy.fft in the fallback and bandpass_fd.
 __all__ = ["Welch", "noise_floor", "band_mask", "bandpass_fd", "median_bias", "get_window",
-           "HAVE_PYFFTW", "import_pyfftw", "expected_psd"]
+           "HAVE_PYFFTW", "import_pyfftw", "expected_psd", "trimmed_floor_blocks"]
 
 HAVE_PYFFTW = importlib.util.find_spec("pyfftw") is not None
 
@@ -632,3 +632,56 @@ def noise_floor(psd, *, band=None, method="median", n_averages=None, freqs_hz=No
         return _trimmed_floor(sel, n_averages=n_averages, clip=clip)
     raise InputError("method must be 'median', 'trimmed' or 'mean'", field="method",
                      value=method)
+
+
+def trimmed_floor_blocks(psd, blocks, *, n_averages=None):
+    """The ``"trimmed"`` noise floor (:func:`noise_floor`) of many bin blocks at once.
+
+    Same estimator as ``noise_floor(psd[:, idx], method="trimmed")`` for every
+    block's bin indices ``idx`` (gamma-median start, then twice the clipped mean
+    over the truncated-gamma mean ratio), for all blocks and frames in a few array
+    operations instead of a dozen per block: the blocks are gathered into one
+    array padded with +inf and sorted, so a block's median is read at its own
+    middle positions and the padding never passes the clip.  Equal to the
+    per-block estimator to rounding (its sums run over the padded length).
+
+    Parameters
+    ----------
+    psd : ndarray, shape (nframes, nbins)
+        Averaged periodograms, V^2/Hz (float32 or float64; computed in this
+        precision, as the per-block estimator would).
+    blocks : sequence of int arrays
+        Bin indices of each block (at least one each).
+    n_averages : float, optional
+        Equivalent number of averages K.
+
+    Returns
+    -------
+    ndarray, shape (nframes, nblocks)
+        Floor level of each block per frame, V^2/Hz.
+    """
+    p = np.asarray(psd)
+    nfr, nb = p.shape
+    counts = np.array([len(b) for b in blocks], dtype=np.int64)
+    if counts.size == 0 or counts.min() < 1:
+        raise InputError("every block needs at least one bin", field="blocks",
+                         value=counts.tolist())
+    idx = np.full((counts.size, int(counts.max())), nb, dtype=np.int64)  # nb: the inf pad
+    for i, b in enumerate(blocks):
+        idx[i, :counts[i]] = b
+    padded = np.concatenate([p, np.full((nfr, 1), np.inf, dtype=p.dtype)], axis=1)
+    g = np.sort(padded[:, idx], axis=-1)                   # (nframes, nblocks, width)
+    k = 1e6 if n_averages is None or not np.isfinite(n_averages) else float(n_averages)
+    clip = scipy.special.gammaincinv(k, 0.999) / k
+    frac = scipy.special.gammainc(k + 1, clip * k) / scipy.special.gammainc(k, clip * k)
+    rows = np.arange(counts.size)
+    # np.median's middle: the mean of the two middle values (one, for an odd count)
+    med = (g[:, rows, (counts - 1) // 2] + g[:, rows, counts // 2]) / 2
+    med = med / median_bias(n_averages)
+    est = med
+    for _ in range(2):  # re-clip about the improved level
+        keep = g <= clip * est[..., None]
+        cnt = keep.sum(axis=-1)
+        mean_kept = np.where(keep, g, 0.0).sum(axis=-1) / np.maximum(cnt, 1)
+        est = np.where(cnt > 0, mean_kept / frac, med)
+    return est

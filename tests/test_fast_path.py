@@ -61,3 +61,46 @@ def test_fast_pipeline_equals_plain_reference(capture, monkeypatch, estimator):
                                rtol=1e-4)
     assert math.isclose(float(np.nanmean(fast.snr_db)), float(np.nanmean(plain.snr_db)),
                         rel_tol=1e-5)
+
+
+def _floor_profile_loop(psd, f, *, keep, n_averages, rel=0.1, min_bins=12):
+    """Plain reference: the trimmed floor block by block, np.interp frame by frame."""
+    nb = len(f)
+    edges = [0]
+    while edges[-1] < nb:
+        a = edges[-1]
+        b = max(int(np.searchsorted(f, max(f[a], f[1] - f[0]) * (1.0 + rel))), a + min_bins)
+        edges.append(nb if nb - b < min_bins else min(b, nb))
+    centres, levels = [], []
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        m = keep[a:b]
+        if m.sum() >= 4:
+            levels.append(spectrum.noise_floor(psd[:, a:b][:, m], band=slice(None),
+                                               method="trimmed", n_averages=n_averages))
+            centres.append(float(np.mean(f[a:b][m])))
+    ll = np.log(np.asarray(levels).T)
+    lc, lf = np.log(centres), np.log(f)
+    out = np.empty(psd.shape)
+    for k in range(psd.shape[0]):
+        v = np.interp(lf, lc, ll[k])
+        lo, hi = lf < lc[0], lf > lc[-1]
+        v[lo] = ll[k, 0] + (ll[k, 1] - ll[k, 0]) / (lc[1] - lc[0]) * (lf[lo] - lc[0])
+        v[hi] = ll[k, -1] + (ll[k, -1] - ll[k, -2]) / (lc[-1] - lc[-2]) * (lf[hi] - lc[-1])
+        out[k] = np.exp(v)
+    return out
+
+
+def test_vectorised_floor_profile_equals_the_block_loop():
+    from ldvsig.pipeline import floor_profile
+
+    rng = np.random.default_rng(1)
+    f = (23 + np.arange(1900)) * 4882.8125
+    psd = (rng.gamma(40, 1 / 40, (25, f.size)) * (1 + 3e5 / f)).astype(np.float32)
+    psd[3, 800:820] *= 30  # a line
+    psd[5] = np.nan        # a bad frame stays NaN
+    for keep in (np.ones(f.size, bool), (f < 2e6) | (f > 2.3e6)):  # (a shift's hole)
+        fast = floor_profile(psd, f, keep=keep, n_averages=40.0)
+        ref = _floor_profile_loop(psd, f, keep=keep, n_averages=40.0)
+        np.testing.assert_array_equal(np.isnan(fast), np.isnan(ref))
+        ok = ~np.isnan(ref)
+        np.testing.assert_allclose(fast[ok], ref[ok], rtol=2e-6)
