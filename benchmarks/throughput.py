@@ -1,7 +1,7 @@
 """Throughput of ``ldv process``: Ms/s, x real time, CPU, peak memory, against bare FFT passes.
 
 Run: ``python benchmarks/throughput.py [--duration 10] [--long 60] [--duration-100 4]
-[--workers 2] [--repeat 2] [--profile]``
+[--workers 2] [--repeat 2] [--profile] [--estimator NAME]``
 
 Simulates (once, cached in /tmp/ldv-bench/) realistic int16 captures:
 
@@ -61,7 +61,7 @@ def _capture(duration, fs):
     return path
 
 
-def _run_ldv(capture, out, workers):
+def _run_ldv(capture, out, workers, estimator=None):
     """Run ``ldv process``; (wall s, CPU s, peak RSS MiB) of the child.
 
     Launched through ``/usr/bin/time``: Linux keeps a process's peak RSS across
@@ -69,7 +69,7 @@ def _run_ldv(capture, out, workers):
     least the benchmark's own size.
     """
     cmd = [sys.executable, "-m", "nav.cli", "process", str(capture), "-o", str(out),
-           "--workers", str(workers)]
+           "--workers", str(workers)] + ([] if estimator is None else ["--estimator", estimator])
     timer = Path("/usr/bin/time")
     if timer.exists():
         cmd = [str(timer), "-f", "@@ %M %U %S"] + cmd
@@ -148,7 +148,7 @@ def _accuracy(capture, track_path):
     return 100 * float(np.sqrt(np.mean(rel ** 2))), 100 * float(tr.valid[clear].mean())
 
 
-def _profile(capture):
+def _profile(capture, estimator=None):
     """CPU time of one-thread ``process_capture`` by stage.
 
     The stage functions are wrapped (module attributes replaced for the run) to
@@ -163,6 +163,8 @@ def _profile(capture):
     from ldvsig import _kernels
 
     cfg = pl.ProcessConfig(workers=1)
+    if estimator is not None:
+        cfg = cfg.replace(estimator=estimator)
     pl.process_capture(capture, cfg)  # warm: plans, numba caches, page cache
     spent = {}
     saved = []
@@ -221,9 +223,10 @@ def _profile(capture):
 
 def _section(label, big, small, fs, duration, args):
     out = BENCH / "track.h5"
-    w_small, c_small, rss_small = min(_run_ldv(small, BENCH / "track_small.h5", args.workers)
-                                      for _ in range(args.repeat))
-    w_big, c_big, rss_big = min(_run_ldv(big, out, args.workers) for _ in range(args.repeat))
+    w_small, c_small, rss_small = min(_run_ldv(small, BENCH / "track_small.h5", args.workers,
+                                               args.estimator) for _ in range(args.repeat))
+    w_big, c_big, rss_big = min(_run_ldv(big, out, args.workers, args.estimator)
+                                for _ in range(args.repeat))
     from ldvsig.spectrum import get_window
     from ldvsig.track import load_track
 
@@ -284,6 +287,8 @@ def main():
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--repeat", type=int, default=2, help="runs of each timing (best kept)")
     ap.add_argument("--profile", action="store_true")
+    ap.add_argument("--estimator", default=None, help="ldv process --estimator (default: its "
+                    "default)")
     args = ap.parse_args()
     print(f"load average before: {os.getloadavg()} (2 cores)")
     small = _capture(0.2, 20e6)
@@ -299,9 +304,9 @@ def main():
                         _section("100 MS/s", big100, small100, 100e6, args.duration_100,
                                  args)))
     if args.profile:
-        _profile(_capture(args.duration, 20e6))
+        _profile(_capture(args.duration, 20e6), args.estimator)
         if args.duration_100 > 0:
-            _profile(_capture(args.duration_100, 100e6))
+            _profile(_capture(args.duration_100, 100e6), args.estimator)
     print(f"\nload average after: {os.getloadavg()}")
     print("targets: >= 10x real time at 20 MS/s, >= 2x at 100 MS/s, memory flat:")
     for label, (rt, rss) in results:
