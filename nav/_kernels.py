@@ -241,3 +241,36 @@ def strapdown_kernel(state, dtheta, dvel, dt, vmode, k1, k2, coning, sculling, d
     out[15] = pvy
     out[16] = pvz
     return out, hist, sums
+
+
+@numba.njit(cache=True)
+def attitude_chain_kernel(dtheta, coning):
+    """Body attitude in its own start frame frozen in inertial space (private).
+
+    ``q[k]`` is the quaternion of C_b(t_k)^{b(t_0)} after the first k angle increments
+    (q[0] = identity), each step the rotation vector ``dtheta_k`` plus the two-sample
+    coning term ``dtheta_{k-1} x dtheta_k / 12`` when ``coning``.  Plain-NumPy twin:
+    :func:`nav.inertial_align.attitude_chain_reference`.
+    """
+    n = dtheta.shape[0]
+    q = np.empty((n + 1, 4))
+    w, x, y, z = 1.0, 0.0, 0.0, 0.0
+    q[0, 0], q[0, 1], q[0, 2], q[0, 3] = w, x, y, z
+    px, py, pz = 0.0, 0.0, 0.0
+    for k in range(n):
+        ax, ay, az = dtheta[k, 0], dtheta[k, 1], dtheta[k, 2]
+        rx, ry, rz = ax, ay, az
+        if coning and k > 0:
+            rx += (py * az - pz * ay) / 12.0
+            ry += (pz * ax - px * az) / 12.0
+            rz += (px * ay - py * ax) / 12.0
+        c, sx, sy, sz = _rv_quat(rx, ry, rz, 1.0)
+        w, x, y, z = (w * c - x * sx - y * sy - z * sz,
+                      w * sx + x * c + y * sz - z * sy,
+                      w * sy - x * sz + y * c + z * sx,
+                      w * sz + x * sy - y * sx + z * c)
+        nq = math.sqrt(w * w + x * x + y * y + z * z)
+        w, x, y, z = w / nq, x / nq, y / nq, z / nq
+        q[k + 1, 0], q[k + 1, 1], q[k + 1, 2], q[k + 1, 3] = w, x, y, z
+        px, py, pz = ax, ay, az
+    return q

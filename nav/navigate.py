@@ -128,6 +128,7 @@ from ldvsig.progress import progress_bar
 from . import aiding
 from . import rotations as rot
 from .align import coarse_align, predicted_alignment_errors
+from .inertial_align import reset_filter, static_alignment
 from .earth import OMEGA_IE, gravity, radii
 from .error_model import layout_for
 from .filter import ErrorStateFilter, FilterTuning, GateCounter, chi2_threshold, correct_nominal
@@ -194,6 +195,10 @@ class NavOptions:
     heading_sigma_deg : float or None
         Initial heading 1-sigma of the fine alignment (None: the coarse alignment's own
         figure, at least 0.5 deg; the level starts at the coarse figure, at least 1e-4 rad).
+    static_alignment : {"inertial", "zupt"}
+        "inertial": the stand-still attitude and sensor biases come from the inertial-frame
+        (anti-sway) alignment of :mod:`nav.inertial_align`, which replaces the filter's at
+        the end of the stand-still; "zupt": the filter's own ZUPT fine alignment.
     """
 
     mode: str = "ins+ldv"
@@ -217,6 +222,7 @@ class NavOptions:
     smooth: bool = False
     tuning: FilterTuning = FilterTuning()
     heading_sigma_deg: float | None = None
+    static_alignment: str = "inertial"
 
     def __post_init__(self):
         if self.mode not in ("ins", "ins+ldv"):
@@ -1024,8 +1030,13 @@ def navigate(drive, *, options=None, calibration=None, extra_updates=(), ldv_sta
     n_aux = len(aiding.horizontal_rows(layout)) if (o.ldv_update == "displacement"
                                                     and o.mode == "ins+ldv") else 0
     align = {}
+    static_epochs = int(np.sum(bounds[1:] <= static_end + 1e-9))
+    fine = None
     if not in_motion:
         ca = _coarse(drive, t0 + static_s, tn, lat0, h0)
+        if o.static_alignment == "inertial" and static_epochs > 0:
+            fine = static_alignment(drive, bounds[static_epochs], tn, lat0, h0)
+            ca = dataclasses.replace(ca, mat_nb=fine.mat_nb_start)
         hsig = max(ca.phi_sigma[2], 0.5 * _DEG) if o.heading_sigma_deg is None \
             else o.heading_sigma_deg * _DEG
         sig0 = dict(base_sig, phi_E=max(ca.phi_sigma[0], 1e-4), phi_N=max(ca.phi_sigma[1], 1e-4),
@@ -1042,7 +1053,6 @@ def navigate(drive, *, options=None, calibration=None, extra_updates=(), ldv_sta
         run, e_start, align = _in_motion_start(drive, o, frames, ldv0, layout, base_sig,
                                                bounds, still, n_sub, strap_vertical, n_aux,
                                                lat0, lon0, h0, progress)
-    static_epochs = int(np.sum(bounds[1:] <= static_end + 1e-9))
     bar = progress_bar(range(e_start, n_ep), total=n_ep - e_start, desc="navigate",
                        unit="epoch", enabled=progress)
     hooks = [(getattr(hook, "name", "extra"), hook) for hook in extra_updates]
@@ -1053,6 +1063,8 @@ def navigate(drive, *, options=None, calibration=None, extra_updates=(), ldv_sta
             if meas is not None:
                 run.extra_update(name, *meas)
         if e + 1 == static_epochs and not in_motion:
+            if fine is not None:
+                align.update(reset_filter(run.f, fine))
             align.update(_alignment_report(run, lat0, h0, tn))
     arr = run.arrays()
     if not align.get("alignment_euler_deg") and not in_motion:
@@ -1291,7 +1303,7 @@ def navigate_file(drive_path, output, *, options=None, calibration_path=None, pr
     from .result import write_nav
 
     o = options or NavOptions()
-    parts = ("imu", "ldv", "init")
+    parts = ("imu", "ldv", "init") if o.mode != "ins" else ("imu", "init")
     drive = load_drive(drive_path, parts=parts)
     cal = load_calibration(calibration_path) if calibration_path else None
     run = navigate(drive, options=o, calibration=cal, progress=progress)
