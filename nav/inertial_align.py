@@ -349,8 +349,8 @@ def _coarse_result(c0, c_b_end, lat, t_start, t_end, res, n_nodes):
 
 
 def fine_align_inertial(dtheta, dvel, *, t, lat, h=0.0, gyro_bias_sigma_radps,
-                        accel_bias_sigma_mps2, node_s=1.0, sway_sigma_mps=None,
-                        iterations=2, check=True, path=None):
+                        accel_bias_sigma_mps2, arw_radps_rthz=0.0, vrw_mps2_rthz=0.0,
+                        node_s=1.0, sway_sigma_mps=None, iterations=2, check=True, path=None):
     """Inertial-frame fine alignment with sensor biases; sway as measurement noise.
 
     Parameters
@@ -359,6 +359,9 @@ def fine_align_inertial(dtheta, dvel, *, t, lat, h=0.0, gyro_bias_sigma_radps,
         As :func:`coarse_align_inertial`.
     gyro_bias_sigma_radps, accel_bias_sigma_mps2 : float or array_like (3,)
         Prior 1-sigma of the constant biases (datasheet), rad/s and m/s^2, body axes.
+    arw_radps_rthz, vrw_mps2_rthz : float
+        Angle and velocity random walk of the sensors (datasheet), rad/sqrt(s) and
+        m/s/sqrt(s): their integrated effect is part of the measurement noise.
     sway_sigma_mps : float, optional
         1-sigma of the base's linear velocity (the measurement noise); None: from the
         residual scatter, inflated for its correlation (module docstring).
@@ -384,6 +387,7 @@ def fine_align_inertial(dtheta, dvel, *, t, lat, h=0.0, gyro_bias_sigma_radps,
     c_hat = _wahba(v_i, r["v"])
     coarse = _coarse_result(c_hat, r["c"][-1], lat, t_start, float(t[-1]),
                             v_i - r["v"] @ c_hat.T, len(nodes))
+    arw, vrw = float(arw_radps_rthz), float(vrw_mps2_rthz)
     eps = np.zeros(3)
     nab = np.zeros(3)
     p0_inv = np.diag(np.concatenate([np.full(3, 1e-12), 1.0 / sg**2, 1.0 / sa**2]))
@@ -408,7 +412,7 @@ def fine_align_inertial(dtheta, dvel, *, t, lat, h=0.0, gyro_bias_sigma_radps,
             models = [noise]
         best = None
         for mdl in models:
-            sol = _gls(tau, z, hm, p0_inv, prior_mean, mdl)
+            sol = _gls(tau, z, hm, p0_inv, prior_mean, mdl, g=g, arw=arw, vrw=vrw)
             if best is None or sol[2] < best[2]:
                 best = sol + (mdl,)
         x, cov, _, noise = best
@@ -451,18 +455,22 @@ def _noise_grid(tau):
     """Candidate sway models ``(white sigma, Gauss-Markov sigma, correlation time)``."""
     span = float(tau[-1])
     out = []
-    for w in (0.5e-3, 1e-3, 2e-3, 5e-3):
+    for w in (0.5e-3, 2e-3, 5e-3):
         out.append((w, 0.0, 1.0))
-        for s in (2e-3, 5e-3, 2e-2, 0.1):
+        for s in (2e-3, 5e-3, 2e-2):
             for tc in (30.0, 300.0, 3000.0):
                 if tc <= 10.0 * span:
                     out.append((w, s, tc))
     return out
 
 
-def _gls(tau, z, hm, p0_inv, prior_mean, model):
+def _gls(tau, z, hm, p0_inv, prior_mean, model, g=9.8, arw=0.0, vrw=0.0):
     """Generalised least squares with sway noise ``model`` (white sigma, first-order
-    Gauss-Markov sigma and correlation time; the same, independent, on each i0 axis).
+    Gauss-Markov sigma and correlation time; the same, independent, on each i0 axis) plus
+    the sensors' own noise: the velocity random walk ``vrw`` (m/s/sqrt(s)) on every axis,
+    ``cov = vrw^2 min(t1, t2)``, and the angle random walk ``arw`` (rad/sqrt(s)) tilting the
+    integrated gravity on the two horizontal axes, ``dV = g int psi``, ``cov = g^2 arw^2
+    (t1^2 t2 / 2 - t1^3 / 6)`` for ``t1 <= t2``.
 
     Returns the solution, its covariance and ``-2 log`` of the marginal likelihood of the
     data (priors on the biases, flat on the attitude: D. A. Harville, "Maximum likelihood
@@ -476,9 +484,19 @@ def _gls(tau, z, hm, p0_inv, prior_mean, model):
     r = np.eye(m) * w**2
     if s > 0:
         r = r + s**2 * np.exp(-np.abs(tau[:, None] - tau[None, :]) / tc)
-    lo = np.linalg.cholesky(r)
-    zw = solve_triangular(lo, z, lower=True)                       # (m, 3)
-    hw = solve_triangular(lo, hm.reshape(m, 27), lower=True).reshape(m, 3, 9)
+    t1 = np.minimum(tau[:, None], tau[None, :])
+    t2 = np.maximum(tau[:, None], tau[None, :])
+    r_v = r + vrw**2 * t1
+    r_h = r_v + (g * arw) ** 2 * (t1**2 * t2 / 2.0 - t1**3 / 6.0)
+    zw = np.empty_like(z)
+    hw = np.empty_like(hm)
+    logdet_r = 0.0
+    for axes, ra in (((0, 1), r_h), ((2,), r_v)):
+        lo = np.linalg.cholesky(ra)
+        for a in axes:
+            zw[:, a] = solve_triangular(lo, z[:, a], lower=True)
+            hw[:, a, :] = solve_triangular(lo, hm[:, a, :], lower=True)
+        logdet_r += len(axes) * 2.0 * float(np.sum(np.log(np.diag(lo))))
     hh = hw.reshape(3 * m, 9)
     zz = zw.reshape(3 * m)
     info = hh.T @ hh + p0_inv
@@ -487,9 +505,8 @@ def _gls(tau, z, hm, p0_inv, prior_mean, model):
     x = cho_solve(cf, rhs)
     res = zz - hh @ x
     dx = x - prior_mean
-    logdet_r = 2.0 * float(np.sum(np.log(np.diag(lo))))
     logdet_info = 2.0 * float(np.sum(np.log(np.diag(cf[0]))))
-    n2ll = float(res @ res + dx @ p0_inv @ dx) + 3.0 * logdet_r + logdet_info
+    n2ll = float(res @ res + dx @ p0_inv @ dx) + logdet_r + logdet_info
     return x, cho_solve(cf, np.eye(9)), n2ll
 
 
@@ -555,6 +572,8 @@ def static_alignment(drive, t_end, tuning, lat, h):
                                lat=lat, h=h,
                                gyro_bias_sigma_radps=tuning.gyro_bias_deg_h * _DEG / 3600.0,
                                accel_bias_sigma_mps2=tuning.accel_bias_mg * _MG,
+                               arw_radps_rthz=tuning.arw_deg_rt_h * _DEG / 60.0,
+                               vrw_mps2_rthz=tuning.vrw_mps_rt_h / 60.0,
                                node_s=max(1.0, float(t_end - drive.imu_t[0]) / 1200.0),
                                path=drive.path)
 

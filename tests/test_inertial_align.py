@@ -1,0 +1,124 @@
+"""Inertial-frame (anti-sway) alignment: kernel against its NumPy twin, a synthetic swaying
+stand-still with known attitude and biases, and the real PSINS laser-gyro excerpt."""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nav import rotations as rot
+from nav.align import coarse_align, misalignment
+from nav.earth import OMEGA_IE, gravity, omega_ie_n
+from nav.imu_formats import read_psins_imu
+from nav.inertial_align import (accelerometer_level, attitude_chain, attitude_chain_reference,
+                                coarse_align_inertial, fine_align_inertial)
+
+EXCERPT = Path(__file__).parent / "data" / "lasergyro-psins-excerpt.imu"
+DPH = math.pi / 180 / 3600
+MG = 9.80665e-3
+
+
+def test_kernel_matches_reference():
+    rng = np.random.default_rng(0)
+    dth = rng.normal(0, 1e-3, (200, 3))
+    np.testing.assert_allclose(attitude_chain(dth), attitude_chain_reference(dth), atol=1e-12)
+
+
+def _swaying_standstill(seed, *, heading_deg=47.0, duration=300.0, rate=50.0, sway_deg=0.05):
+    """Stand-still with a base rocking about all axes (0.05 deg, 0.2-0.5 Hz) and settling
+    (a net tilt of 0.1-0.14 deg over the record, as on the excerpt), exact
+    increments from the analytic attitude; constant biases; white sensor noise."""
+    rng = np.random.default_rng(seed)
+    lat = math.radians(34.0)
+    g = float(gravity(lat, 0.0))
+    n = int(duration * rate)
+    t = np.arange(n + 1) / rate
+    freq = np.array([0.31, 0.47, 0.23])
+    amp = np.radians(sway_deg) * np.array([1.0, 0.7, 0.4])
+    ph = rng.uniform(0, 2 * np.pi, 3)
+    ang = amp * np.sin(2 * np.pi * freq * t[:, None] + ph)     # pitch, roll, yaw sway
+    ang = ang + np.radians([0.1, -0.14, 0.05]) * t[:, None] / duration
+    c0 = rot.euler_to_mat_nb(math.radians(0.5), math.radians(-0.3), math.radians(heading_deg))
+    # body attitude C_b^n(t) = C0 R(sway); earth frame fixed in n; inertial rotation added
+    c_sway = rot.rotvec_to_mat(ang)
+    c_nb = c0 @ c_sway
+    w_ie = omega_ie_n(lat)
+    dth = np.empty((n, 3))
+    dv = np.empty((n, 3))
+    for k in range(n):
+        # body rotation over the step relative to n, plus the earth rate in b
+        d = rot.mat_to_rotvec(c_nb[k].T @ c_nb[k + 1])
+        cm = c_nb[k]
+        dth[k] = d + cm.T @ w_ie / rate
+        dv[k] = cm.T @ np.array([0.0, 0.0, g]) / rate
+    eps = np.array([0.006, -0.004, 0.005]) * DPH
+    nab = np.array([0.05, -0.08, 0.03]) * MG
+    dth += eps / rate + rng.normal(0, 0.001 * math.pi / 180 / 60 * math.sqrt(rate) / rate, dth.shape)
+    dv += nab / rate + rng.normal(0, 0.002 / 60 * math.sqrt(rate) / rate, dv.shape)
+    return t[1:], dth, dv, lat, c_nb[-1], c_nb[0], eps, nab
+
+
+def test_synthetic_sway_heading_and_level():
+    t, dth, dv, lat, c_end, c_start, eps, nab = _swaying_standstill(3)
+    dv_coarse = coarse_align(dth, dv, t=t, lat=lat)
+    ca = coarse_align_inertial(dth, dv, t=t, lat=lat)
+    fa = fine_align_inertial(dth, dv, t=t, lat=lat, gyro_bias_sigma_radps=0.01 * DPH,
+                             accel_bias_sigma_mps2=0.1 * MG,
+                             arw_radps_rthz=0.001 * math.pi / 180 / 60,
+                             vrw_mps2_rthz=0.002 / 60)
+    err_dv = np.degrees(misalignment(dv_coarse.mat_nb, c_end))
+    err_ca = np.degrees(misalignment(ca.mat_nb_end, c_end))
+    err_fa = np.degrees(misalignment(fa.mat_nb_end, c_end))
+    # the sway ruins the double-vector heading (mean rate is not the earth rate) ...
+    assert abs(err_dv[2]) > 2.0
+    # ... the inertial-frame alignment reaches the gyrocompass limit:
+    # eps_E / (Omega cos L) for 0.006 deg/h is 0.03 deg; the level the nabla / g limit
+    limit_h = np.degrees(0.01 * DPH / (OMEGA_IE * math.cos(lat)))
+    assert abs(err_ca[2]) < 3 * limit_h
+    assert abs(err_fa[2]) < 3 * max(fa.phi_sigma_end[2] * 180 / math.pi, limit_h)
+    assert np.all(np.abs(err_fa[:2]) < 0.1 * MG / 9.8 * 180 / math.pi * 3)
+    # the estimates stay within 3 sigma of the truth
+    assert np.all(np.abs(fa.accel_bias_mps2 - nab) < 3 * fa.accel_bias_sigma_mps2)
+    assert np.all(np.abs(fa.gyro_bias_radps - eps) < 3 * fa.gyro_bias_sigma_radps)
+
+
+@pytest.fixture(scope="module")
+def excerpt():
+    return read_psins_imu(EXCERPT)
+
+
+def test_psins_reader(excerpt):
+    log = excerpt
+    assert log.t.shape == (30000,) and log.t[0] == pytest.approx(0.01)
+    assert log.init["att_deg"][2] == pytest.approx(90.6)       # -(-90.6) PSINS yaw
+    assert log.init["lat_deg"] == pytest.approx(34.246048)
+    # first sample: 0 0 2 | 0 0 80 counts, 0.1 arcsec and 125 ug*s per count
+    np.testing.assert_allclose(log.dtheta[0], [0, 0, 0.2 * math.pi / 180 / 3600])
+    np.testing.assert_allclose(log.dvel[0], [0, 0, 80 * 125e-6 * 9.780327])
+
+
+def test_excerpt_alignment_figures(excerpt):
+    """Issue 10 targets on the real swaying-base record (paper tuning priors:
+    gyro 0.012 deg/h, accelerometer 0.75 mg)."""
+    log = excerpt
+    lat = math.radians(log.init["lat_deg"])
+    h = log.init["height_m"]
+    dvc = coarse_align(log.dtheta, log.dvel, t=log.t, lat=lat, h=h)
+    assert abs(dvc.euler_deg[2] - 90.6) > 5.0          # the double-vector failure it fixes
+    ca = coarse_align_inertial(log.dtheta, log.dvel, t=log.t, lat=lat, h=h)
+    assert ca.euler_end_deg[2] == pytest.approx(90.6, abs=0.15)
+    fa = fine_align_inertial(log.dtheta, log.dvel, t=log.t, lat=lat, h=h,
+                             gyro_bias_sigma_radps=0.012 * DPH, accel_bias_sigma_mps2=0.75 * MG,
+                             arw_radps_rthz=0.001 * math.pi / 180 / 60,
+                             vrw_mps2_rthz=0.002 / 60)
+    assert fa.euler_end_deg[2] == pytest.approx(90.6, abs=0.15)
+    # biases within 2 sigma of their prior
+    assert np.all(np.abs(fa.accel_bias_mps2) < 2 * 0.75 * MG)
+    assert np.all(np.abs(fa.gyro_bias_radps) < 2 * 0.012 * DPH)
+    # level against the accelerometers' over the last 10 s; the coarse within 0.03 deg,
+    # the fine within its own bias estimate's tilt (nabla / g) + 0.03 deg
+    lv = np.degrees(accelerometer_level(log.dvel, 0.01, window=1000))
+    assert np.all(np.abs(ca.euler_end_deg[:2] - lv) < 0.03)
+    tilt = np.degrees(np.abs(fa.accel_bias_mps2[:2]) / 9.8)
+    assert np.all(np.abs(fa.euler_end_deg[:2] - lv) < 0.03 + tilt.max())
