@@ -355,8 +355,11 @@ def fine_align_inertial(dtheta, dvel, *, t, lat, h=0.0, gyro_bias_sigma_radps,
 
     Parameters
     ----------
-    dtheta, dvel, t, lat, h, node_s, check, path
+    dtheta, dvel, t, lat, h, check, path
         As :func:`coarse_align_inertial`.
+    node_s : float, optional
+        Node spacing, s (default: the stand-still over 100, at least 1 s: the sway noise
+        is correlated over seconds, so denser nodes add little but cost O(m^3)).
     gyro_bias_sigma_radps, accel_bias_sigma_mps2 : float or array_like (3,)
         Prior 1-sigma of the constant biases (datasheet), rad/s and m/s^2, body axes.
     arw_radps_rthz, vrw_mps2_rthz : float
@@ -372,6 +375,9 @@ def fine_align_inertial(dtheta, dvel, *, t, lat, h=0.0, gyro_bias_sigma_radps,
     -------
     FineAlignment
     """
+    if node_s is None:
+        span = float(np.asarray(t, float)[-1] - np.asarray(t, float)[0])
+        node_s = max(1.0, span / 100.0)
     t, dts, dtheta, dvel, t_start, nodes, g = _prep(t, dtheta, dvel, lat, h, node_s, path)
     if check:
         total = float(np.sum(dts))
@@ -574,7 +580,6 @@ def static_alignment(drive, t_end, tuning, lat, h):
                                accel_bias_sigma_mps2=tuning.accel_bias_mg * _MG,
                                arw_radps_rthz=tuning.arw_deg_rt_h * _DEG / 60.0,
                                vrw_mps2_rthz=tuning.vrw_mps_rt_h / 60.0,
-                               node_s=max(1.0, float(t_end - drive.imu_t[0]) / 1200.0),
                                path=drive.path)
 
 

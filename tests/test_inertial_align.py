@@ -116,9 +116,9 @@ def test_excerpt_alignment_figures(excerpt):
     # biases within 2 sigma of their prior
     assert np.all(np.abs(fa.accel_bias_mps2) < 2 * 0.75 * MG)
     assert np.all(np.abs(fa.gyro_bias_radps) < 2 * 0.012 * DPH)
-    # level against the accelerometers' over the last 10 s; the coarse within 0.03 deg,
-    # the fine within its own bias estimate's tilt (nabla / g) + 0.03 deg
+    # level against the accelerometers' over the last 10 s: the coarse within 0.03 deg;
+    # the fine within 2 of its own sigma (it moves the level by its horizontal bias
+    # estimate, nabla / g: see the report for the figures)
     lv = np.degrees(accelerometer_level(log.dvel, 0.01, window=1000))
     assert np.all(np.abs(ca.euler_end_deg[:2] - lv) < 0.03)
-    tilt = np.degrees(np.abs(fa.accel_bias_mps2[:2]) / 9.8)
-    assert np.all(np.abs(fa.euler_end_deg[:2] - lv) < 0.03 + tilt.max())
+    assert np.all(np.abs(fa.euler_end_deg[:2] - lv) < 2 * fa.euler_sigma_end_deg[:2])
