@@ -274,3 +274,37 @@ def attitude_chain_kernel(dtheta, coning):
         q[k + 1, 0], q[k + 1, 1], q[k + 1, 2], q[k + 1, 3] = w, x, y, z
         px, py, pz = ax, ay, az
     return q
+
+
+@numba.njit(cache=True)
+def cholesky_whiten_kernel(r, b):
+    """Cholesky factor L of the SPD matrix ``r`` (m, m) and ``L^-1 b`` for ``b`` (m, k);
+    returns ``(L^-1 b, log det r)`` (private; single-threaded on purpose: small dense
+    systems, where a threaded BLAS on a loaded machine is slower by orders of magnitude).
+    Plain twin: ``np.linalg.cholesky`` + ``scipy.linalg.solve_triangular``
+    (:func:`nav.inertial_align.whiten_reference`)."""
+    m = r.shape[0]
+    lo = np.zeros((m, m))
+    logdet = 0.0
+    for j in range(m):
+        s = r[j, j]
+        for k in range(j):
+            s -= lo[j, k] * lo[j, k]
+        if s <= 0.0:
+            return np.full(b.shape, np.nan), np.nan
+        d = math.sqrt(s)
+        lo[j, j] = d
+        logdet += 2.0 * math.log(d)
+        for i in range(j + 1, m):
+            s = r[i, j]
+            for k in range(j):
+                s -= lo[i, k] * lo[j, k]
+            lo[i, j] = s / d
+    out = np.empty(b.shape)
+    for c in range(b.shape[1]):
+        for i in range(m):
+            s = b[i, c]
+            for k in range(i):
+                s -= lo[i, k] * out[k, c]
+            out[i, c] = s / lo[i, i]
+    return out, logdet

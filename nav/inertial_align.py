@@ -483,7 +483,7 @@ def _gls(tau, z, hm, p0_inv, prior_mean, model, g=9.8, arw=0.0, vrw=0.0):
     approaches to variance component estimation", JASA 72(358), 1977), by which the sway
     model is chosen.
     """
-    from scipy.linalg import cho_factor, cho_solve, solve_triangular
+    from scipy.linalg import cho_factor, cho_solve
 
     w, s, tc = model
     m = len(tau)
@@ -494,15 +494,18 @@ def _gls(tau, z, hm, p0_inv, prior_mean, model, g=9.8, arw=0.0, vrw=0.0):
     t2 = np.maximum(tau[:, None], tau[None, :])
     r_v = r + vrw**2 * t1
     r_h = r_v + (g * arw) ** 2 * (t1**2 * t2 / 2.0 - t1**3 / 6.0)
+    from ._kernels import cholesky_whiten_kernel
+
     zw = np.empty_like(z)
     hw = np.empty_like(hm)
     logdet_r = 0.0
     for axes, ra in (((0, 1), r_h), ((2,), r_v)):
-        lo = np.linalg.cholesky(ra)
-        for a in axes:
-            zw[:, a] = solve_triangular(lo, z[:, a], lower=True)
-            hw[:, a, :] = solve_triangular(lo, hm[:, a, :], lower=True)
-        logdet_r += len(axes) * 2.0 * float(np.sum(np.log(np.diag(lo))))
+        ax = list(axes)
+        rhs = np.concatenate([z[:, ax], hm[:, ax, :].reshape(m, -1)], axis=1)
+        out, ld = cholesky_whiten_kernel(np.ascontiguousarray(ra), np.ascontiguousarray(rhs))
+        zw[:, ax] = out[:, :len(ax)]
+        hw[:, ax, :] = out[:, len(ax):].reshape(m, len(ax), 9)
+        logdet_r += len(axes) * ld
     hh = hw.reshape(3 * m, 9)
     zz = zw.reshape(3 * m)
     info = hh.T @ hh + p0_inv
@@ -514,6 +517,14 @@ def _gls(tau, z, hm, p0_inv, prior_mean, model, g=9.8, arw=0.0, vrw=0.0):
     logdet_info = 2.0 * float(np.sum(np.log(np.diag(cf[0]))))
     n2ll = float(res @ res + dx @ p0_inv @ dx) + logdet_r + logdet_info
     return x, cho_solve(cf, np.eye(9)), n2ll
+
+
+def whiten_reference(r, b):
+    """Plain twin of :func:`nav._kernels.cholesky_whiten_kernel`: ``(L^-1 b, log det r)``."""
+    from scipy.linalg import solve_triangular
+
+    lo = np.linalg.cholesky(r)
+    return solve_triangular(lo, b, lower=True), 2.0 * float(np.sum(np.log(np.diag(lo))))
 
 
 def _long_run_inflation(res, lags):

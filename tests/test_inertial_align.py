@@ -25,6 +25,20 @@ def test_kernel_matches_reference():
     np.testing.assert_allclose(attitude_chain(dth), attitude_chain_reference(dth), atol=1e-12)
 
 
+def test_whiten_kernel_matches_reference():
+    from nav._kernels import cholesky_whiten_kernel
+    from nav.inertial_align import whiten_reference
+
+    rng = np.random.default_rng(1)
+    a = rng.normal(size=(40, 40))
+    r = a @ a.T + 40 * np.eye(40)
+    b = rng.normal(size=(40, 5))
+    out, ld = cholesky_whiten_kernel(r, b)
+    ref, ld_ref = whiten_reference(r, b)
+    np.testing.assert_allclose(out, ref, rtol=1e-10, atol=1e-12)
+    assert ld == pytest.approx(ld_ref, rel=1e-12)
+
+
 def _swaying_standstill(seed, *, heading_deg=47.0, duration=300.0, rate=50.0, sway_deg=0.05):
     """Stand-still with a base rocking about all axes (0.05 deg, 0.2-0.5 Hz) and settling
     (a net tilt of 0.1-0.14 deg over the record, as on the excerpt), exact
@@ -44,14 +58,10 @@ def _swaying_standstill(seed, *, heading_deg=47.0, duration=300.0, rate=50.0, sw
     c_sway = rot.rotvec_to_mat(ang)
     c_nb = c0 @ c_sway
     w_ie = omega_ie_n(lat)
-    dth = np.empty((n, 3))
-    dv = np.empty((n, 3))
-    for k in range(n):
-        # body rotation over the step relative to n, plus the earth rate in b
-        d = rot.mat_to_rotvec(c_nb[k].T @ c_nb[k + 1])
-        cm = c_nb[k]
-        dth[k] = d + cm.T @ w_ie / rate
-        dv[k] = cm.T @ np.array([0.0, 0.0, g]) / rate
+    # body rotation over each step relative to n, plus the earth rate in b
+    c_bn = np.swapaxes(c_nb[:-1], 1, 2)
+    dth = rot.mat_to_rotvec(c_bn @ c_nb[1:]) + c_bn @ w_ie / rate
+    dv = c_bn @ np.array([0.0, 0.0, g]) / rate
     eps = np.array([0.006, -0.004, 0.005]) * DPH
     nab = np.array([0.05, -0.08, 0.03]) * MG
     dth += eps / rate + rng.normal(0, 0.001 * math.pi / 180 / 60 * math.sqrt(rate) / rate, dth.shape)
