@@ -584,7 +584,7 @@ def read_ldv_csv(path, *, time_scale=1.0):
             if not 2 <= len(f) <= 4:
                 raise InputError("expected 2 to 4 columns (t, velocity, valid, sigma)",
                                  path=path, field=f"line {i + 1}", value=s[:60])
-            cur = dict(zip(("t", "velocity", "valid", "sigma"), range(len(f))))
+            cur = {k: j for j, k in enumerate(("t", "velocity", "valid", "sigma")[:len(f)])}
         else:
             cur = idx
             if len(f) <= max(cur.values()):

@@ -128,10 +128,10 @@ from ldvsig.progress import progress_bar
 from . import aiding
 from . import rotations as rot
 from .align import coarse_align, predicted_alignment_errors
-from .inertial_align import reset_filter, static_alignment
 from .earth import OMEGA_IE, gravity, radii
 from .error_model import layout_for
 from .filter import ErrorStateFilter, FilterTuning, GateCounter, chi2_threshold, correct_nominal
+from .inertial_align import reset_filter, static_alignment
 from .result import NavResult
 from .smoother import rts_smooth
 from .strapdown import initial_state

@@ -11,8 +11,13 @@ from nav import rotations as rot
 from nav.align import coarse_align, misalignment
 from nav.earth import OMEGA_IE, gravity, omega_ie_n
 from nav.imu_formats import read_psins_imu
-from nav.inertial_align import (accelerometer_level, attitude_chain, attitude_chain_reference,
-                                coarse_align_inertial, fine_align_inertial)
+from nav.inertial_align import (
+    accelerometer_level,
+    attitude_chain,
+    attitude_chain_reference,
+    coarse_align_inertial,
+    fine_align_inertial,
+)
 
 EXCERPT = Path(__file__).parent / "data" / "lasergyro-psins-excerpt.imu"
 DPH = math.pi / 180 / 3600
@@ -64,7 +69,8 @@ def _swaying_standstill(seed, *, heading_deg=47.0, duration=300.0, rate=50.0, sw
     dv = c_bn @ np.array([0.0, 0.0, g]) / rate
     eps = np.array([0.006, -0.004, 0.005]) * DPH
     nab = np.array([0.05, -0.08, 0.03]) * MG
-    dth += eps / rate + rng.normal(0, 0.001 * math.pi / 180 / 60 * math.sqrt(rate) / rate, dth.shape)
+    arw = 0.001 * math.pi / 180 / 60          # rad/sqrt(s)
+    dth += eps / rate + rng.normal(0, arw * math.sqrt(rate) / rate, dth.shape)
     dv += nab / rate + rng.normal(0, 0.002 / 60 * math.sqrt(rate) / rate, dv.shape)
     return t[1:], dth, dv, lat, c_nb[-1], c_nb[0], eps, nab
 
