@@ -23,6 +23,9 @@ def register(sub, groups):
     _register_simulate_drive(groups["simulate"])
     _register_calibrate_road(groups["calibrate"])
     _register_demo(sub)
+    from . import cli_io
+
+    cli_io.register(sub, groups)
 
 
 # --- ldv navigate ----------------------------------------------------------------------------
