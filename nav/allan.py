@@ -56,7 +56,8 @@ def allan_deviation(rate, fs_hz):
     Returns
     -------
     tau_s, adev, adev_err : ndarray
-        Octave-spaced averaging times (s), deviation (units of ``rate``) and its 1-sigma.
+        Octave-spaced averaging times (s) up to a ninth of the record, deviation (units of
+        ``rate``) and its 1-sigma.
     """
     at = _allantools()
     rate = np.asarray(rate, float)
@@ -64,7 +65,9 @@ def allan_deviation(rate, fs_hz):
         raise InputError("too short for an Allan deviation (need >= 16 samples)",
                          field="input", value=rate.size)
     taus, adev, err, _ = at.oadev(rate, rate=float(fs_hz), data_type="freq", taus="octave")
-    keep = np.isfinite(adev) & (adev > 0)
+    taus = np.asarray(taus)
+    # at least 9 non-overlapping clusters: longer taus are too uncertain to read a floor
+    keep = np.isfinite(adev) & (np.asarray(adev) > 0) & (taus <= rate.size / fs_hz / 9.0)
     return np.asarray(taus)[keep], np.asarray(adev)[keep], np.asarray(err)[keep]
 
 
@@ -80,11 +83,16 @@ def noise_terms(tau, adev):
         else float(adev[0] * math.sqrt(tau[0]))
     k = int(np.argmin(adev))
     b = float(adev[k] / _FLOOR)
+    # a floor: the minimum inside the curve, or at its end with the curve already flat
+    # (log-log slope of the last step above -0.25)
+    floor_seen = bool(0 < k < len(tau) - 1 or (k == len(tau) - 1 and k > 0
+                                                and (la[k] - la[k - 1]) / (lt[k] - lt[k - 1])
+                                                > -0.25))
     rrw = (slope >= 0.35) & (slope <= 0.65) & (np.arange(len(tau)) > k)
     k_coef = float(np.median(adev[rrw] * np.sqrt(3.0 / tau[rrw]))) if np.any(rrw) else None
     return {"white": n_coef, "white_seen": bool(np.any(white)), "bias_instability": b,
             "bias_instability_tau_s": float(tau[k]),
-            "floor_seen": bool(0 < k < len(tau) - 1), "rate_random_walk": k_coef}
+            "floor_seen": floor_seen, "rate_random_walk": k_coef}
 
 
 def allan_imu(t, dtheta, dvel):

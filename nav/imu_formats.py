@@ -63,7 +63,8 @@ from . import rotations as rot
 
 __all__ = ["ImuLog", "GnssLog", "TrajectoryLog", "read_psins_imu", "read_kfgins_imu",
            "read_kfgins_nav", "read_gnss_text", "read_csv_imu", "read_ldv_csv",
-           "axes_matrix", "GYRO_UNITS", "ACCEL_UNITS", "psins_yaw_to_heading_deg"]
+           "axes_matrix", "GYRO_UNITS", "ACCEL_UNITS", "psins_yaw_to_heading_deg",
+           "write_kfgins_imu", "write_psins_imu", "mat_to_zyx"]
 
 ARCSEC = math.pi / 180.0 / 3600.0
 G0 = 9.80665
@@ -618,3 +619,59 @@ def read_ldv_csv(path, *, time_scale=1.0):
     _check_times(path, t, np.array(rows), field="t")
     return {"t": t, "velocity_mps": np.array(v), "valid": np.array(ok, bool),
             "velocity_sigma_mps": np.array(sg)}
+
+
+# ------------------------------------------------------------------------------------------
+# writers (round trips, and data for the other tools)
+# ------------------------------------------------------------------------------------------
+def write_kfgins_imu(path, t, dtheta, dvel):
+    """Write increments (body RFU) as a KF-GINS IMU text file (FRD, 7 columns)."""
+    from ldvsig.atomic import atomic_path
+
+    m = axes_matrix("FRD")                      # FRD -> RFU; its transpose RFU -> FRD
+    rows = np.column_stack([np.asarray(t, float), np.asarray(dtheta, float) @ m,
+                            np.asarray(dvel, float) @ m])
+    with atomic_path(path) as tmp:
+        np.savetxt(tmp, rows, fmt=["%.6f"] + ["%.12e"] * 6, delimiter=" ")
+    return Path(path)
+
+
+def write_psins_imu(path, t, dtheta, dvel, *, lat_deg, lon_deg, height_m, att_deg=(0, 0, 0),
+                    vel_enu=(0, 0, 0), gyro_scale_arcsec=0.1, accel_scale_ug_s=125.0,
+                    g=9.780327):
+    """Write increments (body RFU) as a PSINS ``.imu`` file: integer counts, the rounding
+    residue carried to the next sample (so sums of increments stay exact to one count).
+
+    ``att_deg`` is (pitch, roll, heading) in the spec's convention; the file gets PSINS
+    yaw = -heading (wrapped to (-180, 180]).  ``t`` must be evenly spaced.
+    """
+    from ldvsig.atomic import atomic_path
+
+    t = np.asarray(t, float)
+    ts = float(np.median(np.diff(t)))
+    if np.max(np.abs(np.diff(t) - ts)) > 1e-6 * ts:
+        raise InputError("PSINS files need evenly spaced samples", field="t")
+    scale = np.concatenate([np.full(3, gyro_scale_arcsec * ARCSEC),
+                            np.full(3, accel_scale_ug_s * 1e-6 * g)])
+    x = np.column_stack([np.asarray(dtheta, float), np.asarray(dvel, float)]) / scale
+    cum = np.rint(np.cumsum(x, axis=0)).astype(np.int64)
+    counts = np.diff(np.vstack([np.zeros((1, 6), np.int64), cum]), axis=0)
+    yaw = -float(att_deg[2])
+    yaw = (yaw + 180.0) % 360.0 - 180.0
+    t0 = t[0] - ts
+    head = ["% PSINS-format SIMU log file, written by ldv-workbench (nav.imu_formats).",
+            "% 1st line: pitch0, roll0, yaw0 (deg, yaw counter-clockwise), VE0, VN0, VU0",
+            "% 2nd line: lat0, lon0 (deg), height0 (m), t0 (s), interval (ms), g (m/s^2)",
+            "% 3rd line: gyro scale x y z (arcsec), acc scale x y z (ug*s); X-Right,Y-Forward,"
+            "Z-Up", ""]
+    with atomic_path(path) as tmp:
+        with open(tmp, "w") as f:
+            f.write("\n".join(head) + "\n")
+            f.write(f"{att_deg[0]:.6f} {att_deg[1]:.6f} {yaw:.6f} {vel_enu[0]:.6f} "
+                    f"{vel_enu[1]:.6f} {vel_enu[2]:.6f}\n")
+            f.write(f"{lat_deg:.8f} {lon_deg:.8f} {height_m:.3f} {t0:.8f} {ts * 1e3:.8f} "
+                    f"{g:.6f}\n")
+            f.write(" ".join(f"{v:.6f}" for v in (gyro_scale_arcsec,) * 3) + " "
+                    + " ".join(f"{v:.3f}" for v in (accel_scale_ug_s,) * 3) + "\n")
+            np.savetxt(f, counts, fmt="%d")
+    return Path(path)

@@ -1,0 +1,269 @@
+"""Drives in (ldv import drive: PSINS, KF-GINS, CSV IMU logs, LDV CSV, GNSS, reference),
+results out (ldv export), and the Allan deviation read-off (ldv allan)."""
+
+import json
+import math
+
+import h5py
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from ldvsig.errors import InputError
+from nav import imu_formats as fm
+from nav import rotations as rot
+from nav.cli import main
+from nav.drive import load_drive
+from nav.export import kfgins_rows
+
+RNG = np.random.default_rng(7)
+
+
+def _run(argv):
+    with pytest.raises(SystemExit) as e:
+        main(argv)
+    return e.value.code
+
+
+def _imu(n=400, rate=100.0):
+    t = np.arange(1, n + 1) / rate
+    dth = RNG.normal(0, 1e-5, (n, 3))
+    dv = np.tile([0.01, -0.02, 9.8], (n, 1)) / rate + RNG.normal(0, 1e-5, (n, 3))
+    return t, dth, dv
+
+
+# --- readers: round trips and frame conversions ------------------------------------------
+def test_kfgins_imu_round_trip(tmp_path):
+    t, dth, dv = _imu()
+    p = fm.write_kfgins_imu(tmp_path / "imu.txt", t, dth, dv)
+    # the file is FRD: column 1 (x forward) is our y, column 3 (z down) is our -z
+    raw = np.loadtxt(p)
+    np.testing.assert_allclose(raw[:, 4:7], np.column_stack([dv[:, 1], dv[:, 0], -dv[:, 2]]),
+                               rtol=1e-11)
+    log = fm.read_kfgins_imu(p)
+    np.testing.assert_allclose(log.t, t, atol=1e-6)
+    np.testing.assert_allclose(log.dtheta, dth, rtol=1e-11, atol=1e-20)
+    np.testing.assert_allclose(log.dvel, dv, rtol=1e-11)
+
+
+def test_psins_round_trip_counts_exact(tmp_path):
+    t, dth, dv = _imu()
+    p = fm.write_psins_imu(tmp_path / "x.imu", t, dth, dv, lat_deg=30.0, lon_deg=114.0,
+                           height_m=20.0, att_deg=(1.0, -2.0, 250.0))
+    log = fm.read_psins_imu(p)
+    np.testing.assert_allclose(log.t, t, atol=1e-9)
+    assert log.init["att_deg"] == pytest.approx([1.0, -2.0, 250.0])
+    # counts carry their residue: cumulative sums agree to one count
+    gq = 0.1 * math.pi / 180 / 3600
+    aq = 125e-6 * 9.780327
+    assert np.max(np.abs(np.cumsum(log.dtheta - dth, 0))) <= 0.51 * gq
+    assert np.max(np.abs(np.cumsum(log.dvel - dv, 0))) <= 0.51 * aq
+
+
+@pytest.mark.parametrize("frame", ["RFU", "FRD", "FLU"])
+def test_csv_imu_rates_units_and_frames(tmp_path, frame):
+    t, dth, dv = _imu()
+    rate = 100.0
+    m = fm.axes_matrix(frame)                       # sensor -> RFU
+    w_deg_s = np.degrees(dth * rate) @ m            # RFU -> sensor axes
+    f_g = dv * rate / 9.80665 @ m
+    p = tmp_path / "imu.csv"
+    with open(p, "w") as f:
+        f.write("# logger export\ntime,wx,wy,wz,fx,fy,fz,temp\n")
+        for k in range(len(t)):
+            f.write(",".join(f"{v:.15g}" for v in (t[k], *w_deg_s[k], *f_g[k], 25.0)) + "\n")
+    log = fm.read_csv_imu(p, gyro_unit="deg/s", accel_unit="g", frame=frame)
+    np.testing.assert_allclose(log.dtheta, dth, rtol=1e-9, atol=1e-18)
+    np.testing.assert_allclose(log.dvel, dv, rtol=1e-9)
+    # the same with an explicit column map by name and by position
+    log2 = fm.read_csv_imu(p, columns="t=time,gx=wx,gy=wy,gz=wz,ax=fx,ay=fy,az=fz",
+                           gyro_unit="deg/s", accel_unit="g", frame=frame)
+    np.testing.assert_allclose(log2.dvel, dv, rtol=1e-9)
+    log3 = fm.read_csv_imu(p, columns="t,gx,gy,gz,ax,ay,az,_", gyro_unit="deg/s",
+                           accel_unit="g", frame=frame)
+    np.testing.assert_allclose(log3.dtheta, dth, rtol=1e-9, atol=1e-18)
+
+
+def test_kfgins_nav_attitude_conversion(tmp_path):
+    """A KF-GINS row written from spec angles reads back as the same angles (the ZYX
+    NED/FRD Euler angles go through the DCM)."""
+    att = np.array([[3.0, -5.0, 30.0], [-10.0, 20.0, 300.0], [0.0, 0.0, 90.0]])
+    lla = np.array([[30.0, 114.0, 20.0]] * 3)
+    vel = np.array([[1.0, 2.0, 0.5]] * 3)
+    rows = kfgins_rows(np.arange(3.0) + 1, lla, vel, att, gps_week=2200)
+    # level, heading 90 deg: yaw 90, velocity N E D
+    assert rows[2, 10] == pytest.approx(90.0) and rows[2, 8:10] == pytest.approx([0, 0])
+    np.testing.assert_allclose(rows[0, 5:8], [2.0, 1.0, -0.5])
+    p = tmp_path / "ref.nav"
+    np.savetxt(p, rows, fmt="%.10f")
+    tr = fm.read_kfgins_nav(p)
+    np.testing.assert_allclose(tr.att_deg, att, atol=1e-7)
+    np.testing.assert_allclose(tr.vel_enu, vel, atol=1e-9)
+
+
+# --- malformed files: one line naming file, line, column, value; exit 2 -----------------
+@pytest.mark.parametrize("fmt_name,text,needle", [
+    ("kf-gins", "1.0 0 0 0 0 0 9.8\n2.0 0 0 x 0 0 9.8\n", "line 2, dtheta_z"),
+    ("kf-gins", "1.0 0 0 0 0 0 0.098\n1.0 0 0 0 0 0 0.098\n", "time stamps must increase"),
+    ("psins", "% h\n0 0 0 0 0 0\n34 108 380 0 10 9.78\n0.1 0.1 0.1 125 125 125\n1 2 3 4 5\n"
+              "1 2 3 4 5 6\n", "expected 6 columns"),
+    ("psins", "0 0 0 0 0 0\n34 108 380 0 -10 9.78\n0.1 0.1 0.1 125 125 125\n1 2 3 4 5 80\n"
+              "1 2 3 4 5 80\n", "interval_ms"),
+    ("csv", "t,gx,gy,gz,ax,ay,az\n0.01,0,0,0,0,0,9.8\n0.02,0,0,nan,0,0,9.8\n", "line 3"),
+])
+def test_malformed_imu_files(tmp_path, capsys, fmt_name, text, needle):
+    p = tmp_path / "bad.txt"
+    p.write_text(text)
+    code = _run(["import", "drive", "--imu", str(p), "--imu-format", fmt_name, "--lat", "30",
+                 "--lon", "114", "-o", str(tmp_path / "d.h5")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert len(err.splitlines()) == 1 and str(p) in err and needle in err
+    assert not (tmp_path / "d.h5").exists()
+
+
+_READERS = [fm.read_psins_imu, fm.read_kfgins_imu, fm.read_kfgins_nav, fm.read_gnss_text,
+            fm.read_ldv_csv, fm.read_csv_imu]
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.binary(max_size=400) | st.text(alphabet="0123456789., -e%#\n\tnaix", max_size=400))
+def test_readers_fuzzed(tmp_path, data):
+    p = tmp_path / "fuzz.txt"
+    if isinstance(data, str):
+        p.write_text(data)
+    else:
+        p.write_bytes(data)
+    for reader in _READERS:
+        try:
+            reader(p)
+        except InputError as e:
+            assert "\n" not in str(e)
+
+
+# --- import drive: time bases, LDV CSV, GNSS, truth --------------------------------------
+def _write_kfgins_set(tmp_path, n=3000, rate=100.0, t0=456000.0, static=10.0):
+    """Stand-still then 1 m/s^2 forward acceleration, heading 60 deg (KF-GINS files)."""
+    t = t0 + np.arange(1, n + 1) / rate
+    lat = math.radians(30.0)
+    c = rot.euler_to_mat_nb(0.0, 0.0, math.radians(60.0))
+    g = 9.7936
+    a_b = np.where((t - t0) > static, 1.0, 0.0)
+    f_b = np.column_stack([np.zeros(n), a_b, np.full(n, g)])
+    w_b = np.tile(c.T @ np.array([0, 7.292115e-5 * math.cos(lat), 7.292115e-5 * math.sin(lat)]),
+                  (n, 1))
+    imu = fm.write_kfgins_imu(tmp_path / "imu.txt", t, w_b / rate, f_b / rate)
+    gt = t0 + np.arange(0, n // 100 + 1, 1.0)
+    gnss = tmp_path / "gnss.txt"
+    np.savetxt(gnss, np.column_stack([gt, np.full(len(gt), 30.0), np.full(len(gt), 114.0),
+                                      np.full(len(gt), 20.0), np.full((len(gt), 3), 0.02)]),
+               fmt="%.9f")
+    return imu, gnss, t
+
+
+def test_import_kfgins_with_gnss_and_ldv_csv(tmp_path, capsys):
+    imu, gnss, t = _write_kfgins_set(tmp_path)
+    ldv = tmp_path / "ldv.csv"
+    tl = np.arange(0.01, 30.0, 0.02)
+    speed = np.where(tl > 10.0, tl - 10.0, 0.0)
+    with open(ldv, "w") as f:
+        f.write("t,velocity,valid,sigma\n")
+        for a, b in zip(tl, speed, strict=True):
+            f.write(f"{a:.3f},{b:.5f},{int(b > 0.3)},0.002\n")
+    out = tmp_path / "drive.h5"
+    # the LDV clock starts at 0: without the offset, no overlap and a clear error
+    code = _run(["import", "drive", "--imu", str(imu), "--imu-format", "kf-gins", "--ldv",
+                 str(ldv), "--gnss", str(gnss), "--wavelength", "1.55e-6", "--beam-angle",
+                 "30", "-o", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and "no overlap" in err and "--ldv-time-offset" in err
+    assert not out.exists()
+    code = _run(["import", "drive", "--imu", str(imu), "--imu-format", "kf-gins", "--ldv",
+                 str(ldv), "--gnss", str(gnss), "--wavelength", "1.55e-6", "--beam-angle",
+                 "30", "--ldv-time-offset", "456000", "--lever-arm", "0.1,1.2,-0.4",
+                 "-o", str(out)])
+    assert code == 0
+    d = load_drive(out, parts="all")
+    assert d.init["lat_deg"] == pytest.approx(30.0)          # first GNSS fix
+    assert 8.0 <= d.init["static_s"] <= 10.0                  # detected
+    assert d.ldv_track.t[0] == pytest.approx(456000.01)
+    assert d.ldv_nominal["beam_angle_deg"] == 30.0
+    np.testing.assert_allclose(d.gnss_sigma_m, 0.02)
+    with h5py.File(out) as f:
+        np.testing.assert_allclose(f["ldv"].attrs["lever_arm_m"], [0.1, 1.2, -0.4])
+    # forward acceleration along body y: KF-GINS x (forward) became our y
+    assert np.mean(d.dvel[-100:, 1]) * 100 == pytest.approx(1.0, rel=1e-9)
+
+
+def test_import_psins_navigate_and_export(tmp_path, capsys):
+    """The real excerpt: import (stand-still detected as the whole record), navigate (pure
+    INS, inertial-frame alignment), export to every format."""
+    from pathlib import Path
+
+    src = Path(__file__).parent / "data" / "lasergyro-psins-excerpt.imu"
+    drive = tmp_path / "ex.h5"
+    assert _run(["import", "drive", "--imu", str(src), "--imu-format", "psins", "-o",
+                 str(drive)]) == 0
+    out = capsys.readouterr().out
+    assert "stand-still 300.0 s (detected)" in out
+    nav = tmp_path / "nav.h5"
+    assert _run(["navigate", str(drive), "--mode", "ins", "-o", str(nav)]) == 0
+    with h5py.File(nav) as f:
+        a = f["nav"].attrs
+        eul = json.loads(a["alignment_euler_deg"])
+        assert eul[2] == pytest.approx(90.6, abs=0.15)
+        n = len(f["nav/t"])
+    for fmt_name, name in (("csv", "n.csv"), ("kml", "n.kml"), ("geojson", "n.geojson"),
+                           ("kf-gins", "n.nav")):
+        assert _run(["export", str(nav), "--format", fmt_name, "-o",
+                     str(tmp_path / name)]) == 0
+    csv = np.loadtxt(tmp_path / "n.csv", delimiter=",", skiprows=1)
+    assert csv.shape == (n, 10)
+    with h5py.File(nav) as f:
+        np.testing.assert_allclose(csv[:, 9], f["nav/att_deg"][:, 2], atol=1e-6)
+    gj = json.loads((tmp_path / "n.geojson").read_text())
+    assert gj["features"][0]["geometry"]["coordinates"][0][:2] == pytest.approx(
+        [108.909664, 34.246048], abs=1e-6)
+    kml = (tmp_path / "n.kml").read_text()
+    assert "<LineString" in kml and "108.909664" in kml
+    kf = np.loadtxt(tmp_path / "n.nav")
+    assert kf.shape == (n, 11)
+    tr = fm.read_kfgins_nav(tmp_path / "n.nav")
+    np.testing.assert_allclose(tr.att_deg[:, 2], csv[:, 9], atol=1e-5)
+    assert _run(["export", str(nav), "--format", "csv", "--output-rate", "10", "-o",
+                 str(tmp_path / "n10.csv")]) == 0
+    assert len(np.loadtxt(tmp_path / "n10.csv", delimiter=",", skiprows=1)) == 10 * (n - 1)
+
+
+# --- Allan deviation -----------------------------------------------------------------------
+def _flicker(n, fs, b, rng):
+    """Rate noise with the bias-instability PSD S(f) = B^2 / (2 pi f) (two-sided, IEEE Std
+    952 convention), shaped in the frequency domain."""
+    f = np.fft.rfftfreq(n, 1 / fs)
+    spec = np.zeros(len(f))
+    spec[1:] = np.sqrt(b**2 / (2 * np.pi * f[1:]))
+    x = (rng.normal(size=len(f)) + 1j * rng.normal(size=len(f))) * spec
+    # two-sided PSD S: variance per bin = S * fs * n / 2 for each of re, im
+    return np.fft.irfft(x * np.sqrt(fs * n / 2), n)
+
+
+def test_allan_recovers_white_noise_and_bias_instability():
+    from nav.allan import allan_imu
+
+    rng = np.random.default_rng(3)
+    fs, n = 100.0, 2**19                       # 87 min
+    arw = 0.02 * math.pi / 180 / 60            # 0.02 deg/sqrt(h) in rad/sqrt(s)
+    bi = 0.5 * math.pi / 180 / 3600            # 0.5 deg/h in rad/s
+    vrw = 0.02 / 60                            # 0.02 m/s/sqrt(h)
+    w = rng.normal(0, arw * math.sqrt(fs), (n, 3)) + np.column_stack(
+        [_flicker(n, fs, bi, rng) for _ in range(3)])
+    f = rng.normal(0, vrw * math.sqrt(fs), (n, 3)) + [0, 0, 9.8]
+    t = np.arange(1, n + 1) / fs
+    r = allan_imu(t, w / fs, f / fs)
+    for ax in "xyz":
+        g = r["terms"][f"gyro_{ax}"]
+        assert g["arw_deg_rt_h"] == pytest.approx(0.02, rel=0.1)
+        assert g["bias_instability_deg_h"] == pytest.approx(0.5, rel=0.25)
+        assert g["floor_seen"]
+        assert r["terms"][f"accel_{ax}"]["vrw_mps_rt_h"] == pytest.approx(0.02, rel=0.1)
