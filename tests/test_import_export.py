@@ -127,7 +127,8 @@ _READERS = [fm.read_psins_imu, fm.read_kfgins_imu, fm.read_kfgins_nav, fm.read_g
             fm.read_ldv_csv, fm.read_csv_imu]
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=60, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.binary(max_size=400) | st.text(alphabet="0123456789., -e%#\n\tnaix", max_size=400))
 def test_readers_fuzzed(tmp_path, data):
     p = tmp_path / "fuzz.txt"
