@@ -40,6 +40,8 @@ LDV track CSV (:func:`read_ldv_csv`)
     Columns ``t`` (s), ``velocity`` (m/s, forward positive), optional ``valid`` (0/1,
     true/false; default all valid) and ``sigma`` (m/s); a header row with those names (or
     ``velocity_mps``, ``velocity_sigma_mps``, ``time``) may give any order, else that order.
+    A non-finite velocity (``nan``, as many tools write for a dropout) marks the frame
+    invalid.
 Generic GNSS CSV (:func:`read_gnss_text`)
     ``t, lat, lon (deg), h (m)`` and optionally one 1-sigma (m) or three (north, east,
     down); the KF-GINS layout is the same.
@@ -591,19 +593,25 @@ def read_ldv_csv(path, *, time_scale=1.0):
             if len(f) <= max(cur.values()):
                 raise InputError(f"expected {max(cur.values()) + 1} columns, found {len(f)}",
                                  path=path, field=f"line {i + 1}", value=s[:60])
-        tv = _numbers(path, i + 1, [f[cur["t"]], f[cur["velocity"]]],
-                      names=["t", "velocity"])
+        tv = _numbers(path, i + 1, [f[cur["t"]]], names=["t"])
+        try:
+            vel = float(f[cur["velocity"]])
+        except ValueError:
+            raise InputError("not a number", path=path, field=f"line {i + 1}, velocity",
+                             value=f[cur["velocity"]]) from None
         t.append(tv[0] * time_scale)
-        v.append(tv[1])
+        v.append(vel)
         if "valid" in cur:
             x = f[cur["valid"]].lower()
             if x not in _TRUE and x not in _FALSE:
                 raise InputError("valid must be 0/1 or true/false", path=path,
                                  field=f"line {i + 1}, valid", value=f[cur["valid"]])
-            ok.append(x in _TRUE)
+            ok.append(x in _TRUE and math.isfinite(vel))
         else:
-            ok.append(True)
-        if "sigma" in cur:
+            ok.append(math.isfinite(vel))
+        if "sigma" in cur and not ok[-1]:
+            sg.append(float("nan"))
+        elif "sigma" in cur:
             sv = _numbers(path, i + 1, [f[cur["sigma"]]], names=["sigma"])[0]
             if not sv > 0:
                 raise InputError("sigma must be > 0 m/s", path=path,
