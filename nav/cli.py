@@ -62,6 +62,9 @@ def _register_navigate(sub):
                    "else hold)")
     p.add_argument("--calibration", default=None, metavar="CAL.json",
                    help="LDV calibration replacing the nominal scale and mount")
+    p.add_argument("--fine-alignment", choices=("inertial", "zupt"), default="inertial",
+                   help="stand-still attitude and biases: inertial-frame alignment that "
+                   "admits a swaying base (default), or the filter's own ZUPT alignment")
     p.add_argument("--imu-spec", default="paper", metavar="PRESET",
                    help="IMU datasheet the filter is tuned for (nav.sim.imu presets; "
                    "default paper = the seed's sensors)")
@@ -91,7 +94,7 @@ def _cmd_navigate(args):
                       update_interval_s=args.update_interval, predict_dt_s=args.predict_dt,
                       displacement_interval_s=args.displacement_interval,
                       gate_probability=args.gate, smooth=args.smooth, in_motion=args.in_motion,
-                      vertical=args.vertical,
+                      vertical=args.vertical, fine_alignment=args.fine_alignment,
                       tuning=_tuning_for(args.imu_spec), **kw)
     run = navigate_file(args.drive, args.output, options=opts,
                         calibration_path=args.calibration, progress=sys.stderr.isatty())

@@ -10,6 +10,9 @@ Sequence (``navigate``)
    (gyrocompassing) limit ``eps_E / (Omega cos L)``.  The attitude, its 1-sigma and the
    theoretical heading error (:func:`nav.align.predicted_alignment_errors` for the
    filter's tuning) are reported in the ``/nav`` attributes (``alignment_*``).
+   With ``fine_alignment="inertial"`` (default) the filter starts from the inertial-frame
+   alignment of :mod:`nav.inertial_align` and, at the end of the stand-still, takes its
+   attitude, sensor biases and their covariance (a model that admits a swaying base).
 3. Navigation.  ``mode="ins"``: free inertial (vertical channel held, see
    :mod:`nav.strapdown`), covariance still propagated (reported sigmas).
    ``mode="ins+ldv"``: LDV velocity updates while moving (or displacement-increment
@@ -195,7 +198,7 @@ class NavOptions:
     heading_sigma_deg : float or None
         Initial heading 1-sigma of the fine alignment (None: the coarse alignment's own
         figure, at least 0.5 deg; the level starts at the coarse figure, at least 1e-4 rad).
-    static_alignment : {"inertial", "zupt"}
+    fine_alignment : {"inertial", "zupt"}
         "inertial": the stand-still attitude and sensor biases come from the inertial-frame
         (anti-sway) alignment of :mod:`nav.inertial_align`, which replaces the filter's at
         the end of the stand-still; "zupt": the filter's own ZUPT fine alignment.
@@ -222,7 +225,7 @@ class NavOptions:
     smooth: bool = False
     tuning: FilterTuning = FilterTuning()
     heading_sigma_deg: float | None = None
-    static_alignment: str = "inertial"
+    fine_alignment: str = "inertial"
 
     def __post_init__(self):
         if self.mode not in ("ins", "ins+ldv"):
@@ -240,6 +243,9 @@ class NavOptions:
         if self.predict_dt_s > self.update_interval_s:
             raise InputError("prediction step longer than the update interval",
                              field="predict_dt_s", value=self.predict_dt_s)
+        if self.fine_alignment not in ("inertial", "zupt"):
+            raise InputError("fine alignment must be 'inertial' or 'zupt'",
+                             field="--fine-alignment", value=self.fine_alignment)
         if not 0.0 < self.gate_probability < 1.0:
             raise InputError("gate probability must lie in (0, 1)", field="gate",
                              value=self.gate_probability)
@@ -1034,7 +1040,7 @@ def navigate(drive, *, options=None, calibration=None, extra_updates=(), ldv_sta
     fine = None
     if not in_motion:
         ca = _coarse(drive, t0 + static_s, tn, lat0, h0)
-        if o.static_alignment == "inertial" and static_epochs > 0:
+        if o.fine_alignment == "inertial" and static_epochs > 0:
             fine = static_alignment(drive, bounds[static_epochs], tn, lat0, h0)
             ca = dataclasses.replace(ca, mat_nb=fine.mat_nb_start)
         hsig = max(ca.phi_sigma[2], 0.5 * _DEG) if o.heading_sigma_deg is None \
@@ -1124,7 +1130,9 @@ def _attrs(o, layout, align, stats, vertical, in_motion, ldv0, calibration):
          "ldv_update": o.ldv_update if o.mode == "ins+ldv" else "none",
          "update_interval_s": o.update_interval_s, "predict_dt_s": o.predict_dt_s,
          "gate_probability": o.gate_probability, "vertical_channel": vertical,
-         "alignment": "in-motion" if in_motion else "static (coarse + ZUPT fine)",
+         "alignment": "in-motion" if in_motion else (
+             "static (inertial-frame coarse + fine)" if o.fine_alignment == "inertial"
+             else "static (coarse + ZUPT fine)"),
          "ldv_initial_scale_error": ldv0[0], "ldv_initial_mount_yaw_rad": ldv0[1],
          "ldv_initial_mount_pitch_rad": ldv0[2],
          "calibration_source": "" if calibration is None else str(calibration.source),

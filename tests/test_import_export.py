@@ -268,3 +268,23 @@ def test_allan_recovers_white_noise_and_bias_instability():
         assert g["bias_instability_deg_h"] == pytest.approx(0.5, rel=0.25)
         assert g["floor_seen"]
         assert r["terms"][f"accel_{ax}"]["vrw_mps_rt_h"] == pytest.approx(0.02, rel=0.1)
+
+
+def test_allan_ldv_track(tmp_path):
+    """White velocity noise of a track: sigma(tau) sqrt(tau) = sigma_frame / sqrt(rate)."""
+    from ldvsig.track import Track, save_track
+    from nav.allan import allan_file
+
+    rng = np.random.default_rng(5)
+    rate, n, sig = 50.0, 50 * 1200, 0.004
+    t = np.arange(n) / rate
+    v = 12.0 + rng.normal(0, sig, n)
+    valid = rng.random(n) > 0.02
+    save_track(tmp_path / "trk.h5", Track(t=t, velocity_mps=v, valid=valid, rate_hz=rate,
+                                           wavelength_m=1.55e-6, beam_angle_deg=80.0))
+    rep = allan_file(tmp_path / "trk.h5", tmp_path / "out")
+    w = rep["terms"]["ldv_velocity"]["white_mps_rt_s"]
+    assert w == pytest.approx(sig / math.sqrt(rate), rel=0.1)
+    assert (tmp_path / "out" / "allan.png").stat().st_size > 10000
+    doc = json.loads((tmp_path / "out" / "allan.json").read_text())
+    assert doc["terms"]["ldv_velocity"]["valid_fraction"] == pytest.approx(0.98, abs=0.01)
