@@ -10,7 +10,9 @@ gaps are only indicative).  Noise terms, as read in IEEE Std 952-1997 Annex C:
   ``sigma(tau) = N / sqrt(tau)``; ``N`` is the median of ``sigma sqrt(tau)`` over the
   taus where the local log-log slope lies in [-0.65, -0.35] (else the shortest tau);
 - bias instability ``B``: the flat floor, ``min sigma / sqrt(2 ln 2 / pi)`` = min / 0.664;
-- each term says whether its region was seen (``slope_half_seen``, ``floor_seen``): on a
+- each term says whether its region was seen (``slope_half_seen``, ``floor_seen``, both
+  over at least two neighbouring taus; ``slope_minus1_seen`` marks quantisation noise or
+  bounded motion, e.g. a swaying base, whose Allan deviation falls as 1/tau): on a
   short or disturbed record (a swaying base) the white term may come from the shortest
   tau and the "floor" be the last point, an upper bound only;
 - rate random walk ``K``: the slope +1/2 part, ``sigma(tau) = K sqrt(tau / 3)``, where one
@@ -79,6 +81,10 @@ def noise_terms(tau, adev):
     lt, la = np.log(tau), np.log(adev)
     slope = np.gradient(la, lt) if len(tau) > 2 else np.full(len(tau), -0.5)
     white = (slope >= -0.65) & (slope <= -0.35)
+    # a region needs two neighbouring taus; slope -1: quantisation or bounded motion (sway)
+    white_seen = bool(np.any(white[1:] & white[:-1]))
+    minus1 = (slope >= -1.2) & (slope <= -0.8)
+    minus1_seen = bool(np.any(minus1[1:] & minus1[:-1]))
     n_coef = float(np.median(adev[white] * np.sqrt(tau[white]))) if np.any(white) \
         else float(adev[0] * math.sqrt(tau[0]))
     k = int(np.argmin(adev))
@@ -90,7 +96,8 @@ def noise_terms(tau, adev):
                                                 > -0.25))
     rrw = (slope >= 0.35) & (slope <= 0.65) & (np.arange(len(tau)) > k)
     k_coef = float(np.median(adev[rrw] * np.sqrt(3.0 / tau[rrw]))) if np.any(rrw) else None
-    return {"white": n_coef, "white_seen": bool(np.any(white)), "bias_instability": b,
+    return {"white": n_coef, "white_seen": white_seen, "slope_minus1_seen": minus1_seen,
+            "bias_instability": b,
             "bias_instability_tau_s": float(tau[k]),
             "floor_seen": floor_seen, "rate_random_walk": k_coef}
 
@@ -126,6 +133,7 @@ def allan_imu(t, dtheta, dvel):
             "bias_instability_deg_h": nt["bias_instability"],
             "bias_instability_tau_s": nt["bias_instability_tau_s"],
             "slope_half_seen": nt["white_seen"], "floor_seen": nt["floor_seen"],
+            "slope_minus1_seen": nt["slope_minus1_seen"],
             "rrw_deg_h_rt_h": None if nt["rate_random_walk"] is None
             else nt["rate_random_walk"] * 60.0}
         f = np.asarray(dvel, float)[:, i] / dts                               # m/s^2
@@ -136,7 +144,8 @@ def allan_imu(t, dtheta, dvel):
             "vrw_mps_rt_h": nt["white"] * 60.0,                 # m/s/sqrt(s) -> m/s/sqrt(h)
             "bias_instability_mg": nt["bias_instability"] / 9.80665e-3,
             "bias_instability_tau_s": nt["bias_instability_tau_s"],
-            "slope_half_seen": nt["white_seen"], "floor_seen": nt["floor_seen"]}
+            "slope_half_seen": nt["white_seen"], "floor_seen": nt["floor_seen"],
+            "slope_minus1_seen": nt["slope_minus1_seen"]}
     return {"curves": curves, "terms": terms, "rate_hz": fs, "duration_s": float(t[-1] - t[0])}
 
 
@@ -182,6 +191,18 @@ def plot_allan(curves, *, ax=None, title=""):
             if name.startswith(kind):
                 a.errorbar(tau, ad, yerr=er, marker="o", ms=3, lw=1.2, capsize=0,
                            label=name.replace("_", " "))
+        # slope guides through the panel's highest short-tau point: -1 (quantisation,
+        # bounded motion), -1/2 (white noise), +1/2 (rate random walk)
+        pts = [(c[0][0], c[1][0]) for nm, c in curves.items() if nm.startswith(kind)]
+        t0, y0 = max(pts, key=lambda p: p[1])
+        tmax = max(c[0][-1] for nm, c in curves.items() if nm.startswith(kind))
+        tt = np.array([t0, tmax])
+        for slope, lab in ((-1.0, "slope -1"), (-0.5, "slope -1/2"), (0.5, "slope +1/2")):
+            y = y0 * (tt / t0) ** slope if slope < 0 else \
+                y0 * 1e-2 * (tt / t0) ** slope
+            a.plot(tt, y, color="0.6", lw=0.8, ls=":", zorder=0)
+            a.annotate(lab, (tt[-1], y[-1]), fontsize=7, color="0.4", ha="right",
+                       va="bottom")
         a.set_xscale("log")
         a.set_yscale("log")
         a.set_xlabel("averaging time tau (s)")
@@ -201,6 +222,8 @@ def _summary(terms):
         nw = "" if tv["slope_half_seen"] else " [no slope -1/2 region: white term read at the "\
             "shortest tau]"
         nf = "" if tv["floor_seen"] else " [no floor within the record: an upper bound]"
+        if tv.get("slope_minus1_seen"):
+            nf += " [slope -1 region: quantisation or bounded motion such as sway]"
         if name.startswith("gyro"):
             out.append(f"{name}: ARW {tv['arw_deg_rt_h']:.4g} deg/sqrt(h), bias instability "
                        f"{le}{tv['bias_instability_deg_h']:.4g} deg/h "
