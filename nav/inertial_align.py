@@ -80,7 +80,8 @@ from . import earth
 from . import rotations as rot
 
 __all__ = ["InertialAlignment", "FineAlignment", "coarse_align_inertial",
-           "fine_align_inertial", "attitude_chain", "attitude_chain_reference",
+           "fine_align_inertial", "attitude_history", "standstill_rows", "static_alignment",
+           "reset_filter", "attitude_chain", "attitude_chain_reference",
            "accelerometer_level"]
 
 
@@ -136,8 +137,9 @@ class FineAlignment:
         The prior 1-sigma used.
     phi_sigma_start, phi_sigma_end : ndarray (3,)
         1-sigma of the misalignment ``[phi_E, phi_N, phi_U]`` (rad) at start and end.
-    cov_end : ndarray (9, 9)
-        Covariance of ``[phi_n(t_end), eps, nabla]``.
+    cov_start, cov_end : ndarray (9, 9)
+        Covariance of ``[phi, eps, nabla]`` (phi of C_b^n at the start) and of
+        ``[phi_n(t_end), eps, nabla]``.
     euler_sigma_end : ndarray (3,)
         1-sigma of pitch, roll, heading at the end (rad).
     sway_sigma_mps : float
@@ -145,6 +147,8 @@ class FineAlignment:
     correlation_inflation : float
         Variance factor applied for the residuals' correlation.
     coarse : InertialAlignment
+    latitude : float
+        rad.
     """
 
     mat_nb_start: np.ndarray
@@ -161,11 +165,13 @@ class FineAlignment:
     accel_bias_prior_mps2: np.ndarray
     phi_sigma_start: np.ndarray
     phi_sigma_end: np.ndarray
+    cov_start: np.ndarray
     cov_end: np.ndarray
     euler_sigma_end: np.ndarray
     sway_sigma_mps: float
     correlation_inflation: float
     coarse: InertialAlignment
+    latitude: float = float("nan")
 
     @property
     def euler_end_deg(self):
@@ -453,8 +459,9 @@ def fine_align_inertial(dtheta, dvel, *, t, lat, h=0.0, gyro_bias_sigma_radps,
         accel_bias_sigma_mps2=np.sqrt(np.diag(cov)[6:9]),
         gyro_bias_prior_radps=sg, accel_bias_prior_mps2=sa,
         phi_sigma_start=np.sqrt(np.diag(cov)[:3]), phi_sigma_end=phi_sig_end,
-        cov_end=cov_end, euler_sigma_end=_euler_sigma(phi_sig_end, e_end),
-        sway_sigma_mps=sig_raw, correlation_inflation=float(infl), coarse=coarse)
+        cov_start=cov, cov_end=cov_end, euler_sigma_end=_euler_sigma(phi_sig_end, e_end),
+        sway_sigma_mps=sig_raw, correlation_inflation=float(infl), coarse=coarse,
+        latitude=float(lat))
 
 
 def _noise_grid(tau):
@@ -592,6 +599,70 @@ def static_alignment(drive, t_end, tuning, lat, h):
                                arw_radps_rthz=tuning.arw_deg_rt_h * _DEG / 60.0,
                                vrw_mps2_rthz=tuning.vrw_mps_rt_h / 60.0,
                                path=drive.path)
+
+
+def attitude_history(fa, t, dtheta, dt, t_query):
+    """C_b^n (k, 3, 3) and the misalignment 1-sigma (k, 3) at the times ``t_query`` inside
+    the stand-still of ``fa``: the gyro-tracked sway on the aligned start attitude,
+    ``C_b^n(t) = C_i0^n(t) C C_b^ib0(t)``, with the estimated gyro bias removed.
+
+    ``t``, ``dtheta``, ``dt`` are the samples the alignment used (or a superset starting
+    with them); each query takes the last sample ending at or before it.
+    """
+    t = np.asarray(t, float)
+    sel = t <= fa.t_end + 1e-9
+    dth = np.asarray(dtheta, float)[sel] - fa.gyro_bias_radps * np.asarray(dt, float)[sel,
+                                                                                        None]
+    c = rot.quat_to_mat(attitude_chain(dth))                     # (n+1, 3, 3)
+    dts = np.asarray(dt, float)[sel]
+    b = np.concatenate([np.zeros((1, 3, 3)),
+                        np.cumsum(0.5 * (c[:-1] + c[1:]) * dts[:, None, None], axis=0)])
+    k = np.searchsorted(t[sel], np.asarray(t_query, float) + 1e-9, side="right")
+    tq = np.concatenate([[fa.t_start], t[sel]])[k]
+    r = _earth_rotation(_lat_of(fa), tq - fa.t_start)
+    c_nb = np.einsum("kji,jl,klm->kim", r, fa.mat_nb_start, c[k])
+    jac = np.zeros((len(k), 3, 9))
+    jac[:, :, 0:3] = np.swapaxes(r, 1, 2)
+    jac[:, :, 3:6] = -np.einsum("kji,jl,klm->kim", r, fa.mat_nb_start, b[k])
+    cov = np.einsum("kij,jl,kml->kim", jac, fa.cov_start, jac)
+    return c_nb, np.sqrt(np.maximum(np.diagonal(cov, axis1=1, axis2=2), 0.0))
+
+
+def _lat_of(fa):
+    return fa.latitude
+
+
+def standstill_rows(arr, fa, drive, layout):
+    """Replace the stand-still rows of a navigator's per-epoch arrays (``nav.navigate``)
+    by the fine alignment: attitude (sway tracked), sensor biases and their sigmas."""
+    t_rows = arr["t"]
+    rows = np.flatnonzero(t_rows <= fa.t_end + 1e-9)
+    if len(rows) == 0:
+        return arr
+    c_nb, phi_sig = attitude_history(fa, drive.imu_t, drive.dtheta, drive.imu_dt,
+                                     t_rows[rows])
+    out = dict(arr)
+    out["quat_nb"] = arr["quat_nb"].copy()
+    out["quat_nb"][rows] = rot.mat_to_quat(c_nb)
+    out["gyro_bias"] = arr["gyro_bias"].copy()
+    out["accel_bias"] = arr["accel_bias"].copy()
+    out["gyro_bias"][rows] = fa.gyro_bias_radps
+    out["accel_bias"][rows] = fa.accel_bias_mps2
+    sig = arr["sig"].copy()
+    for j, lab in enumerate(("phi_E", "phi_N", "phi_U")):
+        i = layout.index(lab)
+        if i is not None:
+            sig[rows, i] = phi_sig[:, j]
+    for j, lab in enumerate(("eps_x", "eps_y", "eps_z")):
+        i = layout.index(lab)
+        if i is not None:
+            sig[rows, i] = fa.gyro_bias_sigma_radps[j]
+    for j, lab in enumerate(("nabla_x", "nabla_y", "nabla_z")):
+        i = layout.index(lab)
+        if i is not None:
+            sig[rows, i] = fa.accel_bias_sigma_mps2[j]
+    out["sig"] = sig
+    return out
 
 
 def reset_filter(filt, fa):

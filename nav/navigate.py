@@ -134,7 +134,7 @@ from .align import coarse_align, predicted_alignment_errors
 from .earth import OMEGA_IE, gravity, radii
 from .error_model import layout_for
 from .filter import ErrorStateFilter, FilterTuning, GateCounter, chi2_threshold, correct_nominal
-from .inertial_align import reset_filter, static_alignment
+from .inertial_align import reset_filter, standstill_rows, static_alignment
 from .result import NavResult
 from .smoother import rts_smooth
 from .strapdown import initial_state
@@ -1072,7 +1072,9 @@ def navigate(drive, *, options=None, calibration=None, extra_updates=(), ldv_sta
             if fine is not None:
                 align.update(reset_filter(run.f, fine))
             align.update(_alignment_report(run, lat0, h0, tn))
-    arr = run.arrays()
+    arr_run = arr = run.arrays()
+    if fine is not None:
+        arr = standstill_rows(arr_run, fine, drive, layout)
     if not align.get("alignment_euler_deg") and not in_motion:
         align.update(_alignment_report(run, lat0, h0, tn))
     stats = {"gates": run.gates.summary(), "ldv_coast_s": run.coast_s,
@@ -1094,7 +1096,9 @@ def navigate(drive, *, options=None, calibration=None, extra_updates=(), ldv_sta
                         with_ldv=with_ldv)
     smoothed = None
     if o.smooth:
-        sm = _smooth(run, arr)
+        sm = _smooth(run, arr_run)
+        if fine is not None:
+            sm = standstill_rows(sm, fine, drive, layout)
         attrs_s = dict(attrs, smoothed="RTS (closed-loop form, about the corrected nominal)")
         smoothed = _to_result(sm, layout, nominal_mount, o, description=desc + "; RTS smoothed",
                               attrs=attrs_s, with_ldv=with_ldv)
