@@ -241,3 +241,70 @@ def strapdown_kernel(state, dtheta, dvel, dt, vmode, k1, k2, coning, sculling, d
     out[15] = pvy
     out[16] = pvz
     return out, hist, sums
+
+
+@numba.njit(cache=True)
+def attitude_chain_kernel(dtheta, coning):
+    """Body attitude in its own start frame frozen in inertial space (private).
+
+    ``q[k]`` is the quaternion of C_b(t_k)^{b(t_0)} after the first k angle increments
+    (q[0] = identity), each step the rotation vector ``dtheta_k`` plus the two-sample
+    coning term ``dtheta_{k-1} x dtheta_k / 12`` when ``coning``.  Plain-NumPy twin:
+    :func:`nav.inertial_align.attitude_chain_reference`.
+    """
+    n = dtheta.shape[0]
+    q = np.empty((n + 1, 4))
+    w, x, y, z = 1.0, 0.0, 0.0, 0.0
+    q[0, 0], q[0, 1], q[0, 2], q[0, 3] = w, x, y, z
+    px, py, pz = 0.0, 0.0, 0.0
+    for k in range(n):
+        ax, ay, az = dtheta[k, 0], dtheta[k, 1], dtheta[k, 2]
+        rx, ry, rz = ax, ay, az
+        if coning and k > 0:
+            rx += (py * az - pz * ay) / 12.0
+            ry += (pz * ax - px * az) / 12.0
+            rz += (px * ay - py * ax) / 12.0
+        c, sx, sy, sz = _rv_quat(rx, ry, rz, 1.0)
+        w, x, y, z = (w * c - x * sx - y * sy - z * sz,
+                      w * sx + x * c + y * sz - z * sy,
+                      w * sy - x * sz + y * c + z * sx,
+                      w * sz + x * sy - y * sx + z * c)
+        nq = math.sqrt(w * w + x * x + y * y + z * z)
+        w, x, y, z = w / nq, x / nq, y / nq, z / nq
+        q[k + 1, 0], q[k + 1, 1], q[k + 1, 2], q[k + 1, 3] = w, x, y, z
+        px, py, pz = ax, ay, az
+    return q
+
+
+@numba.njit(cache=True)
+def cholesky_whiten_kernel(r, b):
+    """Cholesky factor L of the SPD matrix ``r`` (m, m) and ``L^-1 b`` for ``b`` (m, k);
+    returns ``(L^-1 b, log det r)`` (private; single-threaded on purpose: small dense
+    systems, where a threaded BLAS on a loaded machine is slower by orders of magnitude).
+    Plain twin: ``np.linalg.cholesky`` + ``scipy.linalg.solve_triangular``
+    (:func:`nav.inertial_align.whiten_reference`)."""
+    m = r.shape[0]
+    lo = np.zeros((m, m))
+    logdet = 0.0
+    for j in range(m):
+        s = r[j, j]
+        for k in range(j):
+            s -= lo[j, k] * lo[j, k]
+        if s <= 0.0:
+            return np.full(b.shape, np.nan), np.nan
+        d = math.sqrt(s)
+        lo[j, j] = d
+        logdet += 2.0 * math.log(d)
+        for i in range(j + 1, m):
+            s = r[i, j]
+            for k in range(j):
+                s -= lo[i, k] * lo[j, k]
+            lo[i, j] = s / d
+    out = np.empty(b.shape)
+    for c in range(b.shape[1]):
+        for i in range(m):
+            s = b[i, c]
+            for k in range(i):
+                s -= lo[i, k] * out[k, c]
+            out[i, c] = s / lo[i, i]
+    return out, logdet

@@ -10,6 +10,9 @@ Sequence (``navigate``)
    (gyrocompassing) limit ``eps_E / (Omega cos L)``.  The attitude, its 1-sigma and the
    theoretical heading error (:func:`nav.align.predicted_alignment_errors` for the
    filter's tuning) are reported in the ``/nav`` attributes (``alignment_*``).
+   With ``fine_alignment="inertial"`` (default) the filter starts from the inertial-frame
+   alignment of :mod:`nav.inertial_align` and, at the end of the stand-still, takes its
+   attitude, sensor biases and their covariance (a model that admits a swaying base).
 3. Navigation.  ``mode="ins"``: free inertial (vertical channel held, see
    :mod:`nav.strapdown`), covariance still propagated (reported sigmas).
    ``mode="ins+ldv"``: LDV velocity updates while moving (or displacement-increment
@@ -131,6 +134,7 @@ from .align import coarse_align, predicted_alignment_errors
 from .earth import OMEGA_IE, gravity, radii
 from .error_model import layout_for
 from .filter import ErrorStateFilter, FilterTuning, GateCounter, chi2_threshold, correct_nominal
+from .inertial_align import reset_filter, standstill_rows, static_alignment
 from .result import NavResult
 from .smoother import rts_smooth
 from .strapdown import initial_state
@@ -194,6 +198,10 @@ class NavOptions:
     heading_sigma_deg : float or None
         Initial heading 1-sigma of the fine alignment (None: the coarse alignment's own
         figure, at least 0.5 deg; the level starts at the coarse figure, at least 1e-4 rad).
+    fine_alignment : {"inertial", "zupt"}
+        "inertial": the stand-still attitude and sensor biases come from the inertial-frame
+        (anti-sway) alignment of :mod:`nav.inertial_align`, which replaces the filter's at
+        the end of the stand-still; "zupt": the filter's own ZUPT fine alignment.
     """
 
     mode: str = "ins+ldv"
@@ -217,6 +225,7 @@ class NavOptions:
     smooth: bool = False
     tuning: FilterTuning = FilterTuning()
     heading_sigma_deg: float | None = None
+    fine_alignment: str = "inertial"
 
     def __post_init__(self):
         if self.mode not in ("ins", "ins+ldv"):
@@ -234,6 +243,9 @@ class NavOptions:
         if self.predict_dt_s > self.update_interval_s:
             raise InputError("prediction step longer than the update interval",
                              field="predict_dt_s", value=self.predict_dt_s)
+        if self.fine_alignment not in ("inertial", "zupt"):
+            raise InputError("fine alignment must be 'inertial' or 'zupt'",
+                             field="--fine-alignment", value=self.fine_alignment)
         if not 0.0 < self.gate_probability < 1.0:
             raise InputError("gate probability must lie in (0, 1)", field="gate",
                              value=self.gate_probability)
@@ -1024,8 +1036,13 @@ def navigate(drive, *, options=None, calibration=None, extra_updates=(), ldv_sta
     n_aux = len(aiding.horizontal_rows(layout)) if (o.ldv_update == "displacement"
                                                     and o.mode == "ins+ldv") else 0
     align = {}
+    static_epochs = int(np.sum(bounds[1:] <= static_end + 1e-9))
+    fine = None
     if not in_motion:
         ca = _coarse(drive, t0 + static_s, tn, lat0, h0)
+        if o.fine_alignment == "inertial" and static_epochs > 0:
+            fine = static_alignment(drive, bounds[static_epochs], tn, lat0, h0)
+            ca = dataclasses.replace(ca, mat_nb=fine.mat_nb_start)
         hsig = max(ca.phi_sigma[2], 0.5 * _DEG) if o.heading_sigma_deg is None \
             else o.heading_sigma_deg * _DEG
         sig0 = dict(base_sig, phi_E=max(ca.phi_sigma[0], 1e-4), phi_N=max(ca.phi_sigma[1], 1e-4),
@@ -1042,7 +1059,6 @@ def navigate(drive, *, options=None, calibration=None, extra_updates=(), ldv_sta
         run, e_start, align = _in_motion_start(drive, o, frames, ldv0, layout, base_sig,
                                                bounds, still, n_sub, strap_vertical, n_aux,
                                                lat0, lon0, h0, progress)
-    static_epochs = int(np.sum(bounds[1:] <= static_end + 1e-9))
     bar = progress_bar(range(e_start, n_ep), total=n_ep - e_start, desc="navigate",
                        unit="epoch", enabled=progress)
     hooks = [(getattr(hook, "name", "extra"), hook) for hook in extra_updates]
@@ -1053,8 +1069,12 @@ def navigate(drive, *, options=None, calibration=None, extra_updates=(), ldv_sta
             if meas is not None:
                 run.extra_update(name, *meas)
         if e + 1 == static_epochs and not in_motion:
+            if fine is not None:
+                align.update(reset_filter(run.f, fine))
             align.update(_alignment_report(run, lat0, h0, tn))
-    arr = run.arrays()
+    arr_run = arr = run.arrays()
+    if fine is not None:
+        arr = standstill_rows(arr_run, fine, drive, layout)
     if not align.get("alignment_euler_deg") and not in_motion:
         align.update(_alignment_report(run, lat0, h0, tn))
     stats = {"gates": run.gates.summary(), "ldv_coast_s": run.coast_s,
@@ -1076,7 +1096,9 @@ def navigate(drive, *, options=None, calibration=None, extra_updates=(), ldv_sta
                         with_ldv=with_ldv)
     smoothed = None
     if o.smooth:
-        sm = _smooth(run, arr)
+        sm = _smooth(run, arr_run)
+        if fine is not None:
+            sm = standstill_rows(sm, fine, drive, layout)
         attrs_s = dict(attrs, smoothed="RTS (closed-loop form, about the corrected nominal)")
         smoothed = _to_result(sm, layout, nominal_mount, o, description=desc + "; RTS smoothed",
                               attrs=attrs_s, with_ldv=with_ldv)
@@ -1112,7 +1134,9 @@ def _attrs(o, layout, align, stats, vertical, in_motion, ldv0, calibration):
          "ldv_update": o.ldv_update if o.mode == "ins+ldv" else "none",
          "update_interval_s": o.update_interval_s, "predict_dt_s": o.predict_dt_s,
          "gate_probability": o.gate_probability, "vertical_channel": vertical,
-         "alignment": "in-motion" if in_motion else "static (coarse + ZUPT fine)",
+         "alignment": "in-motion" if in_motion else (
+             "static (inertial-frame coarse + fine)" if o.fine_alignment == "inertial"
+             else "static (coarse + ZUPT fine)"),
          "ldv_initial_scale_error": ldv0[0], "ldv_initial_mount_yaw_rad": ldv0[1],
          "ldv_initial_mount_pitch_rad": ldv0[2],
          "calibration_source": "" if calibration is None else str(calibration.source),
@@ -1291,7 +1315,7 @@ def navigate_file(drive_path, output, *, options=None, calibration_path=None, pr
     from .result import write_nav
 
     o = options or NavOptions()
-    parts = ("imu", "ldv", "init")
+    parts = ("imu", "ldv", "init") if o.mode != "ins" else ("imu", "init")
     drive = load_drive(drive_path, parts=parts)
     cal = load_calibration(calibration_path) if calibration_path else None
     run = navigate(drive, options=o, calibration=cal, progress=progress)
