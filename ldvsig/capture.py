@@ -17,8 +17,24 @@ Three on-disk forms of one capture (``shared/spec/formats.md``):
 * **NumPy** -- ``NAME.npy`` (memory mapped) + ``NAME.json`` holding the same
   attributes as the HDF5 group.
 
+Further formats, each a reader (and writer) module of :mod:`ldvsig.formats`
+behind the one dispatch :func:`open_capture` (by file suffix or ``format=``):
+oscilloscope / digitiser CSV and TSV exports (:mod:`ldvsig.formats.text`), WAV
+(:mod:`ldvsig.formats.wav`), NI TDMS (:mod:`ldvsig.formats.tdms`, needs the
+``nptdms`` extra) and raw binary (:mod:`ldvsig.formats.rawbin`).  Metadata a
+file does not state (or states wrongly) comes from :class:`CaptureOptions`
+(the ``ldv process`` flags ``--sample-rate``, ``--wavelength``, ...); a missing
+required field is an :class:`~ldvsig.errors.InputError` naming the file, the
+field and the flag that supplies it.
+
+Sample types: int8, uint8, int16, uint16, int32, float32, float64 (real
+detection), and quadrature (I/Q) detection as complex64 / complex128 or
+interleaved pairs ``(N, 2)`` of int8/int16/int32/float32/float64 (named
+``ci8``, ``ci16``, ``ci32``, ``cf32``, ``cf64``, as SigMF's datatypes).  I/Q
+captures (:attr:`CaptureInfo.iq`) carry the sign of the Doppler shift.
+
 Readers return float32 volts (``counts * volts_per_count``; plain counts when
-the capture states no scale).  Every problem with a file is an
+the capture states no scale), complex64 for I/Q captures.  Every problem with a file is an
 :class:`~ldvsig.errors.InputError` naming the file, the field and the value;
 non-finite samples are detected while streaming and reported with their index.
 Writers are atomic (:func:`ldvsig.atomic.atomic_path`).
@@ -43,17 +59,137 @@ from .atomic import atomic_path
 from .errors import InputError
 from .hdf5 import open_h5_read
 
-__all__ = ["CaptureInfo", "CaptureReader", "CaptureWriter", "open_capture", "list_captures",
-           "write_capture", "write_capture_group", "link_capture", "check_capture_sequence",
-           "capture_format", "SIGMF_EXTENSION"]
+__all__ = ["CaptureInfo", "CaptureOptions", "CaptureReader", "CaptureWriter", "open_capture",
+           "list_captures", "write_capture", "write_capture_group", "link_capture",
+           "check_capture_sequence", "capture_format", "SIGMF_EXTENSION", "FORMATS",
+           "METADATA_FLAGS", "SAMPLE_TYPES"]
 
 #: The SigMF extension declaration written into ``core:extensions``.
 SIGMF_EXTENSION = types.MappingProxyType({"name": "ldv", "version": "1.0.0", "optional": True})
 
 _ATTRS = ("sample_rate_hz", "start_time_s", "wavelength_m", "beam_angle_deg")
-_SIGMF_DTYPES = {"ri16_le": np.dtype("<i2"), "rf32_le": np.dtype("<f4"),
-                 "ri16_be": np.dtype(">i2"), "rf32_be": np.dtype(">f4")}
+
+
+def _sigmf_dtypes():
+    """SigMF ``core:datatype`` -> NumPy dtype (complex integer pairs as (2,) subarrays)."""
+    out = {}
+    for name, base in (("i8", "i1"), ("u8", "u1"), ("i16", "i2"), ("u16", "u2"),
+                       ("i32", "i4"), ("f32", "f4"), ("f64", "f8")):
+        ends = (("", "|"),) if name.endswith("8") and not name.startswith("f") else \
+            (("_le", "<"), ("_be", ">"))
+        for suf, bo in ends:
+            out[f"r{name}{suf}"] = np.dtype(bo + base)
+            if name[0] == "u":
+                continue
+            if name[0] == "f":
+                out[f"c{name}{suf}"] = np.dtype(bo + ("c8" if name == "f32" else "c16"))
+            else:
+                out[f"c{name}{suf}"] = np.dtype((bo + base, (2,)))
+    return out
+
+
+_SIGMF_DTYPES = _sigmf_dtypes()
 _SIGMF_SUFFIXES = (".sigmf-meta", ".sigmf-data")
+
+#: Sample type names of :attr:`CaptureInfo.dtype`: real, complex, and I/Q pairs.
+SAMPLE_TYPES = ("int8", "uint8", "int16", "uint16", "int32", "float32", "float64",
+                "complex64", "complex128", "ci8", "ci16", "ci32", "cf32", "cf64")
+_PAIR_BASE = {"ci8": "int8", "ci16": "int16", "ci32": "int32", "cf32": "float32",
+              "cf64": "float64"}
+
+#: Capture formats and the file suffixes that imply them (``format=`` / ``--format``).
+FORMATS = types.MappingProxyType({
+    "hdf5": (".h5", ".hdf5", ".hdf", ".he5"), "sigmf": _SIGMF_SUFFIXES, "npy": (".npy",),
+    "csv": (".csv", ".tsv", ".txt"), "wav": (".wav",), "tdms": (".tdms",),
+    "bin": (".bin", ".raw", ".dat"),
+})
+_FORMAT_ALIASES = {"h5": "hdf5", "tsv": "csv", "raw": "bin"}
+
+#: Metadata fields and the command-line flag (with unit) that supplies or overrides each.
+METADATA_FLAGS = types.MappingProxyType({
+    "sample_rate_hz": "--sample-rate (Hz)", "start_time_s": "--start-time (s)",
+    "wavelength_m": "--wavelength (m)", "beam_angle_deg": "--beam-angle (deg)",
+    "frequency_shift_hz": "--frequency-shift (Hz)", "volts_per_count": "--volts-per-count (V)",
+})
+
+
+@dataclasses.dataclass(frozen=True)
+class CaptureOptions:
+    """How to read a capture: metadata supplied or overridden by the user, and file layout.
+
+    Every field is optional (None: what the file states).  A metadata value
+    given here takes precedence over the file's.
+
+    Attributes
+    ----------
+    format : str or None
+        ``"hdf5"``, ``"sigmf"``, ``"npy"``, ``"csv"``, ``"wav"``, ``"tdms"`` or
+        ``"bin"`` (None: from the suffix, :func:`capture_format`).
+    sample_rate_hz : float or None
+        ADC sample rate, Hz.
+    start_time_s : float or None
+        Time of sample 0 in the drive's time base, s.
+    wavelength_m : float or None
+        Laser wavelength in air, m.
+    beam_angle_deg : float or None
+        Beam angle theta to the direction of motion, deg.
+    frequency_shift_hz : float or None
+        Acousto-optic frequency shift, Hz.
+    volts_per_count : float or None
+        ADC scale, V per count.
+    dtype : str or None
+        Sample type of a raw binary file (:data:`SAMPLE_TYPES`, or NumPy spellings
+        such as ``"<i2"``).
+    byte_order : {"little", "big"} or None
+        Byte order of a raw binary file (default little).
+    offset_bytes : int or None
+        Header bytes before the first sample of a raw binary file (default 0).
+    channel : str or None
+        Signal to read from a multi-channel file: a column name of a CSV, a
+        channel name (``"group/channel"`` or ``"channel"``) of a TDMS file, or
+        a 1-based signal number (``"2"``: the second signal column/channel).
+    iq : bool
+        Read two signals as in-phase and quadrature (I, Q) parts (CSV columns,
+        WAV or TDMS channels: the selected one and the next).
+    """
+
+    format: str | None = None
+    sample_rate_hz: float | None = None
+    start_time_s: float | None = None
+    wavelength_m: float | None = None
+    beam_angle_deg: float | None = None
+    frequency_shift_hz: float | None = None
+    volts_per_count: float | None = None
+    dtype: str | None = None
+    byte_order: str | None = None
+    offset_bytes: int | None = None
+    channel: str | None = None
+    iq: bool = False
+
+    def __post_init__(self):
+        if self.format is not None:
+            fmt = _FORMAT_ALIASES.get(str(self.format).lower(), str(self.format).lower())
+            if fmt not in FORMATS:
+                raise InputError(f"unknown capture format (one of {', '.join(FORMATS)})",
+                                 field="--format", value=self.format)
+            object.__setattr__(self, "format", fmt)
+        if self.byte_order not in (None, "little", "big"):
+            raise InputError("byte order must be little or big", field="--byte-order",
+                             value=self.byte_order)
+        if self.offset_bytes is not None and (isinstance(self.offset_bytes, bool) or
+                                              int(self.offset_bytes) != self.offset_bytes or
+                                              self.offset_bytes < 0):
+            raise InputError("offset must be a whole number of bytes >= 0", field="--offset",
+                             value=self.offset_bytes)
+        for k in METADATA_FLAGS:
+            v = getattr(self, k)
+            if v is not None:
+                _number(v, path=None, field=METADATA_FLAGS[k].split()[0])
+
+    def metadata(self):
+        """The metadata fields given (name -> value)."""
+        return {k: getattr(self, k) for k in METADATA_FLAGS if getattr(self, k) is not None}
+
 _H5_CHUNK = 1 << 18  # samples per HDF5 chunk (512 KiB of int16)
 
 
@@ -85,7 +221,8 @@ class CaptureInfo:
     volts_per_count : float or None
         ADC scale, V per count; None if not stated (samples are then read as is).
     dtype : str
-        Stored sample type, ``"int16"`` or ``"float32"``.
+        Stored sample type (:data:`SAMPLE_TYPES`): e.g. ``"int16"``, ``"float32"``,
+        ``"complex64"`` or ``"ci16"`` (int16 I/Q pairs).
     frequency_shift_hz : float
         Acousto-optic frequency shift of the LDV (the line of zero speed), Hz;
         0.0 when the capture does not state one (optional attribute
@@ -105,6 +242,11 @@ class CaptureInfo:
     frequency_shift_hz: float = 0.0
 
     @property
+    def iq(self) -> bool:
+        """True for quadrature (I/Q) samples: complex, the Doppler frequency is signed."""
+        return self.dtype.startswith("c")
+
+    @property
     def duration_s(self) -> float:
         """Length of the capture, s (``n_samples / sample_rate_hz``)."""
         return self.n_samples / self.sample_rate_hz
@@ -115,17 +257,24 @@ class CaptureInfo:
         return self.start_time_s + self.duration_s
 
 
-def capture_format(path) -> str:
-    """The capture format implied by a file name: ``"sigmf"``, ``"npy"`` or ``"hdf5"``.
+def capture_format(path, format=None) -> str:
+    """The capture format of a file: ``format`` if given, else implied by its name.
 
-    ``.sigmf-meta`` / ``.sigmf-data`` -> SigMF, ``.npy`` -> NumPy (+ JSON sidecar),
-    anything else -> HDF5.
+    Suffixes (:data:`FORMATS`): ``.sigmf-meta`` / ``.sigmf-data`` -> SigMF, ``.npy``
+    -> NumPy (+ optional JSON sidecar), ``.csv`` / ``.tsv`` / ``.txt`` -> CSV,
+    ``.wav`` -> WAV, ``.tdms`` -> TDMS, ``.bin`` / ``.raw`` / ``.dat`` -> raw
+    binary; anything else -> HDF5.
     """
+    if format is not None:
+        fmt = _FORMAT_ALIASES.get(str(format).lower(), str(format).lower())
+        if fmt not in FORMATS:
+            raise InputError(f"unknown capture format (one of {', '.join(FORMATS)})",
+                             path=path, field="--format", value=format)
+        return fmt
     name = str(path).lower()
-    if name.endswith(_SIGMF_SUFFIXES):
-        return "sigmf"
-    if name.endswith(".npy"):
-        return "npy"
+    for fmt, sufs in FORMATS.items():
+        if name.endswith(sufs):
+            return fmt
     return "hdf5"
 
 
@@ -145,12 +294,17 @@ def _npy_paths(path):
 
 
 # --- attribute validation ----------------------------------------------------------------------
-def _number(value, *, path, field, positive=False, optional=False):
-    """A finite real scalar from an attribute, else InputError."""
+def _number(value, *, path, field, positive=False, optional=False, key=None):
+    """A finite real scalar from an attribute, else InputError.
+
+    ``key`` (a :data:`METADATA_FLAGS` name) makes the message of a missing value
+    name the flag that supplies it.
+    """
     if value is None:
         if optional:
             return None
-        raise InputError("missing attribute", path=path, field=field)
+        hint = f"; give it with {METADATA_FLAGS[key]}" if key in METADATA_FLAGS else ""
+        raise InputError(f"missing attribute{hint}", path=path, field=field)
     if isinstance(value, bytes | str) or isinstance(value, bool | np.bool_):
         raise InputError("attribute must be a number", path=path, field=field, value=value)
     arr = np.asarray(value)
@@ -164,45 +318,130 @@ def _number(value, *, path, field, positive=False, optional=False):
     return x
 
 
-def _check_attrs(get, *, path, prefix):
-    """Validate the LDV attributes; ``get(name)`` returns the raw value or None."""
-    fs = _number(get("sample_rate_hz"), path=path, field=f"{prefix}sample_rate_hz", positive=True)
-    t0 = _number(get("start_time_s"), path=path, field=f"{prefix}start_time_s")
-    wl = _number(get("wavelength_m"), path=path, field=f"{prefix}wavelength_m", positive=True)
+def _check_attrs(get, *, path, prefix, field_of=None):
+    """Validate the LDV attributes; ``get(name)`` returns the raw value or None.
+
+    ``field_of(name)`` names the field in messages (default ``prefix + name``).
+    """
+    def fld(k):
+        return field_of(k) if field_of is not None else f"{prefix}{k}"
+
+    fs = _number(get("sample_rate_hz"), path=path, field=fld("sample_rate_hz"), positive=True,
+                 key="sample_rate_hz")
+    t0 = _number(get("start_time_s"), path=path, field=fld("start_time_s"), key="start_time_s")
+    wl = _number(get("wavelength_m"), path=path, field=fld("wavelength_m"), positive=True,
+                 key="wavelength_m")
     if not 1e-7 <= wl <= 1e-4:
         raise InputError("wavelength must be in metres (1e-7..1e-4)", path=path,
-                         field=f"{prefix}wavelength_m", value=wl)
-    th = _number(get("beam_angle_deg"), path=path, field=f"{prefix}beam_angle_deg")
+                         field=fld("wavelength_m"), value=wl)
+    th = _number(get("beam_angle_deg"), path=path, field=fld("beam_angle_deg"),
+                 key="beam_angle_deg")
     if not 0.0 <= th < 90.0:
         raise InputError("beam angle must be in [0, 90) deg", path=path,
-                         field=f"{prefix}beam_angle_deg", value=th)
-    vpc = _number(get("volts_per_count"), path=path, field=f"{prefix}volts_per_count",
+                         field=fld("beam_angle_deg"), value=th)
+    vpc = _number(get("volts_per_count"), path=path, field=fld("volts_per_count"),
                   positive=True, optional=True)
     return fs, t0, wl, th, vpc
 
 
-def _check_shift(value, fs, *, path, field):
+def resolve_metadata(get, options=None, *, path, field_of, iq=False):
+    """Validated metadata of a capture: the user's :class:`CaptureOptions` over the file's.
+
+    Parameters
+    ----------
+    get : callable
+        ``get(name)`` -> the value the file states for a :data:`METADATA_FLAGS`
+        name, or None.
+    options : CaptureOptions, optional
+        Values given by the user (take precedence).
+    path : str or os.PathLike
+        The file (for messages).
+    field_of : callable
+        ``field_of(name)`` -> how the file names the field (for messages).
+    iq : bool
+        I/Q samples (the frequency shift may then be negative).
+
+    Returns
+    -------
+    dict
+        ``sample_rate_hz``, ``start_time_s``, ``wavelength_m``, ``beam_angle_deg``
+        (floats), ``volts_per_count`` (float or None), ``frequency_shift_hz`` (float).
+
+    Raises
+    ------
+    InputError
+        A missing required field (the message names the file, the field and the
+        flag that supplies it) or an invalid value.
+    """
+    given = options.metadata() if options is not None else {}
+
+    def pick(k):
+        return given[k] if k in given else get(k)
+
+    def fld(k):
+        return METADATA_FLAGS[k].split()[0] if k in given else field_of(k)
+
+    fs, t0, wl, th, vpc = _check_attrs(pick, path=path, prefix="", field_of=fld)
+    shift = _check_shift(pick("frequency_shift_hz"), fs, path=path,
+                         field=fld("frequency_shift_hz"), iq=iq)
+    return {"sample_rate_hz": fs, "start_time_s": t0, "wavelength_m": wl,
+            "beam_angle_deg": th, "volts_per_count": vpc, "frequency_shift_hz": shift}
+
+
+def _check_shift(value, fs, *, path, field, iq=False):
     """The optional frequency shift attribute, Hz: 0.0 if absent, else in [0, fs/2)."""
     shift = _number(value, path=path, field=field, optional=True)
     if shift is None:
         return 0.0
-    if not 0.0 <= shift < fs / 2:
+    if not (0.0 <= shift < fs / 2 or (iq and abs(shift) < fs / 2)):
         raise InputError(f"frequency shift must be in [0, fs/2 = {fs / 2:g}) Hz", path=path,
                          field=field, value=shift)
     return shift
 
 
-def _check_dtype(dt, *, path, field):
+_REAL = {("i", 1): "int8", ("u", 1): "uint8", ("i", 2): "int16", ("u", 2): "uint16",
+         ("i", 4): "int32", ("f", 4): "float32", ("f", 8): "float64"}
+_PAIRS = {("i", 1): "ci8", ("i", 2): "ci16", ("i", 4): "ci32", ("f", 4): "cf32",
+          ("f", 8): "cf64"}
+
+
+def sample_type(dt, shape, *, path, field):
+    """The :data:`SAMPLE_TYPES` name of stored samples of NumPy ``dt`` and ``shape``.
+
+    1-D real (int8/uint8/int16/uint16/int32/float32/float64) or complex
+    (complex64/complex128) samples, or ``(N, 2)`` I/Q pairs of int8/16/32 or
+    float32/64; anything else is an InputError.
+    """
     dt = np.dtype(dt)
-    if dt.kind == "c":
-        raise InputError("complex samples not supported (an LDV photodetector signal is real; "
-                         "expected int16 or float32)", path=path, field=field, value=str(dt))
-    if (dt.kind, dt.itemsize) == ("i", 2):
-        return "int16"
-    if (dt.kind, dt.itemsize) == ("f", 4):
-        return "float32"
-    raise InputError("unsupported sample type (expected int16 or float32)", path=path,
-                     field=field, value=str(dt))
+    shape = tuple(shape)
+    if dt.subdtype is not None:
+        dt, sub = dt.subdtype
+        shape = shape + tuple(sub)
+    key = (dt.kind, dt.itemsize)
+    if len(shape) == 1:
+        if key in _REAL:
+            return _REAL[key]
+        if key in (("c", 8), ("c", 16)):
+            return "complex64" if dt.itemsize == 8 else "complex128"
+    elif len(shape) == 2 and shape[1] == 2 and key in _PAIRS:
+        return _PAIRS[key]
+    raise InputError("unsupported samples (expected (N,) int8/int16/int32/float32/float64/"
+                     "complex or (N, 2) I/Q pairs)", path=path, field=field,
+                     value=f"{dt} {shape}")
+
+
+def _check_dtype(dt, *, path, field):
+    """The :data:`SAMPLE_TYPES` name of a 1-D dtype or a type name (writers)."""
+    if isinstance(dt, str) and dt in _PAIR_BASE:
+        return dt
+    return sample_type(dt, (1,), path=path, field=field)
+
+
+def storage_dtype(name):
+    """NumPy dtype of one stored sample of a :data:`SAMPLE_TYPES` name (pairs: (2,) subarray)."""
+    if name in _PAIR_BASE:
+        return np.dtype((np.dtype(_PAIR_BASE[name]), (2,)))
+    return np.dtype(name)
 
 
 # --- reader ------------------------------------------------------------------------------------
@@ -223,7 +462,8 @@ class CaptureReader:
         self._src = source          # object with __getitem__(slice) -> native array
         self._closer = closer
         self._scale = None if info.volts_per_count is None else np.float32(info.volts_per_count)
-        self._is_float = info.dtype == "float32"
+        self._pairs = info.dtype in _PAIR_BASE
+        self._is_float = info.dtype.startswith(("float", "complex", "cf"))
 
     def __enter__(self):
         return self
@@ -245,10 +485,13 @@ class CaptureReader:
         i = self.info
         if i.format == "hdf5":
             return f"{i.group.rstrip('/')}/adc"
-        return "samples"
+        return getattr(self._src, "field", "samples")
 
     def read_raw(self, start, count):
-        """Samples ``start .. start+count-1`` in their stored type (int16 or float32).
+        """Samples ``start .. start+count-1`` in their stored type.
+
+        Real samples come as stored (int16, float32, ...); I/Q pairs of ``ci*`` /
+        ``cf32`` as complex64 (``cf64`` as complex128), complex samples as stored.
 
         Parameters
         ----------
@@ -273,6 +516,14 @@ class CaptureReader:
                              field=self._field()) from None
         if raw.dtype.byteorder not in "=|":
             raw = raw.astype(raw.dtype.newbyteorder("="))
+        if self._pairs:
+            if raw.shape != (count, 2):
+                raise InputError(f"expected ({count}, 2) I/Q pairs", path=self.info.path,
+                                 field=self._field(), value=raw.shape)
+            out = np.empty(count, np.complex128 if self.info.dtype == "cf64" else np.complex64)
+            out.real = raw[:, 0]
+            out.imag = raw[:, 1]
+            raw = out
         if self._is_float:
             self._check_finite(raw, start)
         return raw
@@ -281,10 +532,11 @@ class CaptureReader:
         if not np.isfinite(raw).all():
             k = int(np.flatnonzero(~np.isfinite(raw))[0])
             raise InputError(f"non-finite sample at index {start + k}", path=self.info.path,
-                             field=self._field(), value=float(raw[k]))
+                             field=self._field(), value=complex(raw[k]) if raw.dtype.kind == "c"
+                             else float(raw[k]))
 
     def read(self, start, count, *, out=None):
-        """Samples ``start .. start+count-1`` as float32 volts.
+        """Samples ``start .. start+count-1`` as float32 volts (complex64 for I/Q).
 
         Parameters
         ----------
@@ -306,16 +558,17 @@ class CaptureReader:
             gives the sample index).
         """
         raw = self.read_raw(start, count)
+        want = np.complex64 if self.info.iq else np.float32
         if out is not None:
-            if out.shape != (int(count),) or out.dtype != np.float32:
-                raise ValueError(f"out must be float32 of shape ({count},), got {out.dtype} "
-                                 f"{out.shape}")
+            if out.shape != (int(count),) or out.dtype != want:
+                raise ValueError(f"out must be {np.dtype(want)} of shape ({count},), got "
+                                 f"{out.dtype} {out.shape}")
             if self._scale is not None:
                 np.multiply(raw, self._scale, out=out, casting="unsafe")
             else:
                 out[...] = raw
             return out
-        res = raw.astype(np.float32, copy=not raw.flags.writeable or raw.base is not None)
+        res = raw.astype(want, copy=not raw.flags.writeable or raw.base is not None)
         if self._scale is not None:
             res *= self._scale
         return res
@@ -365,18 +618,22 @@ class CaptureReader:
 
 
 # --- opening ---------------------------------------------------------------------------------
-def open_capture(path, *, group="/capture") -> CaptureReader:
+def open_capture(path, *, group="/capture", options=None) -> CaptureReader:
     """Open a capture for reading, validating it.
 
     Parameters
     ----------
     path : str or os.PathLike
         HDF5 capture/drive/bench file, ``NAME.sigmf-meta`` (or ``.sigmf-data``),
-        or ``NAME.npy`` (with ``NAME.json`` beside it).
+        ``NAME.npy`` (``NAME.json`` beside it optional), a CSV/TSV scope export,
+        a WAV, a TDMS or a raw binary file (see :data:`FORMATS`).
     group : str, optional
         HDF5 group of the capture: ``"/capture"`` (default) or a drive file's
         ``"/ldv/captures/<name>"`` (external links are followed).  Ignored for
-        SigMF and .npy.
+        other formats.
+    options : CaptureOptions, optional
+        Format (else from the suffix), metadata that supplies or overrides the
+        file's, and the layout of files that do not describe themselves.
 
     Returns
     -------
@@ -389,12 +646,13 @@ def open_capture(path, *, group="/capture") -> CaptureReader:
         Missing file, not HDF5 / truncated / corrupt, missing group or dataset,
         missing or invalid attributes, wrong sample type or shape, no samples.
     """
-    fmt = capture_format(path)
-    if fmt == "sigmf":
-        return _open_sigmf(path)
-    if fmt == "npy":
-        return _open_npy(path)
-    return _open_hdf5(path, group)
+    options = CaptureOptions() if options is None else options
+    fmt = capture_format(path, options.format)
+    if fmt in _OPENERS:
+        return _OPENERS[fmt](path, group, options)
+    from . import formats
+
+    return formats.module(fmt).open_reader(path, options)
 
 
 def _resolve_group(f, path, group):
@@ -438,7 +696,7 @@ def _resolve_group(f, path, group):
     return obj, here_path, cur, opened
 
 
-def _h5_info(f, path, group):
+def _h5_info(f, path, group, options=None):
     """Validate the capture group ``group``; return (info, dataset, extra files opened)."""
     g, real_path, real_group, opened = _resolve_group(f, path, group)
     try:
@@ -451,32 +709,27 @@ def _h5_info(f, path, group):
             raise InputError(f"cannot open dataset ({e})", path=real_path, field=field) from None
         if not isinstance(ds, h5py.Dataset):
             raise InputError("expected a dataset", path=real_path, field=field)
-        dtype = _check_dtype(ds.dtype, path=real_path, field=field)
-        if ds.ndim != 1:
-            raise InputError("samples must be a 1-D dataset (N,)", path=real_path, field=field,
-                             value=ds.shape)
+        dtype = sample_type(ds.dtype, ds.shape, path=real_path, field=field)
         if ds.shape[0] == 0:
             raise InputError("empty capture (0 samples)", path=real_path, field=field)
         attrs = g.attrs
         prefix = real_group.rstrip("/") + "@"
-        fs, t0, wl, th, vpc = _check_attrs(lambda k: attrs.get(k), path=real_path, prefix=prefix)
-        shift = _check_shift(attrs.get("frequency_shift_hz"), fs, path=real_path,
-                             field=f"{prefix}frequency_shift_hz")
+        meta = resolve_metadata(lambda k: attrs.get(k), options, path=real_path,
+                                field_of=lambda k: f"{prefix}{k}", iq=dtype.startswith("c"))
     except BaseException:
         for o in opened:
             o.close()
         raise
     info = CaptureInfo(path=str(real_path), group=real_group, format="hdf5",
-                       n_samples=int(ds.shape[0]), sample_rate_hz=fs, start_time_s=t0,
-                       wavelength_m=wl, beam_angle_deg=th, volts_per_count=vpc, dtype=dtype,
-                       frequency_shift_hz=shift)
+                       n_samples=int(ds.shape[0]), dtype=dtype, **meta)
     return info, ds, opened
 
 
-def _open_hdf5(path, group):
+def _open_hdf5(path, group, options=None):
+    _not_hdf5_hint(path)
     f = open_h5_read(path)
     try:
-        info, ds, opened = _h5_info(f, path, group)
+        info, ds, opened = _h5_info(f, path, group, options)
     except BaseException:
         f.close()
         raise
@@ -489,6 +742,19 @@ def _open_hdf5(path, group):
     return CaptureReader(info, ds, closer)
 
 
+def _not_hdf5_hint(path):
+    """A file taken for HDF5 (by its suffix) that is not: say which ``--format`` to give."""
+    p = Path(path)
+    try:
+        with open(p, "rb") as fp:
+            head = fp.read(8)
+    except OSError:
+        return  # open_h5_read reports it
+    if head and head != b"\x89HDF\r\n\x1a\n" and not p.name.lower().endswith(FORMATS["hdf5"]):
+        raise InputError(f"not an HDF5 file, and the suffix does not say what it is: give "
+                         f"--format ({', '.join(FORMATS)})", path=p, field="--format")
+
+
 class _ChunkMap:
     """Samples of a raw file, memory-mapped one chunk at a time.
 
@@ -499,6 +765,7 @@ class _ChunkMap:
 
     def __init__(self, path, dtype, offset, n, *, field):
         self.path, self.dtype, self.offset, self.n = Path(path), np.dtype(dtype), int(offset), n
+        self.field = field
         if n == 0:
             raise InputError("empty capture (0 samples)", path=path, field=field)
         need = self.offset + n * self.dtype.itemsize
@@ -510,7 +777,7 @@ class _ChunkMap:
         start, stop, _ = sl.indices(self.n)
         count = max(stop - start, 0)
         if count == 0:
-            return np.empty(0, self.dtype)
+            return np.empty((0,) + self.dtype.shape, self.dtype.base)
         mm = np.memmap(self.path, dtype=self.dtype, mode="r",
                        offset=self.offset + start * self.dtype.itemsize, shape=(count,))
         out = np.array(mm)
@@ -537,7 +804,7 @@ def _sigmf_paths(path):
     return base.with_name(base.name + ".sigmf-meta"), base.with_name(base.name + ".sigmf-data")
 
 
-def _sigmf_probe(path):
+def _sigmf_probe(path, options=None):
     """Validate a SigMF recording; return (info, data path, numpy dtype, byte offset)."""
     import sigmf
     from sigmf import error as sigmf_error
@@ -562,9 +829,8 @@ def _sigmf_probe(path):
     glob = meta.get("global", {})
     datatype = glob.get("core:datatype")
     if datatype not in _SIGMF_DTYPES:
-        kind = "complex" if str(datatype).startswith("c") else "unsupported"
-        raise InputError(f"{kind} SigMF datatype (expected real ri16_le or rf32_le)",
-                         path=meta_path, field="core:datatype", value=datatype)
+        raise InputError("unsupported SigMF datatype (expected e.g. ri16_le, rf32_le, ci16_le, "
+                         "cf32_le)", path=meta_path, field="core:datatype", value=datatype)
     nch = glob.get("core:num_channels", 1)
     if nch != 1:
         raise InputError("only single-channel recordings are supported", path=meta_path,
@@ -576,7 +842,11 @@ def _sigmf_probe(path):
     def get(k):
         return fs if k == "sample_rate_hz" else glob.get(f"ldv:{k}")
 
-    fs, t0, wl, th, vpc = _check_attrs(get, path=meta_path, prefix="ldv:")
+    dt = _SIGMF_DTYPES[datatype]
+    stype = sample_type(dt, (1,), path=meta_path, field="core:datatype")
+    meta_v = resolve_metadata(get, options, path=meta_path, iq=stype.startswith("c"),
+                              field_of=lambda k: "core:sample_rate" if k == "sample_rate_hz"
+                              else f"ldv:{k}")
     dataset = glob.get("core:dataset")
     if dataset:
         data_path = meta_path.parent / dataset
@@ -585,7 +855,6 @@ def _sigmf_probe(path):
     caps = meta.get("captures") or [{}]
     offset = int(caps[0].get("core:header_bytes", 0) or 0)
     trailing = int(glob.get("core:trailing_bytes", 0) or 0)
-    dt = _SIGMF_DTYPES[datatype]
     nbytes = data_path.stat().st_size - offset - trailing
     if nbytes < 0 or nbytes % dt.itemsize:
         raise InputError(f"data file size {data_path.stat().st_size} B is not a whole number "
@@ -597,64 +866,66 @@ def _sigmf_probe(path):
     if stated is not None and stated != n:
         raise InputError(f"data file holds {n} samples, the metadata states {stated} "
                          f"(truncated?)", path=data_path, field="ldv:n_samples", value=n)
-    shift = _check_shift(glob.get("ldv:frequency_shift_hz"), fs, path=meta_path,
-                         field="ldv:frequency_shift_hz")
     info = CaptureInfo(path=str(meta_path), group=None, format="sigmf", n_samples=int(n),
-                       sample_rate_hz=fs, start_time_s=t0, wavelength_m=wl, beam_angle_deg=th,
-                       volts_per_count=vpc, dtype=_check_dtype(dt, path=meta_path,
-                                                               field="core:datatype"),
-                       frequency_shift_hz=shift)
+                       dtype=stype, **meta_v)
     return info, data_path, dt, offset
 
 
-def _open_sigmf(path):
-    info, data_path, dt, offset = _sigmf_probe(path)
+def _open_sigmf(path, group=None, options=None):
+    info, data_path, dt, offset = _sigmf_probe(path, options)
     src = _ChunkMap(data_path, dt, offset, info.n_samples, field="samples")
     return CaptureReader(info, src, lambda: None)
 
 
-def _npy_probe(path):
+def _npy_probe(path, options=None):
     npy_path, json_path = _npy_paths(path)
     if not npy_path.exists():
         raise InputError("no such file", path=npy_path)
-    meta = _read_json(json_path, what="JSON sidecar of the .npy capture")
+    # the sidecar is optional: without it every field comes from the options (flags)
+    meta = _read_json(json_path, what="JSON sidecar of the .npy capture") \
+        if json_path.exists() else {}
     try:
         arr = np.load(npy_path, mmap_mode="r", allow_pickle=False)
     except (OSError, ValueError, EOFError) as e:
         msg = " ".join(str(e).split())[:160]
         raise InputError(f"not a readable .npy file (truncated or corrupt?): {msg}",
                          path=npy_path) from None
-    dtype = _check_dtype(arr.dtype, path=npy_path, field="samples")
-    if arr.ndim != 1:
-        raise InputError("samples must be 1-D (N,)", path=npy_path, field="samples",
-                         value=arr.shape)
+    dtype = sample_type(arr.dtype, arr.shape, path=npy_path, field="samples")
+    if arr.ndim == 2 and arr.flags.f_contiguous and not arr.flags.c_contiguous:
+        raise InputError("I/Q pairs must be stored row by row (C order)", path=npy_path,
+                         field="fortran_order", value=True)
     if arr.shape[0] == 0:
         raise InputError("empty capture (0 samples)", path=npy_path, field="samples")
-    fs, t0, wl, th, vpc = _check_attrs(meta.get, path=json_path, prefix="")
-    shift = _check_shift(meta.get("frequency_shift_hz"), fs, path=json_path,
-                         field="frequency_shift_hz")
+    meta_path = json_path if json_path.exists() else npy_path
+    meta_v = resolve_metadata(meta.get, options, path=meta_path, iq=dtype.startswith("c"),
+                              field_of=lambda k: k)
     info = CaptureInfo(path=str(npy_path), group=None, format="npy", n_samples=int(arr.shape[0]),
-                       sample_rate_hz=fs, start_time_s=t0, wavelength_m=wl, beam_angle_deg=th,
-                       volts_per_count=vpc, dtype=dtype, frequency_shift_hz=shift)
+                       dtype=dtype, **meta_v)
     return info, arr
 
 
-def _open_npy(path):
-    info, arr = _npy_probe(path)
-    src = _ChunkMap(info.path, arr.dtype, arr.offset, info.n_samples, field="samples")
+def _open_npy(path, group=None, options=None):
+    info, arr = _npy_probe(path, options)
+    src = _ChunkMap(info.path, np.dtype((arr.dtype, (2,))) if info.dtype in _PAIR_BASE
+                    else arr.dtype, arr.offset, info.n_samples, field="samples")
     del arr
     return CaptureReader(info, src, lambda: None)
 
 
+_OPENERS = {"hdf5": _open_hdf5, "sigmf": _open_sigmf, "npy": _open_npy}
+
+
 # --- several captures of one drive ------------------------------------------------------------
-def list_captures(path) -> list[CaptureInfo]:
+def list_captures(path, *, options=None) -> list[CaptureInfo]:
     """Describe the captures of a drive/bench file, sorted by start time.
 
     Parameters
     ----------
     path : str or os.PathLike
         An HDF5 file with ``/ldv/captures/<name>`` groups (external links
-        followed) or a ``/capture`` group; or a SigMF / .npy capture.
+        followed) or a ``/capture`` group; or a capture of another format.
+    options : CaptureOptions, optional
+        As for :func:`open_capture` (applied to every capture of the file).
 
     Returns
     -------
@@ -667,10 +938,11 @@ def list_captures(path) -> list[CaptureInfo]:
         No captures, an invalid capture, captures that overlap in time or
         differ in sample rate.
     """
-    fmt = capture_format(path)
+    fmt = capture_format(path, None if options is None else options.format)
     if fmt != "hdf5":
-        with open_capture(path) as r:
+        with open_capture(path, options=options) as r:
             return [r.info]
+    _not_hdf5_hint(path)
     infos = []
     with open_h5_read(path) as f:
         if "ldv" in f and isinstance(f["ldv"], h5py.Group) and "captures" in f["ldv"]:
@@ -678,12 +950,12 @@ def list_captures(path) -> list[CaptureInfo]:
             if not isinstance(caps, h5py.Group) or len(caps) == 0:
                 raise InputError("no captures in the group", path=path, field="/ldv/captures")
             for name in caps:
-                info, _, opened = _h5_info(f, path, f"/ldv/captures/{name}")
+                info, _, opened = _h5_info(f, path, f"/ldv/captures/{name}", options)
                 for o in opened:
                     o.close()
                 infos.append(info)
         elif "capture" in f:
-            info, _, opened = _h5_info(f, path, "/capture")
+            info, _, opened = _h5_info(f, path, "/capture", options)
             for o in opened:
                 o.close()
             infos.append(info)
@@ -720,7 +992,8 @@ class CaptureWriter:
     Parameters
     ----------
     path : str or os.PathLike
-        Output file: HDF5 (any name), ``NAME.sigmf-meta`` or ``NAME.npy``.
+        Output file: HDF5 (any name), ``NAME.sigmf-meta``, ``NAME.npy``, or a
+        format of :mod:`ldvsig.formats` (``.csv``, ``.wav``, ``.tdms``, ``.bin``).
     sample_rate_hz : float
         ADC sample rate, Hz.
     start_time_s : float
@@ -734,10 +1007,12 @@ class CaptureWriter:
     frequency_shift_hz : float, optional
         Acousto-optic frequency shift, Hz, in [0, fs/2) (default None: not
         written, read back as 0).
-    format : {"hdf5", "sigmf", "npy"}, optional
-        Default: from the file name (:func:`capture_format`).
-    dtype : {"int16", "float32"}, optional
-        Stored type (default: int16 if the first block is int16, else float32).
+    format : str, optional
+        One of :data:`FORMATS` (default: from the file name, :func:`capture_format`).
+    dtype : str, optional
+        Stored type, a :data:`SAMPLE_TYPES` name (default: int16 if the first
+        block is int16, complex64 if it is complex, ``ci16`` etc. for ``(n, 2)``
+        integer I/Q pairs, else float32).
     group : str, optional
         HDF5 group (default ``"/capture"``).
     attrs : dict, optional
@@ -757,10 +1032,7 @@ class CaptureWriter:
                  volts_per_count=None, format=None, dtype=None, group="/capture", attrs=None,
                  compression=None, frequency_shift_hz=None):
         self.path = Path(path)
-        self.format = format or capture_format(path)
-        if self.format not in ("hdf5", "sigmf", "npy"):
-            raise InputError("unknown capture format (hdf5, sigmf or npy)", field="format",
-                             value=format)
+        self.format = capture_format(path, format)
         vals = {"sample_rate_hz": sample_rate_hz, "start_time_s": start_time_s,
                 "wavelength_m": wavelength_m, "beam_angle_deg": beam_angle_deg,
                 "volts_per_count": volts_per_count}
@@ -769,23 +1041,28 @@ class CaptureWriter:
                        "beam_angle_deg": th}
         if vpc is not None:
             self._attrs["volts_per_count"] = vpc
+        self._dtype_name = None if dtype is None else _check_dtype(dtype, path=path,
+                                                                     field="dtype")
         if frequency_shift_hz is not None:
             self._attrs["frequency_shift_hz"] = _check_shift(
-                frequency_shift_hz, fs, path=path, field="frequency_shift_hz")
+                frequency_shift_hz, fs, path=path, field="frequency_shift_hz",
+                iq=self._dtype_name is not None and self._dtype_name.startswith("c"))
         self._extra = dict(attrs or {})
         self.group = group
         if compression not in (None, "lzf", "gzip"):
             raise InputError("compression must be None, 'lzf' or 'gzip'", field="compression",
                              value=compression)
         self._compression = compression
-        self._dtype = None if dtype is None else np.dtype(dtype)
-        if self._dtype is not None:
-            _check_dtype(self._dtype, path=path, field="dtype")
         self.n_samples = 0
         self.info = None
         self._stack = None
         self._started = False
+        self._sink = None
         self.h5 = None
+
+    @property
+    def _dtype(self):
+        return None if self._dtype_name is None else storage_dtype(self._dtype_name)
 
     # context management
     def __enter__(self):
@@ -804,13 +1081,18 @@ class CaptureWriter:
                 self._stack.callback(self._fp.close)
                 self._hash = hashlib.sha512()
                 self._target = meta_path
-            else:
+            elif self.format == "npy":
                 npy_path, json_path = _npy_paths(self.path)
                 self._json_tmp = self._stack.enter_context(atomic_path(json_path))
                 npy_tmp = self._stack.enter_context(atomic_path(npy_path))
                 self._fp = open(npy_tmp, "wb")
                 self._stack.callback(self._fp.close)
                 self._target = npy_path
+            else:
+                from . import formats
+
+                self._sink = formats.module(self.format).Sink(self.path, self._stack)
+                self._target = self._sink.target
         except BaseException:
             self._stack.close()
             raise
@@ -831,72 +1113,78 @@ class CaptureWriter:
                 return False
         return self._stack.__exit__(et, ev, tb)
 
+    def _meta(self):
+        """Every attribute to record: the LDV metadata, the sample type, the extras."""
+        return {**self._attrs, "dtype": self._dtype_name, **self._extra}
+
     def _first_block(self, block):
-        if self._dtype is None:
-            self._dtype = np.dtype("int16") if block.dtype == np.int16 else np.dtype("float32")
+        if self._dtype_name is None:
+            if block.ndim == 2:
+                self._dtype_name = sample_type(block.dtype, block.shape, path=self.path,
+                                               field="adc")
+            elif block.dtype == np.int16:
+                self._dtype_name = "int16"
+            elif block.dtype.kind == "c":
+                self._dtype_name = "complex128" if block.dtype.itemsize == 16 else "complex64"
+            else:
+                self._dtype_name = "float32"
+        sdt = self._dtype
         if self.format == "hdf5":
             g = self.h5.require_group(self.group)
-            self._ds = g.create_dataset("adc", shape=(0,), maxshape=(None,), dtype=self._dtype,
-                                        chunks=(_H5_CHUNK,), compression=self._compression)
+            self._ds = g.create_dataset("adc", shape=(0,) + sdt.shape,
+                                        maxshape=(None,) + sdt.shape, dtype=sdt.base,
+                                        chunks=(_H5_CHUNK // max(1, sdt.itemsize // 2),)
+                                        + sdt.shape, compression=self._compression)
             for k, v in {**self._attrs, **self._extra}.items():
                 g.attrs[k] = v
         elif self.format == "npy":
             self._npy_header_len = len(self._npy_header(10 ** 15))
             self._fp.write(b"\0" * self._npy_header_len)
+        elif self._sink is not None:
+            self._sink.start(self._dtype_name, self._meta())
 
     def append(self, block):
-        """Append samples (1-D; int16, or float values stored as float32).
+        """Append samples: (n,) real or complex, or (n, 2) I/Q pairs.
 
         Parameters
         ----------
-        block : array_like, shape (n,)
-            Samples in the stored unit (counts for int16).
+        block : array_like, shape (n,) or (n, 2)
+            Samples in the stored unit (counts for integer types); values are
+            rounded to integers for integer types, and must fit them.
         """
         if self._stack is None:
             raise ValueError("use CaptureWriter as a context manager")
         block = np.asarray(block)
-        if block.ndim != 1:
-            raise InputError("capture blocks must be 1-D", field="adc", value=block.shape)
-        if block.dtype.kind not in "iuf":
-            raise InputError("samples must be real numbers", field="adc", value=str(block.dtype))
-        if block.size == 0:
+        if block.ndim not in (1, 2) or (block.ndim == 2 and block.shape[1] != 2):
+            raise InputError("capture blocks must be (n,) samples or (n, 2) I/Q pairs",
+                             field="adc", value=block.shape)
+        if block.dtype.kind not in "iufc":
+            raise InputError("samples must be numbers", field="adc", value=str(block.dtype))
+        if block.shape[0] == 0:
             return
         if not self._started:
             self._first_block(block)
             self._started = True
-        if self._dtype == np.int16:
-            if block.dtype != np.int16:
-                if block.dtype.kind == "f" and not np.isfinite(block).all():
-                    raise InputError("non-finite sample", field="adc")
-                lo, hi = (block.min(), block.max())
-                if lo < -32768 or hi > 32767:
-                    raise InputError("sample outside the int16 range", field="adc",
-                                     value=float(hi if hi > 32767 else lo))
-                block = np.rint(block).astype(np.int16) if block.dtype.kind == "f" else \
-                    block.astype(np.int16)
-        else:
-            block = block.astype(np.float32, copy=False)
-            if not np.isfinite(block).all():
-                k = int(np.flatnonzero(~np.isfinite(block))[0])
-                raise InputError(f"non-finite sample at index {self.n_samples + k}", field="adc",
-                                 value=float(block[k]))
-        block = np.ascontiguousarray(block, dtype=self._dtype.newbyteorder("<")
-                                     if self.format != "hdf5" else self._dtype)
+        block = _to_stored(block, self._dtype_name, offset=self.n_samples)
         n0 = self.n_samples
         if self.format == "hdf5":
-            self._ds.resize((n0 + block.size,))
+            self._ds.resize((n0 + block.shape[0],) + block.shape[1:])
             self._ds[n0:] = block
+        elif self._sink is not None:
+            self._sink.write(block)
         else:
+            block = np.ascontiguousarray(block, dtype=block.dtype.newbyteorder("<"))
             buf = memoryview(block).cast("B")
             self._fp.write(buf)
             if self.format == "sigmf":
                 self._hash.update(buf)
-        self.n_samples = n0 + block.size
+        self.n_samples = n0 + block.shape[0]
 
     def _npy_header(self, n, length=None):
         """A .npy (version 1.0) header for ``n`` samples, padded to ``length`` bytes."""
-        d = {"descr": np.lib.format.dtype_to_descr(self._dtype.newbyteorder("<")),
-             "fortran_order": False, "shape": (int(n),)}
+        sdt = self._dtype
+        d = {"descr": np.lib.format.dtype_to_descr(sdt.base.newbyteorder("<")),
+             "fortran_order": False, "shape": (int(n),) + sdt.shape}
         body = repr(d).encode("latin1")
         if length is None:
             length = 10 + len(body) + 1
@@ -914,11 +1202,12 @@ class CaptureWriter:
             import sigmf
 
             self._fp.close()
-            kind = "ri16_le" if self._dtype == np.int16 else "rf32_le"
+            kind = _SIGMF_NAME[self._dtype_name]
             glob = {"core:datatype": kind, "core:sample_rate": a["sample_rate_hz"],
                     "core:num_channels": 1, "core:sha512": self._hash.hexdigest(),
                     "core:recorder": "ldv-workbench",
-                    "core:description": "LDV photodetector capture (real samples)",
+                    "core:description": "LDV photodetector capture ("
+                    + ("I/Q samples)" if self._dtype_name.startswith("c") else "real samples)"),
                     "core:extensions": [dict(SIGMF_EXTENSION)],
                     "ldv:wavelength_m": a["wavelength_m"],
                     "ldv:beam_angle_deg": a["beam_angle_deg"],
@@ -935,7 +1224,7 @@ class CaptureWriter:
             with open(self._meta_tmp, "w", encoding="utf-8") as fp:
                 sf.dump(fp, pretty=True)
                 fp.write("\n")
-        else:
+        elif self.format == "npy":
             head = self._npy_header(self.n_samples, self._npy_header_len)
             self._fp.seek(0)
             self._fp.write(head)
@@ -945,6 +1234,8 @@ class CaptureWriter:
             with open(self._json_tmp, "w", encoding="utf-8") as fp:
                 json.dump(meta, fp, indent=1)
                 fp.write("\n")
+        else:
+            self._sink.finish(self.n_samples)
         self.info = CaptureInfo(path=str(self._target),
                                 group=self.group if self.format == "hdf5" else None,
                                 format=self.format, n_samples=self.n_samples,
@@ -952,8 +1243,65 @@ class CaptureWriter:
                                 start_time_s=a["start_time_s"], wavelength_m=a["wavelength_m"],
                                 beam_angle_deg=a["beam_angle_deg"],
                                 volts_per_count=a.get("volts_per_count"),
-                                dtype=str(self._dtype),
+                                dtype=self._dtype_name,
                                 frequency_shift_hz=a.get("frequency_shift_hz", 0.0))
+
+
+#: SigMF ``core:datatype`` written for each sample type.
+_SIGMF_NAME = {"int8": "ri8", "uint8": "ru8", "int16": "ri16_le", "uint16": "ru16_le",
+               "int32": "ri32_le", "float32": "rf32_le", "float64": "rf64_le",
+               "complex64": "cf32_le", "complex128": "cf64_le", "ci8": "ci8",
+               "ci16": "ci16_le", "ci32": "ci32_le", "cf32": "cf32_le", "cf64": "cf64_le"}
+
+
+def _to_stored(block, name, *, offset=0, path=None):
+    """Samples ``block`` ((n,) or (n, 2)) converted to the stored type ``name``.
+
+    Integer types: floats are rounded, and every value must fit (else InputError);
+    float and complex types: every value must be finite.  I/Q types take complex
+    samples or (n, 2) pairs; real types take (n,) real samples.
+    """
+    sdt = storage_dtype(name)
+    pairs = name in _PAIR_BASE
+    want_c = name.startswith("complex")
+    if block.ndim == 2:
+        if not (pairs or want_c):
+            raise InputError(f"(n, 2) I/Q pairs given for a real capture of {name}", path=path,
+                             field="adc", value=block.shape)
+        if block.dtype.kind == "c":
+            raise InputError("I/Q pairs must be real numbers", path=path, field="adc",
+                             value=str(block.dtype))
+        if want_c:
+            block = block[:, 0] + 1j * block[:, 1]
+    elif block.dtype.kind == "c":
+        if not (pairs or want_c):
+            raise InputError(f"complex samples given for a real capture of {name}", path=path,
+                             field="adc", value=str(block.dtype))
+        if pairs:
+            block = np.stack([block.real, block.imag], axis=-1)
+    elif pairs or want_c:
+        raise InputError(f"real samples given for an I/Q capture of {name}", path=path,
+                         field="adc", value=str(block.dtype))
+    base = sdt.base if pairs else sdt
+    if base.kind in "iu":
+        if block.dtype.kind == "f" and not np.isfinite(block).all():
+            k = int(np.flatnonzero(~np.isfinite(block).reshape(len(block), -1).all(-1))[0])
+            raise InputError(f"non-finite sample at index {offset + k}", path=path, field="adc")
+        if block.dtype != base:
+            lim = np.iinfo(base)
+            lo, hi = block.min(), block.max()
+            if lo < lim.min - 0.5 or hi > lim.max + 0.5:
+                raise InputError(f"sample outside the {base} range", path=path, field="adc",
+                                 value=float(hi if hi > lim.max else lo))
+            block = np.rint(block).astype(base) if block.dtype.kind == "f" else \
+                block.astype(base)
+        return block
+    block = block.astype(base, copy=False)
+    if not np.isfinite(block).all():
+        k = int(np.flatnonzero(~np.isfinite(block).reshape(len(block), -1).all(-1))[0])
+        raise InputError(f"non-finite sample at index {offset + k}", path=path, field="adc",
+                         value=complex(block[k]) if block.dtype.kind == "c" else None)
+    return block
 
 
 def _jsonable(v):
@@ -967,17 +1315,18 @@ def _jsonable(v):
 def write_capture(path, adc, *, sample_rate_hz, start_time_s, wavelength_m, beam_angle_deg,
                   volts_per_count=None, format=None, group="/capture", attrs=None,
                   compression=None, block_samples=1 << 22,
-                  frequency_shift_hz=None) -> CaptureInfo:
+                  frequency_shift_hz=None, dtype=None) -> CaptureInfo:
     """Write a whole capture atomically.
 
     Parameters
     ----------
     path : str or os.PathLike
         Output file (see :class:`CaptureWriter`).
-    adc : array_like, shape (n,)
-        Samples: int16 counts, or float (stored as float32).
+    adc : array_like, shape (n,) or (n, 2)
+        Samples: int16 counts, float (stored as float32), complex (complex64),
+        (n, 2) I/Q pairs; or as ``dtype`` says.
     sample_rate_hz, start_time_s, wavelength_m, beam_angle_deg, volts_per_count, format, group,
-    attrs, compression, frequency_shift_hz
+    attrs, compression, frequency_shift_hz, dtype
         As for :class:`CaptureWriter` (Hz, s, m, deg, V/count, Hz).
     block_samples : int, optional
         Samples per write.
@@ -988,14 +1337,15 @@ def write_capture(path, adc, *, sample_rate_hz, start_time_s, wavelength_m, beam
         Description of the written capture.
     """
     adc = np.asarray(adc)
-    if adc.ndim != 1:
-        raise InputError("samples must be 1-D (N,)", field="adc", value=adc.shape)
+    if adc.ndim not in (1, 2) or (adc.ndim == 2 and adc.shape[1] != 2):
+        raise InputError("samples must be (N,) or (N, 2) I/Q pairs", field="adc",
+                         value=adc.shape)
     if adc.size == 0:
         raise InputError("empty capture (0 samples)", path=path, field="adc")
     with CaptureWriter(path, sample_rate_hz=sample_rate_hz, start_time_s=start_time_s,
                        wavelength_m=wavelength_m, beam_angle_deg=beam_angle_deg,
                        volts_per_count=volts_per_count, format=format, group=group,
-                       attrs=attrs, compression=compression,
+                       attrs=attrs, compression=compression, dtype=dtype,
                        frequency_shift_hz=frequency_shift_hz) as w:
         for i in range(0, adc.size, block_samples):
             w.append(adc[i:i + block_samples])
@@ -1031,14 +1381,14 @@ def write_capture_group(h5group, adc, *, sample_rate_hz, start_time_s, wavelengt
     shift = None if frequency_shift_hz is None else _check_shift(
         frequency_shift_hz, fs, path=h5group.file.filename, field=f"{prefix}frequency_shift_hz")
     adc = np.asarray(adc)
-    if adc.ndim != 1 or adc.size == 0:
-        raise InputError("samples must be a non-empty 1-D array", field="adc", value=adc.shape)
-    if adc.dtype != np.int16:
-        adc = adc.astype(np.float32)
-        if not np.isfinite(adc).all():
-            raise InputError("non-finite sample", field="adc")
-    h5group.create_dataset("adc", data=adc, maxshape=(None,),
-                           chunks=(min(_H5_CHUNK, adc.size),))
+    if adc.ndim not in (1, 2) or adc.shape[0] == 0:
+        raise InputError("samples must be a non-empty (N,) or (N, 2) array", field="adc",
+                         value=adc.shape)
+    name = sample_type(adc.dtype, adc.shape, path=h5group.file.filename, field="adc") \
+        if adc.ndim == 2 or adc.dtype == np.int16 or adc.dtype.kind == "c" else "float32"
+    adc = _to_stored(adc, name)
+    h5group.create_dataset("adc", data=adc, maxshape=(None,) + adc.shape[1:],
+                           chunks=(min(_H5_CHUNK, adc.shape[0]),) + adc.shape[1:])
     for k, v in {"sample_rate_hz": fs, "start_time_s": t0, "wavelength_m": wl,
                  "beam_angle_deg": th, **({} if vpc is None else {"volts_per_count": vpc}),
                  **({} if shift is None else {"frequency_shift_hz": shift}),

@@ -328,7 +328,8 @@ def window_samples(window, n):
     return get_window(window, n)
 
 
-def _welch(fs, config, frame_len, band_hz):
+def _welch(fs, config, frame_len, band_hz, *, iq=False):
+    """The Welch instance of a capture: one-sided for real samples, two-sided for I/Q."""
     from .spectrum import Welch
 
     nperseg = config.nperseg or auto_nperseg(fs, frame_len, band_hz,
@@ -340,14 +341,20 @@ def _welch(fs, config, frame_len, band_hz):
     noverlap = int(round(overlap * nperseg))
     noverlap = min(noverlap, nperseg - 1)
     return Welch(fs, nperseg=nperseg, noverlap=noverlap,
-                 window=window_samples(window, nperseg), threads=config.threads)
+                 window=window_samples(window, nperseg), threads=config.threads,
+                 return_onesided=not iq)
 
 
 def _estimate_band(band_hz, fs, config):
-    """Bins the estimators look at: the Doppler band widened by the line's width."""
+    """Bins the estimators look at: the Doppler band widened by the line's width.
+
+    A band reaching below 0 Hz (I/Q captures: signed Doppler) widens outward on
+    both sides and stops at -fs/2.
+    """
     lo, hi = band_hz
     m = config.search_rel
-    return (max(lo * (1 - m), 0.0), min(hi * (1 + m), 0.999 * fs / 2))
+    return (max(lo - m * abs(lo), -0.999 * fs / 2 if lo < 0 else 0.0),
+            min(hi + m * abs(hi), 0.999 * fs / 2))
 
 
 def _line(freqs, psd, floor, bands, config, lkw):
@@ -465,6 +472,41 @@ def floor_profile(psd, freqs_hz, *, keep=None, n_averages=None, rel=0.1, min_bin
     return out
 
 
+def _signed_floor_profile(psd, freqs_hz, *, keep, n_averages):
+    """:func:`floor_profile` of a band that may reach below 0 Hz (two-sided I/Q spectra).
+
+    The log-spaced blocks of :func:`floor_profile` need positive frequencies, so
+    the negative side is profiled mirrored (blocks growing away from 0 Hz on
+    both sides); a side too short for its own blocks takes the other side's
+    level nearest 0 Hz.  A band above 0 Hz is passed on unchanged.
+    """
+    f = np.asarray(freqs_hz, dtype=float)
+    neg = f < 0
+    if not neg.any():
+        return floor_profile(psd, f, keep=keep, n_averages=n_averages)
+    pos = ~neg
+    out = np.empty(psd.shape)
+    sides = []
+    for side, sign in ((neg, -1.0), (pos, 1.0)):
+        idx = np.flatnonzero(side)
+        if sign < 0:
+            idx = idx[::-1]  # ascending |f|
+        sides.append(idx)
+    have = [idx for idx in sides if np.count_nonzero(keep[idx]) >= 24]
+    if not have:
+        return floor_profile(psd, np.abs(f) + (f[1] - f[0]), keep=keep,
+                             n_averages=n_averages)
+    for idx in sides:
+        if np.count_nonzero(keep[idx]) >= 24:
+            out[:, idx] = floor_profile(psd[:, idx], np.abs(f[idx]), keep=keep[idx],
+                                        n_averages=n_averages)
+    for idx in sides:
+        if np.count_nonzero(keep[idx]) < 24 and idx.size:
+            other = have[0]
+            out[:, idx] = out[:, other[:1]]  # the other side's level nearest 0 Hz
+    return out
+
+
 def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, welch=None,
                    keep_psd=False, spectrogram_bins=0, start_index=0):
     """Analyse a block of whole frames: Welch PSD, noise floor, full-band line candidate.
@@ -516,7 +558,7 @@ def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, wel
                          value=x.shape)
     nfr, frame_len = x.shape
     if welch is None:
-        welch = _welch(fs, config, frame_len, band_hz)
+        welch = _welch(fs, config, frame_len, band_hz, iq=np.iscomplexobj(x))
     psd = welch(x)  # int16 counts are read directly, converted inside the window pass
     freqs = welch.freqs_hz
     df = welch.df_hz
@@ -534,7 +576,7 @@ def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, wel
     keep = np.ones(i1 - i0, dtype=bool)
     if hole_hz is not None:
         keep = (fsub < hole_hz[0]) | (fsub > hole_hz[1])
-    prof = floor_profile(sub, fsub, keep=keep, n_averages=k_eff)
+    prof = _signed_floor_profile(sub, fsub, keep=keep, n_averages=k_eff)
     bad = ~np.all(np.isfinite(prof) & (prof > 0), axis=1)
     prof_safe = np.where(bad[:, None], 1.0, prof)
     # matched filter: box of about +-expected line width, significance in noise sigmas
@@ -562,6 +604,10 @@ def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, wel
     floor_safe = np.where(bad, 1.0, floor)
     if config.estimator in TONE_ESTIMATORS:
         from .estimators import estimate_tone
+
+        if np.iscomplexobj(x):
+            raise InputError("tone estimators need real samples; use moment or whittle for "
+                             "I/Q captures", field="estimator", value=config.estimator)
 
         cols = {k: np.full(nfr, np.nan) for k in ("f_hz", "width_hz", "sigma_f_hz", "snr_db",
                                                    "power")}
@@ -704,7 +750,8 @@ def plan_capture(info, config):
     dict
         ``frame_len`` (samples), ``band_hz`` (Hz), ``hole_hz`` (excluded middle of the
         band around the shift when reverse motion is searched, or None), ``scale``
-        (m/s per Hz), ``shift_hz``, ``offset_hz``.
+        (m/s per Hz), ``shift_hz``, ``offset_hz``, ``iq`` (complex samples: signed
+        Doppler searched on both sides of the zero-speed line, two-sided spectrum).
 
     Raises
     ------
@@ -727,13 +774,19 @@ def plan_capture(info, config):
                          field="sample_rate_hz", value=fs)
     hole = None
     base = shift + offset
-    reverse = shift > 0 if config.reverse is None else bool(config.reverse)
+    iq = bool(getattr(info, "iq", False))  # I/Q: signed Doppler, two-sided spectrum
+    if iq and config.estimator in TONE_ESTIMATORS:
+        raise InputError("tone estimators need real samples; use moment or whittle for I/Q "
+                         "captures", path=info.path, field="estimator", value=config.estimator)
+    reverse = (shift > 0 or iq) if config.reverse is None else bool(config.reverse)
     if reverse:
-        if shift <= 0:
+        if shift <= 0 and not iq:
             raise InputError("reverse motion needs a frequency shift (direction sense)",
                              path=info.path, field="frequency_shift_hz", value=shift)
         f_min = config.min_speed_mps / k
-        lo = max(base - config.max_speed_mps / k, f_min)
+        lo = base - config.max_speed_mps / k
+        if not iq:  # a real signal's line cannot cross 0 Hz
+            lo = max(lo, f_min)
         if lo < base - f_min:
             hole = (base - f_min, base + f_min)
             band = (lo, band[1])
@@ -746,7 +799,7 @@ def plan_capture(info, config):
                          f"{config.rate_hz:g} Hz)", path=info.path, field="n_samples",
                          value=int(info.n_samples))
     return {"frame_len": frame_len, "band_hz": band, "hole_hz": hole, "scale": k,
-            "shift_hz": shift, "offset_hz": offset}
+            "shift_hz": shift, "offset_hz": offset, "iq": iq}
 
 
 def add_chirp_sigma_hz(t, f_hz, sigma_f_hz, width_hz, valid, *, frame_s):
@@ -860,22 +913,31 @@ def _save_fftw_wisdom(previous):
     return True
 
 
-def _capture_infos(paths, group):
+def _capture_infos(paths, group, options=None):
     """CaptureInfo of every capture to process (a drive file may hold several)."""
     from .capture import capture_format, list_captures, open_capture
 
+    fmt = None if options is None else options.format
     infos = []
     for p in paths:
-        if group is None and capture_format(p) == "hdf5":
-            infos.extend(list_captures(p))
+        if group is None and capture_format(p, fmt) == "hdf5":
+            infos.extend(list_captures(p, options=options))
         else:
-            with open_capture(p, group=group or "/capture") as rd:
+            with open_capture(p, group=group or "/capture", options=options) as rd:
                 infos.append(rd.info)
     return infos
 
 
+def _reopen_options(options, info):
+    """Options that reopen the capture ``info`` describes (its format made explicit)."""
+    from .capture import CaptureOptions
+
+    base = CaptureOptions() if options is None else options
+    return dataclasses.replace(base, format=info.format)
+
+
 def process_capture(path_or_paths, config=None, *, group=None, progress=False,
-                    diagnostics=False):
+                    diagnostics=False, options=None):
     """Process one or several captures of a drive into a velocity track.
 
     Captures are streamed in chunks of whole frames (``config.chunk_s``), analysed
@@ -899,6 +961,10 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
         Also return a dict of per-frame diagnostics: ``source`` (tracking.SOURCE_*),
         ``detection`` (line significance, sigmas), ``f_line_hz`` (candidate line
         frequency, also for invalid frames).
+    options : ldvsig.capture.CaptureOptions, optional
+        How to read the captures: format, and metadata that supplies or overrides
+        the files' (see :func:`ldvsig.capture.open_capture`).  I/Q (complex)
+        captures give a signed Doppler frequency: negative speed when reversing.
 
     Returns
     -------
@@ -921,7 +987,7 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
 
     config = ProcessConfig() if config is None else config
     paths = _as_paths(path_or_paths)
-    infos = _check_geometry(_capture_infos(paths, group))
+    infos = _check_geometry(_capture_infos(paths, group, options))
     plans = [plan_capture(inf, config) for inf in infos]
     wisdom = _load_fftw_wisdom()
     tone = config.estimator in TONE_ESTIMATORS
@@ -949,7 +1015,7 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
             band = pl["band_hz"]
             hole = pl["hole_hz"]
             band_est = _estimate_band(band, fs, config)
-            welch = _welch(fs, config, frame_len, band)
+            welch = _welch(fs, config, frame_len, band, iq=pl["iq"])
             nperseg_used = welch.nperseg
             lkw = welch.line_kwargs(frame_len)
             k_eff_used = float(lkw["n_averages"])
@@ -1001,7 +1067,8 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
 
             nframes = int(inf.n_samples) // frame_len
             chunks = [(f0, min(fpc, nframes - f0)) for f0 in range(0, nframes, fpc)]
-            with open_capture(inf.path, group=inf.group or "/capture") as rd:
+            with open_capture(inf.path, group=inf.group or "/capture",
+                              options=_reopen_options(options, inf)) as rd:
                 if pool is None:
                     for f0, nf in chunks:
                         consume(work(rd, f0, nf))

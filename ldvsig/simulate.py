@@ -107,7 +107,7 @@ DEFAULTS = types.MappingProxyType(dict(
     start_time_s=0.0, f_shift_hz=0.0, signal_rms_v=None, full_scale_v=1.0, quantize=True,
     dc_v=0.0, rin_db_hz=None, flicker_corner_hz=0.0, flicker_min_hz=1.0, dropouts=(),
     dropout_rate_hz=0.0, dropout_mean_s=0.02, dropout_depth=0.0, dropout_ramp_s=2e-4,
-    truth_rate_hz=10000.0))
+    truth_rate_hz=10000.0, iq=False))
 
 
 # --- small physics helpers ---------------------------------------------------------------------
@@ -456,11 +456,15 @@ class _Plan:
         self.f_shift = _opt_float("f_shift_hz", o["f_shift_hz"], nonneg=True)
         self.full_scale = _opt_float("full_scale_v", o["full_scale_v"], positive=True)
         self.quantize = bool(o["quantize"])
+        self.iq = bool(o["iq"])
         self.dc = _opt_float("dc_v", o["dc_v"])
         self.rin_db_hz = None if o["rin_db_hz"] is None else _opt_float(
             "rin_db_hz", o["rin_db_hz"], lo=-200, hi=-60)
         self.fc = _opt_float("flicker_corner_hz", o["flicker_corner_hz"], nonneg=True,
                              hi=self.fs / 8)
+        if self.iq and self.fc > 0:
+            raise InputError("1/f noise is not simulated for I/Q captures",
+                             field="flicker_corner_hz", value=self.fc)
         self.f_min = _opt_float("flicker_min_hz", o["flicker_min_hz"], positive=True)
         self.truth_rate = _opt_float("truth_rate_hz", o["truth_rate_hz"], positive=True,
                                      hi=self.fs)
@@ -519,6 +523,8 @@ class _Plan:
         """Refuse speeds whose line (centre +- 4 sigma) leaves 0..Nyquist (aliasing)."""
         fd = doppler_hz(v, wavelength_m=self.wl, beam_angle_deg=self.theta)
         line = fd + self.f_shift if self.f_shift > 0 else np.abs(fd)
+        if self.iq:  # signed: the line may cross 0 Hz, it must stay inside +-fs/2
+            line = np.abs(fd + self.f_shift)
         spread = 4 * self.rel * np.abs(fd)
         i_hi = int(np.argmax(line + spread))
         f_hi = float(line[i_hi] + spread[i_hi])
@@ -526,7 +532,7 @@ class _Plan:
             raise InputError(f"sample rate too low: speed {float(v[i_hi]):.6g} m/s puts the "
                              f"Doppler line at up to {f_hi:.6g} Hz, above Nyquist "
                              f"{self.fs / 2:.6g} Hz", field="sample_rate_hz", value=self.fs)
-        if self.f_shift > 0:
+        if self.f_shift > 0 and not self.iq:
             i_lo = int(np.argmin(line - spread))
             if line[i_lo] - spread[i_lo] <= 0:
                 raise InputError(f"frequency shift {self.f_shift:.6g} Hz too small for the "
@@ -557,7 +563,7 @@ class _Plan:
              "snr_db": self.snr_db, "seed": self.seed, "start_time_s": self.t0,
              "f_shift_hz": self.f_shift, "signal_rms_v": self.sig_rms,
              "noise_rms_v": self.noise_rms, "rin_rms_v": self.rin_rms,
-             "full_scale_v": self.full_scale, "quantize": self.quantize,
+             "full_scale_v": self.full_scale, "quantize": self.quantize, "iq": self.iq,
              "volts_per_count": self.vpc if self.vpc is not None else float("nan"),
              "dc_v": self.dc, "rin_db_hz": float("nan") if self.rin_db_hz is None
              else self.rin_db_hz, "flicker_corner_hz": self.fc,
@@ -730,6 +736,10 @@ def _generate(plan, *, progress=False, use_numba=True):
             # white (shot + thermal + RIN) noise, DC, ADC
             w = noise.result() if noise is not None else np.zeros(n, np.float32)
             q, clipped = _finish_block(plan, y, w, use_numba=use_numba)
+            if plan.iq:
+                q, clipped = _quadrature_block(plan, q, clipped, b, n, m, fs, k, x_c, v_c,
+                                               phi_c, g_c, fld, j_lo, inv_dx, w_shift, psi0,
+                                               amp, sigma_w, use_numba)
             # truth instants inside this block
             j_a = int(math.ceil(s0 / fs * plan.truth_rate - 1e-9))
             j_b = min(n_tr, int(math.ceil((s0 + n) / fs * plan.truth_rate - 1e-9)))
@@ -750,6 +760,26 @@ def _generate(plan, *, progress=False, use_numba=True):
     finally:
         bar.close()
         pool.shutdown()
+
+
+def _quadrature_block(plan, q_i, clipped, b, n, m, fs, k, x_c, v_c, phi_c, g_c, fld, j_lo,
+                      inv_dx, w_shift, psi0, amp, sigma_w, use_numba):
+    """I/Q detection: the in-phase samples ``q_i`` and the quadrature part of one block.
+
+    A quadrature receiver records ``A g a(x) exp(j phase)`` (real and imaginary
+    parts on two ADCs), so the sign of the Doppler frequency -- the direction
+    of motion -- survives.  The quadrature part is the same synthesis with the
+    carrier phase retarded by pi/2 (``Re{a e^{j(ph - pi/2)}} = Im{a e^{j ph}}``),
+    with its own white noise stream (spawn key 4).  Returns ``(n, 2)`` int16 I/Q
+    pairs (complex64 volts without quantisation) and the clipped count.
+    """
+    y_q = _synth_block(n, m, fs, k, x_c, v_c, phi_c, g_c, fld, float(j_lo), inv_dx, w_shift,
+                       psi0 - 0.5 * math.pi, amp, use_numba=use_numba)
+    w_q = _gaussian_rows(plan.seed, (4, b), (n,)) if sigma_w > 0 else np.zeros(n, np.float32)
+    q_q, c_q = _finish_block(plan, y_q, w_q, use_numba=use_numba)
+    if plan.quantize:
+        return np.stack([q_i, q_q], axis=-1), clipped + c_q
+    return (q_i + 1j * q_q).astype(np.complex64), clipped + c_q
 
 
 def _gaussian_rows(seed, key, shape, pool=None):
@@ -875,6 +905,11 @@ def simulate_capture(*, duration_s, sample_rate_hz, speed_mps, progress=False, _
         ADC full scale (int16 +-32768 counts), V (default 1).
     quantize : bool, optional
         Return int16 counts (default) or float32 volts.
+    iq : bool, optional
+        Quadrature (I/Q) detection: return the complex signal, whose Doppler
+        frequency is signed (negative when reversing), as ``(n, 2)`` int16 I/Q
+        pairs (complex64 volts without quantisation); each part has the SNR and
+        noise of a real capture (default False).
     dc_v : float, optional
         DC level from the reference beam's photocurrent, V (default 0).
     rin_db_hz : float, optional
@@ -899,9 +934,9 @@ def simulate_capture(*, duration_s, sample_rate_hz, speed_mps, progress=False, _
 
     Returns
     -------
-    samples : ndarray, shape (n,)
+    samples : ndarray, shape (n,) or (n, 2)
         int16 counts (volts = counts * ``truth.attrs["volts_per_count"]``), or
-        float32 volts if ``quantize=False``.
+        float32 volts if ``quantize=False``; I/Q: (n, 2) int16 pairs or complex64.
     truth : SimTruth
         Speed, Doppler frequency, dropouts and every option.
 
@@ -911,7 +946,10 @@ def simulate_capture(*, duration_s, sample_rate_hz, speed_mps, progress=False, _
         Bad options, or a sample rate too low for the speed (aliasing).
     """
     plan = _plan(duration_s, sample_rate_hz, speed_mps, options)
-    out = np.empty(plan.n, dtype=np.int16 if plan.quantize else np.float32)
+    if plan.iq:
+        out = np.empty((plan.n, 2), np.int16) if plan.quantize else np.empty(plan.n, np.complex64)
+    else:
+        out = np.empty(plan.n, dtype=np.int16 if plan.quantize else np.float32)
     parts = []
     clipped = 0
     for s0, q, c, tr in _generate(plan, progress=progress, use_numba=_use_numba):
@@ -1018,7 +1056,8 @@ def write_simulated_capture(path, *, duration_s, sample_rate_hz, speed_mps, form
     with CaptureWriter(path, sample_rate_hz=plan.fs, start_time_s=plan.t0,
                        wavelength_m=plan.wl, beam_angle_deg=plan.theta,
                        volts_per_count=plan.vpc, format=fmt, frequency_shift_hz=plan.f_shift,
-                       dtype="int16" if plan.quantize else "float32", attrs=extra) as w:
+                       dtype=("ci16" if plan.quantize else "complex64") if plan.iq else
+                       ("int16" if plan.quantize else "float32"), attrs=extra) as w:
         for _s0, q, c, tr in _generate(plan, progress=progress):
             w.append(q)
             clipped += c

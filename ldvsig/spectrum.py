@@ -15,6 +15,12 @@ Scalings (names as in scipy.signal.welch and pyfar's ``normalization``):
     sinusoid of amplitude A centred on a bin reads ``A^2 / 2`` (Heinzel et al.
     2002, PS normalisation).
 
+Two-sided spectra (``Welch(..., return_onesided=False)``, as scipy.signal.welch's
+``return_onesided``): for complex (I/Q) samples, whose positive and negative
+frequencies differ, every bin has ``c_k = 1`` and the bins run in ascending
+order from ``-fs/2`` to ``fs/2 - fs/nfft`` (fftshifted); a complex white noise
+of ``E|x|^2 = s^2`` reads ``s^2 / fs``.
+
 The two differ by the equivalent noise bandwidth,
 ``ENBW = fs sum(w^2) / (sum w)^2`` (Hz; Harris, Proc. IEEE 66(1) 51-83, 1978,
 ENBW definition): ``spectrum = density * ENBW``.
@@ -132,6 +138,11 @@ class Welch:
         block shape, once per process thanks to FFTW wisdom).
     use_pyfftw : bool, optional
         False forces the scipy.fft path.
+    return_onesided : bool, optional
+        True (default): one-sided PSD of real samples on ``0..fs/2``.  False:
+        two-sided PSD on ``-fs/2..fs/2`` (ascending), for complex (I/Q) samples
+        whose sign of frequency is the sign of the Doppler shift; real samples
+        are accepted too (their spectrum is then symmetric).
 
     Notes
     -----
@@ -142,7 +153,7 @@ class Welch:
 
     def __init__(self, fs, *, nperseg, noverlap=None, window="hann", nfft=None, threads=1,
                  dtype=np.float32, scaling="density", planner_effort="FFTW_MEASURE",
-                 use_pyfftw=True):
+                 use_pyfftw=True, return_onesided=True):
         fs = float(fs)
         if not np.isfinite(fs) or fs <= 0:
             raise InputError("sample rate must be a positive number of Hz", field="fs",
@@ -186,13 +197,19 @@ class Welch:
         self.window = win.astype(dtype)
         self._win64 = win
         s1, s2 = win.sum(), (win ** 2).sum()
-        self.freqs_hz = np.fft.rfftfreq(nfft, 1.0 / fs)
-        one_sided = np.full(self.nbins, 2.0)
-        one_sided[0] = 1.0
-        if nfft % 2 == 0:
-            one_sided[-1] = 1.0
+        self.onesided = bool(return_onesided)
         norm = fs * s2 if scaling == "density" else s1 ** 2
-        self._scale = one_sided / norm
+        if self.onesided:
+            self.freqs_hz = np.fft.rfftfreq(nfft, 1.0 / fs)
+            one_sided = np.full(self.nbins, 2.0)
+            one_sided[0] = 1.0
+            if nfft % 2 == 0:
+                one_sided[-1] = 1.0
+            self._scale = one_sided / norm
+        else:  # two-sided, ascending: -fs/2 .. fs/2 - df
+            self.nbins = nfft
+            self.freqs_hz = np.fft.fftshift(np.fft.fftfreq(nfft, 1.0 / fs))
+            self._scale = np.full(nfft, 1.0 / norm)
         self.enbw_hz = float(fs * s2 / s1 ** 2)
         self._block_rows = max(1, _BLOCK_BYTES // (nfft * dtype.itemsize))
         self._local = threading.local()
@@ -334,8 +351,13 @@ class Welch:
             raise InputError(f"need at least nperseg={self.nperseg} samples per frame",
                              field="x", value=n)
         lead = x.shape[:-1]
+        if not self.onesided:
+            return self._twosided(x, n, lead)
         if x.dtype.kind not in "iuf":
-            raise InputError("samples must be real numbers", field="x", value=str(x.dtype))
+            hint = (" for a one-sided spectrum (complex I/Q samples need "
+                    "return_onesided=False)" if x.dtype.kind == "c" else "")
+            raise InputError(f"samples must be real numbers{hint}", field="x",
+                             value=str(x.dtype))
         x2 = x.reshape(-1, n)
         x2 = np.ascontiguousarray(x2, dtype=x2.dtype if x2.dtype in _DIRECT_DTYPES
                                   else self.dtype)
@@ -356,6 +378,35 @@ class Welch:
                 outbuf[:nr] = scipy.fft.rfft(inbuf[:nr], axis=-1, workers=self.threads)
             _kernels.accumulate_power(outbuf, r0, nr, nseg, acc)
         acc *= self._scale / nseg
+        return acc.astype(self.dtype, copy=False).reshape(lead + (self.nbins,))
+
+    def _twosided(self, x, n, lead):
+        """Two-sided Welch PSD (complex FFT, ascending bins) of real or complex ``x``.
+
+        Same segmentation, per-segment mean removal and window as the one-sided
+        path, with NumPy segment views and ``scipy.fft.fft`` in blocks of about
+        ``_BLOCK_BYTES`` of segments.
+        """
+        import scipy.fft
+
+        if x.dtype.kind not in "iufc":
+            raise InputError("samples must be real or complex numbers", field="x",
+                             value=str(x.dtype))
+        cdtype = np.complex64 if self.dtype == np.float32 else np.complex128
+        x2 = x.reshape(-1, n)
+        nframes = x2.shape[0]
+        nseg = self.n_averages(n)
+        acc = np.zeros((nframes, self.nfft))
+        rows_per_block = max(1, self._block_rows // max(nseg, 1))
+        for f0 in range(0, nframes, rows_per_block):
+            blk = np.asarray(x2[f0:f0 + rows_per_block], dtype=cdtype)
+            seg = np.lib.stride_tricks.sliding_window_view(blk, self.nperseg, axis=-1)
+            seg = seg[:, ::self.step][:, :nseg]
+            seg = (seg - seg.mean(axis=-1, keepdims=True)) * self.window
+            spec = scipy.fft.fft(seg, n=self.nfft, axis=-1, workers=self.threads)
+            acc[f0:f0 + len(blk)] = (spec.real ** 2 + spec.imag ** 2).sum(axis=1)
+        acc *= self._scale / nseg
+        acc = np.fft.fftshift(acc, axes=-1)
         return acc.astype(self.dtype, copy=False).reshape(lead + (self.nbins,))
 
 

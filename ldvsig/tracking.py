@@ -154,9 +154,10 @@ def quality_ok(f_hz, width_hz, snr_db, detection, ok, *, min_snr_db, min_detecti
     """
     f = np.asarray(f_hz, dtype=float)
     w = np.asarray(width_hz, dtype=float)
+    signed = band_hz is not None and band_hz[0] < 0  # I/Q: lines on both sides of 0 Hz
     with np.errstate(invalid="ignore", divide="ignore"):
         good = (np.asarray(ok, dtype=bool) & np.isfinite(f) & np.isfinite(w)
-                & (f > 0) & (w >= 0)
+                & ((f > 0) | signed) & (w >= 0)
                 & (np.asarray(snr_db, dtype=float) >= min_snr_db)
                 & (np.asarray(detection, dtype=float) >= min_detection)
                 & (w <= max_rel_width * np.abs(f - ref_hz) + width_allowance_hz))

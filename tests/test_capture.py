@@ -270,18 +270,19 @@ def test_bad_attr_values(tmp_path, key, value, msg):
         open_capture(q)
 
 
-@pytest.mark.parametrize("dtype,msg", [("int32", "unsupported sample type"),
-                                       ("float64", "unsupported sample type"),
-                                       ("complex64", "complex samples not supported")])
-def test_wrong_dtype(tmp_path, dtype, msg):
+@pytest.mark.parametrize("dtype,shape", [("int64", (100,)), ("float16", (100,)),
+                                         ("uint32", (100,)), ("int16", (100, 3)),
+                                         ("complex64", (100, 2))])
+def test_wrong_dtype(tmp_path, dtype, shape):
+    msg = "unsupported samples"
     p = tmp_path / "d.h5"
     with h5py.File(p, "w") as f:
         g = f.create_group("capture")
-        g.create_dataset("adc", data=np.zeros(100, dtype=dtype))
+        g.create_dataset("adc", data=np.zeros(shape, dtype=dtype))
         g.attrs.update(ATTRS)
-    with pytest.raises(InputError, match=rf"/capture/adc: {msg} .*\(got '{dtype}'\)"):
+    with pytest.raises(InputError, match=rf"/capture/adc: {msg} .*\(got '{dtype}"):
         open_capture(p)
-    np.save(tmp_path / "d.npy", np.zeros(100, dtype=dtype))
+    np.save(tmp_path / "d.npy", np.zeros(shape, dtype=dtype))
     (tmp_path / "d.json").write_text(json.dumps(ATTRS))
     with pytest.raises(InputError, match=rf"d\.npy: samples: {msg}"):
         open_capture(tmp_path / "d.npy")
@@ -297,9 +298,9 @@ def test_empty_and_2d(tmp_path):
         open_capture(p)
     with h5py.File(p, "w") as f:
         g = f.create_group("capture")
-        g.create_dataset("adc", shape=(10, 2), dtype="int16")
+        g.create_dataset("adc", shape=(10, 3), dtype="int16")
         g.attrs.update(ATTRS)
-    with pytest.raises(InputError, match="1-D"):
+    with pytest.raises(InputError, match=r"\(N, 2\) I/Q pairs"):
         open_capture(p)
     with pytest.raises(InputError, match="empty capture"):
         write_capture(tmp_path / "w.h5", np.zeros(0, np.int16), **ATTRS)
@@ -348,9 +349,9 @@ def test_sigmf_bad_inputs(tmp_path):
         (tmp_path / "r.sigmf-meta").write_text(json.dumps(m))
 
     m = json.loads(json.dumps(meta))
-    m["global"]["core:datatype"] = "ci16_le"
+    m["global"]["core:datatype"] = "cu16_le"
     put(m)
-    with pytest.raises(InputError, match=r"core:datatype: complex SigMF datatype"):
+    with pytest.raises(InputError, match=r"core:datatype: unsupported SigMF datatype"):
         open_capture(tmp_path / "r.sigmf-meta")
     m = json.loads(json.dumps(meta))
     del m["global"]["ldv:wavelength_m"]
@@ -379,7 +380,8 @@ def test_sigmf_bad_inputs(tmp_path):
 
 def test_npy_missing_sidecar(tmp_path):
     np.save(tmp_path / "a.npy", _int16(100))
-    with pytest.raises(InputError, match=r"a\.json: no such file"):
+    with pytest.raises(InputError, match=r"a\.npy: sample_rate_hz: missing attribute; give it "
+                       r"with --sample-rate \(Hz\)"):
         open_capture(tmp_path / "a.npy")
     (tmp_path / "a.json").write_text(json.dumps({**ATTRS, "sample_rate_hz": -1}))
     with pytest.raises(InputError, match=r"a\.json: sample_rate_hz: .*positive"):
@@ -424,7 +426,7 @@ def test_cli_bad_input_exit_2_one_line(tmp_path):
     assert len(r.stderr.strip().splitlines()) == 1 and not out.exists()
 
 
-@pytest.mark.parametrize("case", ["text", "int32", "no_rate", "nan", "empty"])
+@pytest.mark.parametrize("case", ["text", "int64", "no_rate", "nan", "empty"])
 def test_bad_capture_through_ldv_process(tmp_path, case):
     """A bad capture stops ``ldv process`` with exit 2, one line naming file and field."""
     p = tmp_path / "cap.h5"
@@ -442,10 +444,10 @@ def test_bad_capture_through_ldv_process(tmp_path, case):
         with h5py.File(p, "w") as f:
             g = f.create_group("capture")
             g.create_dataset("adc", data=np.zeros(0 if case == "empty" else 1000,
-                                                  "int32" if case == "int32" else "int16"))
+                                                  "int64" if case == "int64" else "int16"))
             g.attrs.update({k: v for k, v in ATTRS.items()
                             if not (case == "no_rate" and k == "sample_rate_hz")})
-        want = {"int32": "cap.h5: /capture/adc: unsupported sample type",
+        want = {"int64": "cap.h5: /capture/adc: unsupported samples",
                 "no_rate": "cap.h5: /capture@sample_rate_hz: missing attribute",
                 "empty": "cap.h5: /capture/adc: empty capture"}[case]
     out = tmp_path / "track.h5"
