@@ -60,6 +60,7 @@ def register(sub, groups):
     _register_process(sub)
     _register_simulate_capture(groups["simulate"])
     _register_plot_track(groups["plot"])
+    _register_convert(sub)
 
 
 # --- ldv process -----------------------------------------------------------------------------
@@ -70,7 +71,8 @@ def _register_process(sub):
                        description="Raw photodetector capture(s) of one drive -> velocity "
                        "track (/track of formats.md). Several captures are joined in time "
                        "order; a drive file's /ldv/captures/* are all processed.")
-    p.add_argument("capture", nargs="+", help="capture file(s): .h5, .sigmf-meta or .npy")
+    p.add_argument("capture", nargs="+", help="capture file(s): .h5, .sigmf-meta, .npy, scope "
+                   ".csv/.tsv, .wav, .tdms or raw .bin (see --format)")
     p.add_argument("-o", "--output", required=True, help="track file to write (HDF5)")
     p.add_argument("--rate", type=float, default=50.0, help="output rate, Hz (default 50)")
     p.add_argument("--estimator", default="moment",
@@ -80,6 +82,7 @@ def _register_process(sub):
                    help="max speed, m/s (default 40, or less if the sample rate cannot hold "
                    "it: the highest speed below Nyquist)")
     p.add_argument("--min-speed", type=float, default=0.5, help="min speed, m/s (default 0.5)")
+    add_capture_options(p, shift=False)
     p.add_argument("--frequency-shift", type=float, default=None,
                    help="acousto-optic frequency shift, Hz (default: the capture's "
                    "frequency_shift_hz attribute, else 0)")
@@ -123,6 +126,7 @@ def _cmd_process(args):
         if Path(c).resolve() == out:
             raise InputError("output would overwrite an input capture", path=args.output,
                              field="--output")
+    options = capture_options(args)
     cal = None if args.calibration is None else load_calibration(args.calibration)
     window = args.window
     if window is not None and ":" in window:
@@ -141,14 +145,16 @@ def _cmd_process(args):
                         min_snr_db=args.min_snr,
                         min_detection=args.min_detection, workers=args.workers)
     if args.max_speed is None:  # the default range, capped by what the captures can hold
-        fitted = fit_max_speed(cfg, _check_geometry(_capture_infos(args.capture, args.group)))
+        fitted = fit_max_speed(cfg, _check_geometry(_capture_infos(args.capture, args.group,
+                                                                   options)))
         if fitted.max_speed_mps != cfg.max_speed_mps:
             print(f"ldv process: max speed {fitted.max_speed_mps:g} m/s (the sample rate's "
                   f"Nyquist limit; --max-speed to change)", file=sys.stderr)
         cfg = fitted
     # the bar only on a terminal: in logs and pipes tqdm's carriage returns are noise
     track, diag = process_capture(args.capture, cfg, group=args.group,
-                                  progress=sys.stderr.isatty(), diagnostics=True)
+                                  progress=sys.stderr.isatty(), diagnostics=True,
+                                  options=options)
     with atomic_path(args.output) as tmp, h5py.File(tmp, "w") as f:
         g = write_track(f, track)
         g.create_dataset("detection", data=diag["detection"])
@@ -169,9 +175,13 @@ def _register_simulate_capture(simulate):
         "NAME.truth.h5 (SigMF, npy). Times of --dropout and --speed-profile are seconds "
         "since the first sample.")
     p.add_argument("-o", "--output", required=True,
-                   help="capture to write: CAP.h5, NAME.sigmf-meta or NAME.npy")
-    p.add_argument("--format", choices=("hdf5", "sigmf", "npy"), default=None,
+                   help="capture to write: CAP.h5, NAME.sigmf-meta, NAME.npy, .csv, .wav, "
+                   ".tdms or .bin")
+    p.add_argument("--format", choices=_format_choices(), default=None,
                    help="default: from the file name")
+    p.add_argument("--iq", action="store_true",
+                   help="quadrature (I/Q) detection: complex samples whose Doppler frequency "
+                   "is signed (a reversing vehicle reads negative speed); int16 I/Q pairs")
     p.add_argument("--duration", type=float, default=1.0, help="s (default 1)")
     p.add_argument("--sample-rate", type=float, default=20e6, help="Hz (default 20e6)")
     sp = p.add_mutually_exclusive_group()
@@ -232,7 +242,7 @@ def _simulate_capture(args):
         dropout_mean_s=args.dropout_mean, dc_v=args.dc, rin_db_hz=args.rin_db_hz,
         flicker_corner_hz=args.flicker_corner, full_scale_v=args.full_scale,
         signal_rms_v=args.signal_rms, quantize=not args.float32, seed=args.seed,
-        start_time_s=args.start_time, truth_rate_hz=args.truth_rate,
+        start_time_s=args.start_time, truth_rate_hz=args.truth_rate, iq=args.iq,
         progress=sys.stderr.isatty())
     fd = truth.f_doppler_hz
     print(f"wrote {info.path} ({info.format}, {info.n_samples} samples at "
@@ -265,6 +275,122 @@ def _cmd_plot_track(args):
                                    progress=sys.stderr.isatty())
     fig = plot_track(track, spectrogram=spec, title=Path(args.track).name)
     save_figure(fig, args.output)
+
+
+# --- capture options shared by the commands that read captures -------------------------------
+def _format_choices():
+    from .capture import FORMATS
+
+    return tuple(FORMATS) + ("h5", "tsv", "raw")
+
+
+def add_capture_options(p, *, shift=True):
+    """Add the flags that supply or override capture metadata and describe raw layouts.
+
+    One spelling and unit per quantity across all commands: ``--sample-rate``
+    (Hz), ``--start-time`` (s), ``--wavelength`` (m), ``--beam-angle`` (deg),
+    ``--frequency-shift`` (Hz, unless the command has its own), ``--volts-per-count``
+    (V), ``--format``, ``--dtype``, ``--byte-order``, ``--offset`` (bytes),
+    ``--channel``, ``--iq``.
+    """
+    g = p.add_argument_group("capture metadata and layout (supply what the file does not "
+                             "state, or override it)")
+    g.add_argument("--format", choices=_format_choices(), default=None,
+                   help="capture format where the suffix does not say (default: from the "
+                   "suffix; .csv .tsv .txt .wav .tdms .bin .raw .dat .npy .h5 .sigmf-meta)")
+    g.add_argument("--sample-rate", type=float, default=None, metavar="HZ",
+                   help="ADC sample rate, Hz")
+    g.add_argument("--start-time", type=float, default=None, metavar="S",
+                   help="time of the first sample in the drive's time base, s")
+    g.add_argument("--wavelength", type=float, default=None, metavar="M",
+                   help="laser wavelength, m (e.g. 1.55e-6)")
+    g.add_argument("--beam-angle", type=float, default=None, metavar="DEG",
+                   help="beam angle to the direction of motion, deg")
+    if shift:
+        g.add_argument("--frequency-shift", type=float, default=None, metavar="HZ",
+                       help="acousto-optic frequency shift, Hz")
+    g.add_argument("--volts-per-count", type=float, default=None, metavar="V",
+                   help="ADC scale, V per count")
+    g.add_argument("--dtype", default=None,
+                   help="raw binary sample type: int8 int16 int32 uint8 uint16 float32 float64, "
+                   "complex64 complex128 (interleaved float I/Q), ci8 ci16 ci32 (interleaved "
+                   "integer I/Q), or a NumPy spelling such as >i2")
+    g.add_argument("--byte-order", choices=("little", "big"), default=None,
+                   help="raw binary byte order (default little)")
+    g.add_argument("--offset", type=int, default=None, metavar="BYTES",
+                   help="raw binary header bytes before the first sample (default 0)")
+    g.add_argument("--channel", default=None,
+                   help="signal of a multi-channel file: CSV column name, TDMS channel "
+                   "(group/channel), or its 1-based number")
+    g.add_argument("--iq", action="store_true",
+                   help="read two signals (CSV columns, WAV/TDMS channels: --channel and the "
+                   "next) as I and Q of a quadrature detector")
+
+
+def capture_options(args):
+    """The :class:`~ldvsig.capture.CaptureOptions` of parsed :func:`add_capture_options` flags."""
+    from .capture import CaptureOptions
+
+    return CaptureOptions(format=args.format, sample_rate_hz=args.sample_rate,
+                          start_time_s=args.start_time, wavelength_m=args.wavelength,
+                          beam_angle_deg=args.beam_angle,
+                          frequency_shift_hz=getattr(args, "frequency_shift", None),
+                          volts_per_count=args.volts_per_count, dtype=args.dtype,
+                          byte_order=args.byte_order, offset_bytes=args.offset,
+                          channel=args.channel, iq=args.iq)
+
+
+# --- ldv convert capture ---------------------------------------------------------------------
+def _register_convert(sub):
+    p = sub.add_parser("convert", help="convert files between formats")
+    cs = p.add_subparsers(dest="convert_what", metavar="WHAT", required=True)
+    c = cs.add_parser(
+        "capture", help="convert a capture to another format (samples and metadata kept)",
+        description="Read a capture in any supported format and write it in another, streamed "
+        "in bounded memory: samples in their stored type (counts stay counts), the LDV "
+        "metadata in the file where the format allows (CSV header lines, WAV ldvj chunk, "
+        "TDMS properties, HDF5 attributes, SigMF ldv: fields) or in a JSON sidecar (.bin, "
+        ".npy). Metadata flags supply what the input does not state.")
+    c.add_argument("input", help="capture to read")
+    c.add_argument("-o", "--output", required=True,
+                   help="capture to write: .h5, .sigmf-meta, .npy, .csv, .tsv, .wav, .tdms, .bin")
+    c.add_argument("--to", choices=_format_choices(), default=None,
+                   help="output format where the suffix does not say")
+    c.add_argument("--group", default="/capture", help="HDF5 group of the input capture")
+    add_capture_options(c)
+    c.set_defaults(func=_cmd_convert)
+
+
+def _cmd_convert(args):
+    from pathlib import Path
+
+    from .capture import CaptureWriter, capture_format, open_capture
+
+    src, dst = Path(args.input).resolve(), Path(args.output).resolve()
+    if src == dst:
+        raise InputError("output would overwrite the input capture", path=args.output,
+                         field="--output")
+    options = capture_options(args)
+    fmt_out = capture_format(args.output, args.to)
+    with open_capture(args.input, group=args.group, options=options) as rd:
+        i = rd.info
+        extra = {}
+        with CaptureWriter(args.output, sample_rate_hz=i.sample_rate_hz,
+                           start_time_s=i.start_time_s, wavelength_m=i.wavelength_m,
+                           beam_angle_deg=i.beam_angle_deg, volts_per_count=i.volts_per_count,
+                           frequency_shift_hz=i.frequency_shift_hz or None, format=fmt_out,
+                           dtype=i.dtype, attrs=extra) as w:
+            from .progress import progress_bar
+
+            step = 1 << 20
+            with progress_bar(total=i.n_samples, desc="ldv convert", unit="S",
+                              unit_scale=True, enabled=sys.stderr.isatty()) as bar:
+                for a in range(0, i.n_samples, step):
+                    m = min(step, i.n_samples - a)
+                    w.append(rd.read_raw(a, m))
+                    bar.update(m)
+    print(f"wrote {w.info.path} ({w.info.format}, {w.info.dtype}, {w.info.n_samples} samples "
+          f"at {w.info.sample_rate_hz:g} Hz)", file=sys.stderr)
 
 
 def _not_yet(args):
