@@ -490,8 +490,9 @@ class CaptureReader:
     def read_raw(self, start, count):
         """Samples ``start .. start+count-1`` in their stored type.
 
-        Real samples come as stored (int16, float32, ...); I/Q pairs of ``ci*`` /
-        ``cf32`` as complex64 (``cf64`` as complex128), complex samples as stored.
+        Real samples come as stored (int16, float32, ...); I/Q pairs of ``ci8``,
+        ``ci16``, ``cf32`` as complex64 (``ci32``, ``cf64`` as complex128: exact),
+        complex samples as stored.
 
         Parameters
         ----------
@@ -510,6 +511,8 @@ class CaptureReader:
             raise ValueError("capture is closed")
         try:
             raw = np.asarray(self._src[start:start + count])
+        except InputError:
+            raise
         except (OSError, ValueError, KeyError) as e:
             raise InputError(f"cannot read samples {start}..{start + count} (truncated or "
                              f"corrupt file: {e})", path=self.info.path,
@@ -520,7 +523,8 @@ class CaptureReader:
             if raw.shape != (count, 2):
                 raise InputError(f"expected ({count}, 2) I/Q pairs", path=self.info.path,
                                  field=self._field(), value=raw.shape)
-            out = np.empty(count, np.complex128 if self.info.dtype == "cf64" else np.complex64)
+            out = np.empty(count, np.complex128 if self.info.dtype in ("cf64", "ci32")
+                           else np.complex64)
             out.real = raw[:, 0]
             out.imag = raw[:, 1]
             raw = out

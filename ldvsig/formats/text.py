@@ -60,7 +60,8 @@ TIME_UNITS = {"s": 1.0, "sec": 1.0, "secs": 1.0, "second": 1.0, "seconds": 1.0,
 VOLT_UNITS = {"v": 1.0, "volt": 1.0, "volts": 1.0, "mv": 1e-3, "uv": 1e-6, "\u00b5v": 1e-6,
               "\u03bcv": 1e-6, "kv": 1e3}
 _INDEX_UNITS = ("sequence", "index", "points", "pts", "samples", "sample")
-_INDEX_NAMES = ("x", "index", "sample", "sequence", "point", "no.", "n", "#")
+_INDEX_NAMES = ("x", "index", "sample", "sequence", "point", "no.", "n", "#", "nr", "no")
+_TIME_NAMES = ("time", "t", "x-axis", "second", "seconds", "sec", "s", "zeit", "temps")
 _INTERVAL_KEYS = ("ldv:sample_interval_s", "sample interval", "sampleinterval", "xinc",
                   "x increment", "x_increment", "increment", "delta t", "delta_t", "dt",
                   "delta x", "delta_x", "horizontal resolution", "time interval")
@@ -165,9 +166,9 @@ def _probe(path, options):
                          "(a CSV/TSV capture holds time and voltage columns)", path=p)
     data_cols = pure(rows[r0])
     # older Tektronix: header rows carry samples in the data columns too
-    while r0 > 0 and len(rows[r0 - 1]) > max(data_cols) and all(
-            _num(rows[r0 - 1][c]) is not None for c in data_cols) and any(
-            f and _num(f) is None for f in rows[r0 - 1][:min(data_cols)]):
+    width = len(rows[r0])
+    while r0 > 0 and min(data_cols) > 0 and len(rows[r0 - 1]) == width and all(
+            _num(rows[r0 - 1][c]) is not None for c in data_cols):
         r0 -= 1
     header = rows[:r0]
     kv = {}
@@ -182,7 +183,7 @@ def _probe(path, options):
                                                                       for f in b):
             for name, val in zip(a, b, strict=False):
                 if name and _num(val) is not None:
-                    kv.setdefault(name.lower().rstrip(":"), val)
+                    kv[name.lower().rstrip(":")] = val
     nonblank = [r for r in header if any(r)]
     names, units = None, None
     if nonblank:
@@ -196,10 +197,12 @@ def _probe(path, options):
         if names is None and all(f and _num(f) is None for f in at):
             names = at
             units = [_unit_of(f) if re.search(r"[\(\[]", f) else "" for f in at]
+    generic = names is None
     if names is None:
         names = [f"column {c + 1}" for c in data_cols]
         units = [""] * len(data_cols)
-    return {"path": p, "size": size, "delim": delim, "data_start": offsets[r0],
+    return {"generic_names": generic, "path": p, "size": size, "delim": delim,
+            "data_start": offsets[r0],
             "data_cols": data_cols, "names": names, "units": units, "kv": kv,
             "first_rows": rows[r0:r0 + 3]}
 
@@ -352,14 +355,16 @@ def _open(p, lay, options, CaptureInfo, CaptureReader, resolve_metadata):
     stated_dtype = kv.get("ldv:dtype")
     # which column is time / sample index / signals
     time_idx = index_idx = None
-    first_unit = units[0].lower() if units else ""
-    base0 = re.sub(r"\s*[\(\[].*$", "", lower[0]).strip()
-    if len(cols) >= 2 or first_unit in TIME_UNITS:
-        if first_unit in _INDEX_UNITS or (base0 in _INDEX_NAMES and first_unit not in
-                                          TIME_UNITS and "time" not in base0):
-            index_idx = 0
-        else:
-            time_idx = 0
+    bases = [re.sub(r"\s*[\(\[].*$", "", n).strip() for n in lower]
+    ulow = [u.strip().lower() for u in units]
+    for k in range(len(cols)):
+        if ulow[k] in TIME_UNITS or bases[k] in _TIME_NAMES or "time" in bases[k]:
+            time_idx = k
+            break
+    if (ulow[0] in _INDEX_UNITS or bases[0] in _INDEX_NAMES) and time_idx != 0:
+        index_idx = 0
+    if time_idx is None and index_idx is None and lay["generic_names"] and len(cols) >= 2:
+        time_idx = 0  # no names: the usual time, signal(s) layout
     sig = [k for k in range(len(cols)) if k not in (time_idx, index_idx)]
     if not sig:
         raise InputError("no signal column (only a time column)", path=p, field=names[0])
@@ -417,16 +422,26 @@ def _open(p, lay, options, CaptureInfo, CaptureReader, resolve_metadata):
         raise InputError("no samples", path=p, field=field)
     if fs is None and dt is None and time_idx is not None and n >= 2 \
             and options.sample_rate_hz is None:
-        last = rows._lines(n - 1, 1)
-        f_last = _fields(last[0].decode("utf-8", errors="replace"), lay["delim"]) if last else []
-        t_last = _num(f_last[cols[time_idx]]) if len(f_last) > cols[time_idx] else None
-        if t_last is None:
-            raise InputError(f"last row ({n}) has no time value", path=p, field=names[time_idx])
-        dt = (t_last * t_scale - t_first) / (n - 1)
+        # the interval from the time column: a least-squares slope over the first rows
+        # (their printed precision averages out); later rows are checked while reading
+        m = min(n, 4096)
+        lines = rows._lines(0, m)
+        tt = np.array([_num(_fields(ln.decode("utf-8", errors="replace"), lay["delim"])[
+            cols[time_idx]]) for ln in lines], dtype=float)
+        if not np.isfinite(tt).all():
+            raise InputError("time column holds a non-number in the first rows", path=p,
+                             field=names[time_idx])
+        k = np.arange(m, dtype=float)
+        d0 = float(np.median(np.diff(tt))) if m > 1 else 0.0
+        if d0 > 0:  # fit only the rows before the first break in the time base
+            off = np.abs(tt - tt[0] - k * d0) > 0.5 * d0 + 1e-4 * np.abs(tt)
+            j = int(np.argmax(off)) if off.any() else m
+            m = max(j, 2)
+        dt = float(np.polyfit(k[:m], tt[:m], 1)[0]) * t_scale
         rate_field = names[time_idx]
         if not dt > 0:
             raise InputError("time column does not increase", path=p, field=names[time_idx],
-                             value=t_last)
+                             value=float(tt[-1]))
     if fs is None and dt is not None:
         if not dt > 0:
             raise InputError("sample interval must be positive", path=p, field=rate_field,
