@@ -48,6 +48,7 @@ import hashlib
 import json
 import math
 import os
+import struct
 import types
 import warnings
 from pathlib import Path
@@ -513,7 +514,8 @@ class CaptureReader:
             raw = np.asarray(self._src[start:start + count])
         except InputError:
             raise
-        except (OSError, ValueError, KeyError) as e:
+        except (OSError, ValueError, LookupError, ArithmeticError, EOFError, TypeError,
+                RuntimeError, struct.error) as e:
             raise InputError(f"cannot read samples {start}..{start + count} (truncated or "
                              f"corrupt file: {e})", path=self.info.path,
                              field=self._field()) from None
@@ -730,10 +732,13 @@ def _h5_info(f, path, group, options=None):
 
 
 def _open_hdf5(path, group, options=None):
+    from .formats import wrap_errors
+
     _not_hdf5_hint(path)
     f = open_h5_read(path)
     try:
-        info, ds, opened = _h5_info(f, path, group, options)
+        with wrap_errors(path, f"HDF5 capture (corrupt group {group}?)"):
+            info, ds, opened = _h5_info(f, path, group, options)
     except BaseException:
         f.close()
         raise
@@ -948,7 +953,9 @@ def list_captures(path, *, options=None) -> list[CaptureInfo]:
             return [r.info]
     _not_hdf5_hint(path)
     infos = []
-    with open_h5_read(path) as f:
+    from .formats import wrap_errors
+
+    with open_h5_read(path) as f, wrap_errors(path, "HDF5 drive or capture file (corrupt?)"):
         if "ldv" in f and isinstance(f["ldv"], h5py.Group) and "captures" in f["ldv"]:
             caps = f["ldv/captures"]
             if not isinstance(caps, h5py.Group) or len(caps) == 0:

@@ -9,8 +9,6 @@ identical track to its HDF5 original.
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import h5py
 import numpy as np
@@ -270,8 +268,16 @@ def test_unknown_suffix_not_hdf5_names_format_flag(tmp_path):
 
 # --- the same track from every format ---------------------------------------------------------
 def _ldv(*args):
-    return subprocess.run([sys.executable, "-m", "nav.cli", *map(str, args)],
-                          capture_output=True, text=True)
+    """Run ``ldv`` in this process: (status, stderr)."""
+    import contextlib
+    import io
+
+    from nav import cli
+
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), pytest.raises(SystemExit) as ex:
+        cli.main([str(a) for a in args])
+    return ex.value.code or 0, err.getvalue()
 
 
 def test_exported_capture_gives_identical_track(tmp_path):
@@ -279,20 +285,20 @@ def test_exported_capture_gives_identical_track(tmp_path):
     from ldvsig.simulate import write_simulated_capture
 
     h5 = tmp_path / "c.h5"
-    write_simulated_capture(h5, duration_s=0.3, sample_rate_hz=2e6, speed_mps=3.0, seed=5,
+    write_simulated_capture(h5, duration_s=0.2, sample_rate_hz=2e6, speed_mps=3.0, seed=5,
                             rel_width=0.005, snr_db=-12.0)
-    r = _ldv("process", h5, "-o", tmp_path / "t_h5.h5")
-    assert r.returncode == 0, r.stderr
+    status, err = _ldv("process", h5, "-o", tmp_path / "t_h5.h5")
+    assert status == 0, err
     with h5py.File(tmp_path / "t_h5.h5") as f:
         ref = {k: f["track"][k][()] for k in f["track"] if isinstance(f["track"][k],
                                                                         h5py.Dataset)}
     assert ref["valid"].mean() > 0.9
     for ext in ("csv", "wav", "tdms", "bin"):
         out = tmp_path / f"c.{ext}"
-        r = _ldv("convert", "capture", h5, "-o", out)
-        assert r.returncode == 0, r.stderr
-        r = _ldv("process", out, "-o", tmp_path / f"t_{ext}.h5")
-        assert r.returncode == 0, r.stderr
+        status, err = _ldv("convert", "capture", h5, "-o", out)
+        assert status == 0, err
+        status, err = _ldv("process", out, "-o", tmp_path / f"t_{ext}.h5")
+        assert status == 0, err
         with h5py.File(tmp_path / f"t_{ext}.h5") as f:
             for k, want in ref.items():
                 np.testing.assert_array_equal(f["track"][k][()], want, err_msg=f"{ext}: {k}")

@@ -27,6 +27,7 @@ from __future__ import annotations
 import importlib
 import json
 import math
+import struct
 
 from ..errors import InputError
 
@@ -104,8 +105,8 @@ def wrap_errors(path, what):
             yield
         except InputError:
             raise
-        except (ValueError, TypeError, KeyError, IndexError, OverflowError, OSError,
-                EOFError, UnicodeError, AttributeError) as e:
+        except (ValueError, TypeError, LookupError, ArithmeticError, OSError, EOFError,
+                AttributeError, RuntimeError, struct.error) as e:
             msg = " ".join(str(e).split())[:160] or type(e).__name__
             raise InputError(f"not a readable {what} ({msg})", path=path) from None
 
