@@ -953,7 +953,7 @@ def simulate_capture(*, duration_s, sample_rate_hz, speed_mps, progress=False, _
     parts = []
     clipped = 0
     for s0, q, c, tr in _generate(plan, progress=progress, use_numba=_use_numba):
-        out[s0:s0 + q.size] = q
+        out[s0:s0 + q.shape[0]] = q
         clipped += c
         parts.append(tr)
     return out, _make_truth(plan, parts, clipped)
