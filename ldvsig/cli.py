@@ -259,6 +259,7 @@ def _register_plot_track(plot):
     p.add_argument("--capture", default=None, help="capture to draw the spectrogram of")
     p.add_argument("--group", default=None, help="HDF5 group of the capture")
     p.add_argument("--track-group", default="track", help="group of the track (default track)")
+    add_capture_options(p)
     p.set_defaults(func=_cmd_plot_track)
 
 
@@ -272,7 +273,7 @@ def _cmd_plot_track(args):
     spec = None
     if args.capture is not None:
         spec = capture_spectrogram(args.capture, group=args.group, track=track,
-                                   progress=sys.stderr.isatty())
+                                   progress=sys.stderr.isatty(), options=capture_options(args))
     fig = plot_track(track, spectrogram=spec, title=Path(args.track).name)
     save_figure(fig, args.output)
 

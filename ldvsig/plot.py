@@ -33,7 +33,8 @@ class Spectrogram:
 
 
 def capture_spectrogram(path, *, group=None, rate_hz=None, nperseg=None, track=None,
-                        max_columns=1200, max_rows=400, fmax_hz=None, progress=False):
+                        max_columns=1200, max_rows=400, fmax_hz=None, progress=False,
+                        options=None):
     """Spectrogram of one capture (or all of a drive file), streamed and decimated.
 
     Frames of ``fs / rate_hz`` samples are Welch-averaged (as in the pipeline),
@@ -64,21 +65,29 @@ def capture_spectrogram(path, *, group=None, rate_hz=None, nperseg=None, track=N
         line frequency, else Nyquist).
     progress : bool
         tqdm progress bar on stderr.
+    options : ldvsig.capture.CaptureOptions, optional
+        Format and metadata of captures that do not describe themselves
+        (:func:`ldvsig.capture.open_capture`).  I/Q captures give a two-sided
+        spectrogram, ``-fmax_hz .. fmax_hz``.
 
     Returns
     -------
     Spectrogram
     """
-    from .capture import capture_format, list_captures, open_capture
+    import dataclasses as _dc
+
+    from .capture import CaptureOptions, capture_format, list_captures, open_capture
     from .progress import progress_bar
     from .spectrum import Welch
 
-    if group is None and capture_format(path) == "hdf5":
-        infos = list_captures(path)
+    options = CaptureOptions() if options is None else options
+    if group is None and capture_format(path, options.format) == "hdf5":
+        infos = list_captures(path, options=options)
     else:
-        with open_capture(path, group=group or "/capture") as rd:
+        with open_capture(path, group=group or "/capture", options=options) as rd:
             infos = [rd.info]
     fs = float(infos[0].sample_rate_hz)
+    iq = bool(infos[0].iq)
     if rate_hz is None:
         rate_hz = track.rate_hz if track is not None and np.isfinite(track.rate_hz) else 50.0
         duration_s = sum(int(i.n_samples) for i in infos) / fs
@@ -89,13 +98,15 @@ def capture_spectrogram(path, *, group=None, rate_hz=None, nperseg=None, track=N
     if nperseg is None:
         nperseg = 2 ** int(round(math.log2(max(fs / 2000.0, 64))))
     nperseg = int(min(nperseg, frame_len // 2))  # at least 3 segments per column
-    welch = Welch(fs, nperseg=nperseg, window="hann")
+    welch = Welch(fs, nperseg=nperseg, window="hann", return_onesided=not iq)
     if fmax_hz is None and track is not None and np.any(track.valid):
         shift = float(track.attrs.get("frequency_shift_hz", 0.0)) + float(
             track.attrs.get("frequency_offset_hz", 0.0))
-        fmax_hz = min(fs / 2, 1.5 * float(np.nanmax(track.f_doppler_hz[track.valid]) + shift))
+        fmax_hz = min(fs / 2, 1.5 * float(np.nanmax(np.abs(track.f_doppler_hz[track.valid]
+                                                           + shift))))
     fmax_hz = fs / 2 if fmax_hz is None else float(fmax_hz)
-    nb = int(np.searchsorted(welch.freqs_hz, fmax_hz, side="right"))
+    b0 = int(np.searchsorted(welch.freqs_hz, -fmax_hz)) if iq else 0  # first bin shown
+    nb = int(np.searchsorted(welch.freqs_hz, fmax_hz, side="right")) - b0
     per_row = max(1, math.ceil(nb / max_rows))
     rows = max(1, nb // per_row)
     total_frames = sum(int(i.n_samples) // frame_len for i in infos)
@@ -108,14 +119,15 @@ def capture_spectrogram(path, *, group=None, rate_hz=None, nperseg=None, track=N
     chunk_frames = max(1, int(round(0.5 * rate_hz)))
     try:
         for inf in infos:
-            with open_capture(inf.path, group=inf.group or "/capture") as rd:
+            with open_capture(inf.path, group=inf.group or "/capture",
+                              options=_dc.replace(options, format=inf.format)) as rd:
                 nfr_total = int(inf.n_samples) // frame_len
                 for start, arr in rd.iter_chunks(frame_len * chunk_frames):
                     nfr = min(len(arr) // frame_len, nfr_total - start // frame_len)
                     if nfr <= 0:
                         continue
                     psd = welch(arr[: nfr * frame_len].reshape(nfr, frame_len))
-                    psd = psd[:, : rows * per_row].reshape(nfr, rows, per_row).mean(axis=2)
+                    psd = psd[:, b0:b0 + rows * per_row].reshape(nfr, rows, per_row).mean(axis=2)
                     for k in range(nfr):
                         acc += psd[k]
                         acc_t += inf.start_time_s + (start + (k + 0.5) * frame_len) / fs
@@ -133,7 +145,7 @@ def capture_spectrogram(path, *, group=None, rate_hz=None, nperseg=None, track=N
                 acc_t, acc_n = 0.0, 0
     finally:
         bar.close()
-    freqs = welch.freqs_hz[: rows * per_row].reshape(rows, per_row).mean(axis=1)
+    freqs = welch.freqs_hz[b0:b0 + rows * per_row].reshape(rows, per_row).mean(axis=1)
     return Spectrogram(t=np.asarray(cols_t), freqs_hz=freqs,
                        psd=np.asarray(cols_p).reshape(len(cols_t), rows))
 
