@@ -895,7 +895,9 @@ def _npy_probe(path, options=None):
         if json_path.exists() else {}
     try:
         arr = np.load(npy_path, mmap_mode="r", allow_pickle=False)
-    except (OSError, ValueError, EOFError) as e:
+    except Exception as e:  # noqa: BLE001 - a garbled header raises SyntaxError, TokenError...
+        if isinstance(e, InputError):
+            raise
         msg = " ".join(str(e).split())[:160]
         raise InputError(f"not a readable .npy file (truncated or corrupt?): {msg}",
                          path=npy_path) from None

@@ -27,7 +27,7 @@ from ldvsig.errors import InputError  # noqa: E402
 
 ATTRS = dict(sample_rate_hz=1.0e5, start_time_s=0.0, wavelength_m=1.55e-6, beam_angle_deg=80.0)
 OPTS = CaptureOptions(wavelength_m=1.55e-6, beam_angle_deg=80.0)
-SETTINGS = settings(max_examples=30, deadline=None, derandomize=True,
+SETTINGS = settings(max_examples=30, deadline=None, derandomize=True, database=None,
                     suppress_health_check=[HealthCheck.function_scoped_fixture,
                                            HealthCheck.too_slow])
 
