@@ -111,3 +111,35 @@ def test_tone_estimators_refuse_iq(tmp_path):
                   beam_angle_deg=80.0)
     status, err = _ldv("process", cap, "-o", tmp_path / "t.h5", "--estimator", "parabolic")
     assert status == 2 and "tone estimators need real samples" in err, err
+
+
+def test_iq_imbalance_does_not_flip_the_sign(tmp_path):
+    """A real quadrature receiver: gain and phase imbalance and DC offsets on I and Q.
+
+    ``Q' = g (Q cos(phi) + I sin(phi)) + dc_q``, ``I' = I + dc_i``: the line gets a
+    mirror image at ``-f_D`` weaker by the image rejection ratio
+    ``(1 + 2 g cos(phi) + g^2) / (1 - 2 g cos(phi) + g^2)`` (14 dB for g = 1.3,
+    phi = 15 deg; e.g. Razavi, *RF Microelectronics*, 2nd ed., 2012, sec. 4.2.4).
+    Speckle fades the line and its image together, so the image never wins: the
+    track keeps the sign and the accuracy of the balanced receiver.
+    """
+    from ldvsig.capture import write_capture
+    from ldvsig.pipeline import ProcessConfig, process_capture
+    from ldvsig.simulate import frame_truth, simulate_capture
+
+    x, truth = simulate_capture(duration_s=1.0, sample_rate_hz=2.5e6, iq=True, seed=11,
+                                speed_mps=("ramp", 4.0, -4.0))
+    g, phi = 1.3, np.radians(15.0)
+    i, q = x[:, 0].astype(float), x[:, 1].astype(float)
+    y = np.stack([i + 100.0, g * (q * np.cos(phi) + i * np.sin(phi)) + 200.0], axis=-1)
+    cap = tmp_path / "imbalanced.h5"
+    write_capture(cap, np.rint(y).clip(-32768, 32767).astype(np.int16), sample_rate_hz=2.5e6,
+                  start_time_s=0.0, wavelength_m=1.55e-6, beam_angle_deg=80.0,
+                  volts_per_count=2.0 ** -15)
+    tk = process_capture(cap, ProcessConfig(max_speed_mps=5.0))
+    ft = frame_truth(truth, rate_hz=tk.rate_hz)
+    v, ok, vt = tk.velocity_mps, tk.valid, ft.velocity_mps[:len(tk)]
+    away = np.abs(vt) > 0.6
+    assert np.all(np.sign(v[ok & away]) == np.sign(vt[ok & away]))
+    assert ok[np.abs(vt) > 1.0].mean() >= 0.75
+    assert np.sqrt(np.mean((v - vt)[ok] ** 2)) < 0.05
