@@ -124,7 +124,14 @@ def _tsv_index(t, v, dt):  # a digitiser's TSV: index, time, two signals
                         enumerate(zip(t, v, strict=True))) + "\n")
 
 
-VENDORS = {"tek_mso": (_tek_mso, {}), "tek_spreadsheet": (_tek_spreadsheet, {}),
+def _picoscope_de(t, v, dt):  # German locale: semicolons and decimal commas
+    return ("Zeit;Kanal A\n(us);(mV)\n\n"
+            + "\n".join(f"{a * 1e6:.8f};{b * 1e3:.5f}".replace(".", ",")
+                        for a, b in zip(t, v, strict=True)) + "\n")
+
+
+VENDORS = {"picoscope_de": (_picoscope_de, {}), "tek_mso": (_tek_mso, {}),
+           "tek_spreadsheet": (_tek_spreadsheet, {}),
            "keysight": (_keysight, {}), "rigol": (_rigol, {}),
            "picoscope": (_picoscope, {"channel": "Channel A"}), "lecroy": (_lecroy, {}),
            "tsv_index": (_tsv_index, {"channel": "1"})}

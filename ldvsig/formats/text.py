@@ -15,7 +15,8 @@ The header lines before the samples, as the common vendors write them:
 * LeCroy's ``Segments,1,SegmentSize,10002`` lines and ``Time,Ampl`` names;
 * units in a column's name (``Time (s)``, ``CH1 [mV]``).
 
-Delimiter: comma, tab (TSV) or semicolon.  The sample interval comes from
+Delimiter: comma, tab (TSV) or semicolon, with the decimal comma of European
+locales (``0,5E-06;1,25``) where the rows say so.  The sample interval comes from
 the header (``Sample Interval``, ``XInc``, ``Increment``, ``Delta t``, or a
 ``Sample Rate``) or else from the time column ((t_last - t_first) / (N - 1));
 the start time from the time column's first value (or Start + index), all
@@ -69,6 +70,7 @@ _RATE_KEYS = ("sample rate", "sampling rate", "samplerate", "sample rate (hz)",
               "sampling rate (hz)")
 _START_KEYS = ("start", "xorg", "x origin", "x_origin", "horizontal offset (start)")
 _INDEX_STEP = 1 << 16  # rows between stored byte offsets
+_DEC_COMMA = re.compile(r"[-+]?\d+,\d*([eE][-+]?\d+)?")
 _HEAD_BYTES = 1 << 16
 _MAX_HEADER_ROWS = 400
 
@@ -144,6 +146,13 @@ def _probe(path, options):
     for ln in raw_lines:
         offsets.append(pos)
         pos += len(ln.encode(enc)) + 1
+    # decimal commas (European locales: "1,5E-03;0,0123"): semicolon-separated numbers
+    # with commas -> read with the comma as the decimal point
+    tail = [ln for ln in raw_lines[:_MAX_HEADER_ROWS][-20:] if ln.strip()]
+    comma = bool(tail) and sum(1 for ln in tail if ";" in ln and _DEC_COMMA.fullmatch(
+        ln.split(";")[0].strip())) >= max(1, len(tail) // 2)
+    if comma:
+        raw_lines = [ln.replace(",", ".") for ln in raw_lines]
     delim = "\t" if p.suffix.lower() == ".tsv" else _delimiter(raw_lines[:_MAX_HEADER_ROWS])
     rows = [_fields(ln, delim) for ln in raw_lines[:_MAX_HEADER_ROWS + 50]]
 
@@ -204,7 +213,7 @@ def _probe(path, options):
     return {"generic_names": generic, "path": p, "size": size, "delim": delim,
             "data_start": offsets[r0],
             "data_cols": data_cols, "names": names, "units": units, "kv": kv,
-            "first_rows": rows[r0:r0 + 3]}
+            "first_rows": rows[r0:r0 + 3], "decimal_comma": comma}
 
 
 def _time_unit(unit, path, field):
@@ -261,6 +270,8 @@ class _Rows:
                              field=self.field)
         try:
             txt = b"\n".join(lines).decode("utf-8", errors="replace")
+            if self.lay.get("decimal_comma"):
+                txt = txt.replace(",", ".")
             arr = np.loadtxt(io.StringIO(txt), delimiter=self.lay["delim"],
                              usecols=self.usecols, dtype=np.float64, ndmin=2,
                              comments=None)
@@ -426,7 +437,8 @@ def _open(p, lay, options, CaptureInfo, CaptureReader, resolve_metadata):
         # (their printed precision averages out); later rows are checked while reading
         m = min(n, 4096)
         lines = rows._lines(0, m)
-        tt = np.array([_num(_fields(ln.decode("utf-8", errors="replace"), lay["delim"])[
+        tt = np.array([_num(_fields(ln.decode("utf-8", errors="replace").replace(
+            ",", "." if lay["decimal_comma"] else ","), lay["delim"])[
             cols[time_idx]]) for ln in lines], dtype=float)
         if not np.isfinite(tt).all():
             raise InputError("time column holds a non-number in the first rows", path=p,
