@@ -488,7 +488,7 @@ class CaptureReader:
             return f"{i.group.rstrip('/')}/adc"
         return getattr(self._src, "field", "samples")
 
-    def read_raw(self, start, count):
+    def read_raw(self, start, count, *, check_finite=True):
         """Samples ``start .. start+count-1`` in their stored type.
 
         Real samples come as stored (int16, float32, ...); I/Q pairs of ``ci8``,
@@ -499,6 +499,9 @@ class CaptureReader:
         ----------
         start, count : int
             First sample index and number of samples; must lie inside the capture.
+        check_finite : bool
+            Raise on NaN or infinite float samples (False: return them; the signal
+            pipeline marks such frames invalid instead).
 
         Returns
         -------
@@ -530,7 +533,7 @@ class CaptureReader:
             out.real = raw[:, 0]
             out.imag = raw[:, 1]
             raw = out
-        if self._is_float:
+        if self._is_float and check_finite:
             self._check_finite(raw, start)
         return raw
 
