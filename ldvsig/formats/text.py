@@ -283,10 +283,8 @@ class _Rows:
         if arr.shape[0] != count:
             raise InputError(f"expected {count} rows of samples from row {start}, found "
                              f"{arr.shape[0]} (blank lines?)", path=self.path, field=self.field)
-        if not np.isfinite(arr).all():
-            k = int(np.flatnonzero(~np.isfinite(arr).all(axis=1))[0])
-            raise InputError(f"non-finite value in row {start + k} of the samples",
-                             path=self.path, field=self.field)
+        # non-finite values (nan, inf written by a scope) pass: CaptureReader.read_raw
+        # reports them, or leaves them to the pipeline (check_finite=False)
         if self.time_col is not None and self.check_time:
             t = arr[:, 0] * self.t_scale
             want = self.t0 + (start + np.arange(count)) * self.dt
@@ -518,6 +516,9 @@ def _restorer(stated, iq, vpc, vscale, path, field):
             lim = np.iinfo(bdt)
 
             def to_counts(a):
+                if not np.isfinite(a).all():
+                    raise InputError(f"non-finite value where ldv:dtype states {bdt} counts",
+                                     path=path, field=field)
                 c = np.rint(a / scale)
                 off = np.abs(c * scale - a) > 1e-6 * scale
                 if off.any() or c.min() < lim.min or c.max() > lim.max:
