@@ -18,8 +18,9 @@ Each module has ``open_reader(path, options) -> CaptureReader`` and a
 files are written under temporary names registered on ``stack`` and appear
 only when the capture is complete).  Files the project writes carry the LDV
 metadata in the file where the format allows (CSV header lines, a WAV
-``ldvj`` chunk, TDMS properties) and in a JSON sidecar ``NAME.json``
-otherwise (raw binary).
+``ldvj`` chunk, TDMS properties) and in a JSON sidecar ``NAME.bin.json``
+otherwise (raw binary).  Any unexpected parser exception on a malformed file
+becomes one :class:`~ldvsig.errors.InputError` line (:func:`wrap_errors`).
 """
 
 from __future__ import annotations
@@ -31,14 +32,9 @@ import struct
 
 from ..errors import InputError
 
-__all__ = ["module", "ldv_keys", "sidecar_path", "read_sidecar", "write_json"]
+__all__ = ["module", "sidecar_path", "read_sidecar", "write_json", "wrap_errors"]
 
 _MODULES = {"csv": "text", "wav": "wav", "tdms": "tdms", "bin": "rawbin"}
-
-#: Metadata keys written by the project (``ldv:`` prefixed in CSV and TDMS).
-ldv_keys = ("sample_rate_hz", "start_time_s", "wavelength_m", "beam_angle_deg",
-            "volts_per_count", "frequency_shift_hz", "dtype")
-
 
 def module(fmt):
     """The reader/writer module of format ``fmt`` (``"csv"``, ``"wav"``, ``"tdms"``, ``"bin"``)."""
