@@ -101,6 +101,12 @@ def _keysight(t, v, dt):
                                                    for a, b in zip(t, v, strict=True)) + "\n"
 
 
+def _keysight4(t, v, dt):  # four channels, explicit plus signs; the signal on channel 2
+    return ("x-axis,1,2,3,4\nsecond,Volt,Volt,Volt,Volt\n"
+            + "\n".join(f"{a:+.5E},+0.0E+00,{b:+.8E},+4.7E+00,+5.0E+00"
+                        for a, b in zip(t, v, strict=True)) + "\n")
+
+
 def _rigol(t, v, dt):
     return (f"X,CH1,Start,Increment,\nSequence,Volt,{t[0]:.6e},{dt:.6e}\n"
             + "\n".join(f"{k},{b:.5e}," for k, b in enumerate(v)) + "\n")
@@ -132,7 +138,8 @@ def _picoscope_de(t, v, dt):  # German locale: semicolons and decimal commas
 
 VENDORS = {"picoscope_de": (_picoscope_de, {}), "tek_mso": (_tek_mso, {}),
            "tek_spreadsheet": (_tek_spreadsheet, {}),
-           "keysight": (_keysight, {}), "rigol": (_rigol, {}),
+           "keysight": (_keysight, {}), "keysight4": (_keysight4, {"channel": "2"}),
+           "rigol": (_rigol, {}),
            "picoscope": (_picoscope, {"channel": "Channel A"}), "lecroy": (_lecroy, {}),
            "tsv_index": (_tsv_index, {"channel": "1"})}
 
