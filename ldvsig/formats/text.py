@@ -72,6 +72,7 @@ _START_KEYS = ("start", "xorg", "x origin", "x_origin", "horizontal offset (star
 _INDEX_STEP = 1 << 16  # rows between stored byte offsets
 _DEC_COMMA = re.compile(r"[-+]?\d+,\d*([eE][-+]?\d+)?")
 _HEAD_BYTES = 1 << 16
+_PARSE_ROWS = 1 << 17  # rows parsed at a time
 _MAX_HEADER_ROWS = 400
 
 
@@ -264,6 +265,9 @@ class _Rows:
         ncol = len(self.usecols)
         if count == 0:
             return np.empty((0, ncol - (self.time_col is not None)))
+        if count > _PARSE_ROWS:  # parse in pieces: the text of a piece bounds the memory
+            return np.concatenate([self[a:min(a + _PARSE_ROWS, stop)]
+                                   for a in range(start, stop, _PARSE_ROWS)])
         lines = self._lines(start, count)
         if len(lines) < count:
             raise InputError(f"file ends at row {start + len(lines)} of {self.n}", path=self.path,
