@@ -382,7 +382,8 @@ def window_samples(window, n):
     return get_window(window, n)
 
 
-def _welch(fs, config, frame_len, band_hz):
+def _welch(fs, config, frame_len, band_hz, *, iq=False):
+    """The Welch instance of a capture: one-sided for real samples, two-sided for I/Q."""
     from .spectrum import Welch
 
     nperseg = config.nperseg or auto_nperseg(fs, frame_len, band_hz,
@@ -394,14 +395,20 @@ def _welch(fs, config, frame_len, band_hz):
     noverlap = int(round(overlap * nperseg))
     noverlap = min(noverlap, nperseg - 1)
     return Welch(fs, nperseg=nperseg, noverlap=noverlap,
-                 window=window_samples(window, nperseg), threads=config.threads)
+                 window=window_samples(window, nperseg), threads=config.threads,
+                 return_onesided=not iq)
 
 
 def _estimate_band(band_hz, fs, config):
-    """Bins the estimators look at: the Doppler band widened by the line's width."""
+    """Bins the estimators look at: the Doppler band widened by the line's width.
+
+    A band reaching below 0 Hz (I/Q captures: signed Doppler) widens outward on
+    both sides and stops at -fs/2.
+    """
     lo, hi = band_hz
     m = config.search_rel
-    return (max(lo * (1 - m), 0.0), min(hi * (1 + m), 0.999 * fs / 2))
+    return (max(lo - m * abs(lo), -0.999 * fs / 2 if lo < 0 else 0.0),
+            min(hi + m * abs(hi), 0.999 * fs / 2))
 
 
 def _line(freqs, psd, floor, bands, config, lkw, mask=None, method=None):
@@ -629,6 +636,41 @@ def block_spurs(frames, reason, fs, *, band_hz):
                             min_count=min(2, len(probes)))
 
 
+def _signed_floor_profile(psd, freqs_hz, *, keep, n_averages):
+    """:func:`floor_profile` of a band that may reach below 0 Hz (two-sided I/Q spectra).
+
+    The log-spaced blocks of :func:`floor_profile` need positive frequencies, so
+    the negative side is profiled mirrored (blocks growing away from 0 Hz on
+    both sides); a side too short for its own blocks takes the other side's
+    level nearest 0 Hz.  A band above 0 Hz is passed on unchanged.
+    """
+    f = np.asarray(freqs_hz, dtype=float)
+    neg = f < 0
+    if not neg.any():
+        return floor_profile(psd, f, keep=keep, n_averages=n_averages)
+    pos = ~neg
+    out = np.empty(psd.shape)
+    sides = []
+    for side, sign in ((neg, -1.0), (pos, 1.0)):
+        idx = np.flatnonzero(side)
+        if sign < 0:
+            idx = idx[::-1]  # ascending |f|
+        sides.append(idx)
+    have = [idx for idx in sides if np.count_nonzero(keep[idx]) >= 24]
+    if not have:
+        return floor_profile(psd, np.abs(f) + (f[1] - f[0]), keep=keep,
+                             n_averages=n_averages)
+    for idx in sides:
+        if np.count_nonzero(keep[idx]) >= 24:
+            out[:, idx] = floor_profile(psd[:, idx], np.abs(f[idx]), keep=keep[idx],
+                                        n_averages=n_averages)
+    for idx in sides:
+        if np.count_nonzero(keep[idx]) < 24 and idx.size:
+            other = have[0]
+            out[:, idx] = out[:, other[:1]]  # the other side's level nearest 0 Hz
+    return out
+
+
 def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, welch=None,
                    keep_psd=False, spectrogram_bins=0, start_index=0, spurs=None):
     """Analyse a block of whole frames: Welch PSD, noise floor, full-band line candidate.
@@ -693,7 +735,7 @@ def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, wel
                          value=x.shape)
     nfr, frame_len = x.shape
     if welch is None:
-        welch = _welch(fs, config, frame_len, band_hz)
+        welch = _welch(fs, config, frame_len, band_hz, iq=np.iscomplexobj(x))
     reason = frame_checks(x, clip_fraction=config.clip_fraction,
                           burst_ratio=config.burst_ratio)
     if np.any(reason == REASON_NONFINITE):  # no NaN into the FFT: zero those frames
@@ -730,7 +772,7 @@ def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, wel
     keep = keep_all[i0:i1].copy()
     if hole_hz is not None:
         keep &= (fsub < hole_hz[0]) | (fsub > hole_hz[1])
-    prof = floor_profile(sub, fsub, keep=keep, n_averages=k_eff)
+    prof = _signed_floor_profile(sub, fsub, keep=keep, n_averages=k_eff)
     bad = ~np.all(np.isfinite(prof) & (prof > 0), axis=1)
     reason[bad & (reason == REASON_VALID)] = REASON_CONSTANT  # no noise at all: stuck
     prof_safe = np.where(bad[:, None], 1.0, prof)
@@ -759,6 +801,10 @@ def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, wel
     floor_safe = np.where(bad, 1.0, floor)
     if config.estimator in TONE_ESTIMATORS:
         from .estimators import estimate_tone
+
+        if np.iscomplexobj(x):
+            raise InputError("tone estimators need real samples; use moment or whittle for "
+                             "I/Q captures", field="estimator", value=config.estimator)
 
         cols = {k: np.full(nfr, np.nan) for k in ("f_hz", "width_hz", "sigma_f_hz", "snr_db",
                                                    "power")}
@@ -922,7 +968,8 @@ def plan_capture(info, config):
     dict
         ``frame_len`` (samples), ``band_hz`` (Hz), ``hole_hz`` (excluded middle of the
         band around the shift when reverse motion is searched, or None), ``scale``
-        (m/s per Hz), ``shift_hz``, ``offset_hz``.
+        (m/s per Hz), ``shift_hz``, ``offset_hz``, ``iq`` (complex samples: signed
+        Doppler searched on both sides of the zero-speed line, two-sided spectrum).
 
     Raises
     ------
@@ -945,13 +992,19 @@ def plan_capture(info, config):
                          field="sample_rate_hz", value=fs)
     hole = None
     base = shift + offset
-    reverse = shift > 0 if config.reverse is None else bool(config.reverse)
+    iq = bool(getattr(info, "iq", False))  # I/Q: signed Doppler, two-sided spectrum
+    if iq and config.estimator in TONE_ESTIMATORS:
+        raise InputError("tone estimators need real samples; use moment or whittle for I/Q "
+                         "captures", path=info.path, field="estimator", value=config.estimator)
+    reverse = (shift > 0 or iq) if config.reverse is None else bool(config.reverse)
     if reverse:
-        if shift <= 0:
+        if shift <= 0 and not iq:
             raise InputError("reverse motion needs a frequency shift (direction sense)",
                              path=info.path, field="frequency_shift_hz", value=shift)
         f_min = config.min_speed_mps / k
-        lo = max(base - config.max_speed_mps / k, f_min)
+        lo = base - config.max_speed_mps / k
+        if not iq:  # a real signal's line cannot cross 0 Hz
+            lo = max(lo, f_min)
         if lo < base - f_min:
             hole = (base - f_min, base + f_min)
             band = (lo, band[1])
@@ -964,7 +1017,7 @@ def plan_capture(info, config):
                          f"{config.rate_hz:g} Hz)", path=info.path, field="n_samples",
                          value=int(info.n_samples))
     return {"frame_len": frame_len, "band_hz": band, "hole_hz": hole, "scale": k,
-            "shift_hz": shift, "offset_hz": offset}
+            "shift_hz": shift, "offset_hz": offset, "iq": iq}
 
 
 def add_chirp_sigma_hz(t, f_hz, sigma_f_hz, width_hz, valid, *, frame_s):
@@ -1253,7 +1306,7 @@ def analyse_block(reader, first_frame, n_frames, *, fs, config, band_hz, hole_hz
     (``FrameResults.reason``), never as an error.
     """
     if welch is None:
-        welch = _welch_cached(fs, config, frame_len, band_hz)
+        welch = _welch_cached(fs, config, frame_len, band_hz, bool(reader.info.iq))
     start = first_frame * frame_len
     frames = reader.read_raw(start, n_frames * frame_len,
                              check_finite=False).reshape(n_frames, frame_len)
@@ -1261,12 +1314,15 @@ def analyse_block(reader, first_frame, n_frames, *, fs, config, band_hz, hole_hz
                           welch=welch, keep_psd=True, start_index=start)
 
 
-def analyse_block_file(path, group, first_frame, n_frames, *, chunk_frames=None, **block):
+def analyse_block_file(path, group, first_frame, n_frames, *, chunk_frames=None, options=None,
+                       **block):
     """:func:`analyse_block` on a capture opened here, for tasks run in other processes.
 
     ``block`` holds the keyword arguments of :func:`analyse_block` but ``welch``; the
     spectral estimator (FFTW plans) and FFTW's wisdom are made once per process and
-    reused by every later task of the same geometry.
+    reused by every later task of the same geometry.  ``options``
+    (:class:`ldvsig.capture.CaptureOptions`) opens captures that need the format or
+    metadata flags (scope CSV, WAV, raw binary, ...).
 
     Returns
     -------
@@ -1280,14 +1336,14 @@ def analyse_block_file(path, group, first_frame, n_frames, *, chunk_frames=None,
 
     _fftw_wisdom_once()
     step = int(chunk_frames or n_frames)
-    with open_capture(path, group=group) as rd:
+    with open_capture(path, group=group, options=options) as rd:
         return [analyse_block(rd, f0, min(step, first_frame + n_frames - f0), **block)
                 for f0 in range(first_frame, first_frame + n_frames, step)]
 
 
 @functools.lru_cache(maxsize=8)
-def _welch_cached(fs, config, frame_len, band_hz):
-    return _welch(fs, config, frame_len, tuple(band_hz))
+def _welch_cached(fs, config, frame_len, band_hz, iq=False):
+    return _welch(fs, config, frame_len, tuple(band_hz), iq=iq)
 
 
 @functools.lru_cache(maxsize=1)
@@ -1295,22 +1351,32 @@ def _fftw_wisdom_once():
     return _load_fftw_wisdom() is not None
 
 
-def _capture_infos(paths, group):
+def _capture_infos(paths, group, options=None):
     """CaptureInfo of every capture to process (a drive file may hold several)."""
     from .capture import capture_format, list_captures, open_capture
 
+    fmt = None if options is None else options.format
     infos = []
     for p in paths:
-        if group is None and capture_format(p) == "hdf5":
-            infos.extend(list_captures(p))
+        if group is None and capture_format(p, fmt) == "hdf5":
+            infos.extend(list_captures(p, options=options))
         else:
-            with open_capture(p, group=group or "/capture") as rd:
+            with open_capture(p, group=group or "/capture", options=options) as rd:
                 infos.append(rd.info)
     return infos
 
 
+def _reopen_options(options, info):
+    """Options that reopen the capture ``info`` describes (its format made explicit)."""
+    from .capture import CaptureOptions
+
+    base = CaptureOptions() if options is None else options
+    return dataclasses.replace(base, format=info.format)
+
+
 def process_capture(path_or_paths, config=None, *, group=None, progress=False,
-                    diagnostics=False, executor=None, in_flight=None, task_s=4.0):
+                    diagnostics=False, options=None, executor=None, in_flight=None,
+                    task_s=4.0):
     """Process one or several captures of a drive into a velocity track.
 
     Captures are streamed in chunks of whole frames (``config.chunk_s``), analysed
@@ -1336,6 +1402,10 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
         frequency, also for invalid frames), ``reason`` (uint8, 0 for valid frames,
         else why not: :data:`ldvsig.tracking.REASONS`; the track's ``reason_codes``
         attribute spells the table).
+    options : ldvsig.capture.CaptureOptions, optional
+        How to read the captures: format, and metadata that supplies or overrides
+        the files' (see :func:`ldvsig.capture.open_capture`).  I/Q (complex)
+        captures give a signed Doppler frequency: negative speed when reversing.
     executor : concurrent.futures.Executor-like, optional
         Where the blocks of frames are analysed: anything with ``submit(fn, *args,
         **kwargs)`` returning futures with ``result()`` (a ``ProcessPoolExecutor``, a
@@ -1374,7 +1444,7 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
 
     config = ProcessConfig() if config is None else config
     paths = _as_paths(path_or_paths)
-    infos = _check_geometry(_capture_infos(paths, group))
+    infos = _check_geometry(_capture_infos(paths, group, options))
     plans = [plan_capture(inf, config) for inf in infos]
     wisdom = _load_fftw_wisdom()
     tone = config.estimator in TONE_ESTIMATORS
@@ -1396,7 +1466,7 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
             frame_len = pl["frame_len"]
             band = pl["band_hz"]
             hole = pl["hole_hz"]
-            welch = _welch(fs, config, frame_len, band)
+            welch = _welch(fs, config, frame_len, band, iq=pl["iq"])
             nperseg_used = welch.nperseg
             lkw = welch.line_kwargs(frame_len)
             k_eff_used = float(lkw["n_averages"])
@@ -1450,13 +1520,16 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
                 for f0 in range(0, nframes, fpt):
                     nf = min(fpt, nframes - f0)
                     pending.append(executor.submit(analyse_block_file, inf.path, group_i,
-                                                   f0, nf, chunk_frames=fpc, **block))
+                                                   f0, nf, chunk_frames=fpc,
+                                                   options=_reopen_options(options, inf),
+                                                   **block))
                     while len(pending) > in_flight:
                         drain(pending.popleft())
                 while pending:
                     drain(pending.popleft())
                 continue
-            with open_capture(inf.path, group=inf.group or "/capture") as rd:
+            with open_capture(inf.path, group=inf.group or "/capture",
+                              options=_reopen_options(options, inf)) as rd:
                 if pool is None:
                     for f0, nf in chunks:
                         consume(work(rd, f0, nf))
