@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+from ldvsig.cli import H5, declare_output
 from ldvsig.errors import InputError
 
 __all__ = ["register"]
@@ -51,6 +52,8 @@ def _register_calibrate_bench(calibrate):
     p.add_argument("--max-lag", type=float, default=2.0, metavar="S",
                    help="largest time offset searched, s (default 2)")
     p.add_argument("--seed", type=int, default=0, help="bootstrap seed")
+    declare_output(p, suffixes=(".json",), json_key="scale_error", what="calibration JSON")
+    declare_output(p, "plot", kind="folder", what="figure folder")
     p.set_defaults(func=_calibrate_bench)
 
 
@@ -103,7 +106,8 @@ def _register_simulate_bench(simulate):
         "(reference, late by --delay) and by the LDV (scale error, noise, dropouts, outliers), "
         "as a track or raw captures (--raw). Truth in /truth attributes.")
     p.add_argument("-o", "--output", required=True, help="session file to write (HDF5)")
-    p.add_argument("--profile", choices=("plateaus", "ramp"), default="plateaus")
+    p.add_argument("--profile", choices=("plateaus", "ramp"), default="plateaus",
+                   help="speed plateaus (scale only) or ramps (scale and time offset)")
     p.add_argument("--scale-error", type=float, default=0.002,
                    help="LDV reads (1 + e) times the true speed (default 0.002)")
     p.add_argument("--noise", type=float, default=0.001,
@@ -129,7 +133,8 @@ def _register_simulate_bench(simulate):
                    help="LDV record as a raw ADC capture (ldvsig.simulate) instead of a track")
     p.add_argument("--sample-rate", type=float, default=None,
                    help="ADC rate of raw captures, Hz (default 2e6)")
-    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--seed", type=int, default=1, help="random seed")
+    declare_output(p, suffixes=H5, h5_group="bench", what="bench session file")
     p.set_defaults(func=_simulate_bench)
 
 

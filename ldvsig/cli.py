@@ -10,13 +10,228 @@ subcommands ``process``, ``simulate capture`` and ``plot track``.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
+import re
+import signal
 import sys
+from typing import NamedTuple
 
 from .errors import InputError
 
-__all__ = ["run", "register"]
+__all__ = ["run", "register", "declare_output", "OutputSpec"]
 
 GROUPS = ("simulate", "plot", "calibrate")
+
+# argparse takes "-2e6" for an option; numbers (with exponents, inf, nan) are values
+_NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|nan)$", re.I)
+
+
+class _Formatter(argparse.HelpFormatter):
+    """Help with the default of every option that has one (unless the text already says)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if action.default is argparse.SUPPRESS or action.option_strings == [] or \
+                isinstance(action, (argparse._StoreTrueAction, argparse._StoreFalseAction,
+                                    argparse._HelpAction, argparse._VersionAction,
+                                    argparse._AppendAction)) or "default" in text.lower() \
+                or f"({action.default})" in text:
+            return text
+        if action.default is None:
+            return text
+        return f"{text} (default %(default)s)" if text else "(default %(default)s)"
+
+
+class _Parser(argparse.ArgumentParser):
+    """ArgumentParser whose usage errors are one line, and that reads negative numbers."""
+
+    def __init__(self, *a, **k):
+        k.setdefault("formatter_class", _Formatter)
+        super().__init__(*a, **k)
+        self._negative_number_matcher = _NEGATIVE_NUMBER
+
+    def error(self, message):
+        """One line, exit status 2 (the usage is one ``--help`` away)."""
+        self.exit(2, f"{self.prog}: error: {' '.join(str(message).split())} "
+                  f"(see {self.prog} --help)\n")
+
+
+class OutputSpec(NamedTuple):
+    """An output a subcommand writes (see :func:`declare_output`)."""
+
+    dest: str = "output"
+    kind: str = "file"
+    suffixes: tuple | None = None
+    h5_group: str | None = None
+    json_key: str | None = None
+    what: str | None = None
+    option: str = "-o/--output"
+
+
+def declare_output(parser, dest="output", *, kind="file", suffixes=None, h5_group=None,
+                   json_key=None, what=None, option=None):
+    """Declare what a subcommand's output option writes; the framework checks it up front.
+
+    Every subcommand with an ``-o/--output`` option gets ``--force`` and the
+    checks of :func:`ldvsig.atomic.check_output` before its function runs: the
+    parent a writable folder, no folder over a file or file over a folder, the
+    suffix, an existing non-empty folder or a file of another kind only with
+    ``--force``, and never one of the command's own inputs.  Undeclared outputs
+    get the checks that hold for any kind (``kind="any"``).
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The subcommand's parser.
+    dest : str
+        The option's ``dest`` (default ``"output"``).
+    kind : {"file", "folder", "any"}
+    suffixes : sequence of str, optional
+        Accepted endings, e.g. ``(".h5", ".hdf5")``.
+    h5_group, json_key : str, optional
+        The group (key) an existing HDF5 (JSON) file must hold to be replaced
+        without ``--force``.
+    what : str, optional
+        What the output is, for messages ("track file").
+    option : str, optional
+        Option name in messages (default from the parser's option strings).
+    """
+    if option is None:
+        opts = [a.option_strings for a in parser._actions if a.dest == dest]
+        option = "/".join(opts[0]) if opts and opts[0] else dest
+    specs = list(getattr(parser, "_ldv_outputs", []))
+    specs = [sp for sp in specs if sp.dest != dest]
+    specs.append(OutputSpec(dest, kind, None if suffixes is None else tuple(suffixes),
+                            h5_group, json_key, what, option))
+    parser._ldv_outputs = specs
+    return parser
+
+
+H5 = (".h5", ".hdf5")
+FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
+
+
+def _leaves(parser):
+    """Every (sub)parser that runs a command, recursively."""
+    subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    if not subs:
+        yield parser
+        return
+    seen = set()
+    for a in subs:
+        for p in a.choices.values():
+            if id(p) not in seen:
+                seen.add(id(p))
+                yield from _leaves(p)
+
+
+def _leaves_of(subparsers_action):
+    """Every command parser under a subparsers action (for tests and tools)."""
+    seen = set()
+    for p in subparsers_action.choices.values():
+        if id(p) not in seen:
+            seen.add(id(p))
+            yield from _leaves(p)
+
+
+def _nonnegative_seed(text):
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seed must be a whole number: {text}") from None
+    if not 0 <= v < 2**63:
+        raise argparse.ArgumentTypeError(f"seed must be >= 0: {text}")
+    return v
+
+
+def _finish_parser(p):
+    """What every subcommand gets for free: --force, --quiet, --progress, checked outputs, seeds."""
+    dests = {a.dest for a in p._actions}
+    outputs = getattr(p, "_ldv_outputs", None)
+    if outputs is None and "output" in dests:
+        declare_output(p, kind="any")
+        outputs = p._ldv_outputs
+    if outputs and "force" not in dests:
+        p.add_argument("--force", action="store_true",
+                       help="write into an existing non-empty output folder, or over an "
+                       "existing file of another kind (only the files this command makes are "
+                       "replaced; nothing else is deleted)")
+    for a in p._actions:
+        if a.dest == "seed" and a.type in (None, int):
+            a.type = _nonnegative_seed
+    if "quiet" not in dests:
+        p.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS,
+                       help="no progress and no summary on stdout (errors and warnings "
+                       "still go to stderr)")
+    if "progress" not in dests:
+        p.add_argument("--progress", action="store_true", default=argparse.SUPPRESS,
+                       help="progress bars on stderr even when it is not a terminal "
+                       "(default: only on a terminal; TQDM_DISABLE=1 turns them off)")
+    p.set_defaults(_ldv_outputs=tuple(outputs or ()))
+
+
+def _input_paths(args, skip):
+    out = []
+    for k, v in vars(args).items():
+        if k in skip or k.startswith("_"):
+            continue
+        for x in v if isinstance(v, list) else [v]:
+            if isinstance(x, str) and x and os.path.isfile(x):
+                out.append(os.path.realpath(x))
+    return out
+
+
+def check_outputs(args):
+    """Run the declared output checks on a parsed namespace (raises InputError)."""
+    from .atomic import check_output
+
+    specs = getattr(args, "_ldv_outputs", ())
+    dests = {sp.dest for sp in specs}
+    inputs = _input_paths(args, dests)
+    for sp in specs:
+        path = getattr(args, sp.dest, None)
+        if path is None:
+            continue
+        if sp.kind != "folder" and os.path.realpath(path) in inputs:
+            raise InputError("output would overwrite an input", path=path, field=sp.option)
+        check_output(path, kind=sp.kind, suffixes=sp.suffixes, h5_group=sp.h5_group,
+                     json_key=sp.json_key, force=bool(getattr(args, "force", False)),
+                     option=sp.option, what=sp.what)
+
+
+def _version():
+    try:
+        from importlib.metadata import version
+
+        return version("ldv-workbench")
+    except Exception:  # noqa: BLE001 - not installed: the package's own number
+        from . import __version__
+
+        return __version__
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt():
+    """SIGTERM (kill, job schedulers) -> :class:`~ldvsig.atomic.Terminated`, like Ctrl-C.
+
+    Every writer cleans its temporaries on ``BaseException``, so the same clean-up
+    runs for both signals.  The previous handler is restored afterwards.
+    """
+    from .atomic import Terminated
+
+    def handler(signum, frame):
+        raise Terminated()
+
+    try:
+        old = signal.signal(signal.SIGTERM, handler)
+    except ValueError:          # not the main thread: leave signals alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
 
 
 def run(argv, registrars, *, prog="ldv"):
@@ -25,33 +240,63 @@ def run(argv, registrars, *, prog="ldv"):
     Each registrar is called as ``registrar(sub, groups)`` where ``sub`` is the
     top-level subparsers object and ``groups`` maps ``"simulate"``, ``"plot"`` and
     ``"calibrate"`` to their own subparsers.  A subcommand sets ``func`` (called
-    with the parsed namespace; returns an exit status or None).
+    with the parsed namespace; returns an exit status or None) and may declare its
+    outputs (:func:`declare_output`).  The framework gives every subcommand
+    ``--force``/``--quiet``/``--progress``, checks outputs before the work, turns
+    SIGTERM into the clean-up path of Ctrl-C and catches bad input.
 
     Returns
     -------
     int
-        Exit status: 0 on success, 2 on bad input (one line on stderr).
+        Exit status: 0 on success, 2 on bad input (one line on stderr), 130 on
+        SIGINT, 143 on SIGTERM.
     """
-    parser = argparse.ArgumentParser(prog=prog, description="LDV workbench: raw LDV captures "
-                                     "-> velocity -> calibration -> SINS/LDV navigation.")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    from .atomic import Terminated
+    from .progress import cli_policy
+
+    parser = _Parser(prog=prog, description="LDV workbench: raw LDV captures "
+                     "-> velocity -> calibration -> SINS/LDV navigation.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    parser.add_argument("-q", "--quiet", action="store_true",
+                        help="no progress and no summary on stdout")
+    parser.add_argument("--progress", action="store_true",
+                        help="progress bars even when stderr is not a terminal")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True,
+                                parser_class=_Parser)
     groups = {}
     helps = {"simulate": "make synthetic data with known truth",
              "plot": "draw figures to PNG", "calibrate": "calibrate the LDV"}
     for name in GROUPS:
         p = sub.add_parser(name, help=helps[name])
-        groups[name] = p.add_subparsers(dest=f"{name}_what", metavar="WHAT", required=True)
+        groups[name] = p.add_subparsers(dest=f"{name}_what", metavar="WHAT", required=True,
+                                        parser_class=_Parser)
     for reg in registrars:
         reg(sub, groups)
+    for leaf in _leaves(parser):
+        _finish_parser(leaf)
     args = parser.parse_args(argv)
+    quiet = bool(getattr(args, "quiet", False))
     try:
-        status = args.func(args)
+        with _sigterm_as_interrupt(), cli_policy(force=True if args.progress else None,
+                                                 quiet=quiet), \
+                (open(os.devnull, "w") if quiet else contextlib.nullcontext()) as null:
+            check_outputs(args)
+            with contextlib.redirect_stdout(null) if quiet else contextlib.nullcontext():
+                status = args.func(args)
     except InputError as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 2
+    except Terminated:
+        print(f"{prog}: terminated (SIGTERM); nothing half-written left behind",
+              file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)
         return 130
+    except OSError as e:     # the file system said no (disk full, permissions, ...)
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"{prog}: error: {where}{e.strerror or e}", file=sys.stderr)
+        return 2
     return int(status or 0)
 
 
@@ -99,6 +344,7 @@ def _register_process(sub):
     p.add_argument("--workers", type=int, default=2, help="analysis threads (default 2)")
     p.add_argument("--group", default=None, help="HDF5 group of the capture (default "
                    "/capture, or every /ldv/captures/* of a drive file)")
+    declare_output(p, suffixes=H5, h5_group="track", what="track file")
     p.set_defaults(func=_cmd_process)
 
 
@@ -146,9 +392,9 @@ def _cmd_process(args):
             print(f"ldv process: max speed {fitted.max_speed_mps:g} m/s (the sample rate's "
                   f"Nyquist limit; --max-speed to change)", file=sys.stderr)
         cfg = fitted
-    # the bar only on a terminal: in logs and pipes tqdm's carriage returns are noise
+    # bars only on a terminal or with --progress: the framework's policy (ldvsig.progress)
     track, diag = process_capture(args.capture, cfg, group=args.group,
-                                  progress=sys.stderr.isatty(), diagnostics=True)
+                                  progress=True, diagnostics=True)
     with atomic_path(args.output) as tmp, h5py.File(tmp, "w") as f:
         g = write_track(f, track)
         g.create_dataset("detection", data=diag["detection"])
@@ -202,10 +448,12 @@ def _register_simulate_capture(simulate):
     p.add_argument("--signal-rms", type=float, default=None,
                    help="signal rms, V (default: total rms at full scale / 8)")
     p.add_argument("--float32", action="store_true", help="store float32 volts, not int16")
-    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--seed", type=int, default=1, help="random seed")
     p.add_argument("--start-time", type=float, default=0.0,
                    help="time of the first sample in the drive's time base, s")
     p.add_argument("--truth-rate", type=float, default=10000.0, help="truth rate, Hz")
+    declare_output(p, suffixes=H5 + (".sigmf-meta", ".npy"), h5_group="capture",
+                   what="capture file")
     p.set_defaults(func=_simulate_capture)
 
 
@@ -233,7 +481,7 @@ def _simulate_capture(args):
         flicker_corner_hz=args.flicker_corner, full_scale_v=args.full_scale,
         signal_rms_v=args.signal_rms, quantize=not args.float32, seed=args.seed,
         start_time_s=args.start_time, truth_rate_hz=args.truth_rate,
-        progress=sys.stderr.isatty())
+        progress=True)
     fd = truth.f_doppler_hz
     print(f"wrote {info.path} ({info.format}, {info.n_samples} samples at "
           f"{info.sample_rate_hz:g} Hz, {info.duration_s:g} s); Doppler "
@@ -249,6 +497,7 @@ def _register_plot_track(plot):
     p.add_argument("--capture", default=None, help="capture to draw the spectrogram of")
     p.add_argument("--group", default=None, help="HDF5 group of the capture")
     p.add_argument("--track-group", default="track", help="group of the track (default track)")
+    declare_output(p, suffixes=FIGURE_SUFFIXES, what="figure")
     p.set_defaults(func=_cmd_plot_track)
 
 
@@ -262,7 +511,7 @@ def _cmd_plot_track(args):
     spec = None
     if args.capture is not None:
         spec = capture_spectrogram(args.capture, group=args.group, track=track,
-                                   progress=sys.stderr.isatty())
+                                   progress=True)
     fig = plot_track(track, spectrogram=spec, title=Path(args.track).name)
     save_figure(fig, args.output)
 

@@ -11,6 +11,7 @@ import sys
 
 import calib.cli
 import ldvsig.cli
+from ldvsig.cli import H5, declare_output
 from ldvsig.errors import InputError
 
 __all__ = ["main", "register"]
@@ -35,11 +36,14 @@ def _register_navigate(sub):
         "/init of the drive; writes the spec's /nav.")
     p.add_argument("drive", help="drive file (HDF5, spec layout)")
     p.add_argument("-o", "--output", required=True, help="navigation result file (HDF5 /nav)")
-    p.add_argument("--mode", choices=("ins", "ins+ldv"), default="ins+ldv")
+    p.add_argument("--mode", choices=("ins", "ins+ldv"), default="ins+ldv",
+                   help="pure INS, or INS aided by LDV velocity (with ZUPT at stops)")
     p.add_argument("--filter", choices=("paper14", "extended18"), default="extended18",
                    help="the paper's 14 error states or 18 with the vertical channel and LDV "
                    "mount pitch (default)")
-    p.add_argument("--ldv-update", choices=("velocity", "displacement"), default="velocity")
+    p.add_argument("--ldv-update", choices=("velocity", "displacement"), default="velocity",
+                   help="LDV measurement: velocity each update epoch, or the displacement "
+                   "increment over --displacement-interval")
     p.add_argument("--update-interval", type=float, default=1.0,
                    help="update/output epoch, s (default 1)")
     p.add_argument("--predict-dt", type=float, default=0.1, help="prediction step, s (0.1)")
@@ -63,6 +67,7 @@ def _register_navigate(sub):
                    "default paper = the seed's sensors)")
     p.add_argument("--ldv-cross-psd", type=float, default=None,
                    help="PSD of velocity off the LDV axis, (m/s)^2 s")
+    declare_output(p, suffixes=H5, h5_group="nav", what="navigation result file")
     p.set_defaults(func=_cmd_navigate)
 
 
@@ -90,7 +95,7 @@ def _cmd_navigate(args):
                       vertical=args.vertical,
                       tuning=_tuning_for(args.imu_spec), **kw)
     run = navigate_file(args.drive, args.output, options=opts,
-                        calibration_path=args.calibration, progress=sys.stderr.isatty())
+                        calibration_path=args.calibration, progress=True)
     r = run.smoothed if run.smoothed is not None else run.result
     a = run.alignment
     print(f"{args.mode} ({args.filter}): {r.n} epochs, {r.duration_s:.0f} s, filter "
@@ -132,6 +137,7 @@ def _register_report(sub):
     p.add_argument("--label", action="append", default=None,
                    help="legend label per result, in order (repeatable; default: the mode)")
     p.add_argument("--dpi", type=int, default=110, help="PNG resolution (default 110)")
+    declare_output(p, kind="folder", what="report folder")
     p.set_defaults(func=_cmd_report)
 
 
@@ -139,7 +145,7 @@ def _cmd_report(args):
     from nav.report import make_report
 
     summaries = make_report(args.nav, args.output, drive_path=args.drive, labels=args.label,
-                            dpi=args.dpi, progress=sys.stderr.isatty())
+                            dpi=args.dpi, progress=True)
     for s in summaries:
         err = "" if s.max_error_m is None else (
             f", max {s.max_error_m:.2f} m, final {s.final_error_m:.2f} m "
@@ -202,6 +208,7 @@ def _register_simulate_drive(simulate):
                    "DRIVE.ldv/, external links at /ldv/captures; -10 dB SNR, 0.5 %% speckle "
                    "line) instead of a track; FS_HZ: sample rate (default: the smallest of "
                    "10, 12.5, 15, 20 MS/s keeping the top speed's line under Nyquist)")
+    declare_output(p, suffixes=H5, h5_group="imu", what="drive file")
     p.set_defaults(func=_simulate_drive)
 
 
@@ -316,7 +323,9 @@ def _register_calibrate_road(calibrate):
         "drive (--method self, no GNSS). Writes the spec's calibration JSON.")
     p.add_argument("drive", help="drive file (HDF5: /imu, /ldv track, /init, /gnss)")
     p.add_argument("-o", "--output", required=True, help="calibration JSON to write")
-    p.add_argument("--method", choices=("analytic", "filter", "self"), default="filter")
+    p.add_argument("--method", choices=("analytic", "filter", "self"), default="filter",
+                   help="analytic segments vs GNSS, the navigation filter with GNSS positions, "
+                   "or self-contained against the early pure INS (no GNSS)")
     p.add_argument("--gnss-sigma", type=float, default=None, metavar="M",
                    help="GNSS 1-sigma per axis, m (default: /gnss/sigma_m)")
     p.add_argument("--segment", type=float, default=600.0, metavar="S",
@@ -329,6 +338,8 @@ def _register_calibrate_road(calibrate):
                    help="IMU preset for the filter tuning (default paper)")
     p.add_argument("--plot", default=None, metavar="DIR",
                    help="write convergence and segment figures (PNG) here")
+    declare_output(p, suffixes=(".json",), json_key="scale_error", what="calibration JSON")
+    declare_output(p, "plot", kind="folder", what="figure folder")
     p.set_defaults(func=_cmd_calibrate_road)
 
 
@@ -341,7 +352,7 @@ def _cmd_calibrate_road(args):
                               calibration_path=args.calibration, method=args.method,
                               gnss_sigma_m=args.gnss_sigma, segment_s=args.segment,
                               self_window_s=args.self_window, self_segment_s=args.self_window / 2,
-                              options=opts, progress=sys.stderr.isatty())
+                              options=opts, progress=True)
     c = res.calibration
     s = c.sigmas
     print(f"road calibration ({res.method}): scale error {c.scale_error * 1e6:+.1f} +- "
@@ -380,6 +391,7 @@ def _register_demo(sub):
     p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
     p.add_argument("--keep-raw", action="store_true",
                    help="keep the raw drive and its captures in OUTPUT/raw (about 0.8 GB)")
+    declare_output(p, kind="folder", what="demo folder")
     p.set_defaults(func=_cmd_demo)
 
 

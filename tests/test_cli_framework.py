@@ -28,3 +28,75 @@ def test_bad_input_exits_2_with_one_line():
     r = subprocess.run([sys.executable, "-c", SCRIPT], capture_output=True, text=True)
     assert r.returncode == 2
     assert r.stderr.strip().splitlines() == ["ldv: error: f.h5: /a: bad (got 3)"]
+
+
+def _ldv(*argv, env=None):
+    import os
+
+    return subprocess.run([sys.executable, "-m", "nav.cli", *map(str, argv)],
+                          capture_output=True, text=True, env=dict(os.environ, **(env or {})))
+
+
+def test_version_and_one_line_usage_errors():
+    import ldvsig
+
+    r = _ldv("--version")
+    assert r.returncode == 0 and r.stdout.strip() == f"ldv {ldvsig.__version__}"
+    r = _ldv("demo", "--seed", "-1", "-o", "x")
+    assert r.returncode == 2
+    assert r.stderr.strip().splitlines() == [
+        "ldv demo: error: argument --seed: seed must be >= 0: -1 (see ldv demo --help)"]
+
+
+def test_negative_numbers_are_values(tmp_path):
+    r = _ldv("simulate", "capture", "-o", tmp_path / "c.h5", "--sample-rate", "-2e6")
+    assert r.returncode == 2
+    line, = r.stderr.strip().splitlines()
+    assert "expected one argument" not in line and "-2" in line and "sample" in line
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_quiet_and_progress_policy(tmp_path):
+    argv = ("simulate", "capture", "-o", tmp_path / "c.h5", "--duration", "0.2",
+            "--sample-rate", "1e6", "--speed", "2")
+    r = _ldv(*argv)                               # stderr is a pipe: no bar
+    assert r.returncode == 0 and "%|" not in r.stderr and "wrote" in r.stdout
+    r = _ldv(*argv, "--progress")                 # asked for: a bar even in a pipe
+    assert r.returncode == 0 and "%|" in r.stderr
+    r = _ldv(*argv, "--progress", env={"TQDM_DISABLE": "1"})
+    assert r.returncode == 0 and "%|" not in r.stderr
+    r = _ldv("--quiet", *argv, "--progress")
+    assert r.returncode == 0 and r.stdout == "" and r.stderr == ""
+    r = _ldv(*argv, "-q")
+    assert r.returncode == 0 and r.stdout == ""
+
+
+def test_every_option_has_help_and_default_shown():
+    import argparse
+
+    import calib.cli
+    import ldvsig.cli
+    import nav.cli
+
+    seen = {}
+
+    def grab(sub, groups):
+        seen["sub"] = sub
+    try:
+        ldvsig.cli.run(["--help"], [ldvsig.cli.register, calib.cli.register, nav.cli.register,
+                                    grab])
+    except SystemExit:
+        pass
+    missing, nodefault = [], []
+    for leaf in ldvsig.cli._leaves_of(seen["sub"]):
+        fmt = leaf._get_formatter()
+        for a in leaf._actions:
+            if not a.option_strings or isinstance(a, argparse._HelpAction):
+                continue
+            if not a.help:
+                missing.append(f"{leaf.prog} {a.option_strings[0]}")
+            elif a.nargs != 0 and a.default not in (None, False, argparse.SUPPRESS, []) and \
+                    "default" not in fmt._get_help_string(a).lower() and \
+                    f"({a.default})" not in a.help:
+                nodefault.append(f"{leaf.prog} {a.option_strings[0]}")
+    assert missing == [] and nodefault == [], (missing, nodefault)
