@@ -48,7 +48,14 @@ import numpy as np
 
 from ldvsig.errors import InputError
 from ldvsig.hdf5 import open_h5_read
-from ldvsig.ldv_params import Calibration, nominal_scale_factor
+from ldvsig.ldv_params import (
+    CALIBRATED_ATTR,
+    Calibration,
+    applied_calibration,
+    calibration_label,
+    check_calibration_geometry,
+    nominal_scale_factor,
+)
 from ldvsig.track import Track, read_track
 
 __all__ = [
@@ -956,9 +963,12 @@ def apply_calibration(track, cal):
         If the track already carries a calibration, or a frequency offset must be
         removed but k0 is unknown.
     """
-    if "calibration_scale_error" in track.attrs:
-        raise InputError("track already has a calibration applied", field="calibration_method",
-                         value=track.attrs.get("calibration_method", ""))
+    applied = applied_calibration(track.attrs)
+    if applied:
+        raise InputError("track already has a calibration applied; applying another would "
+                         "scale it twice", field=CALIBRATED_ATTR, value=applied)
+    check_calibration_geometry(cal, wavelength_m=track.wavelength_m,
+                               beam_angle_deg=track.beam_angle_deg, where="the track")
     e = float(cal.scale_error)
     off = 0.0
     if cal.frequency_offset_hz:
@@ -975,7 +985,7 @@ def apply_calibration(track, cal):
     attrs["calibration_scale_error"] = e
     attrs["calibration_frequency_offset_hz"] = float(cal.frequency_offset_hz)
     attrs["calibration_method"] = cal.method
-    attrs["calibration_source"] = cal.source
+    attrs[CALIBRATED_ATTR] = calibration_label(cal)      # the one marker (ldvsig.ldv_params)
     return dataclasses.replace(track, velocity_mps=(track.velocity_mps - off) / (1.0 + e),
                                velocity_sigma_mps=track.velocity_sigma_mps / abs(1.0 + e),
                                attrs=attrs)

@@ -95,6 +95,9 @@ def _calibrate_bench(args):
         print(f"truth            scale error {float(sess.truth['scale_error']) * 1e6:+.2f} ppm: "
               f"error {err * 1e6:+.2f} ppm = {err / cal.sigmas['scale_error']:+.2f} sigma")
     print(f"wrote {args.output}")
+    from ldvsig.ldv_params import warn_weak
+
+    warn_weak(cal, prog="ldv calibrate bench")
     return 0
 
 

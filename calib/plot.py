@@ -154,12 +154,44 @@ def save_bench_plots(result, folder):
     return out
 
 
-def plot_road_segments(result, *, fig=None):
+def _warning_box(fig, warnings):
+    """The calibration's quality flags, in red at the foot of the figure."""
+    import textwrap
+
+    if warnings:
+        text = "\n".join(textwrap.fill("WARNING: " + w, 110) for w in warnings)
+        fig.suptitle(text, color="C3", fontsize="small", ha="left", x=0.01)
+
+
+def _zoom(ax, t, v, s, extra=(), frac=0.3):
+    """y-limits on the converged part (after ``frac`` of the time span), with extra values."""
+    t = np.asarray(t, float)
+    keep = t >= t[0] + frac * (t[-1] - t[0]) if t.size > 3 else np.ones(t.size, bool)
+    lo = v[keep] - 3 * np.nan_to_num(s[keep])
+    hi = v[keep] + 3 * np.nan_to_num(s[keep])
+    vals = np.concatenate([lo, hi, [x for x in extra if x is not None and np.isfinite(x)]])
+    vals = vals[np.isfinite(vals)]
+    if vals.size:
+        a, b = float(vals.min()), float(vals.max())
+        pad = 0.08 * (b - a) if b > a else max(1.0, abs(a) * 0.01)
+        ax.set_ylim(a - pad, b + pad)
+
+
+def _not_estimated(ax, label):
+    ax.text(0.5, 0.5, f"{label}: not estimated\n(unobservable with this method; the nominal "
+            "value stays in force)", transform=ax.transAxes, ha="center", va="center",
+            color="C3")
+    ax.set_yticks([])
+
+
+def plot_road_segments(result, *, fig=None, warnings=()):
     """Per-segment analytic estimates (scale error ppm, mount yaw and pitch arcsec).
 
     Parameters
     ----------
     result : calib.road.RoadResult
+    warnings : sequence of str, keyword-only
+        Quality flags printed on the figure.
 
     Returns
     -------
@@ -182,21 +214,33 @@ def plot_road_segments(result, *, fig=None):
             ("mount pitch (arcsec)", np.degrees(seg.dpitch_rad) * 3600,
              np.degrees(result.dpitch_rad) * 3600, np.degrees(result.sigma_dpitch_rad) * 3600)]
     for ax, (label, vals, est, sig) in zip(axes, rows, strict=True):
+        ax.set_ylabel(label)
+        if not np.isfinite(sig):
+            _not_estimated(ax, label.split(" (")[0])
+            continue
         ok = seg.used
         ax.plot(tm[ok], vals[ok], "o", ms=4, color="C0", label="segments used")
         if (~ok).any():
             ax.plot(tm[~ok], vals[~ok], "x", ms=5, color="C3", label="rejected")
-        ax.axhline(est, color="k", lw=1.0, label="combined")
+        ax.axhline(est, color="k", lw=1.0, label=f"combined {est:.0f} +- {sig:.0f}")
         ax.axhspan(est - 2 * sig, est + 2 * sig, color="0.85", zorder=0, label="+- 2 sigma")
-        ax.set_ylabel(label)
-    axes[0].legend(loc="best", fontsize="small")
-    axes[0].set_title("road calibration, analytic (trajectory similarity) per segment")
+        ax.legend(loc="best", fontsize="small")
+    method = {"self": "self-contained (against the early pure INS)",
+              "analytic": "analytic (trajectory similarity against GNSS)",
+              "filter": "analytic start of the filter (trajectory similarity against GNSS)"}
+    axes[0].set_title(f"road calibration, {method.get(result.method, result.method)}, "
+                      "per segment")
     axes[-1].set_xlabel("segment centre time (s)")
+    _warning_box(fig, warnings)
     return fig
 
 
-def plot_road_convergence(t, values, sigmas, *, labels, truth=None, fig=None, title=""):
+def plot_road_convergence(t, values, sigmas, *, labels, truth=None, fig=None, title="",
+                          final=None, prior=None, warnings=()):
     """Convergence of calibration estimates against time, with +-1 sigma bands.
+
+    The y axes are zoomed on the converged part (the last 70 % of the time span,
+    with the truth and the final +-1 sigma in view); the prior is stated as text.
 
     Parameters
     ----------
@@ -208,6 +252,13 @@ def plot_road_convergence(t, values, sigmas, *, labels, truth=None, fig=None, ti
         Axis label of each of the q estimates.
     truth : sequence of float, optional, keyword-only
         True values in the same units, drawn as dashed lines.
+    final : sequence of (value, sigma) or None, optional, keyword-only
+        The reported result per estimate (None: not estimated), drawn as an error bar
+        at the end; its sigma may exceed the band (e.g. a floor for INS drift).
+    prior : sequence of (value, sigma) or None, optional, keyword-only
+        Starting values, as text.
+    warnings : sequence of str, keyword-only
+        Quality flags printed on the figure.
 
     Returns
     -------
@@ -223,17 +274,36 @@ def plot_road_convergence(t, values, sigmas, *, labels, truth=None, fig=None, ti
         matplotlib.use("Agg", force=False)
         import matplotlib.pyplot as plt
 
-        fig = plt.figure(figsize=(8.0, 2.6 * q + 0.6), layout="constrained")
+        fig = plt.figure(figsize=(8.0, 2.6 * q + 0.9), layout="constrained")
     axes = np.atleast_1d(fig.subplots(q, 1, sharex=True))
     for j, ax in enumerate(axes):
-        ax.plot(t, values[:, j], color="C0", lw=1.0)
-        ax.fill_between(t, values[:, j] - sigmas[:, j], values[:, j] + sigmas[:, j],
-                        color="C0", alpha=0.2, lw=0)
-        if truth is not None and truth[j] is not None:
-            ax.axhline(truth[j], color="k", ls="--", lw=0.8, label="truth")
-            ax.legend(loc="best", fontsize="small")
         ax.set_ylabel(labels[j])
+        fin = None if final is None else final[j]
+        if (final is not None and fin is None) or not np.any(np.isfinite(sigmas[:, j])):
+            _not_estimated(ax, labels[j].split(" (")[0])
+            if truth is not None and truth[j] is not None and np.isfinite(truth[j]):
+                ax.text(0.5, 0.2, f"truth {truth[j]:.0f}", transform=ax.transAxes,
+                        ha="center", fontsize="small")
+            continue
+        ax.plot(t, values[:, j], color="C0", lw=1.0, label="estimate")
+        ax.fill_between(t, values[:, j] - sigmas[:, j], values[:, j] + sigmas[:, j],
+                        color="C0", alpha=0.25, lw=0, label="+-1 sigma (filter)")
+        extra = []
+        if fin is not None:
+            ax.errorbar([t[-1]], [fin[0]], yerr=[fin[1]], fmt="s", color="C1", capsize=4,
+                        label=f"result {fin[0]:.0f} +- {fin[1]:.0f}", zorder=5)
+            extra += [fin[0] - fin[1], fin[0] + fin[1]]
+        if truth is not None and truth[j] is not None and np.isfinite(truth[j]):
+            ax.axhline(truth[j], color="k", ls="--", lw=0.8, label=f"truth {truth[j]:.0f}")
+            extra.append(truth[j])
+        _zoom(ax, t, values[:, j], sigmas[:, j], extra)
+        if prior is not None and prior[j] is not None:
+            pv, ps = prior[j]
+            ax.text(0.01, 0.97, f"prior {pv:.0f} +- {ps:.0f}", transform=ax.transAxes,
+                    ha="left", va="top", fontsize="small", color="0.3")
+        ax.legend(loc="lower right", fontsize="small")
     axes[-1].set_xlabel("time (s)")
     if title:
         axes[0].set_title(title)
+    _warning_box(fig, warnings)
     return fig

@@ -607,6 +607,12 @@ def _as_paths(path_or_paths):
 
 def _scale(info, calibration):
     k0 = nominal_scale_factor(info.wavelength_m, info.beam_angle_deg)
+    if calibration is not None:
+        from .ldv_params import check_calibration_geometry
+
+        check_calibration_geometry(calibration, wavelength_m=info.wavelength_m,
+                                   beam_angle_deg=info.beam_angle_deg,
+                                   where=f"capture {info.path}")
     if calibration is None:
         return k0, 0.0
     if calibration.scale_factor_mps_per_hz is not None:
@@ -1037,6 +1043,8 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
     sigma_f = np.where(valid, sigma_f, np.nan)
     info0 = infos[0]
     cal = config.calibration
+    from .ldv_params import calibration_label
+
     attrs = {
         "frequency_shift_hz": float(shift),
         "frequency_offset_hz": float(offset),
@@ -1050,7 +1058,7 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
         "sample_rate_hz": float(info0.sample_rate_hz),
         "frame_len": int(plans[0]["frame_len"]),
         "captures": "\n".join(str(Path(inf.path)) for inf in infos),
-        "calibration_source": "" if cal is None else f"{cal.method} {cal.source}".strip(),
+        "calibration_source": "" if cal is None else calibration_label(cal),
     }
     rate = float(info0.sample_rate_hz) / plans[0]["frame_len"]
     track = Track(t=t, velocity_mps=k * f_d, valid=valid, f_doppler_hz=f_d,

@@ -373,6 +373,9 @@ def _cmd_calibrate_road(args):
             errs.append(f"pitch {d:+.1f} as")
         print("  error against truth: " + ", ".join(errs))
     print(f"written {args.output}")
+    from ldvsig.ldv_params import warn_weak
+
+    warn_weak(c, prog="ldv calibrate road")
 
 
 # --- ldv demo --------------------------------------------------------------------------------

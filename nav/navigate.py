@@ -383,12 +383,9 @@ def track_calibration_source(track):
     ``ldv process --calibration`` records the calibration it scaled the speeds with; such a
     track must not be scaled again.
     """
-    if track is None:
-        return ""
-    v = (track.attrs or {}).get("calibration_source", "")
-    if isinstance(v, bytes):
-        v = v.decode()
-    return str(v).strip()
+    from ldvsig.ldv_params import applied_calibration
+
+    return "" if track is None else applied_calibration(track.attrs)
 
 
 def _ldv_params(drive, track, calibration):
@@ -413,6 +410,12 @@ def _ldv_params(drive, track, calibration):
     k, yaw, pitch = 0.0, yaw0, pitch0
     sigmas, notes = {}, []
     if calibration is not None:
+        from ldvsig.ldv_params import check_calibration_geometry
+
+        check_calibration_geometry(
+            calibration, wavelength_m=nom.get("wavelength_m", getattr(track, "wavelength_m", None)),
+            beam_angle_deg=nom.get("beam_angle_deg", getattr(track, "beam_angle_deg", None)),
+            path=drive.path, where="the drive's LDV")
         applied = track_calibration_source(track)
         if applied:
             # the track's speeds already carry a calibrated scale factor: do not scale twice

@@ -401,6 +401,7 @@ def calibrate_road(drive, *, method="filter", gnss_sigma_m=None, segment_s=600.0
             "self_window_s": float(self_window_s), "segment_s": float(self_segment_s),
             "reference": "pure INS after static fine alignment (horizontal; pitch not "
                          "estimated)", "ins_position_sigma_end_m": float(ref_sig[-1])})
+        cal = _stamp_geometry(cal, track)
         return RoadCalibration(cal, "self", ana, ana.convergence_t, ana.convergence,
                                ana.convergence_sigma, truth)
     gnss = _gnss(drive, gnss_sigma_m)
@@ -423,6 +424,7 @@ def calibrate_road(drive, *, method="filter", gnss_sigma_m=None, segment_s=600.0
         cal = ana.to_calibration(k0=k0, source=src, extra={
             "segment_s": float(segment_s), "attitude": "SINS/LDV (nominal LDV parameters)"
             if calibration is None else "SINS/LDV (prior calibration)"})
+        cal = _stamp_geometry(cal, track)
         return RoadCalibration(cal, "analytic", ana, ana.convergence_t, ana.convergence,
                                ana.convergence_sigma, truth)
     # filter refinement, initialised from the analytic result
@@ -457,7 +459,18 @@ def calibrate_road(drive, *, method="filter", gnss_sigma_m=None, segment_s=600.0
     cal = Calibration(scale_error=e, scale_factor_mps_per_hz=(k0 / (1.0 + e)) if k0 else None,
                       mount_yaw_deg=math.degrees(yaw), mount_pitch_deg=math.degrees(pitch),
                       sigmas=sig, method="road-filter", source=src, extra=extra)
+    cal = _stamp_geometry(cal, track)
     return RoadCalibration(cal, "filter", ana, t_f, conv, sig_f, truth)
+
+
+def _stamp_geometry(cal, track):
+    """Record the LDV geometry the calibration was made for (checked wherever it is used)."""
+    x = dict(cal.extra)
+    for key in ("wavelength_m", "beam_angle_deg"):
+        v = getattr(track, key, None)
+        if v is not None and np.isfinite(v):
+            x[key] = float(v)
+    return dataclasses.replace(cal, extra=x)
 
 
 def calibrate_road_file(path, output, *, plot_dir=None, calibration_path=None, progress=False,
@@ -496,12 +509,30 @@ def save_road_plots(res, folder):
                  res.truth.get("ldv_mount_yaw_rad", np.nan) / _ARCSEC,
                  res.truth.get("ldv_mount_pitch_rad", np.nan) / _ARCSEC]
     scale = np.array([1e6, 1 / _ARCSEC, 1 / _ARCSEC])
+    from ldvsig.ldv_params import assess_calibration
+
+    c = res.calibration
+    sg = c.sigmas or {}
+    x = c.extra or {}
+    final = [(c.scale_error * 1e6, sg.get("scale_error", np.nan) * 1e6),
+             ((c.mount_yaw_deg - x.get("nominal_mount_yaw_deg", 0.0)) * 3600,
+              sg.get("mount_yaw_deg", np.nan) * 3600),
+             None if c.mount_pitch_deg is None else
+             ((c.mount_pitch_deg - x.get("nominal_mount_pitch_deg", 0.0)) * 3600,
+              sg.get("mount_pitch_deg", np.nan) * 3600)]
+    prior = None
+    if res.method == "filter" and len(res.convergence):
+        prior = [(res.convergence[0, j] * scale[j], res.convergence_sigma[0, j] * scale[j])
+                 for j in range(3)]
+    warnings = assess_calibration(c)
     fig = plot_road_convergence(res.convergence_t, res.convergence * scale,
                                 res.convergence_sigma * scale,
                                 labels=["scale error (ppm)", "mount yaw (arcsec)",
                                         "mount pitch (arcsec)"], truth=truth,
-                                title=f"road calibration ({res.method}): convergence")
+                                title=f"road calibration ({res.method}): convergence",
+                                final=final, prior=prior, warnings=warnings)
     out = [save_figure(fig, folder / "road_convergence.png")]
     if res.analytic is not None:
-        out.append(save_figure(plot_road_segments(res.analytic), folder / "road_segments.png"))
+        out.append(save_figure(plot_road_segments(res.analytic, warnings=warnings),
+                               folder / "road_segments.png"))
     return out

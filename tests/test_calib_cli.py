@@ -34,8 +34,10 @@ def test_simulate_and_calibrate_track_session(tmp_path, capsys):
     assert "scale error" in text and "sigma" in text
     d = json.loads(out.read_text())
     for key in ("scale_factor_mps_per_hz", "scale_factor_sigma", "scale_error",
-                "scale_error_sigma", "method", "source", "time_offset_s"):
+                "scale_error_sigma", "method", "source", "wavelength_m", "beam_angle_deg",
+                "warnings"):
         assert key in d
+    assert "time_offset_s" in d["details"]
     cal = load_calibration(out)
     lim = 0.001 / np.sqrt(n_valid)
     assert abs(cal.scale_error + 0.0015) < 3 * lim

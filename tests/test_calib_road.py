@@ -214,6 +214,13 @@ def test_self_method_needs_no_gnss_and_cli(city, tmp_path, capsys):
     res = calibrate_road(d, method="self", self_window_s=60.0, self_segment_s=30.0)
     assert res.calibration.mount_pitch_deg is None
     assert np.isfinite(res.calibration.sigmas["scale_error"])
+    # a short self-contained window is weak, and says so (file, stderr, figures)
+    from ldvsig.ldv_params import assess_calibration
+
+    flags = assess_calibration(res.calibration)
+    assert any(w.startswith("mount pitch not estimated") for w in flags)
+    assert any(w.startswith(("scale error weak", "scale error not significant",
+                             "mount yaw weak", "mount yaw not significant")) for w in flags)
     with pytest.raises(InputError, match="--method self"):
         calibrate_road(d, method="analytic")
 
