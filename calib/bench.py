@@ -467,6 +467,44 @@ def _irls(xw, yw, loss, *, beta0=None, max_iter=50, tol=1e-12):
     return beta, u, _weights(u, losses[-1]), s
 
 
+def _tau_free_inflation(fit, v_ref, slope, loss):
+    """Factor by which the (e[, c]) sigmas grow when the time offset tau is estimated too.
+
+    The fit holds tau fixed at its estimate; but tau came from the same data, and on
+    ramps a tau error looks like a scale error (v_ref(t + tau + dtau) = v_ref(t + tau) +
+    dv_ref/dt dtau).  Linearising in dtau adds the column (1 + e) dv_ref/dt to the design;
+    the ratio of the sandwich covariances with and without it (same weights, residuals and
+    HAC lags) is the inflation.  Returns an array (p + 1,), >= 1: for (e[, c]) and, last,
+    for tau (its sigma with e[, c] free against e[, c] held).
+    """
+    p = 2 if fit.fit_offset else 1
+    ok = np.isfinite(slope)
+    if ok.sum() <= p + 1:
+        return np.ones(p + 1)
+    sig = fit.sigma_mps[ok]
+    cols = [v_ref[ok]] + ([np.ones(int(ok.sum()))] if fit.fit_offset else [])
+    u = fit.residual_mps[ok] / sig / fit.scale_mad
+    w = _weights(u, loss)
+    psi, dpsi = u * w, _psi_prime(u, loss)
+
+    def cov(x):
+        xw = x / sig[:, None]
+        try:
+            bread = np.linalg.inv((xw * dpsi[:, None]).T @ xw)
+        except np.linalg.LinAlgError:
+            return None
+        return bread @ _hac_meat(xw * psi[:, None], fit.hac_lags) @ bread
+
+    fixed = cov(np.column_stack(cols))
+    tau_only = cov(slope[ok][:, None])
+    free = cov(np.column_stack(cols + [slope[ok]]))
+    if fixed is None or free is None or tau_only is None:
+        return np.ones(p + 1)
+    d = np.diag(free)
+    return np.sqrt(np.maximum(np.concatenate([d[:p] / np.diag(fixed), [d[-1] / tau_only[0, 0]]]),
+                              1.0))
+
+
 def _bartlett_lags(g, n):
     """HAC bandwidth: Newey-West's rule, lengthened while the residual ACF is significant."""
     nw = int(math.ceil(4 * (n / 100.0) ** (2.0 / 9.0)))
@@ -853,7 +891,7 @@ def calibrate_bench(t_ref, reference_mps, track, *, time_offset="auto", fit_offs
     if isinstance(time_offset, str):
         # Gauss-Newton refinement of tau on the robust fit's residuals (the correlation
         # peak is not the least-squares optimum once the parabola's bias matters)
-        for _ in range(2):
+        for _ in range(6):
             fit0 = fit_scale(r_use, vl[inside], sigma_mps=sl[inside], fit_offset=fit_offset,
                              loss=loss, n_bootstrap=0, path=path)
             slope = (1.0 + fit0.scale_error) * reference_at(tl[inside], t_ref, dv_ref,
@@ -863,7 +901,14 @@ def calibrate_bench(t_ref, reference_mps, track, *, time_offset="auto", fit_offs
             den = float(np.sum(wgt[ok_s] * slope[ok_s] ** 2))
             if den <= 0:
                 break
-            step = float(np.sum(wgt[ok_s] * slope[ok_s] * fit0.residual_mps[ok_s])) / den
+            # joint Gauss-Newton step in (e[, c], tau): on ramps e and tau correlate, and a
+            # step in tau alone (e held) would converge only geometrically
+            sw = np.sqrt(wgt[ok_s])
+            cols = [r_use[ok_s]] + ([np.ones(int(ok_s.sum()))] if fit_offset else []) + \
+                [slope[ok_s]]
+            sol = np.linalg.lstsq(np.column_stack(cols) * sw[:, None],
+                                  fit0.residual_mps[ok_s] * sw, rcond=None)[0]
+            step = float(sol[-1])
             step = float(np.clip(step, -2.0 * (tofs.lags_s[1] - tofs.lags_s[0])
                                  if tofs.lags_s.size > 1 else -1e-3,
                                  2.0 * (tofs.lags_s[1] - tofs.lags_s[0])
@@ -879,11 +924,16 @@ def calibrate_bench(t_ref, reference_mps, track, *, time_offset="auto", fit_offs
     e = fit.scale_error
     k = k0 / (1.0 + e)
     f_off = fit.offset_mps / k0 if fit_offset else 0.0
-    sig_e = fit.sigma_scale_error
+    # the time offset was estimated from the same data: its uncertainty widens (e, c)
+    infl_tau = np.ones(3 if fit_offset else 2)
+    if tofs.observable and isinstance(time_offset, str):
+        slope_tau = (1.0 + e) * reference_at(t_use, t_ref, dv_ref, offset_s=tau)
+        infl_tau = _tau_free_inflation(fit, r_use, slope_tau, loss)
+    sig_e = fit.sigma_scale_error * float(infl_tau[0])
     sigmas = {"scale_error": sig_e,
               "scale_factor_mps_per_hz": k0 * sig_e / (1.0 + e) ** 2}
     if fit_offset:
-        sigmas["frequency_offset_hz"] = fit.sigma_offset_mps / k0
+        sigmas["frequency_offset_hz"] = fit.sigma_offset_mps * float(infl_tau[1]) / k0
     plateaus_ref = detect_plateaus(t_ref, v_ref)
     # plateaus in the LDV time base: reference time t + tau <-> LDV time t
     plateaus = [Plateau(p.t_start - tau, p.t_end - tau, p.level_mps) for p in plateaus_ref]
@@ -897,14 +947,16 @@ def calibrate_bench(t_ref, reference_mps, track, *, time_offset="auto", fit_offs
         keep = (fit.robust_weight > 0) & np.isfinite(slope)
         info = float(np.sum((slope[keep] / (fit.sigma_mps[keep] * fit.scale_mad)) ** 2))
         if info > 0:
-            sig_tau = fit.autocorr_inflation / math.sqrt(info)
+            sig_tau = fit.autocorr_inflation / math.sqrt(info) * float(infl_tau[-1])
     extra = {
         "time_offset_s": float(tau),
         "time_offset_sigma_s": sig_tau,
         "time_offset_observable": bool(tofs.observable),
         "time_offset_peak_corr": tofs.peak_corr,
         "scale_error_sigma_iid": float(math.sqrt(fit.cov_iid[0, 0])),
-        "scale_error_sigma_bootstrap": float(fit.sigma_bootstrap[0]),
+        "scale_error_sigma_bootstrap": float(fit.sigma_bootstrap[0] * infl_tau[0]),
+        "scale_error_sigma_tau_fixed": float(fit.sigma_scale_error),
+        "time_offset_sigma_inflation": float(infl_tau[0]),
         "autocorr_inflation": fit.autocorr_inflation,
         "hac_lags": fit.hac_lags,
         "bootstrap_block_len": fit.block_len,
@@ -926,7 +978,8 @@ def calibrate_bench(t_ref, reference_mps, track, *, time_offset="auto", fit_offs
                                                   strict=True)],
     }
     if fit_offset:
-        extra["frequency_offset_hz_sigma_bootstrap"] = float(fit.sigma_bootstrap[1] / k0)
+        extra["frequency_offset_hz_sigma_bootstrap"] = float(fit.sigma_bootstrap[1]
+                                                             * infl_tau[1] / k0)
     extra = {kk: (None if isinstance(v, float) and not math.isfinite(v) else v)
              for kk, v in extra.items()}
     cal = Calibration(scale_error=e, scale_factor_mps_per_hz=k, frequency_offset_hz=f_off,

@@ -212,3 +212,38 @@ def test_no_overlap_and_no_valid_frames():
     bad = Track(t=sim.track.t, velocity_mps=sim.track.velocity_mps, valid=sim.track.valid)
     with pytest.raises(InputError, match="wavelength"):
         calibrate_bench(sim.t_ref, sim.reference_mps, bad)
+
+
+def _spin_up_session(seed, e=0.002, tau=0.05, noise=0.002, dur=20.0):
+    """One monotonic spin-up (a raised-cosine ramp 2 -> 12 m/s): scale and time offset
+    correlate (the speed never comes back down), unlike the triangular ramps."""
+    rng = np.random.default_rng(seed)
+
+    def v(t):
+        return 2.0 + 10.0 * (0.5 - 0.5 * np.cos(np.pi * np.clip(t, 0, dur) / dur))
+    t_ref = np.arange(0, dur, 0.01)
+    t = np.arange(0.5, dur - 0.5, 0.02)
+    vt = v(t)
+    vl = (1 + e) * vt * (1 + noise * rng.standard_normal(t.size))
+    k0 = nominal_scale_factor(1.55e-6, 60.0)
+    tr = Track(t=t, velocity_mps=vl, valid=np.ones(t.size, bool), f_doppler_hz=vl / k0,
+               snr_db=np.zeros(t.size), width_hz=np.zeros(t.size),
+               velocity_sigma_mps=noise * vt, rate_hz=50.0, wavelength_m=1.55e-6,
+               beam_angle_deg=60.0, estimator="sim", attrs={})
+    return t_ref, v(t_ref - tau), tr
+
+
+def test_sigma_propagates_the_estimated_time_offset():
+    """On a spin-up, holding the estimated tau fixed gives a sigma ~2x too small; the
+    reported sigma (tau free) covers: std of the normalised error ~1 over 40 seeds."""
+    z, z_fixed, z_tau = [], [], []
+    for seed in range(40):
+        c = calibrate_bench(*_spin_up_session(seed), n_bootstrap=0).calibration
+        z.append((c.scale_error - 0.002) / c.sigmas["scale_error"])
+        z_fixed.append((c.scale_error - 0.002) / c.extra["scale_error_sigma_tau_fixed"])
+        z_tau.append((c.extra["time_offset_s"] - 0.05) / c.extra["time_offset_sigma_s"])
+        assert c.extra["time_offset_sigma_inflation"] > 1.5
+    # chi-square(40): std of z within [0.78, 1.22] at ~3 sigma
+    assert 0.75 < np.std(z) < 1.25
+    assert 0.75 < np.std(z_tau) < 1.3
+    assert np.std(z_fixed) > 1.6          # the old, tau-fixed sigma was too small
