@@ -828,42 +828,23 @@ def _reestimator(res, fs, config, band_est, lkw):
 
 
 def _wisdom_path():
-    root = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(root) / "ldv-workbench" / "fftw_wisdom.pickle"
+    from .wisdom import wisdom_path
+
+    return wisdom_path()
 
 
 def _load_fftw_wisdom():
-    """Import FFTW wisdom cached by an earlier run (saves ~0.2 s of planning per start)."""
-    try:
-        import pickle
+    """Import FFTW wisdom cached by an earlier run (FFTW's own text; :mod:`ldvsig.wisdom`)."""
+    from .wisdom import load_wisdom
 
-        import pyfftw
-
-        with open(_wisdom_path(), "rb") as fh:
-            wisdom = pickle.load(fh)
-        pyfftw.import_wisdom(wisdom)
-    except Exception:  # noqa: BLE001 - a missing or stale cache only costs planning time
-        return None
-    return wisdom
+    return load_wisdom()
 
 
 def _save_fftw_wisdom(previous):
-    """Cache FFTW's wisdom for the next run if it grew (best effort, atomic)."""
-    try:
-        import pickle
+    """Cache FFTW's wisdom for the next run if it grew (:mod:`ldvsig.wisdom`)."""
+    from .wisdom import save_wisdom
 
-        import pyfftw
-
-        from .atomic import atomic_path
-
-        wisdom = pyfftw.export_wisdom()
-        if wisdom == previous:
-            return False
-        with atomic_path(_wisdom_path()) as tmp:
-            tmp.write_bytes(pickle.dumps(wisdom))
-    except Exception:  # noqa: BLE001 - caching is optional
-        return False
-    return True
+    return save_wisdom(previous)
 
 
 def _capture_infos(paths, group):
