@@ -308,8 +308,16 @@ def register(sub, groups):
 
 
 # --- ldv process -----------------------------------------------------------------------------
+def _defaults(cls):
+    """``{field: default}`` of a dataclass: CLI options take their defaults from the API."""
+    import dataclasses
+
+    return {f.name: f.default for f in dataclasses.fields(cls)
+            if f.default is not dataclasses.MISSING}
+
+
 def _register_process(sub):
-    from .pipeline import SPECKLE_ESTIMATORS, TONE_ESTIMATORS
+    from .pipeline import SPECKLE_ESTIMATORS, TONE_ESTIMATORS, ProcessConfig
 
     p = sub.add_parser("process", help="raw capture -> 50 Hz velocity track",
                        description="Raw photodetector capture(s) of one drive -> velocity "
@@ -317,14 +325,15 @@ def _register_process(sub):
                        "order; a drive file's /ldv/captures/* are all processed.")
     p.add_argument("capture", nargs="+", help="capture file(s): .h5, .sigmf-meta or .npy")
     p.add_argument("-o", "--output", required=True, help="track file to write (HDF5)")
-    p.add_argument("--rate", type=float, default=50.0, help="output rate, Hz (default 50)")
-    p.add_argument("--estimator", default="moment",
+    D = _defaults(ProcessConfig)      # one source of defaults: the API's dataclass
+    p.add_argument("--rate", type=float, default=D["rate_hz"], help="output rate, Hz")
+    p.add_argument("--estimator", default=D["estimator"],
                    choices=SPECKLE_ESTIMATORS + TONE_ESTIMATORS,
                    help="line estimator (default moment; tone interpolators for bench tones)")
     p.add_argument("--max-speed", type=float, default=None,
                    help="max speed, m/s (default 40, or less if the sample rate cannot hold "
                    "it: the highest speed below Nyquist)")
-    p.add_argument("--min-speed", type=float, default=0.5, help="min speed, m/s (default 0.5)")
+    p.add_argument("--min-speed", type=float, default=D["min_speed_mps"], help="min speed, m/s")
     p.add_argument("--frequency-shift", type=float, default=None,
                    help="acousto-optic frequency shift, Hz (default: the capture's "
                    "frequency_shift_hz attribute, else 0)")
@@ -337,11 +346,11 @@ def _register_process(sub):
                    "tukey:0.25 for moment, else hann)")
     p.add_argument("--forward-only", action="store_true",
                    help="with a frequency shift, do not search reverse motion")
-    p.add_argument("--min-snr", type=float, default=-10.0,
-                   help="validity: min spectral peak over floor, dB (default -10)")
-    p.add_argument("--min-detection", type=float, default=8.0,
+    p.add_argument("--min-snr", type=float, default=D["min_snr_db"],
+                   help="validity: min spectral peak over floor, dB")
+    p.add_argument("--min-detection", type=float, default=D["min_detection"],
                    help="validity: min line significance, noise sigmas")
-    p.add_argument("--workers", type=int, default=2, help="analysis threads (default 2)")
+    p.add_argument("--workers", type=int, default=D["workers"], help="analysis threads")
     p.add_argument("--group", default=None, help="HDF5 group of the capture (default "
                    "/capture, or every /ldv/captures/* of a drive file)")
     declare_output(p, suffixes=H5, h5_group="track", what="track file")
@@ -356,6 +365,7 @@ def _cmd_process(args):
     from .atomic import atomic_path
     from .ldv_params import load_calibration
     from .pipeline import (
+        DEFAULT_MAX_SPEED_MPS,
         ProcessConfig,
         _capture_infos,
         _check_geometry,
@@ -379,7 +389,7 @@ def _cmd_process(args):
             raise InputError("window parameter must be a number", field="--window",
                              value=args.window) from None
     cfg = ProcessConfig(rate_hz=args.rate, estimator=args.estimator,
-                        max_speed_mps=40.0 if args.max_speed is None else args.max_speed,
+                        max_speed_mps=args.max_speed,
                         min_speed_mps=args.min_speed,
                         frequency_shift_hz=args.frequency_shift, calibration=cal,
                         nperseg=args.nperseg, overlap=args.overlap, window=window,
@@ -388,7 +398,7 @@ def _cmd_process(args):
                         min_detection=args.min_detection, workers=args.workers)
     if args.max_speed is None:  # the default range, capped by what the captures can hold
         fitted = fit_max_speed(cfg, _check_geometry(_capture_infos(args.capture, args.group)))
-        if fitted.max_speed_mps != cfg.max_speed_mps:
+        if fitted.max_speed_mps != DEFAULT_MAX_SPEED_MPS:
             print(f"ldv process: max speed {fitted.max_speed_mps:g} m/s (the sample rate's "
                   f"Nyquist limit; --max-speed to change)", file=sys.stderr)
         cfg = fitted
@@ -497,6 +507,9 @@ def _register_plot_track(plot):
     p.add_argument("--capture", default=None, help="capture to draw the spectrogram of")
     p.add_argument("--group", default=None, help="HDF5 group of the capture")
     p.add_argument("--track-group", default="track", help="group of the track (default track)")
+    p.add_argument("--truth", default=None, metavar="FILE",
+                   help="simulator truth (a simulated capture or its NAME.truth.h5) for the "
+                   "truth and error panels (default: the --capture's truth when it has one)")
     declare_output(p, suffixes=FIGURE_SUFFIXES, what="figure")
     p.set_defaults(func=_cmd_plot_track)
 
@@ -512,7 +525,17 @@ def _cmd_plot_track(args):
     if args.capture is not None:
         spec = capture_spectrogram(args.capture, group=args.group, track=track,
                                    progress=True)
-    fig = plot_track(track, spectrogram=spec, title=Path(args.track).name)
+    truth = None
+    src = args.truth or args.capture
+    if src is not None:
+        from .simulate import read_truth
+
+        try:
+            truth = read_truth(src)
+        except InputError:
+            if args.truth is not None:      # asked for: say why not
+                raise
+    fig = plot_track(track, spectrogram=spec, truth=truth, title=Path(args.track).name)
     save_figure(fig, args.output)
 
 

@@ -89,6 +89,9 @@ class ProcessConfig:
         50 % overlap otherwise (see :meth:`welch_window`).
     min_speed_mps, max_speed_mps : float
         Speed range, m/s; sets the Doppler band and the aliasing check.
+        ``max_speed_mps=None`` (default): :data:`DEFAULT_MAX_SPEED_MPS`, lowered to
+        what the capture's sample rate can hold (:func:`fit_max_speed`), so the
+        defaults work on any capture, as ``ldv process`` without ``--max-speed``.
     frequency_shift_hz : float or None
         Acousto-optic frequency shift added to the Doppler frequency, Hz (None:
         the capture's ``frequency_shift_hz`` attribute if present, else 0).
@@ -137,7 +140,7 @@ class ProcessConfig:
     overlap: float | None = None
     window: str | tuple | None = None
     min_speed_mps: float = 0.5
-    max_speed_mps: float = 40.0
+    max_speed_mps: float | None = None
     frequency_shift_hz: float | None = None
     reverse: bool | None = None
     expected_rel_width: float = 0.005
@@ -171,7 +174,8 @@ class ProcessConfig:
             window_samples(self.window, 64)  # InputError for an unknown window
         if not (np.isfinite(self.min_speed_mps) and self.min_speed_mps >= 0):
             bad("min_speed_mps", "must be >= 0 m/s")
-        if not (np.isfinite(self.max_speed_mps) and self.max_speed_mps > self.min_speed_mps):
+        if self.max_speed_mps is not None and not (
+                np.isfinite(self.max_speed_mps) and self.max_speed_mps > self.min_speed_mps):
             bad("max_speed_mps", f"must exceed min_speed_mps={self.min_speed_mps}")
         if self.frequency_shift_hz is not None and not np.isfinite(self.frequency_shift_hz):
             bad("frequency_shift_hz", "must be finite")
@@ -644,6 +648,9 @@ def _check_geometry(infos):
     return ordered
 
 
+#: Top of the default speed range, m/s (``ProcessConfig.max_speed_mps=None``).
+DEFAULT_MAX_SPEED_MPS = 40.0
+
 #: The line's upper edge, in rms widths above its centre (the aliasing check).
 LINE_EDGE_SIGMAS = 3.0
 
@@ -693,6 +700,8 @@ def fit_max_speed(config, infos):
     -------
     ProcessConfig
     """
+    if config.max_speed_mps is None:
+        config = config.replace(max_speed_mps=DEFAULT_MAX_SPEED_MPS)
     if not infos:
         return config
     v = min(alias_speed_mps(inf, config) for inf in infos)
@@ -718,6 +727,8 @@ def plan_capture(info, config):
         If the capture is shorter than one frame, or the sample rate is too low
         for ``max_speed_mps`` (the Doppler band would alias).
     """
+    if config.max_speed_mps is None:            # the default speed range, as it fits
+        config = fit_max_speed(config, [info])
     fs = float(info.sample_rate_hz)
     k, offset = _scale(info, config.calibration)
     shift = _shift_of(info, config)
@@ -909,6 +920,8 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
     config = ProcessConfig() if config is None else config
     paths = _as_paths(path_or_paths)
     infos = _check_geometry(_capture_infos(paths, group))
+    if config.max_speed_mps is None:            # the default speed range, as it fits
+        config = fit_max_speed(config, infos)
     plans = [plan_capture(inf, config) for inf in infos]
     wisdom = _load_fftw_wisdom()
     tone = config.estimator in TONE_ESTIMATORS

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-__all__ = ["Spectrogram", "capture_spectrogram", "plot_track", "save_figure"]
+__all__ = ["Spectrogram", "capture_spectrogram", "plot_track", "save_figure", "truth_speed_at"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -138,17 +138,65 @@ def capture_spectrogram(path, *, group=None, rate_hz=None, nperseg=None, track=N
                        psd=np.asarray(cols_p).reshape(len(cols_t), rows))
 
 
-def plot_track(track, *, spectrogram=None, fig=None, title=None):
-    """Draw a velocity track: spectrogram with the track over it, velocity, SNR, width.
+def _runs(mask):
+    """Start and stop indices of the runs of True in ``mask``."""
+    m = np.concatenate([[False], np.asarray(mask, bool), [False]])
+    d = np.diff(m.astype(np.int8))
+    return np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+
+
+def _shade_invalid(ax, t, valid, dt, *, label=True):
+    """Runs of invalid frames as light red spans over the whole panel height (gaps, not data)."""
+    a, b = _runs(~np.asarray(valid, bool))
+    if a.size == 0:
+        return
+    spans = [(float(t[i] - dt / 2), float(t[j - 1] - t[i] + dt)) for i, j in zip(a, b,
+                                                                               strict=True)]
+    ax.broken_barh(spans, (0, 1), transform=ax.get_xaxis_transform(), color="tab:red",
+                   alpha=0.13, lw=0,
+                   label=f"invalid frames ({int((~valid).sum())})" if label else None)
+
+
+def truth_speed_at(truth, t, *, frame_s=None):
+    """Frame-mean true speed at frame centres ``t`` (m/s) from a simulator truth.
+
+    Parameters
+    ----------
+    truth : ldvsig.simulate.SimTruth or (t_s, speed_mps) arrays
+    t : array_like
+        Frame centre times, s.
+    frame_s : float, optional
+        Frame length, s: the mean over the frame (displacement / length) when the
+        truth has displacements, else the speed at ``t``.
+    """
+    t = np.asarray(t, float)
+    if isinstance(truth, tuple):
+        tt, vv = (np.asarray(a, float) for a in truth)
+        return np.interp(t, tt, vv, left=np.nan, right=np.nan)
+    tt = np.asarray(truth.t, float)
+    if frame_s and getattr(truth, "x_m", None) is not None and len(truth.x_m) == len(tt):
+        x = np.asarray(truth.x_m, float)
+        lo = np.interp(t - frame_s / 2, tt, x, left=np.nan, right=np.nan)
+        hi = np.interp(t + frame_s / 2, tt, x, left=np.nan, right=np.nan)
+        return (hi - lo) / frame_s
+    return np.interp(t, tt, np.asarray(truth.speed_mps, float), left=np.nan, right=np.nan)
+
+
+def plot_track(track, *, spectrogram=None, truth=None, fig=None, title=None):
+    """Draw a velocity track: spectrogram with the track, velocity, error or sigma, SNR, width.
 
     Parameters
     ----------
     track : ldvsig.track.Track
-        The track (invalid frames drawn as grey ticks at the bottom of the
-        velocity panel).
+        The track.  Invalid frames are gaps in the curves, shaded light red over
+        every panel (never drawn as values).
     spectrogram : Spectrogram, optional
         Capture spectrogram (:func:`capture_spectrogram`); without it only the
-        three panels are drawn.
+        other panels are drawn.
+    truth : ldvsig.simulate.SimTruth or (t_s, speed_mps), optional
+        True speed: drawn in the velocity panel, and the error panel shows the
+        track minus the truth with the track's own +-3 sigma band around zero
+        (without truth that panel shows the reported 1-sigma, log scale).
     fig : matplotlib.figure.Figure, optional
         Figure to draw into (a new one if None).
     title : str, optional
@@ -161,13 +209,14 @@ def plot_track(track, *, spectrogram=None, fig=None, title=None):
     """
     from matplotlib.figure import Figure
 
-    n_panels = 4 if spectrogram is not None else 3
+    n_panels = 5 if spectrogram is not None else 4
     if fig is None:
-        fig = Figure(figsize=(10, 2.3 * n_panels + 0.6), layout="constrained")
+        fig = Figure(figsize=(10, 2.2 * n_panels + 0.6), layout="constrained")
     axes = fig.subplots(n_panels, 1, sharex=True, squeeze=False)[:, 0]
     t = track.t
-    valid = track.valid
+    valid = np.asarray(track.valid, bool)
     ms = 4.0 if len(t) <= 500 else 2.0  # markers visible on short tracks, light on long ones
+    dt = 1.0 / max(float(track.rate_hz), 1e-9)
     shift = float(track.attrs.get("frequency_shift_hz", 0.0)) + float(
         track.attrs.get("frequency_offset_hz", 0.0))
     i = 0
@@ -179,10 +228,10 @@ def plot_track(track, *, spectrogram=None, fig=None, title=None):
         finite = img[np.isfinite(img)]
         vmin, vmax = (np.percentile(finite, [5, 99.9]) if finite.size else (0.0, 1.0))
         tt = spectrogram.t
-        dt = np.median(np.diff(tt)) if len(tt) > 1 else 1.0 / max(track.rate_hz, 1e-9)
+        dts = np.median(np.diff(tt)) if len(tt) > 1 else dt
         fq = spectrogram.freqs_hz
         dfq = fq[1] - fq[0] if len(fq) > 1 else 1.0
-        extent = (tt[0] - dt / 2, tt[-1] + dt / 2, (fq[0] - dfq / 2) / 1e6,
+        extent = (tt[0] - dts / 2, tt[-1] + dts / 2, (fq[0] - dfq / 2) / 1e6,
                   (fq[-1] + dfq / 2) / 1e6) if len(tt) else None
         im = ax.imshow(img.T, origin="lower", aspect="auto", extent=extent, vmin=vmin,
                        vmax=vmax, cmap="viridis", interpolation="nearest")
@@ -192,23 +241,47 @@ def plot_track(track, *, spectrogram=None, fig=None, title=None):
         ax.set_ylabel("frequency, MHz")
         ax.legend(loc="best", fontsize=8)
         i = 1
-    ax = axes[i]
     v = np.where(valid, track.velocity_mps, np.nan)
-    ax.plot(t, v, "-", lw=0.8, color="tab:blue", label="velocity")
     sig = np.where(valid, track.velocity_sigma_mps, np.nan)
-    if np.any(np.isfinite(sig)):
-        with np.errstate(invalid="ignore", divide="ignore"):
-            rel_sig = 100 * np.nanmedian(sig / np.abs(v))
-        ax.fill_between(t, v - 3 * sig, v + 3 * sig, color="tab:blue", alpha=0.25, lw=0,
-                        label=f"+-3 sigma (median sigma {rel_sig:.2g} %)")
-    if np.any(~valid):
-        vv = v[np.isfinite(v)]
-        y0 = float(np.min(vv)) if vv.size else 0.0
-        ax.plot(t[~valid], np.full(int((~valid).sum()), y0), "|", color="0.5", ms=6,
-                label=f"invalid ({int((~valid).sum())})")
+    v_true = None if truth is None else truth_speed_at(truth, t, frame_s=dt)
+    # velocity
+    ax = axes[i]
+    _shade_invalid(ax, t, valid, dt)
+    if v_true is not None:
+        ax.plot(t, v_true, "--", lw=1.0, color="k", label="truth")
+    ax.plot(t, v, "-", lw=0.9, color="tab:blue", label="velocity (valid frames)")
     ax.set_ylabel("velocity, m/s")
     ax.legend(loc="best", fontsize=8)
+    # error against truth with the +-3 sigma band, or the reported sigma
     ax = axes[i + 1]
+    _shade_invalid(ax, t, valid, dt, label=False)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rel_sig = 100 * np.nanmedian(sig / np.abs(v)) if np.any(np.isfinite(sig)) else np.nan
+    if v_true is not None:
+        err_mm = 1e3 * (v - v_true)
+        ax.fill_between(t, -3e3 * sig, 3e3 * sig, color="tab:blue", alpha=0.25, lw=0,
+                        label=f"+-3 sigma (median sigma {rel_sig:.2g} %)")
+        ax.plot(t, err_mm, ".", ms=ms, color="tab:blue", label="track - truth")
+        ax.axhline(0.0, color="k", lw=0.6)
+        ok = np.isfinite(err_mm)
+        if ok.any():
+            z = (v - v_true)[ok] / sig[ok]
+            ax.set_title(f"error: rms {np.sqrt(np.mean(err_mm[ok] ** 2)):.3g} mm/s, "
+                         f"std(error / sigma) {np.std(z):.2f}", fontsize=9)
+            lim = np.nanpercentile(np.abs(np.concatenate([err_mm[ok], 3e3 * sig[ok]])), 99.5)
+            ax.set_ylim(-1.15 * lim, 1.15 * lim)
+        ax.set_ylabel("error, mm/s")
+    else:
+        ax.plot(t, 1e3 * sig, ".", ms=ms, color="tab:blue",
+                label=f"reported 1-sigma (median {rel_sig:.2g} % of speed)")
+        fin = sig[np.isfinite(sig) & (sig > 0)]
+        if fin.size and fin.max() > 10 * fin.min():        # log only where it spans decades
+            ax.set_yscale("log")
+        ax.set_ylabel("sigma, mm/s")
+    ax.legend(loc="best", fontsize=8)
+    # SNR
+    ax = axes[i + 2]
+    _shade_invalid(ax, t, valid, dt, label=False)
     ax.plot(t[~valid], track.snr_db[~valid], ".", ms=ms, color="0.5", label="invalid")
     ax.plot(t[valid], track.snr_db[valid], ".", ms=ms, color="tab:green", label="valid")
     snr = track.snr_db[np.isfinite(track.snr_db)]
@@ -217,7 +290,8 @@ def plot_track(track, *, spectrogram=None, fig=None, title=None):
         ax.set_ylim(lo - 1.0, max(float(snr.max()), lo + 1.0) + 1.0)
     ax.set_ylabel("SNR (peak / floor), dB")
     ax.legend(loc="best", fontsize=8)
-    ax = axes[i + 2]
+    ax = axes[i + 3]
+    _shade_invalid(ax, t, valid, dt, label=False)
     with np.errstate(invalid="ignore", divide="ignore"):
         # the speckle width scales with the Doppler frequency (distance from the shift)
         rel = 100 * track.width_hz / np.abs(track.f_doppler_hz)

@@ -16,4 +16,38 @@ at ``t``: ``dtheta`` (rad) and ``dvel`` (m/s) in b.  Stacks are (n, 3) and
 
 The LDV mount: the vehicle moves along the LDV's forward axis, which in body
 coordinates is u = [sin(yaw) cos(pitch), cos(yaw) cos(pitch), sin(pitch)].
+
+Public API
+----------
+Importable from ``nav`` itself (loaded on first use):
+
+navigate        ``nav.navigate(drive, options=NavOptions(...))``: align and navigate (the
+                module :mod:`nav.navigate` is callable; its function is
+                ``nav.navigate.navigate``); what ``ldv navigate`` runs, same defaults
+NavOptions, default_tuning, navigate_file
+load_drive, write_drive, Drive
+NavResult, load_nav, save_nav
+calibrate_road  drive-level road calibration (``ldv calibrate road``); the array-level
+                fit is :func:`calib.calibrate_road`
+make_report     figures and summary (``ldv report``)
 """
+
+_API = {
+    "NavOptions": ".navigate", "default_tuning": ".navigate", "navigate_file": ".navigate",
+    "load_drive": ".drive", "write_drive": ".drive", "Drive": ".drive",
+    "NavResult": ".result", "load_nav": ".result", "save_nav": ".result",
+    "calibrate_road": ".road_calibration", "make_report": ".report",
+}
+__all__ = sorted([*_API, "navigate"])
+
+
+def __getattr__(name):
+    import importlib
+
+    if name == "navigate":          # the callable module (nav.navigate(...) == navigate())
+        return importlib.import_module(".navigate", __name__)
+    if name in _API:
+        value = getattr(importlib.import_module(_API[name], __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'nav' has no attribute {name!r}")

@@ -34,23 +34,27 @@ def _register_navigate(sub):
         "motion, then navigate: pure INS (--mode ins) or with LDV velocity aiding, online "
         "LDV calibration and ZUPT at stops (--mode ins+ldv). Reads only /imu, /ldv and "
         "/init of the drive; writes the spec's /nav.")
+    from nav.navigate import DEFAULT_IMU_SPEC, NavOptions
+
+    D = ldvsig.cli._defaults(NavOptions)     # one source of defaults: the API's dataclass
     p.add_argument("drive", help="drive file (HDF5, spec layout)")
     p.add_argument("-o", "--output", required=True, help="navigation result file (HDF5 /nav)")
-    p.add_argument("--mode", choices=("ins", "ins+ldv"), default="ins+ldv",
+    p.add_argument("--mode", choices=("ins", "ins+ldv"), default=D["mode"],
                    help="pure INS, or INS aided by LDV velocity (with ZUPT at stops)")
-    p.add_argument("--filter", choices=("paper14", "extended18"), default="extended18",
+    p.add_argument("--filter", choices=("paper14", "extended18"), default=D["layout"],
                    help="the paper's 14 error states or 18 with the vertical channel and LDV "
                    "mount pitch (default)")
-    p.add_argument("--ldv-update", choices=("velocity", "displacement"), default="velocity",
+    p.add_argument("--ldv-update", choices=("velocity", "displacement"), default=D["ldv_update"],
                    help="LDV measurement: velocity each update epoch, or the displacement "
                    "increment over --displacement-interval")
-    p.add_argument("--update-interval", type=float, default=1.0,
-                   help="update/output epoch, s (default 1)")
-    p.add_argument("--predict-dt", type=float, default=0.1, help="prediction step, s (0.1)")
-    p.add_argument("--displacement-interval", type=float, default=5.0,
-                   help="displacement-increment interval, s (default 5)")
-    p.add_argument("--gate", type=float, default=0.9999,
-                   help="chi-square gate probability (default 0.9999)")
+    p.add_argument("--update-interval", type=float, default=D["update_interval_s"],
+                   help="update/output epoch, s")
+    p.add_argument("--predict-dt", type=float, default=D["predict_dt_s"],
+                   help="prediction step, s")
+    p.add_argument("--displacement-interval", type=float, default=D["displacement_interval_s"],
+                   help="displacement-increment interval, s")
+    p.add_argument("--gate", type=float, default=D["gate_probability"],
+                   help="chi-square gate probability")
     p.add_argument("--smooth", action="store_true",
                    help="RTS smoothing: /nav smoothed, /nav_filtered the forward filter")
     p.add_argument("--in-motion", dest="in_motion", action="store_true", default=None,
@@ -62,10 +66,10 @@ def _register_navigate(sub):
                    "else hold)")
     p.add_argument("--calibration", default=None, metavar="CAL.json",
                    help="LDV calibration replacing the nominal scale and mount")
-    p.add_argument("--imu-spec", default="paper", metavar="PRESET",
+    p.add_argument("--imu-spec", default=DEFAULT_IMU_SPEC, metavar="PRESET",
                    help="IMU datasheet the filter is tuned for (nav.sim.imu presets; "
-                   "default paper = the seed's sensors)")
-    p.add_argument("--ldv-cross-psd", type=float, default=None,
+                   f"default {DEFAULT_IMU_SPEC} = the seed's sensors)")
+    p.add_argument("--ldv-cross-psd", type=float, default=D["ldv_cross_psd"],
                    help="PSD of velocity off the LDV axis, (m/s)^2 s")
     declare_output(p, suffixes=H5, h5_group="nav", what="navigation result file")
     p.set_defaults(func=_cmd_navigate)
@@ -82,18 +86,22 @@ def _tuning_for(preset, option="--imu-spec"):
     return tuning_from_imu_spec(imu_preset(preset))
 
 
-def _cmd_navigate(args):
-    from nav.navigate import NavOptions, navigate_file
+def nav_options_from_args(args):
+    """The :class:`nav.navigate.NavOptions` of parsed ``ldv navigate`` options."""
+    from nav.navigate import NavOptions
 
-    kw = {}
-    if args.ldv_cross_psd is not None:
-        kw["ldv_cross_psd"] = args.ldv_cross_psd
-    opts = NavOptions(mode=args.mode, layout=args.filter, ldv_update=args.ldv_update,
+    return NavOptions(mode=args.mode, layout=args.filter, ldv_update=args.ldv_update,
                       update_interval_s=args.update_interval, predict_dt_s=args.predict_dt,
                       displacement_interval_s=args.displacement_interval,
                       gate_probability=args.gate, smooth=args.smooth, in_motion=args.in_motion,
-                      vertical=args.vertical,
-                      tuning=_tuning_for(args.imu_spec), **kw)
+                      vertical=args.vertical, ldv_cross_psd=args.ldv_cross_psd,
+                      tuning=_tuning_for(args.imu_spec))
+
+
+def _cmd_navigate(args):
+    from nav.navigate import navigate_file
+
+    opts = nav_options_from_args(args)
     run = navigate_file(args.drive, args.output, options=opts,
                         calibration_path=args.calibration, progress=True)
     r = run.smoothed if run.smoothed is not None else run.result
@@ -314,6 +322,13 @@ def _simulate_drive(args):
 
 # --- ldv calibrate road ----------------------------------------------------------------------
 def _register_calibrate_road(calibrate):
+    import inspect
+
+    from nav.navigate import DEFAULT_IMU_SPEC
+    from nav.road_calibration import calibrate_road
+
+    # one source of defaults: the API function's signature
+    D = {k: v.default for k, v in inspect.signature(calibrate_road).parameters.items()}
     p = calibrate.add_parser(
         "road", help="dynamic LDV calibration from a drive",
         description="Road calibration of the LDV scale factor and mount angles (nav."
@@ -323,19 +338,19 @@ def _register_calibrate_road(calibrate):
         "drive (--method self, no GNSS). Writes the spec's calibration JSON.")
     p.add_argument("drive", help="drive file (HDF5: /imu, /ldv track, /init, /gnss)")
     p.add_argument("-o", "--output", required=True, help="calibration JSON to write")
-    p.add_argument("--method", choices=("analytic", "filter", "self"), default="filter",
+    p.add_argument("--method", choices=("analytic", "filter", "self"), default=D["method"],
                    help="analytic segments vs GNSS, the navigation filter with GNSS positions, "
                    "or self-contained against the early pure INS (no GNSS)")
     p.add_argument("--gnss-sigma", type=float, default=None, metavar="M",
                    help="GNSS 1-sigma per axis, m (default: /gnss/sigma_m)")
-    p.add_argument("--segment", type=float, default=600.0, metavar="S",
-                   help="segment length of the analytic method, s (default 600)")
-    p.add_argument("--self-window", type=float, default=120.0, metavar="S",
-                   help="driving time used by --method self, s (default 120)")
+    p.add_argument("--segment", type=float, default=D["segment_s"], metavar="S",
+                   help="segment length of the analytic method, s")
+    p.add_argument("--self-window", type=float, default=D["self_window_s"], metavar="S",
+                   help="driving time used by --method self (segments of half of it), s")
     p.add_argument("--calibration", default=None, metavar="CAL.json",
                    help="prior calibration (e.g. from the bench) to start from")
-    p.add_argument("--imu-spec", default="paper", metavar="PRESET",
-                   help="IMU preset for the filter tuning (default paper)")
+    p.add_argument("--imu-spec", default=DEFAULT_IMU_SPEC, metavar="PRESET",
+                   help="IMU preset for the filter tuning")
     p.add_argument("--plot", default=None, metavar="DIR",
                    help="write convergence and segment figures (PNG) here")
     declare_output(p, suffixes=(".json",), json_key="scale_error", what="calibration JSON")

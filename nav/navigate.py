@@ -119,6 +119,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 
 import numpy as np
 
@@ -135,7 +136,8 @@ from .result import NavResult
 from .smoother import rts_smooth
 from .strapdown import initial_state
 
-__all__ = ["NavOptions", "NavRun", "navigate", "tuning_from_imu_spec", "heading_floor_m",
+__all__ = ["NavOptions", "NavRun", "navigate", "tuning_from_imu_spec", "default_tuning",
+           "DEFAULT_IMU_SPEC", "heading_floor_m",
            "track_calibration_source", "CALIBRATION_SIGMA_FLOOR"]
 
 _DEG = math.pi / 180.0
@@ -215,7 +217,7 @@ class NavOptions:
     max_ldv_gap_s: float = 2.0
     gate_max_rejections: int = 10
     smooth: bool = False
-    tuning: FilterTuning = FilterTuning()
+    tuning: FilterTuning = dataclasses.field(default_factory=lambda: default_tuning())
     heading_sigma_deg: float | None = None
 
     def __post_init__(self):
@@ -259,6 +261,18 @@ class NavRun:
     smoothed: NavResult | None
     alignment: dict
     stats: dict
+
+
+#: The IMU datasheet (:mod:`nav.sim.imu` preset) the filter is tuned for by default: the one
+#: source of the default tuning of :class:`NavOptions` and of ``ldv navigate --imu-spec``.
+DEFAULT_IMU_SPEC = "paper"
+
+
+def default_tuning():
+    """The default :class:`FilterTuning`: the datasheet tuning of :data:`DEFAULT_IMU_SPEC`."""
+    from .sim.imu import imu_preset
+
+    return tuning_from_imu_spec(imu_preset(DEFAULT_IMU_SPEC))
 
 
 def tuning_from_imu_spec(spec, **overrides):
@@ -1308,3 +1322,13 @@ def navigate_file(drive_path, output, *, options=None, calibration_path=None, pr
             f["nav"].attrs["drive_repairs"] = "\n".join(drive.repairs)
     run.stats["drive_repairs"] = list(drive.repairs)
     return run
+
+
+class _CallableModule(type(sys.modules[__name__])):
+    """``nav.navigate(drive, ...)`` calls :func:`navigate`; the module stays importable."""
+
+    def __call__(self, *args, **kwargs):
+        return navigate(*args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _CallableModule

@@ -2,10 +2,12 @@
 
 ``ldv report NAV.h5 [NAV2.h5 ...] --drive DRIVE.h5 -o DIR`` writes into DIR (atomically):
 
-- ``map.png``: trajectories in local east/north (km) against the reference;
-- ``horizontal_error.png``: east, north and total horizontal error against time;
+- ``map.png``: trajectories in local east/north (km) against the reference, with an
+  inset on the end points (m);
+- ``horizontal_error.png``: horizontal error (log) with the filter's 1-sigma envelope,
+  east and north errors;
 - ``attitude.png``: pitch, roll, heading (and the truth when the drive has it);
-- ``attitude_error.png``: attitude minus truth (when truth exists);
+- ``attitude_error.png``: attitude minus truth, arcsec, with the filter's 1-sigma;
 - ``ldv_calibration.png``: LDV scale error (ppm), mount yaw (arcsec) and mount pitch
   (arcsec) estimates with their 1-sigma band and the true values (when present);
 - ``summary.md``: a table per result: mode, duration, distance travelled, maximum, RMS and
@@ -240,8 +242,43 @@ def _origin(navs, ref):
     return ref.lla_deg[0] if ref is not None else navs[0].lla_deg[0]
 
 
+def _end_inset(ax, o, navs, ref, labels, *, side=False):
+    """A zoom on the end points (m about the reference's end): drift invisible at km scale."""
+    ends = [earth.enu_offset_m(o, n.lla_deg[-1:])[0, :2] for n in navs]
+    centre = ends[0] if ref is None else None
+    if ref is not None:
+        t_end = max(n.t[-1] for n in navs)
+        k = int(np.clip(np.searchsorted(ref.t, t_end), 0, len(ref.t) - 1))
+        centre = earth.enu_offset_m(o, ref.lla_deg[k:k + 1])[0, :2]
+    half = max(3.0, 1.3 * max(float(np.hypot(*(e - centre))) for e in ends))
+    ins = ax if side else ax.inset_axes([0.62, 0.04, 0.36, 0.36])
+    if ref is not None:
+        e = earth.enu_offset_m(o, ref.lla_deg)[:, :2] - centre
+        ins.plot(e[:, 0], e[:, 1], "k-" if ref.kind == "truth" else "k.", lw=2.5, ms=3,
+                 alpha=0.35)
+        ins.plot([0], [0], "kx", ms=7)
+    for i, nav in enumerate(navs):
+        e = earth.enu_offset_m(o, nav.lla_deg)[:, :2] - centre
+        line, = ins.plot(e[:, 0], e[:, 1], lw=1.2, color=f"C{i}")
+        ins.plot(e[-1:, 0], e[-1:, 1], "o", ms=5, color=line.get_color())
+    ins.set_xlim(-half, half)
+    ins.set_ylim(-half, half)
+    ins.set_aspect("equal")
+    ins.tick_params(labelsize=7)
+    if side:
+        ins.set_xlabel("east (m)")
+        ins.set_ylabel("north (m)")
+        ins.set_title("end points, m from the reference's end (x)", fontsize=9)
+    else:
+        ins.set_title("end points (m from the reference's end)", fontsize=7)
+    ins.grid(True, alpha=0.3)
+    return ins
+
+
 def plot_map(navs, ref=None, *, labels=None, ax=None):
     """Trajectories in local east/north (km) from the start, against the reference.
+
+    An inset zooms on the end points (m), where the drifts of the runs differ.
 
     Parameters
     ----------
@@ -254,11 +291,12 @@ def plot_map(navs, ref=None, *, labels=None, ax=None):
     -------
     matplotlib.figure.Figure
     """
+    side = None
     if ax is None:
         from matplotlib.figure import Figure
 
-        fig = Figure(figsize=(7, 6.5))
-        ax = fig.add_subplot()
+        fig = Figure(figsize=(11, 6.0), layout="constrained")
+        ax, side = fig.subplots(1, 2, width_ratios=[1.7, 1.0])
     else:
         fig = ax.figure
     o = _origin(navs, ref)
@@ -268,44 +306,69 @@ def plot_map(navs, ref=None, *, labels=None, ax=None):
                 alpha=0.35, label=f"reference ({ref.kind})")
     for i, nav in enumerate(navs):
         e = earth.enu_offset_m(o, nav.lla_deg) / 1e3
-        ax.plot(e[:, 0], e[:, 1], lw=1.2, label=labels[i] if labels else nav.mode)
+        ax.plot(e[:, 0], e[:, 1], lw=1.2, color=f"C{i}",
+                label=labels[i] if labels else nav.mode)
     e0 = earth.enu_offset_m(o, navs[0].lla_deg[:1]) / 1e3
     ax.plot(e0[:, 0], e0[:, 1], "g^", ms=8, label="start")
     ax.set_xlabel("east (km)")
     ax.set_ylabel("north (km)")
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
+    ax.legend(loc="upper left", fontsize=8)
     ax.set_title("trajectory")
+    if side is not None:
+        _end_inset(side, o, navs, ref, labels, side=True)
+    elif max(len(n.t) for n in navs) > 1:
+        _end_inset(ax, o, navs, ref, labels)
     return fig
 
 
-def plot_horizontal_error(errors, *, labels=None, fig=None):
-    """East, north and total horizontal error (m) against time (min).
+def _sigma_at(nav, key, t):
+    """Rows of ``nav.extra[key]`` at times ``t`` (None if absent)."""
+    if nav is None or key not in (nav.extra or {}):
+        return None
+    s = np.asarray(nav.extra[key], float)
+    idx = np.clip(np.searchsorted(nav.t, t), 0, len(nav.t) - 1)
+    return s[idx]
+
+
+def plot_horizontal_error(errors, *, labels=None, fig=None, navs=None):
+    """Horizontal error (m, log scale) against time with the filter's 1-sigma envelope,
+    and the east and north errors with their +-1 sigma.
 
     Parameters
     ----------
     errors : sequence of NavErrors (None entries are skipped)
     labels : sequence of str, optional
     fig : matplotlib Figure, optional
+    navs : sequence of NavResult, optional
+        The results (same order): their ``pos_sigma_m`` draws the envelopes.
     """
-    fig, axes = _new_fig(fig, 3, (8, 8))
+    fig, axes = _new_fig(fig, 3, (8, 9))
     for i, err in enumerate(errors):
         if err is None:
             continue
         lab = labels[i] if labels else None
+        c = f"C{i}"
         tm = (err.t - err.t[0]) / 60.0
-        axes[0].plot(tm, err.enu_m[:, 0], label=lab)
-        axes[1].plot(tm, err.enu_m[:, 1], label=lab)
-        axes[2].plot(tm, err.horizontal_m, label=lab)
-    for ax, name in zip(axes, ("east error (m)", "north error (m)", "horizontal error (m)"),
-                        strict=True):
+        ps = _sigma_at(navs[i] if navs else None, "pos_sigma_m", err.t)
+        hz = np.where(err.horizontal_m >= 1e-3, err.horizontal_m, np.nan)  # 0 at stand-still
+        axes[0].semilogy(tm, hz, color=c, label=lab)
+        if ps is not None:
+            axes[0].semilogy(tm, np.hypot(ps[:, 0], ps[:, 1]), "--",
+                             color=c, lw=0.9, label=f"{lab}: filter 1-sigma" if lab else None)
+        for k in (0, 1):
+            axes[k + 1].plot(tm, err.enu_m[:, k], color=c, label=lab)
+            if ps is not None:
+                axes[k + 1].fill_between(tm, -ps[:, k], ps[:, k], color=c, alpha=0.12, lw=0)
+    for ax, name in zip(axes, ("horizontal error (m, log)", "east error (m)",
+                               "north error (m)"), strict=True):
         ax.set_ylabel(name)
-        ax.grid(True, alpha=0.3)
+        ax.grid(True, alpha=0.3, which="both")
     axes[-1].set_xlabel("time since start (min)")
     if labels:
-        axes[0].legend(fontsize=8)
-    axes[0].set_title("horizontal position error")
+        axes[0].legend(fontsize=7, ncol=2)
+    axes[0].set_title("horizontal position error (dashed / shaded: the filter's 1-sigma)")
     return fig
 
 
@@ -330,31 +393,40 @@ def plot_attitude(navs, ref=None, *, labels=None, fig=None):
     return fig
 
 
-def plot_attitude_error(errors, *, labels=None, fig=None):
-    """Attitude minus truth (arcsec for pitch/roll, arcmin for heading) against time."""
+def plot_attitude_error(errors, *, labels=None, fig=None, navs=None):
+    """Attitude minus truth, arcsec throughout, with the filter's +-1 sigma (``att_sigma_deg``;
+    its E/N tilt sigmas stand for pitch/roll) when ``navs`` are given."""
     fig, axes = _new_fig(fig, 3, (8, 8))
-    scale = (3600.0, 3600.0, 60.0)
     for i, err in enumerate(errors):
         if err is None or err.att_deg is None:
             continue
+        c = f"C{i}"
         tm = (err.t - err.t[0]) / 60.0
+        sg = _sigma_at(navs[i] if navs else None, "att_sigma_deg", err.t)
         for k in range(3):
-            axes[k].plot(tm, err.att_deg[:, k] * scale[k], lw=1,
+            axes[k].plot(tm, err.att_deg[:, k] * 3600.0, lw=1, color=c,
                          label=labels[i] if labels else None)
+            if sg is not None:
+                axes[k].fill_between(tm, -sg[:, k] * 3600, sg[:, k] * 3600, color=c,
+                                     alpha=0.12, lw=0)
     for ax, name in zip(axes, ("pitch error (arcsec)", "roll error (arcsec)",
-                               "heading error (arcmin)"), strict=True):
+                               "heading error (arcsec)"), strict=True):
         ax.set_ylabel(name)
         ax.grid(True, alpha=0.3)
     axes[-1].set_xlabel("time since start (min)")
     if labels:
         axes[0].legend(fontsize=8)
-    axes[0].set_title("attitude error (nav - truth)")
+    axes[0].set_title("attitude error (nav - truth; shaded: the filter's 1-sigma)")
     return fig
 
 
 def plot_ldv_calibration(navs, ref=None, *, labels=None, fig=None):
     """Online LDV calibration estimates with their 1-sigma band: scale error (ppm), mount
-    yaw (arcsec), mount pitch (arcsec); dashed lines: true values (simulated drives)."""
+    yaw (arcsec), mount pitch (arcsec); dashed lines: true values (simulated drives).
+
+    The y axes are zoomed on the converged part (where the sigma is within 3x its final
+    value; the last 75 % of a run without sigma); the prior
+    (first estimate +- its sigma, usually far outside) is stated as text."""
     fields = [("ldv_scale_error", 1e6, "scale error (ppm)"),
               ("ldv_mount_yaw_rad", 1 / ARCSEC, "mount yaw (arcsec)"),
               ("ldv_mount_pitch_rad", 1 / ARCSEC, "mount pitch (arcsec)")]
@@ -363,21 +435,33 @@ def plot_ldv_calibration(navs, ref=None, *, labels=None, fig=None):
     t0 = navs[0].t[0]
     for ax, (name, sc, ylabel) in zip(axes, present, strict=False):
         span = []  # values over the last 75 % of each run: the y range shown (zoom)
+        priors = []
         for i, nav in enumerate(navs):
             v = getattr(nav, name)
             if v is None:
                 continue
             tm = (nav.t - t0) / 60
-            line, = ax.plot(tm, v * sc, lw=1.2, label=labels[i] if labels else nav.mode)
+            lab = labels[i] if labels else nav.mode
+            line, = ax.plot(tm, v * sc, lw=1.2, color=f"C{i}",
+                            label=f"{lab}: final {v[-1] * sc:.0f}")
             s = getattr(nav, name + "_sigma")
             late = nav.t >= nav.t[0] + 0.25 * (nav.t[-1] - nav.t[0])
+            if s is not None and np.isfinite(s[-1]):
+                conv = np.isfinite(s) & (s <= 3.0 * s[-1])   # converged: sigma near its final
+                if conv.sum() >= 2:
+                    late = conv & (nav.t >= nav.t[np.argmax(conv)])
             span.append(v[late] * sc)
             if s is not None:
                 ax.fill_between(tm, (v - s) * sc, (v + s) * sc, color=line.get_color(),
                                 alpha=0.2, lw=0)
                 span += [(v[late] - s[late]) * sc, (v[late] + s[late]) * sc]
+                line.set_label(f"{lab}: final {v[-1] * sc:.0f} +- {s[-1] * sc:.0f}")
+                priors.append(f"{lab}: {v[0] * sc:.0f} +- {s[0] * sc:.0f}")
+            else:
+                priors.append(f"{lab}: {v[0] * sc:.0f}")
         if ref is not None and name in ref.calib:
-            ax.axhline(ref.calib[name] * sc, color="k", ls="--", lw=1, label="true")
+            ax.axhline(ref.calib[name] * sc, color="k", ls="--", lw=1,
+                       label=f"true {ref.calib[name] * sc:.0f}")
             span.append(np.array([ref.calib[name] * sc]))
         vals = np.concatenate(span) if span else np.zeros(0)
         vals = vals[np.isfinite(vals)]
@@ -385,11 +469,15 @@ def plot_ldv_calibration(navs, ref=None, *, labels=None, fig=None):
             lo, hi = float(vals.min()), float(vals.max())
             pad = 0.15 * (hi - lo) if hi > lo else max(abs(hi), 1.0) * 0.1
             ax.set_ylim(lo - pad, hi + pad)
+        if priors:
+            ax.text(0.01, 0.97, "start: " + "; ".join(priors), transform=ax.transAxes,
+                    ha="left", va="top", fontsize=7, color="0.3")
         ax.set_ylabel(ylabel)
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=7, loc="lower right")
     axes[-1].set_xlabel("time since start (min)")
-    axes[0].set_title("online LDV calibration (estimate +- 1 sigma; y zoomed on the last 75 %)")
+    axes[0].set_title("online LDV calibration (estimate +- 1 sigma; y zoomed where the sigma is "
+                      "within 3x its final value)", fontsize=10)
     return fig
 
 
@@ -493,17 +581,18 @@ def make_report(nav_paths, out_dir, *, drive_path=None, labels=None, dpi=110, pr
             ("attitude.png", lambda: plot_attitude(navs, ref, labels=labels))]
     if ref is not None:
         jobs.append(("horizontal_error.png",
-                     lambda: plot_horizontal_error(errors, labels=labels)))
+                     lambda: plot_horizontal_error(errors, labels=labels, navs=navs)))
         if ref.att_deg is not None:
             jobs.append(("attitude_error.png",
-                         lambda: plot_attitude_error(errors, labels=labels)))
+                         lambda: plot_attitude_error(errors, labels=labels, navs=navs)))
     if any(n.has_ldv_calibration for n in navs):
         jobs.append(("ldv_calibration.png",
                      lambda: plot_ldv_calibration(navs, ref, labels=labels)))
     with atomic_dir(out_dir) as tmp:
         for name, job in progress_bar(jobs, total=len(jobs), desc="report", enabled=progress):
             fig = job()
-            fig.tight_layout()
+            if fig.get_layout_engine() is None:
+                fig.tight_layout()
             fig.savefig(Path(tmp) / name, dpi=dpi)
         md = summary_markdown(summaries, ref=ref, sources=[str(p) for p in nav_paths],
                               drive=None if drive_path is None else str(drive_path),

@@ -85,6 +85,11 @@ class NavResult:
     description: str = ""
     attrs: dict = field(default_factory=dict)
 
+    @property
+    def lla(self):
+        """``lla_deg`` under its file name (``/nav/lla``: lat deg, lon deg, height m)."""
+        return self.lla_deg
+
     def __post_init__(self):
         t = np.asarray(self.t, dtype=float)
         if t.ndim != 1 or t.size == 0:

@@ -322,7 +322,7 @@ def _filter_refine(drive, options, ldv0, ldv_sig, gnss, *, progress=False):
 # driver
 # ------------------------------------------------------------------------------------------
 def calibrate_road(drive, *, method="filter", gnss_sigma_m=None, segment_s=600.0,
-                   min_distance_m=500.0, self_window_s=600.0, self_segment_s=120.0,
+                   min_distance_m=500.0, self_window_s=120.0, self_segment_s=60.0,
                    calibration=None, options=None, progress=False):
     """Road calibration of a drive (see the module docstring for the methods).
 
