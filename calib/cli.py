@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from ldvsig.cli import H5, declare_output
+from ldvsig.cli import H5, SUPPRESS, declare_output, nm_to_m
 from ldvsig.errors import InputError
 
 __all__ = ["register"]
@@ -130,7 +130,9 @@ def _register_simulate_bench(simulate):
     p.add_argument("--v-min", type=float, default=None, help="lowest speed, m/s")
     p.add_argument("--v-max", type=float, default=None, help="highest speed, m/s")
     p.add_argument("--wavelength", type=float, default=1.55e-6, help="m (default 1.55e-6)")
-    p.add_argument("--beam-angle", type=float, default=None,
+    p.add_argument("--wavelength-nm", dest="wavelength", type=nm_to_m, default=SUPPRESS,
+                   help="the same in nm (as ldv simulate drive takes it)")
+    p.add_argument("--beam-angle", "--beam-angle-deg", type=float, default=None,
                    help="deg (default 60; raw: 80 so that the Doppler band fits 2 MS/s)")
     p.add_argument("--raw", action="store_true",
                    help="LDV record as a raw ADC capture (ldvsig.simulate) instead of a track")

@@ -308,6 +308,19 @@ def register(sub, groups):
 
 
 # --- ldv process -----------------------------------------------------------------------------
+SUPPRESS = argparse.SUPPRESS
+
+
+def nm_to_m(text):
+    """argparse type: a wavelength in nm, returned in m (``--wavelength-nm``)."""
+    return float(text) * 1e-9
+
+
+def m_to_nm(text):
+    """argparse type: a wavelength in m, returned in nm (``--wavelength`` where nm is kept)."""
+    return float(text) * 1e9
+
+
 def _defaults(cls):
     """``{field: default}`` of a dataclass: CLI options take their defaults from the API."""
     import dataclasses
@@ -435,7 +448,10 @@ def _register_simulate_capture(simulate):
     sp.add_argument("--speed-profile", default=None, metavar="FILE.csv|ramp:START:STOP",
                     help="CSV of t_s,speed_mps (piecewise linear) or a linear ramp, m/s")
     p.add_argument("--wavelength", type=float, default=1.55e-6, help="m (default 1.55e-6)")
-    p.add_argument("--beam-angle", type=float, default=80.0, help="deg (default 80)")
+    p.add_argument("--wavelength-nm", dest="wavelength", type=nm_to_m, default=SUPPRESS,
+                   help="the same in nm (as ldv simulate drive takes it)")
+    p.add_argument("--beam-angle", "--beam-angle-deg", type=float, default=80.0,
+                   help="deg (default 80)")
     p.add_argument("--rel-width", type=float, default=0.005,
                    help="line std / centre frequency (default 0.005)")
     p.add_argument("--snr-db", type=float, default=-10.0,

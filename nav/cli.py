@@ -198,7 +198,11 @@ def _register_simulate_drive(simulate):
     p.add_argument("--ldv-dropout-mean", type=float, default=2.0,
                    help="mean LDV dropout length, s")
     p.add_argument("--wavelength-nm", type=float, default=1550.0, help="laser wavelength, nm")
-    p.add_argument("--beam-angle-deg", type=float, default=80.0, help="beam angle theta, deg")
+    p.add_argument("--wavelength", dest="wavelength_nm", type=ldvsig.cli.m_to_nm,
+                   default=ldvsig.cli.SUPPRESS,
+                   help="the same in m (as ldv simulate capture/bench take it)")
+    p.add_argument("--beam-angle-deg", "--beam-angle", type=float, default=80.0,
+                   help="beam angle theta, deg")
     p.add_argument("--gnss-sigma", type=float, default=5.0,
                    help="GNSS 1-sigma per axis, m (default 5)")
     p.add_argument("--gnss-walk", type=float, default=0.0,

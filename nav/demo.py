@@ -12,19 +12,25 @@ Steps (each timed; progress on stderr):
    and 10 MS/s, with a 0.5 % speckle line at -10 dB full-band SNR.
 2. **Process** the captures through the ``ldvsig`` pipeline (streamed) into the
    50 Hz velocity track.
-3. **Calibrate**: road calibration against GNSS (``ldv calibrate road``) when
-   that part is installed, else a bench calibration of the same LDV (a
-   simulated bench session, ``calib.bench``).  The navigation never uses GNSS.
+3. **Calibrate** on a *separate* drive (``calibration_drive.h5``: the same
+   vehicle, IMU and LDV on another route, another seed; its LDV simulated as a
+   track with the noise the demo drive's processing showed, to keep the demo
+   short): road calibration against GNSS (``ldv calibrate road``), else a bench
+   calibration of the same LDV.  The calibration is then *scored* on the demo
+   drive, which it has never seen.  The navigation never uses GNSS.
 4. **Navigate**: pure INS, SINS/LDV with the nominal LDV parameters, and
    SINS/LDV starting from the calibration.
 5. **Report** (``report/``): spectrogram with the track, velocity, SNR and width
    (``ldvsig.plot``), trajectory map against truth, horizontal errors,
    attitude, scale and mount convergence (``nav.report``), ``summary.md``.
 
-The output folder appears only when complete (:func:`ldvsig.atomic.atomic_dir`).
+The output files appear only when complete (:func:`ldvsig.atomic.atomic_dir`; into an
+existing folder they are moved one by one, nothing else there is touched).
 It holds ``drive.h5`` (the drive with its processed track in /ldv, plus GNSS and
 truth: ``ldv navigate DIR/drive.h5`` reproduces the runs), ``track.h5``,
-``calibration.json``, ``nav_*.h5``, ``report/`` and ``README.md``; the raw
+``calibration_drive.h5`` and ``calibration.json`` (whose ``source`` names that file),
+``nav_*.h5``, ``report/`` and ``README.md`` (with why each variant is better or worse);
+the raw
 captures (about 0.8 GB) are kept only with ``keep_raw`` (in ``raw/``).
 """
 
@@ -68,6 +74,9 @@ class DemoSettings:
     workers : int
         Capture files simulated in parallel processes (1: in this process; the
         simulator's kernel is already multi-threaded, so more helps only on idle cores).
+    calibration_scenario, calibration_duration_s : str, float
+        The separate calibration drive (same vehicle, IMU and LDV, another route and
+        seed): the calibration is made there and scored on the demo drive.
     """
 
     scenario: str = "short"
@@ -83,12 +92,15 @@ class DemoSettings:
     ldv_mount_yaw_deg: float = 0.3
     ldv_mount_pitch_deg: float = 0.2
     workers: int = 1
+    calibration_scenario: str = "city"
+    calibration_duration_s: float = 420.0
 
 
 #: The demo's default settings (about 3 minutes of drive).
 DEMO = DemoSettings()
 #: A reduced demo for tests (60 s drive at 1 MS/s).
-QUICK = DemoSettings(scenario="quick", sample_rate_hz=1e6, beam_angle_deg=88.0, capture_s=20.0)
+QUICK = DemoSettings(scenario="quick", sample_rate_hz=1e6, beam_angle_deg=88.0, capture_s=20.0,
+                     calibration_duration_s=240.0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -113,6 +125,8 @@ class DemoResult:
         Length of the simulated drive, s.
     files : list of str
         Files written, relative to ``out_dir``.
+    verdicts : list of str
+        Why each variant is better or worse than the one it is compared with.
     """
 
     out_dir: Path
@@ -124,6 +138,7 @@ class DemoResult:
     timings_s: dict
     drive_s: float
     files: list
+    verdicts: list = dataclasses.field(default_factory=list)
 
 
 def quick_trajectory(*, start=None):
@@ -184,6 +199,20 @@ def _track_stats(track, drive):
     return stats
 
 
+def _truth_speed(track, drive):
+    """(t, true frame-mean reading (1 + e) s) of the LDV on a simulated drive, or None."""
+    from .sim.drive import ldv_speed_profile
+
+    traj = _traj_of(drive)
+    if traj is None or not len(track):
+        return None
+    x, w = np.polynomial.legendre.leggauss(8)
+    dt = 1.0 / track.rate_hz
+    nodes = (track.t - 0.5 * dt)[:, None] + 0.5 * dt * (1.0 + x[None, :])
+    e = float(drive.truth_attrs.get("ldv_scale_error", 0.0))
+    return track.t, ldv_speed_profile(traj, nodes, scale_error=e) @ (0.5 * w)
+
+
 def _traj_of(drive):
     from .sim.drive import trajectory_of
 
@@ -195,6 +224,24 @@ def _traj_of(drive):
         return trajectory_of(drive)
     except ValueError:
         return None
+
+
+def _calibration_drive(path, settings, seed, stats):
+    """The separate calibration drive: same vehicle, IMU and LDV errors, another route.
+
+    Its LDV is simulated as a track (:mod:`nav.sim.drive`) whose relative noise is the
+    one measured on the demo drive's processed raw track (``stats["rms_rel_error"]``).
+    """
+    from .sim.drive import write_simulated_drive
+
+    noise = float(stats.get("rms_rel_error") or 1e-3)
+    return write_simulated_drive(
+        path, scenario=settings.calibration_scenario, seed=int(seed) + 1000,
+        duration_s=settings.calibration_duration_s, imu=settings.imu,
+        ldv_scale_error=settings.ldv_scale_error, ldv_mount_yaw_deg=settings.ldv_mount_yaw_deg,
+        ldv_mount_pitch_deg=settings.ldv_mount_pitch_deg,
+        beam_angle_deg=settings.beam_angle_deg, gnss_sigma_m=settings.gnss_sigma_m,
+        ldv_noise=noise)
 
 
 def _calibrate(drive, track, settings, seed, options, progress):
@@ -298,19 +345,26 @@ def run_demo(out_dir, *, settings=None, quick=False, seed=1, keep_raw=False, pro
         # the filter tuned for the IMU's datasheet, as `ldv navigate --imu-spec` does
         tuning = tuning_from_imu_spec(imu_preset(s.imu))
         with _stage(timings, "calibrate", progress):
-            cal, cal_method, road = _calibrate(drive, track, s, seed,
+            # calibrate on another drive of the same vehicle and LDV, score on this one
+            cal_drive = _calibration_drive(tmp / "calibration_drive.h5", s, seed, stats)
+            cal, cal_method, road = _calibrate(cal_drive, cal_drive.ldv_track, s, seed,
                                                NavOptions(mode="ins+ldv", tuning=tuning),
                                                progress)
+            # name the file as it will be once the folder is published (not the temporary)
+            final_cal_drive = Path(out_dir).resolve() / "calibration_drive.h5"
+            cal = dataclasses.replace(cal, source=str(final_cal_drive) if road is not None
+                                      else cal.source)
             save_calibration(tmp / "calibration.json", cal)
-            files.append("calibration.json")
+            files += ["calibration.json", "calibration_drive.h5"]
         runs = [("ins", "pure INS", NavOptions(mode="ins", tuning=tuning), None),
                 ("ldv", "SINS/LDV nominal", NavOptions(mode="ins+ldv", tuning=tuning), None),
                 ("ldv_cal", "SINS/LDV calibrated", NavOptions(mode="ins+ldv", tuning=tuning),
                  cal)]
-        nav_paths, labels = [], []
+        nav_paths, labels, nav_results = [], [], {}
         with _stage(timings, "navigate", progress):
             for key, label, opts, c in runs:
                 nr = navigate(drive, options=opts, calibration=c, progress=progress)
+                nav_results[label] = nr.result
                 p = tmp / f"nav_{key}.h5"
                 save_nav(p, nr.result)
                 nav_paths.append(p)
@@ -327,10 +381,12 @@ def run_demo(out_dir, *, settings=None, quick=False, seed=1, keep_raw=False, pro
             spec = _spectrogram(caps, track, capture_spectrogram)
             sel = (track.t >= caps[0].start_time_s) & (track.t <= caps[-1].end_time_s)
             fig = plot_track(_sub_track(track, sel), spectrogram=spec,
+                             truth=_truth_speed(_sub_track(track, sel), raw),
                              title=f"LDV record {caps[0].start_time_s:g}-"
                              f"{caps[-1].end_time_s:g} s: spectrogram and track")
             save_figure(fig, rep / "spectrogram_track.png", dpi=100)
-            fig = plot_track(track, title="LDV velocity track (whole drive)")
+            fig = plot_track(track, title="LDV velocity track (whole drive)",
+                             truth=_truth_speed(track, raw))
             save_figure(fig, rep / "velocity.png", dpi=100)
             if road is not None:
                 from .road_calibration import save_road_plots
@@ -349,11 +405,109 @@ def run_demo(out_dir, *, settings=None, quick=False, seed=1, keep_raw=False, pro
         result = DemoResult(out_dir=out_dir, settings=s, summaries=summ, calibration=cal,
                             calibration_method=cal_method, track_stats=stats,
                             timings_s=dict(timings), drive_s=float(raw.imu_t[-1]),
-                            files=sorted(files))
+                            files=sorted(files),
+                            verdicts=verdicts(summ, nav_results, cal, s, raw))
         (tmp / "README.md").write_text(_readme(result, raw))
         _publish_mode(tmp)
         result.files.insert(0, "README.md")
     return result
+
+
+def _final_h_sigma(nav):
+    """The filter's horizontal 1-sigma of the drift since the start, m (the initial
+    position sigma, common to every run of a drive, taken out)."""
+    ps = (nav.extra or {}).get("pos_sigma_m")
+    if ps is None:
+        return math.nan
+    h = np.hypot(ps[:, 0], ps[:, 1])
+    return float(math.sqrt(max(h[-1] ** 2 - h[0] ** 2, 0.0)))
+
+
+def _converged_s(nav, t_move, key="ldv_scale_error"):
+    """Driving time until the online estimate's sigma is within 2x its final value, s."""
+    sg = getattr(nav, key + "_sigma", None)
+    if sg is None or not np.isfinite(sg[-1]):
+        return math.nan
+    ok = np.flatnonzero((sg <= 2.0 * sg[-1]) & (nav.t >= t_move))
+    return float(nav.t[ok[0]] - t_move) if ok.size else math.nan
+
+
+def verdicts(summaries, navs, cal, settings, drive):
+    """Why each variant is better or worse, from the numbers of this run.
+
+    Parameters
+    ----------
+    summaries : dict
+        ``label -> NavSummary`` (errors against the truth).
+    navs : dict
+        ``label -> NavResult`` (the filter's own sigmas and online estimates).
+    cal : ldvsig.ldv_params.Calibration or None
+        The calibration made on the calibration drive.
+    settings : DemoSettings
+        The true LDV errors.
+    drive : nav.drive.Drive
+        The scored drive (stand-still length).
+
+    Returns
+    -------
+    list of str
+    """
+    out = []
+    ins, nom, calr = "pure INS", "SINS/LDV nominal", "SINS/LDV calibrated"
+    t_move = float(drive.imu_t[0]) + float(drive.init["static_s"])
+    drive_s = float(drive.imu_t[-1]) - t_move
+    si, sn, sc = (summaries.get(k) for k in (ins, nom, calr))
+    if si is not None and sn is not None and si.final_error_m and sn.final_error_m:
+        out.append(
+            f"SINS/LDV (nominal) ends {si.final_error_m / max(sn.final_error_m, 1e-9):.0f}x "
+            f"closer than pure INS ({sn.final_error_m:.2f} m against {si.final_error_m:.1f} m "
+            f"after {drive_s:.0f} s of driving): pure INS integrates its gyro and "
+            "accelerometer biases without bound (error growing like t^2 to t^3), while the "
+            "LDV's velocity holds the drift to dead-reckoning errors, which grow only with "
+            "the distance, in proportion to the residual scale and heading errors.")
+    if sn is None or sc is None or sn.final_error_m is None or sc.final_error_m is None:
+        return out
+    d = sc.final_error_m - sn.final_error_m
+    sig = math.hypot(_final_h_sigma(navs[nom]), _final_h_sigma(navs[calr]))
+    conv = _converged_s(navs[nom], t_move)
+    cal_txt = ""
+    if cal is not None:
+        sg = cal.sigmas or {}
+        de = (cal.scale_error - settings.ldv_scale_error) * 1e6
+        dy = ((cal.mount_yaw_deg or 0.0) - settings.ldv_mount_yaw_deg) * 3600
+        cal_txt = (f"the calibration (from the separate calibration drive) is off the truth by "
+                   f"{de:+.0f} ppm in scale (its sigma {sg.get('scale_error', math.nan) * 1e6:.0f}"
+                   f") and {dy:+.0f} arcsec in mount yaw (sigma "
+                   f"{sg.get('mount_yaw_deg', math.nan) * 3600:.0f})")
+    head = (f"SINS/LDV calibrated ends at {sc.final_error_m:.2f} m, nominal at "
+            f"{sn.final_error_m:.2f} m (max {sc.max_error_m:.2f} against {sn.max_error_m:.2f} m)")
+    nv = navs[nom]
+    s0 = (float(nv.ldv_scale_error_sigma[0]) * 1e6 if nv.ldv_scale_error_sigma is not None
+          else math.nan)
+    y0 = (math.degrees(float(nv.ldv_mount_yaw_rad_sigma[0])) if nv.ldv_mount_yaw_rad_sigma
+          is not None else math.nan)
+    learn = (f"the nominal run starts from the nominal scale and mount (1-sigma {s0:.0f} ppm "
+             f"and {y0:.2g} deg) and learns them online from the LDV and ZUPTs: its scale "
+             f"sigma is within 2x of its final value after {conv:.0f} s of driving"
+             if math.isfinite(conv) else
+             "the nominal run learns the scale and mount online")
+    if not math.isfinite(sig) or abs(d) <= sig:
+        out.append(f"{head}: the difference, {d:+.2f} m, lies within the filter's own "
+                   f"1-sigma of the drift ({sig:.2f} m), so on this drive neither is "
+                   f"significantly better. "
+                   f"Why so close: {learn}, so the prior calibration matters mainly before "
+                   f"that; {cal_txt}." if cal_txt else f"{head}: not significant ({learn}).")
+    elif d < 0:
+        out.append(f"{head}: calibrated is better by {-d:.2f} m (more than the filter's "
+                   f"1-sigma {sig:.2f} m). It starts with the scale and mount nearly known "
+                   f"({cal_txt}), so its dead reckoning is right from the first metre, while "
+                   f"{learn} and carries the error made before.")
+    else:
+        out.append(f"{head}: calibrated is worse by {d:.2f} m (more than the filter's 1-sigma "
+                   f"{sig:.2f} m). Why: {cal_txt}; the filter takes the calibration's small "
+                   f"sigma as its prior and so corrects the remaining error only slowly, "
+                   f"whereas {learn}.")
+    return out
 
 
 def _publish_mode(folder):
@@ -403,6 +557,8 @@ def summary_text(result):
         lines.append(f"  {label:22s} max horizontal error {_fmt(sm.max_error_m, '8.2f')} m, "
                      f"final {_fmt(sm.final_error_m, '8.2f')} m "
                      f"({_fmt(sm.final_error_pct, '.3f')} % of {sm.distance_m:.0f} m)")
+    for v in result.verdicts:
+        lines.append(f"  why: {v}")
     tm = result.timings_s
     lines.append("  wall time " + ", ".join(f"{k} {v:.1f} s" for k, v in tm.items()))
     lines.append(f"  report: {result.out_dir / 'README.md'}")
@@ -455,11 +611,17 @@ def _readme(result, raw):
         f"{100 * st.get('valid_while_moving', 0):.1f} % valid while moving, velocity error "
         f"{100 * st.get('rms_rel_error', math.nan):.3f} % rms against the truth (reported "
         f"sigma {100 * st.get('median_rel_sigma', math.nan):.3f} %)",
-        f"3. calibrate: {cal_line}",
+        f"3. calibrate on a separate drive (`calibration_drive.h5`: the same vehicle, IMU "
+        f"and LDV on another route, `{s.calibration_scenario}` scenario, "
+        f"{s.calibration_duration_s:g} s; its LDV simulated as a track with the noise "
+        f"measured in step 2), scored below on this drive, which it has never seen: "
+        f"{cal_line}",
         "4. navigate (`ldv navigate`): pure INS, SINS/LDV from the nominal LDV parameters, "
         "SINS/LDV from the calibration; the navigation reads only /imu, /ldv and /init",
         "5. report (`ldv report`): [report/summary.md](report/summary.md)", "",
         "## Results (horizontal position against the truth)", "", *rows, "",
+        "## Why each variant is better or worse", "",
+        *[f"- {v}" for v in result.verdicts], "",
         f"Wall time: {tm}.", "",
         "## Figures", "", *[f"![{Path(f).stem}]({f})" for f in figs], "",
         "## Files", "", *[f"- `{f}`" for f in result.files], ""]

@@ -69,9 +69,22 @@ def test_demo_results_against_truth(demo):
     # 160 m of driving after a 30 s alignment: SINS/LDV within 1.5 % of the distance
     assert err["ldv"].max() < 2.4 and err["ldv_cal"].max() < 2.4
     assert np.all(np.isfinite(err["ins"]))
-    # the road calibration (raw ADC -> track -> GNSS-aided filter) finds the true LDV errors
+    # the road calibration (on a separate drive, GNSS-aided filter) finds the true LDV
+    # errors; it names that drive, which exists in the output (not a deleted temporary)
     cal = load_calibration(out / "calibration.json")
     assert cal.method and "road" in stdout
+    from pathlib import Path
+
+    assert Path(cal.source) == (out / "calibration_drive.h5").resolve()
+    assert Path(cal.source).is_file()
+    from nav.drive import load_drive as _ld
+
+    cd = _ld(out / "calibration_drive.h5", parts=("imu", "init", "truth"))
+    assert cd.attrs["scenario"] != "quick"            # calibrated elsewhere, scored here
+    # the report says why each variant is better or worse
+    readme = (out / "README.md").read_text()
+    assert "## Why each variant is better or worse" in readme
+    assert stdout.count("why:") == 2 and "pure INS" in readme.split("## Why")[1]
     assert abs(cal.scale_error - QUICK.ldv_scale_error) < 3 * cal.sigmas["scale_error"]
     assert abs(cal.mount_yaw_deg - QUICK.ldv_mount_yaw_deg) < 3 * cal.sigmas["mount_yaw_deg"]
     assert abs(cal.mount_pitch_deg - QUICK.ldv_mount_pitch_deg) < \

@@ -112,8 +112,9 @@ def test_plot_track_with_and_without_capture(capture, tmp_path):
     row = np.argmax(spec.psd[0])
     f_line = np.nanmedian(tr.f_doppler_hz)
     assert abs(spec.freqs_hz[row] - f_line) < 2 * (spec.freqs_hz[1] - spec.freqs_hz[0])
-    assert len(plot_track(tr, spectrogram=spec).axes) == 5  # 4 panels + colour bar
-    assert len(plot_track(tr).axes) == 3
+    # spectrogram, velocity, sigma (error with truth), SNR, width + colour bar
+    assert len(plot_track(tr, spectrogram=spec).axes) == 6
+    assert len(plot_track(tr).axes) == 4
 
 
 def _bad_inputs(tmp, good):
