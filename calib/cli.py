@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from ldvsig.cli import H5, SUPPRESS, declare_output, nm_to_m
+from ldvsig.cli import H5, SUPPRESS, declare_output, nm_to_m, positive
 from ldvsig.errors import InputError
 
 __all__ = ["register"]
@@ -125,7 +125,7 @@ def _register_simulate_bench(simulate):
                    help="frequency offset left in f_D, Hz (default 0)")
     p.add_argument("--duration", type=float, default=None,
                    help="session length, s (default 60; raw: 10)")
-    p.add_argument("--rate", type=float, default=50.0, help="LDV frame rate, Hz (track)")
+    p.add_argument("--rate", type=positive, default=50.0, help="LDV frame rate, Hz (track)")
     p.add_argument("--reference-rate", type=float, default=100.0, help="encoder rate, Hz")
     p.add_argument("--v-min", type=float, default=None, help="lowest speed, m/s")
     p.add_argument("--v-max", type=float, default=None, help="highest speed, m/s")

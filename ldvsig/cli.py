@@ -311,6 +311,19 @@ def register(sub, groups):
 SUPPRESS = argparse.SUPPRESS
 
 
+def positive(text):
+    """argparse type: a finite number > 0 (the message shows the value as typed)."""
+    import math
+
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"must be > 0: {text}")
+    return v
+
+
 def nm_to_m(text):
     """argparse type: a wavelength in nm, returned in m (``--wavelength-nm``)."""
     return float(text) * 1e-9
@@ -339,7 +352,7 @@ def _register_process(sub):
     p.add_argument("capture", nargs="+", help="capture file(s): .h5, .sigmf-meta or .npy")
     p.add_argument("-o", "--output", required=True, help="track file to write (HDF5)")
     D = _defaults(ProcessConfig)      # one source of defaults: the API's dataclass
-    p.add_argument("--rate", type=float, default=D["rate_hz"], help="output rate, Hz")
+    p.add_argument("--rate", type=positive, default=D["rate_hz"], help="output rate, Hz")
     p.add_argument("--estimator", default=D["estimator"],
                    choices=SPECKLE_ESTIMATORS + TONE_ESTIMATORS,
                    help="line estimator (default moment; tone interpolators for bench tones)")
@@ -441,8 +454,8 @@ def _register_simulate_capture(simulate):
                    help="capture to write: CAP.h5, NAME.sigmf-meta or NAME.npy")
     p.add_argument("--format", choices=("hdf5", "sigmf", "npy"), default=None,
                    help="default: from the file name")
-    p.add_argument("--duration", type=float, default=1.0, help="s (default 1)")
-    p.add_argument("--sample-rate", type=float, default=20e6, help="Hz (default 20e6)")
+    p.add_argument("--duration", type=positive, default=1.0, help="s (default 1)")
+    p.add_argument("--sample-rate", type=positive, default=20e6, help="Hz (default 20e6)")
     sp = p.add_mutually_exclusive_group()
     sp.add_argument("--speed", type=float, default=None, help="constant speed, m/s (default 20)")
     sp.add_argument("--speed-profile", default=None, metavar="FILE.csv|ramp:START:STOP",

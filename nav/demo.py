@@ -163,7 +163,9 @@ def quick_trajectory(*, start=None):
 def _stage(timings, name, progress):
     class _T:
         def __enter__(self):
-            if progress:
+            from ldvsig.progress import status_enabled
+
+            if progress and status_enabled():         # not with ldv --quiet
                 print(f"ldv demo: {name} ...", file=sys.stderr, flush=True)
             self.t = time.perf_counter()
             return self

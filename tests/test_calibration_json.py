@@ -141,3 +141,20 @@ def test_cli_rejects_junk_and_foreign_geometry(tmp_path):
             line, = r.stderr.strip().splitlines()
             assert word in line
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bench60.json", "d.h5", "junk.json"]
+
+
+def test_process_refuses_a_calibration_of_another_geometry(tmp_path):
+    import ldvsig
+
+    info, _ = ldvsig.write_simulated_capture(tmp_path / "c.h5", duration_s=0.1,
+                                             sample_rate_hz=2e6, speed_mps=3.0,
+                                             beam_angle_deg=80.0)
+    cal60 = Calibration(scale_error=1e-3, scale_factor_mps_per_hz=nominal_scale_factor(
+        1.55e-6, 60.0) / 1.001)
+    with pytest.raises(InputError, match="another geometry"):
+        ldvsig.process(tmp_path / "c.h5", calibration=cal60)
+    junk = tmp_path / "junk.json"
+    junk.write_text('{"x": 1}')
+    r = _ldv("process", tmp_path / "c.h5", "-o", tmp_path / "t.h5", "--calibration", junk)
+    assert r.returncode == 2 and "unknown key" in r.stderr and not (tmp_path / "t.h5").exists()
+

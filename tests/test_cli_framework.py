@@ -52,7 +52,8 @@ def test_negative_numbers_are_values(tmp_path):
     r = _ldv("simulate", "capture", "-o", tmp_path / "c.h5", "--sample-rate", "-2e6")
     assert r.returncode == 2
     line, = r.stderr.strip().splitlines()
-    assert "expected one argument" not in line and "-2" in line and "sample" in line
+    assert "expected one argument" not in line
+    assert "argument --sample-rate: must be > 0: -2e6" in line
     assert list(tmp_path.iterdir()) == []
 
 

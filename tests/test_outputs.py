@@ -67,6 +67,14 @@ def test_report_never_deletes_user_files(tmp_path, navfile):
     no_temporaries(tmp_path)
 
 
+def test_demo_refuses_a_folder_with_user_files(tmp_path):
+    out = tmp_path / "mydemo"
+    out.mkdir()
+    (out / "thesis.tex").write_text("keep")
+    one_line_error(ldv("demo", "--quick", "-o", out), "not empty", "--force")
+    assert [p.name for p in out.iterdir()] == ["thesis.tex"]
+
+
 def test_folder_output_never_replaces_a_file(tmp_path, navfile):
     nav, drive = navfile
     tr = tmp_path / "tr.h5"
