@@ -144,13 +144,18 @@ def save_bench_plots(result, folder):
     -------
     list of pathlib.Path
     """
+    from ldvsig.ldv_params import assess_calibration
+
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
+    flags = assess_calibration(result.calibration)
     out = []
     for name, fn in (("bench_reference.png", plot_bench_reference),
                      ("bench_residuals_speed.png", plot_bench_residuals_speed),
                      ("bench_residuals_time.png", plot_bench_residuals_time)):
-        out.append(save_figure(fn(result), folder / name))
+        fig = fn(result)
+        _warning_box(fig, flags)
+        out.append(save_figure(fig, folder / name))
     return out
 
 
@@ -286,8 +291,11 @@ def plot_road_convergence(t, values, sigmas, *, labels, truth=None, fig=None, ti
                         ha="center", fontsize="small")
             continue
         ax.plot(t, values[:, j], color="C0", lw=1.0, label="estimate")
+        band = "+-1 sigma (filter)"
+        if fin is not None and np.isfinite(sigmas[-1, j]) and fin[1] > 2.0 * sigmas[-1, j]:
+            band = "+-1 sigma (internal; the result's sigma adds the reference's drift)"
         ax.fill_between(t, values[:, j] - sigmas[:, j], values[:, j] + sigmas[:, j],
-                        color="C0", alpha=0.25, lw=0, label="+-1 sigma (filter)")
+                        color="C0", alpha=0.25, lw=0, label=band)
         extra = []
         if fin is not None:
             ax.errorbar([t[-1]], [fin[0]], yerr=[fin[1]], fmt="s", color="C1", capsize=4,
