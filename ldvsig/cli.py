@@ -19,7 +19,7 @@ from typing import NamedTuple
 
 from .errors import InputError
 
-__all__ = ["run", "register", "declare_output", "OutputSpec"]
+__all__ = ["run", "register", "build_parser", "declare_output", "OutputSpec"]
 
 GROUPS = ("simulate", "plot", "calibrate")
 
@@ -254,6 +254,38 @@ def run(argv, registrars, *, prog="ldv"):
     from .atomic import Terminated
     from .progress import cli_policy
 
+    args = build_parser(registrars, prog=prog).parse_args(argv)
+    quiet = bool(getattr(args, "quiet", False))
+    try:
+        with _sigterm_as_interrupt(), cli_policy(
+                force=True if getattr(args, "progress", False) else None, quiet=quiet), \
+                (open(os.devnull, "w") if quiet else contextlib.nullcontext()) as null:
+            check_outputs(args)
+            with contextlib.redirect_stdout(null) if quiet else contextlib.nullcontext():
+                status = args.func(args)
+    except InputError as e:
+        print(f"{prog}: error: {e}", file=sys.stderr)
+        return 2
+    except Terminated:
+        print(f"{prog}: terminated (SIGTERM); nothing half-written left behind",
+              file=sys.stderr)
+        return 143
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return 130
+    except OSError as e:     # the file system said no (disk full, permissions, ...)
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"{prog}: error: {where}{e.strerror or e}", file=sys.stderr)
+        return 2
+    return int(status or 0)
+
+
+def build_parser(registrars, *, prog="ldv"):
+    """The ``ldv`` argument parser with the subcommands of ``registrars`` (see :func:`run`).
+
+    Every command parser is finished here (:func:`_finish_parser`): ``--force``,
+    ``--quiet``, ``--progress``, declared output checks, seeds >= 0.
+    """
     parser = _Parser(prog=prog, description="LDV workbench: raw LDV captures "
                      "-> velocity -> calibration -> SINS/LDV navigation.")
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
@@ -274,30 +306,7 @@ def run(argv, registrars, *, prog="ldv"):
         reg(sub, groups)
     for leaf in _leaves(parser):
         _finish_parser(leaf)
-    args = parser.parse_args(argv)
-    quiet = bool(getattr(args, "quiet", False))
-    try:
-        with _sigterm_as_interrupt(), cli_policy(force=True if args.progress else None,
-                                                 quiet=quiet), \
-                (open(os.devnull, "w") if quiet else contextlib.nullcontext()) as null:
-            check_outputs(args)
-            with contextlib.redirect_stdout(null) if quiet else contextlib.nullcontext():
-                status = args.func(args)
-    except InputError as e:
-        print(f"{prog}: error: {e}", file=sys.stderr)
-        return 2
-    except Terminated:
-        print(f"{prog}: terminated (SIGTERM); nothing half-written left behind",
-              file=sys.stderr)
-        return 143
-    except KeyboardInterrupt:
-        print(f"{prog}: interrupted", file=sys.stderr)
-        return 130
-    except OSError as e:     # the file system said no (disk full, permissions, ...)
-        where = f"{e.filename}: " if e.filename else ""
-        print(f"{prog}: error: {where}{e.strerror or e}", file=sys.stderr)
-        return 2
-    return int(status or 0)
+    return parser
 
 
 def register(sub, groups):
@@ -429,8 +438,12 @@ def _cmd_process(args):
                   f"Nyquist limit; --max-speed to change)", file=sys.stderr)
         cfg = fitted
     # bars only on a terminal or with --progress: the framework's policy (ldvsig.progress)
+    # ``executor`` (set by ``ldv batch process``): where the blocks of frames are analysed
+    from .progress import cli_progress
+
     track, diag = process_capture(args.capture, cfg, group=args.group,
-                                  progress=True, diagnostics=True)
+                                  progress=cli_progress(), diagnostics=True,
+                                  executor=getattr(args, "executor", None))
     with atomic_path(args.output) as tmp, h5py.File(tmp, "w") as f:
         g = write_track(f, track)
         g.create_dataset("detection", data=diag["detection"])

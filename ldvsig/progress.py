@@ -14,7 +14,7 @@ import contextvars
 import os
 import sys
 
-__all__ = ["progress_bar", "progress_enabled", "status_enabled", "cli_policy"]
+__all__ = ["progress_bar", "progress_enabled", "status_enabled", "cli_policy", "cli_progress"]
 
 # None: library call (the caller's ``enabled`` decides); True/False: the CLI's decision
 _POLICY = contextvars.ContextVar("ldv_progress_policy", default=None)
@@ -31,6 +31,18 @@ def progress_enabled(requested):
         return False
     policy = _POLICY.get()
     return bool(requested) if policy is None else policy
+
+
+def cli_progress():
+    """What a command passes as ``progress``: the CLI's policy inside ``ldv``, else
+    whether stderr is a terminal (a command function called from elsewhere)."""
+    policy = _POLICY.get()
+    if policy is not None:
+        return policy
+    try:
+        return sys.stderr.isatty()
+    except (AttributeError, ValueError):
+        return False
 
 
 def status_enabled():
