@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+from ldvsig.cli import H5, SUPPRESS, declare_output, nm_to_m, positive
 from ldvsig.errors import InputError
 
 __all__ = ["register"]
@@ -51,6 +52,8 @@ def _register_calibrate_bench(calibrate):
     p.add_argument("--max-lag", type=float, default=2.0, metavar="S",
                    help="largest time offset searched, s (default 2)")
     p.add_argument("--seed", type=int, default=0, help="bootstrap seed")
+    declare_output(p, suffixes=(".json",), json_key="scale_error", what="calibration JSON")
+    declare_output(p, "plot", kind="folder", what="figure folder")
     p.set_defaults(func=_calibrate_bench)
 
 
@@ -92,6 +95,9 @@ def _calibrate_bench(args):
         print(f"truth            scale error {float(sess.truth['scale_error']) * 1e6:+.2f} ppm: "
               f"error {err * 1e6:+.2f} ppm = {err / cal.sigmas['scale_error']:+.2f} sigma")
     print(f"wrote {args.output}")
+    from ldvsig.ldv_params import warn_weak
+
+    warn_weak(cal, prog="ldv calibrate bench")
     return 0
 
 
@@ -103,7 +109,8 @@ def _register_simulate_bench(simulate):
         "(reference, late by --delay) and by the LDV (scale error, noise, dropouts, outliers), "
         "as a track or raw captures (--raw). Truth in /truth attributes.")
     p.add_argument("-o", "--output", required=True, help="session file to write (HDF5)")
-    p.add_argument("--profile", choices=("plateaus", "ramp"), default="plateaus")
+    p.add_argument("--profile", choices=("plateaus", "ramp"), default="plateaus",
+                   help="speed plateaus (scale only) or ramps (scale and time offset)")
     p.add_argument("--scale-error", type=float, default=0.002,
                    help="LDV reads (1 + e) times the true speed (default 0.002)")
     p.add_argument("--noise", type=float, default=0.001,
@@ -118,18 +125,21 @@ def _register_simulate_bench(simulate):
                    help="frequency offset left in f_D, Hz (default 0)")
     p.add_argument("--duration", type=float, default=None,
                    help="session length, s (default 60; raw: 10)")
-    p.add_argument("--rate", type=float, default=50.0, help="LDV frame rate, Hz (track)")
+    p.add_argument("--rate", type=positive, default=50.0, help="LDV frame rate, Hz (track)")
     p.add_argument("--reference-rate", type=float, default=100.0, help="encoder rate, Hz")
     p.add_argument("--v-min", type=float, default=None, help="lowest speed, m/s")
     p.add_argument("--v-max", type=float, default=None, help="highest speed, m/s")
     p.add_argument("--wavelength", type=float, default=1.55e-6, help="m (default 1.55e-6)")
-    p.add_argument("--beam-angle", type=float, default=None,
+    p.add_argument("--wavelength-nm", dest="wavelength", type=nm_to_m, default=SUPPRESS,
+                   help="the same in nm (as ldv simulate drive takes it)")
+    p.add_argument("--beam-angle", "--beam-angle-deg", type=float, default=None,
                    help="deg (default 60; raw: 80 so that the Doppler band fits 2 MS/s)")
     p.add_argument("--raw", action="store_true",
                    help="LDV record as a raw ADC capture (ldvsig.simulate) instead of a track")
     p.add_argument("--sample-rate", type=float, default=None,
                    help="ADC rate of raw captures, Hz (default 2e6)")
-    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--seed", type=int, default=1, help="random seed")
+    declare_output(p, suffixes=H5, h5_group="bench", what="bench session file")
     p.set_defaults(func=_simulate_bench)
 
 

@@ -10,13 +10,228 @@ subcommands ``process``, ``simulate capture`` and ``plot track``.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
+import re
+import signal
 import sys
+from typing import NamedTuple
 
 from .errors import InputError
 
-__all__ = ["run", "register", "build_parser"]
+__all__ = ["run", "register", "build_parser", "declare_output", "OutputSpec"]
 
 GROUPS = ("simulate", "plot", "calibrate")
+
+# argparse takes "-2e6" for an option; numbers (with exponents, inf, nan) are values
+_NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|nan)$", re.I)
+
+
+class _Formatter(argparse.HelpFormatter):
+    """Help with the default of every option that has one (unless the text already says)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if action.default is argparse.SUPPRESS or action.option_strings == [] or \
+                isinstance(action, (argparse._StoreTrueAction, argparse._StoreFalseAction,
+                                    argparse._HelpAction, argparse._VersionAction,
+                                    argparse._AppendAction)) or "default" in text.lower() \
+                or f"({action.default})" in text:
+            return text
+        if action.default is None:
+            return text
+        return f"{text} (default %(default)s)" if text else "(default %(default)s)"
+
+
+class _Parser(argparse.ArgumentParser):
+    """ArgumentParser whose usage errors are one line, and that reads negative numbers."""
+
+    def __init__(self, *a, **k):
+        k.setdefault("formatter_class", _Formatter)
+        super().__init__(*a, **k)
+        self._negative_number_matcher = _NEGATIVE_NUMBER
+
+    def error(self, message):
+        """One line, exit status 2 (the usage is one ``--help`` away)."""
+        self.exit(2, f"{self.prog}: error: {' '.join(str(message).split())} "
+                  f"(see {self.prog} --help)\n")
+
+
+class OutputSpec(NamedTuple):
+    """An output a subcommand writes (see :func:`declare_output`)."""
+
+    dest: str = "output"
+    kind: str = "file"
+    suffixes: tuple | None = None
+    h5_group: str | None = None
+    json_key: str | None = None
+    what: str | None = None
+    option: str = "-o/--output"
+
+
+def declare_output(parser, dest="output", *, kind="file", suffixes=None, h5_group=None,
+                   json_key=None, what=None, option=None):
+    """Declare what a subcommand's output option writes; the framework checks it up front.
+
+    Every subcommand with an ``-o/--output`` option gets ``--force`` and the
+    checks of :func:`ldvsig.atomic.check_output` before its function runs: the
+    parent a writable folder, no folder over a file or file over a folder, the
+    suffix, an existing non-empty folder or a file of another kind only with
+    ``--force``, and never one of the command's own inputs.  Undeclared outputs
+    get the checks that hold for any kind (``kind="any"``).
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The subcommand's parser.
+    dest : str
+        The option's ``dest`` (default ``"output"``).
+    kind : {"file", "folder", "any"}
+    suffixes : sequence of str, optional
+        Accepted endings, e.g. ``(".h5", ".hdf5")``.
+    h5_group, json_key : str, optional
+        The group (key) an existing HDF5 (JSON) file must hold to be replaced
+        without ``--force``.
+    what : str, optional
+        What the output is, for messages ("track file").
+    option : str, optional
+        Option name in messages (default from the parser's option strings).
+    """
+    if option is None:
+        opts = [a.option_strings for a in parser._actions if a.dest == dest]
+        option = "/".join(opts[0]) if opts and opts[0] else dest
+    specs = list(getattr(parser, "_ldv_outputs", []))
+    specs = [sp for sp in specs if sp.dest != dest]
+    specs.append(OutputSpec(dest, kind, None if suffixes is None else tuple(suffixes),
+                            h5_group, json_key, what, option))
+    parser._ldv_outputs = specs
+    return parser
+
+
+H5 = (".h5", ".hdf5")
+FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
+
+
+def _leaves(parser):
+    """Every (sub)parser that runs a command, recursively."""
+    subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    if not subs:
+        yield parser
+        return
+    seen = set()
+    for a in subs:
+        for p in a.choices.values():
+            if id(p) not in seen:
+                seen.add(id(p))
+                yield from _leaves(p)
+
+
+def _leaves_of(subparsers_action):
+    """Every command parser under a subparsers action (for tests and tools)."""
+    seen = set()
+    for p in subparsers_action.choices.values():
+        if id(p) not in seen:
+            seen.add(id(p))
+            yield from _leaves(p)
+
+
+def _nonnegative_seed(text):
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seed must be a whole number: {text}") from None
+    if not 0 <= v < 2**63:
+        raise argparse.ArgumentTypeError(f"seed must be >= 0: {text}")
+    return v
+
+
+def _finish_parser(p):
+    """What every subcommand gets for free: --force, --quiet, --progress, checked outputs, seeds."""
+    dests = {a.dest for a in p._actions}
+    outputs = getattr(p, "_ldv_outputs", None)
+    if outputs is None and "output" in dests:
+        declare_output(p, kind="any")
+        outputs = p._ldv_outputs
+    if outputs and "force" not in dests:
+        p.add_argument("--force", action="store_true",
+                       help="write into an existing non-empty output folder, or over an "
+                       "existing file of another kind (only the files this command makes are "
+                       "replaced; nothing else is deleted)")
+    for a in p._actions:
+        if a.dest == "seed" and a.type in (None, int):
+            a.type = _nonnegative_seed
+    if "quiet" not in dests:
+        p.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS,
+                       help="no progress and no summary on stdout (errors and warnings "
+                       "still go to stderr)")
+    if "progress" not in dests:
+        p.add_argument("--progress", action="store_true", default=argparse.SUPPRESS,
+                       help="progress bars on stderr even when it is not a terminal "
+                       "(default: only on a terminal; TQDM_DISABLE=1 turns them off)")
+    p.set_defaults(_ldv_outputs=tuple(outputs or ()))
+
+
+def _input_paths(args, skip):
+    out = []
+    for k, v in vars(args).items():
+        if k in skip or k.startswith("_"):
+            continue
+        for x in v if isinstance(v, list) else [v]:
+            if isinstance(x, str) and x and os.path.isfile(x):
+                out.append(os.path.realpath(x))
+    return out
+
+
+def check_outputs(args):
+    """Run the declared output checks on a parsed namespace (raises InputError)."""
+    from .atomic import check_output
+
+    specs = getattr(args, "_ldv_outputs", ())
+    dests = {sp.dest for sp in specs}
+    inputs = _input_paths(args, dests)
+    for sp in specs:
+        path = getattr(args, sp.dest, None)
+        if path is None:
+            continue
+        if sp.kind != "folder" and os.path.realpath(path) in inputs:
+            raise InputError("output would overwrite an input", path=path, field=sp.option)
+        check_output(path, kind=sp.kind, suffixes=sp.suffixes, h5_group=sp.h5_group,
+                     json_key=sp.json_key, force=bool(getattr(args, "force", False)),
+                     option=sp.option, what=sp.what)
+
+
+def _version():
+    try:
+        from importlib.metadata import version
+
+        return version("ldv-workbench")
+    except Exception:  # noqa: BLE001 - not installed: the package's own number
+        from . import __version__
+
+        return __version__
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt():
+    """SIGTERM (kill, job schedulers) -> :class:`~ldvsig.atomic.Terminated`, like Ctrl-C.
+
+    Every writer cleans its temporaries on ``BaseException``, so the same clean-up
+    runs for both signals.  The previous handler is restored afterwards.
+    """
+    from .atomic import Terminated
+
+    def handler(signum, frame):
+        raise Terminated()
+
+    try:
+        old = signal.signal(signal.SIGTERM, handler)
+    except ValueError:          # not the main thread: leave signals alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
 
 
 def run(argv, registrars, *, prog="ldv"):
@@ -25,38 +240,72 @@ def run(argv, registrars, *, prog="ldv"):
     Each registrar is called as ``registrar(sub, groups)`` where ``sub`` is the
     top-level subparsers object and ``groups`` maps ``"simulate"``, ``"plot"`` and
     ``"calibrate"`` to their own subparsers.  A subcommand sets ``func`` (called
-    with the parsed namespace; returns an exit status or None).
+    with the parsed namespace; returns an exit status or None) and may declare its
+    outputs (:func:`declare_output`).  The framework gives every subcommand
+    ``--force``/``--quiet``/``--progress``, checks outputs before the work, turns
+    SIGTERM into the clean-up path of Ctrl-C and catches bad input.
 
     Returns
     -------
     int
-        Exit status: 0 on success, 2 on bad input (one line on stderr).
+        Exit status: 0 on success, 2 on bad input (one line on stderr), 130 on
+        SIGINT, 143 on SIGTERM.
     """
+    from .atomic import Terminated
+    from .progress import cli_policy
+
     args = build_parser(registrars, prog=prog).parse_args(argv)
+    quiet = bool(getattr(args, "quiet", False))
     try:
-        status = args.func(args)
+        with _sigterm_as_interrupt(), cli_policy(
+                force=True if getattr(args, "progress", False) else None, quiet=quiet), \
+                (open(os.devnull, "w") if quiet else contextlib.nullcontext()) as null:
+            check_outputs(args)
+            with contextlib.redirect_stdout(null) if quiet else contextlib.nullcontext():
+                status = args.func(args)
     except InputError as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 2
+    except Terminated:
+        print(f"{prog}: terminated (SIGTERM); nothing half-written left behind",
+              file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)
         return 130
+    except OSError as e:     # the file system said no (disk full, permissions, ...)
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"{prog}: error: {where}{e.strerror or e}", file=sys.stderr)
+        return 2
     return int(status or 0)
 
 
 def build_parser(registrars, *, prog="ldv"):
-    """The ``ldv`` argument parser with the subcommands of ``registrars`` (see :func:`run`)."""
-    parser = argparse.ArgumentParser(prog=prog, description="LDV workbench: raw LDV captures "
-                                     "-> velocity -> calibration -> SINS/LDV navigation.")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    """The ``ldv`` argument parser with the subcommands of ``registrars`` (see :func:`run`).
+
+    Every command parser is finished here (:func:`_finish_parser`): ``--force``,
+    ``--quiet``, ``--progress``, declared output checks, seeds >= 0.
+    """
+    parser = _Parser(prog=prog, description="LDV workbench: raw LDV captures "
+                     "-> velocity -> calibration -> SINS/LDV navigation.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    parser.add_argument("-q", "--quiet", action="store_true",
+                        help="no progress and no summary on stdout")
+    parser.add_argument("--progress", action="store_true",
+                        help="progress bars even when stderr is not a terminal")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True,
+                                parser_class=_Parser)
     groups = {}
     helps = {"simulate": "make synthetic data with known truth",
              "plot": "draw figures to PNG", "calibrate": "calibrate the LDV"}
     for name in GROUPS:
         p = sub.add_parser(name, help=helps[name])
-        groups[name] = p.add_subparsers(dest=f"{name}_what", metavar="WHAT", required=True)
+        groups[name] = p.add_subparsers(dest=f"{name}_what", metavar="WHAT", required=True,
+                                        parser_class=_Parser)
     for reg in registrars:
         reg(sub, groups)
+    for leaf in _leaves(parser):
+        _finish_parser(leaf)
     return parser
 
 
@@ -69,8 +318,42 @@ def register(sub, groups):
 
 
 # --- ldv process -----------------------------------------------------------------------------
+SUPPRESS = argparse.SUPPRESS
+
+
+def positive(text):
+    """argparse type: a finite number > 0 (the message shows the value as typed)."""
+    import math
+
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"must be > 0: {text}")
+    return v
+
+
+def nm_to_m(text):
+    """argparse type: a wavelength in nm, returned in m (``--wavelength-nm``)."""
+    return float(text) * 1e-9
+
+
+def m_to_nm(text):
+    """argparse type: a wavelength in m, returned in nm (``--wavelength`` where nm is kept)."""
+    return float(text) * 1e9
+
+
+def _defaults(cls):
+    """``{field: default}`` of a dataclass: CLI options take their defaults from the API."""
+    import dataclasses
+
+    return {f.name: f.default for f in dataclasses.fields(cls)
+            if f.default is not dataclasses.MISSING}
+
+
 def _register_process(sub):
-    from .pipeline import SPECKLE_ESTIMATORS, TONE_ESTIMATORS
+    from .pipeline import SPECKLE_ESTIMATORS, TONE_ESTIMATORS, ProcessConfig
 
     p = sub.add_parser("process", help="raw capture -> 50 Hz velocity track",
                        description="Raw photodetector capture(s) of one drive -> velocity "
@@ -79,15 +362,16 @@ def _register_process(sub):
     p.add_argument("capture", nargs="+", help="capture file(s): .h5, .sigmf-meta, .npy, scope "
                    ".csv/.tsv, .wav, .tdms or raw .bin (see --format)")
     p.add_argument("-o", "--output", required=True, help="track file to write (HDF5)")
-    p.add_argument("--rate", type=float, default=50.0, help="output rate, Hz (default 50)")
-    p.add_argument("--estimator", default="whittle",
+    D = _defaults(ProcessConfig)      # one source of defaults: the API's dataclass
+    p.add_argument("--rate", type=positive, default=D["rate_hz"], help="output rate, Hz")
+    p.add_argument("--estimator", default=D["estimator"],
                    choices=SPECKLE_ESTIMATORS + TONE_ESTIMATORS,
                    help="line estimator (default whittle, the maximum-likelihood line fit; "
                    "tone interpolators for bench tones)")
     p.add_argument("--max-speed", type=float, default=None,
                    help="max speed, m/s (default 40, or less if the sample rate cannot hold "
                    "it: the highest speed below Nyquist)")
-    p.add_argument("--min-speed", type=float, default=0.5, help="min speed, m/s (default 0.5)")
+    p.add_argument("--min-speed", type=float, default=D["min_speed_mps"], help="min speed, m/s")
     add_capture_options(p, shift=False)
     p.add_argument("--frequency-shift", type=float, default=None,
                    help="acousto-optic frequency shift, Hz (default: the capture's "
@@ -101,16 +385,17 @@ def _register_process(sub):
                    "tukey:0.25 for moment, else hann)")
     p.add_argument("--forward-only", action="store_true",
                    help="with a frequency shift, do not search reverse motion")
-    p.add_argument("--min-snr", type=float, default=-10.0,
-                   help="validity: min spectral peak over floor, dB (default -10)")
-    p.add_argument("--min-detection", type=float, default=8.0,
+    p.add_argument("--min-snr", type=float, default=D["min_snr_db"],
+                   help="validity: min spectral peak over floor, dB")
+    p.add_argument("--min-detection", type=float, default=D["min_detection"],
                    help="validity: min line significance, noise sigmas")
     p.add_argument("--no-spur-search", action="store_true",
                    help="do not look for stationary narrow lines (spurs) to mask (saves "
                    "two whole-frame FFTs per 25 frames)")
-    p.add_argument("--workers", type=int, default=2, help="analysis threads (default 2)")
+    p.add_argument("--workers", type=int, default=D["workers"], help="analysis threads")
     p.add_argument("--group", default=None, help="HDF5 group of the capture (default "
                    "/capture, or every /ldv/captures/* of a drive file)")
+    declare_output(p, suffixes=H5, h5_group="track", what="track file")
     p.set_defaults(func=_cmd_process)
 
 
@@ -123,6 +408,7 @@ def _cmd_process(args):
     from .atomic import atomic_path
     from .ldv_params import load_calibration
     from .pipeline import (
+        DEFAULT_MAX_SPEED_MPS,
         ProcessConfig,
         _capture_infos,
         _check_geometry,
@@ -147,7 +433,7 @@ def _cmd_process(args):
             raise InputError("window parameter must be a number", field="--window",
                              value=args.window) from None
     cfg = ProcessConfig(rate_hz=args.rate, estimator=args.estimator,
-                        max_speed_mps=40.0 if args.max_speed is None else args.max_speed,
+                        max_speed_mps=args.max_speed,
                         min_speed_mps=args.min_speed,
                         frequency_shift_hz=args.frequency_shift, calibration=cal,
                         nperseg=args.nperseg, overlap=args.overlap, window=window,
@@ -158,14 +444,16 @@ def _cmd_process(args):
     if args.max_speed is None:  # the default range, capped by what the captures can hold
         fitted = fit_max_speed(cfg, _check_geometry(_capture_infos(args.capture, args.group,
                                                                    options)))
-        if fitted.max_speed_mps != cfg.max_speed_mps:
+        if fitted.max_speed_mps != DEFAULT_MAX_SPEED_MPS:
             print(f"ldv process: max speed {fitted.max_speed_mps:g} m/s (the sample rate's "
                   f"Nyquist limit; --max-speed to change)", file=sys.stderr)
         cfg = fitted
-    # the bar only on a terminal: in logs and pipes tqdm's carriage returns are noise
+    # bars only on a terminal or with --progress: the framework's policy (ldvsig.progress)
     # ``executor`` (set by ``ldv batch process``): where the blocks of frames are analysed
+    from .progress import cli_progress
+
     track, diag = process_capture(args.capture, cfg, group=args.group,
-                                  progress=sys.stderr.isatty(), diagnostics=True,
+                                  progress=cli_progress(), diagnostics=True,
                                   options=options,
                                   executor=getattr(args, "executor", None))
     with atomic_path(args.output) as tmp, h5py.File(tmp, "w") as f:
@@ -206,14 +494,17 @@ def _register_simulate_capture(simulate):
     p.add_argument("--iq", action="store_true",
                    help="quadrature (I/Q) detection: complex samples whose Doppler frequency "
                    "is signed (a reversing vehicle reads negative speed); int16 I/Q pairs")
-    p.add_argument("--duration", type=float, default=1.0, help="s (default 1)")
-    p.add_argument("--sample-rate", type=float, default=20e6, help="Hz (default 20e6)")
+    p.add_argument("--duration", type=positive, default=1.0, help="s (default 1)")
+    p.add_argument("--sample-rate", type=positive, default=20e6, help="Hz (default 20e6)")
     sp = p.add_mutually_exclusive_group()
     sp.add_argument("--speed", type=float, default=None, help="constant speed, m/s (default 20)")
     sp.add_argument("--speed-profile", default=None, metavar="FILE.csv|ramp:START:STOP",
                     help="CSV of t_s,speed_mps (piecewise linear) or a linear ramp, m/s")
     p.add_argument("--wavelength", type=float, default=1.55e-6, help="m (default 1.55e-6)")
-    p.add_argument("--beam-angle", type=float, default=80.0, help="deg (default 80)")
+    p.add_argument("--wavelength-nm", dest="wavelength", type=nm_to_m, default=SUPPRESS,
+                   help="the same in nm (as ldv simulate drive takes it)")
+    p.add_argument("--beam-angle", "--beam-angle-deg", type=float, default=80.0,
+                   help="deg (default 80)")
     p.add_argument("--rel-width", type=float, default=0.005,
                    help="line std / centre frequency (default 0.005)")
     p.add_argument("--snr-db", type=float, default=-10.0,
@@ -239,7 +530,7 @@ def _register_simulate_capture(simulate):
     p.add_argument("--spur", action="append", default=[], metavar="FREQ:DB",
                    help="add a fixed front-end tone at FREQ Hz, DB over the speckle signal "
                    "power (repeatable; e.g. the AO leak 40e6:20, a supply tone 3e6:10)")
-    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--seed", type=int, default=1, help="random seed")
     p.add_argument("--start-time", type=float, default=0.0,
                    help="time of the first sample in the drive's time base, s")
     p.add_argument("--truth-rate", type=float, default=10000.0, help="truth rate, Hz")
@@ -257,6 +548,8 @@ def _register_simulate_capture(simulate):
                    "moves by -tan(theta) times it; default 0)")
     p.add_argument("--heave-hz", type=float, default=1.5,
                    help="heave frequency, Hz (default 1.5, body bounce)")
+    declare_output(p, suffixes=H5 + (".sigmf-meta", ".npy"), h5_group="capture",
+                   what="capture file")
     p.set_defaults(func=_simulate_capture)
 
 
@@ -286,7 +579,7 @@ def _simulate_capture(args):
         start_time_s=args.start_time, truth_rate_hz=args.truth_rate, iq=args.iq,
         spurs=[parse_spur(s) for s in args.spur], line_model=args.line_model,
         spot_size_m=args.spot_size, divergence_rad=args.divergence, heave_mps=args.heave,
-        heave_hz=args.heave_hz, progress=sys.stderr.isatty())
+        heave_hz=args.heave_hz, progress=True)
     fd = truth.f_doppler_hz
     print(f"wrote {info.path} ({info.format}, {info.n_samples} samples at "
           f"{info.sample_rate_hz:g} Hz, {info.duration_s:g} s); Doppler "
@@ -303,6 +596,10 @@ def _register_plot_track(plot):
     p.add_argument("--group", default=None, help="HDF5 group of the capture")
     p.add_argument("--track-group", default="track", help="group of the track (default track)")
     add_capture_options(p)
+    p.add_argument("--truth", default=None, metavar="FILE",
+                   help="simulator truth (a simulated capture or its NAME.truth.h5) for the "
+                   "truth and error panels (default: the --capture's truth when it has one)")
+    declare_output(p, suffixes=FIGURE_SUFFIXES, what="figure")
     p.set_defaults(func=_cmd_plot_track)
 
 
@@ -316,8 +613,18 @@ def _cmd_plot_track(args):
     spec = None
     if args.capture is not None:
         spec = capture_spectrogram(args.capture, group=args.group, track=track,
-                                   progress=sys.stderr.isatty(), options=capture_options(args))
-    fig = plot_track(track, spectrogram=spec, title=Path(args.track).name)
+                                   progress=True, options=capture_options(args))
+    truth = None
+    src = args.truth or args.capture
+    if src is not None:
+        from .simulate import read_truth
+
+        try:
+            truth = read_truth(src)
+        except InputError:
+            if args.truth is not None:      # asked for: say why not
+                raise
+    fig = plot_track(track, spectrogram=spec, truth=truth, title=Path(args.track).name)
     save_figure(fig, args.output)
 
 

@@ -59,7 +59,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
-from .ldv_params import Calibration, nominal_scale_factor
+from .ldv_params import Calibration, calibration_label, nominal_scale_factor
 from .track import Track
 from .tracking import (
     REASON_CLIPPED,
@@ -111,6 +111,9 @@ class ProcessConfig:
         50 % overlap otherwise (see :meth:`welch_window`).
     min_speed_mps, max_speed_mps : float
         Speed range, m/s; sets the Doppler band and the aliasing check.
+        ``max_speed_mps=None`` (default): :data:`DEFAULT_MAX_SPEED_MPS`, lowered to
+        what the capture's sample rate can hold (:func:`fit_max_speed`), so the
+        defaults work on any capture, as ``ldv process`` without ``--max-speed``.
     frequency_shift_hz : float or None
         Acousto-optic frequency shift added to the Doppler frequency, Hz (None:
         the capture's ``frequency_shift_hz`` attribute if present, else 0).
@@ -168,7 +171,7 @@ class ProcessConfig:
     overlap: float | None = None
     window: str | tuple | None = None
     min_speed_mps: float = 0.5
-    max_speed_mps: float = 40.0
+    max_speed_mps: float | None = None
     frequency_shift_hz: float | None = None
     reverse: bool | None = None
     expected_rel_width: float = 0.005
@@ -207,7 +210,8 @@ class ProcessConfig:
             window_samples(self.window, 64)  # InputError for an unknown window
         if not (np.isfinite(self.min_speed_mps) and self.min_speed_mps >= 0):
             bad("min_speed_mps", "must be >= 0 m/s")
-        if not (np.isfinite(self.max_speed_mps) and self.max_speed_mps > self.min_speed_mps):
+        if self.max_speed_mps is not None and not (
+                np.isfinite(self.max_speed_mps) and self.max_speed_mps > self.min_speed_mps):
             bad("max_speed_mps", f"must exceed min_speed_mps={self.min_speed_mps}")
         if self.frequency_shift_hz is not None and not np.isfinite(self.frequency_shift_hz):
             bad("frequency_shift_hz", "must be finite")
@@ -871,6 +875,12 @@ def _as_paths(path_or_paths):
 
 def _scale(info, calibration):
     k0 = nominal_scale_factor(info.wavelength_m, info.beam_angle_deg)
+    if calibration is not None:
+        from .ldv_params import check_calibration_geometry
+
+        check_calibration_geometry(calibration, wavelength_m=info.wavelength_m,
+                                   beam_angle_deg=info.beam_angle_deg,
+                                   where=f"capture {info.path}")
     if calibration is None:
         return k0, 0.0
     if calibration.scale_factor_mps_per_hz is not None:
@@ -901,6 +911,9 @@ def _check_geometry(infos):
                                  f"{a:g})", path=inf.path, field=name, value=b)
     return ordered
 
+
+#: Top of the default speed range, m/s (``ProcessConfig.max_speed_mps=None``).
+DEFAULT_MAX_SPEED_MPS = 40.0
 
 #: The line's upper edge, in rms widths above its centre (the aliasing check).
 LINE_EDGE_SIGMAS = 3.0
@@ -951,6 +964,8 @@ def fit_max_speed(config, infos):
     -------
     ProcessConfig
     """
+    if config.max_speed_mps is None:
+        config = config.replace(max_speed_mps=DEFAULT_MAX_SPEED_MPS)
     if not infos:
         return config
     v = min(alias_speed_mps(inf, config) for inf in infos)
@@ -977,6 +992,8 @@ def plan_capture(info, config):
         If the capture is shorter than one frame, or the sample rate is too low
         for ``max_speed_mps`` (the Doppler band would alias).
     """
+    if config.max_speed_mps is None:            # the default speed range, as it fits
+        config = fit_max_speed(config, [info])
     fs = float(info.sample_rate_hz)
     k, offset = _scale(info, config.calibration)
     shift = _shift_of(info, config)
@@ -1201,7 +1218,7 @@ def track_attrs(config, infos, plans, *, nperseg, n_averages, spurs_hz=()):
         "sample_rate_hz": float(info0.sample_rate_hz),
         "frame_len": int(plans[0]["frame_len"]),
         "captures": "\n".join(str(Path(inf.path)) for inf in infos),
-        "calibration_source": "" if cal is None else f"{cal.method} {cal.source}".strip(),
+        "calibration_source": "" if cal is None else calibration_label(cal),
         "reason_codes": reason_table(),
         "spurs_hz": np.array(spurs_hz, dtype=float),
     }
@@ -1235,44 +1252,23 @@ def _reestimator(res, fs, config, band_est, lkw):
 
 
 def _wisdom_path():
-    root = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(root) / "ldv-workbench" / "fftw_wisdom.pickle"
+    from .wisdom import wisdom_path
+
+    return wisdom_path()
 
 
 def _load_fftw_wisdom():
-    """Import FFTW wisdom cached by an earlier run (saves ~0.2 s of planning per start)."""
-    try:
-        import pickle
+    """Import FFTW wisdom cached by an earlier run (FFTW's own text; :mod:`ldvsig.wisdom`)."""
+    from .wisdom import load_wisdom
 
-        from .spectrum import import_pyfftw
-
-        pyfftw = import_pyfftw()
-        with open(_wisdom_path(), "rb") as fh:
-            wisdom = pickle.load(fh)
-        pyfftw.import_wisdom(wisdom)
-    except Exception:  # noqa: BLE001 - a missing or stale cache only costs planning time
-        return None
-    return wisdom
+    return load_wisdom()
 
 
 def _save_fftw_wisdom(previous):
-    """Cache FFTW's wisdom for the next run if it grew (best effort, atomic)."""
-    try:
-        import pickle
+    """Cache FFTW's wisdom for the next run if it grew (:mod:`ldvsig.wisdom`)."""
+    from .wisdom import save_wisdom
 
-        from .atomic import atomic_path
-        from .spectrum import import_pyfftw
-
-        pyfftw = import_pyfftw()
-
-        wisdom = pyfftw.export_wisdom()
-        if wisdom == previous:
-            return False
-        with atomic_path(_wisdom_path()) as tmp:
-            tmp.write_bytes(pickle.dumps(wisdom))
-    except Exception:  # noqa: BLE001 - caching is optional
-        return False
-    return True
+    return save_wisdom(previous)
 
 
 def analyse_block(reader, first_frame, n_frames, *, fs, config, band_hz, hole_hz, zero_hz,
@@ -1445,6 +1441,8 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
     config = ProcessConfig() if config is None else config
     paths = _as_paths(path_or_paths)
     infos = _check_geometry(_capture_infos(paths, group, options))
+    if config.max_speed_mps is None:            # the default speed range, as it fits
+        config = fit_max_speed(config, infos)
     plans = [plan_capture(inf, config) for inf in infos]
     wisdom = _load_fftw_wisdom()
     tone = config.estimator in TONE_ESTIMATORS

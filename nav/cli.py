@@ -11,6 +11,7 @@ import sys
 
 import calib.cli
 import ldvsig.cli
+from ldvsig.cli import H5, declare_output
 from ldvsig.errors import InputError
 
 from .live_cli import register as _register_live
@@ -39,20 +40,27 @@ def _register_navigate(sub):
         "motion, then navigate: pure INS (--mode ins) or with LDV velocity aiding, online "
         "LDV calibration and ZUPT at stops (--mode ins+ldv). Reads only /imu, /ldv and "
         "/init of the drive; writes the spec's /nav.")
+    from nav.navigate import DEFAULT_IMU_SPEC, NavOptions
+
+    D = ldvsig.cli._defaults(NavOptions)     # one source of defaults: the API's dataclass
     p.add_argument("drive", help="drive file (HDF5, spec layout)")
     p.add_argument("-o", "--output", required=True, help="navigation result file (HDF5 /nav)")
-    p.add_argument("--mode", choices=("ins", "ins+ldv"), default="ins+ldv")
-    p.add_argument("--filter", choices=("paper14", "extended18"), default="extended18",
+    p.add_argument("--mode", choices=("ins", "ins+ldv"), default=D["mode"],
+                   help="pure INS, or INS aided by LDV velocity (with ZUPT at stops)")
+    p.add_argument("--filter", choices=("paper14", "extended18"), default=D["layout"],
                    help="the paper's 14 error states or 18 with the vertical channel and LDV "
                    "mount pitch (default)")
-    p.add_argument("--ldv-update", choices=("velocity", "displacement"), default="velocity")
-    p.add_argument("--update-interval", type=float, default=1.0,
-                   help="update/output epoch, s (default 1)")
-    p.add_argument("--predict-dt", type=float, default=0.1, help="prediction step, s (0.1)")
-    p.add_argument("--displacement-interval", type=float, default=5.0,
-                   help="displacement-increment interval, s (default 5)")
-    p.add_argument("--gate", type=float, default=0.9999,
-                   help="chi-square gate probability (default 0.9999)")
+    p.add_argument("--ldv-update", choices=("velocity", "displacement"), default=D["ldv_update"],
+                   help="LDV measurement: velocity each update epoch, or the displacement "
+                   "increment over --displacement-interval")
+    p.add_argument("--update-interval", type=float, default=D["update_interval_s"],
+                   help="update/output epoch, s")
+    p.add_argument("--predict-dt", type=float, default=D["predict_dt_s"],
+                   help="prediction step, s")
+    p.add_argument("--displacement-interval", type=float, default=D["displacement_interval_s"],
+                   help="displacement-increment interval, s")
+    p.add_argument("--gate", type=float, default=D["gate_probability"],
+                   help="chi-square gate probability")
     p.add_argument("--smooth", action="store_true",
                    help="RTS smoothing: /nav smoothed, /nav_filtered the forward filter")
     p.add_argument("--in-motion", dest="in_motion", action="store_true", default=None,
@@ -64,14 +72,15 @@ def _register_navigate(sub):
                    "else hold)")
     p.add_argument("--calibration", default=None, metavar="CAL.json",
                    help="LDV calibration replacing the nominal scale and mount")
-    p.add_argument("--fine-alignment", choices=("inertial", "zupt"), default="inertial",
+    p.add_argument("--fine-alignment", choices=("inertial", "zupt"), default=D["fine_alignment"],
                    help="stand-still attitude and biases: inertial-frame alignment that "
                    "admits a swaying base (default), or the filter's own ZUPT alignment")
-    p.add_argument("--imu-spec", default="paper", metavar="PRESET",
+    p.add_argument("--imu-spec", default=DEFAULT_IMU_SPEC, metavar="PRESET",
                    help="IMU datasheet the filter is tuned for (nav.sim.imu presets; "
-                   "default paper = the seed's sensors)")
-    p.add_argument("--ldv-cross-psd", type=float, default=None,
+                   f"default {DEFAULT_IMU_SPEC} = the seed's sensors)")
+    p.add_argument("--ldv-cross-psd", type=float, default=D["ldv_cross_psd"],
                    help="PSD of velocity off the LDV axis, (m/s)^2 s")
+    declare_output(p, suffixes=H5, h5_group="nav", what="navigation result file")
     p.set_defaults(func=_cmd_navigate)
 
 
@@ -86,20 +95,24 @@ def _tuning_for(preset, option="--imu-spec"):
     return tuning_from_imu_spec(imu_preset(preset))
 
 
-def _cmd_navigate(args):
-    from nav.navigate import NavOptions, navigate_file
+def nav_options_from_args(args):
+    """The :class:`nav.navigate.NavOptions` of parsed ``ldv navigate`` options."""
+    from nav.navigate import NavOptions
 
-    kw = {}
-    if args.ldv_cross_psd is not None:
-        kw["ldv_cross_psd"] = args.ldv_cross_psd
-    opts = NavOptions(mode=args.mode, layout=args.filter, ldv_update=args.ldv_update,
+    return NavOptions(mode=args.mode, layout=args.filter, ldv_update=args.ldv_update,
                       update_interval_s=args.update_interval, predict_dt_s=args.predict_dt,
                       displacement_interval_s=args.displacement_interval,
                       gate_probability=args.gate, smooth=args.smooth, in_motion=args.in_motion,
                       vertical=args.vertical, fine_alignment=args.fine_alignment,
-                      tuning=_tuning_for(args.imu_spec), **kw)
+                      ldv_cross_psd=args.ldv_cross_psd, tuning=_tuning_for(args.imu_spec))
+
+
+def _cmd_navigate(args):
+    from nav.navigate import navigate_file
+
+    opts = nav_options_from_args(args)
     run = navigate_file(args.drive, args.output, options=opts,
-                        calibration_path=args.calibration, progress=sys.stderr.isatty())
+                        calibration_path=args.calibration, progress=True)
     r = run.smoothed if run.smoothed is not None else run.result
     a = run.alignment
     print(f"{args.mode} ({args.filter}): {r.n} epochs, {r.duration_s:.0f} s, filter "
@@ -141,6 +154,7 @@ def _register_report(sub):
     p.add_argument("--label", action="append", default=None,
                    help="legend label per result, in order (repeatable; default: the mode)")
     p.add_argument("--dpi", type=int, default=110, help="PNG resolution (default 110)")
+    declare_output(p, kind="folder", what="report folder")
     p.set_defaults(func=_cmd_report)
 
 
@@ -148,7 +162,7 @@ def _cmd_report(args):
     from nav.report import make_report
 
     summaries = make_report(args.nav, args.output, drive_path=args.drive, labels=args.label,
-                            dpi=args.dpi, progress=sys.stderr.isatty())
+                            dpi=args.dpi, progress=True)
     for s in summaries:
         err = "" if s.max_error_m is None else (
             f", max {s.max_error_m:.2f} m, final {s.final_error_m:.2f} m "
@@ -235,6 +249,9 @@ def _register_simulate_drive(simulate):
     p.add_argument("--ldv-dropout-mean", type=float, default=2.0,
                    help="mean LDV dropout length, s")
     p.add_argument("--wavelength-nm", type=float, default=1550.0, help="laser wavelength, nm")
+    p.add_argument("--wavelength", dest="wavelength_nm", type=ldvsig.cli.m_to_nm,
+                   default=ldvsig.cli.SUPPRESS,
+                   help="the same in m (as ldv simulate capture/bench take it)")
     p.add_argument("--beam-angle-deg", "--beam-angle", type=float, default=80.0,
                    dest="beam_angle_deg", help="beam angle theta, deg (default 80)")
     p.add_argument("--gnss-sigma", type=float, default=5.0,
@@ -255,6 +272,7 @@ def _register_simulate_drive(simulate):
                    "DRIVE.ldv/, external links at /ldv/captures; -10 dB SNR, 0.5 %% speckle "
                    "line) instead of a track; FS_HZ: sample rate (default: the smallest of "
                    "10, 12.5, 15, 20 MS/s keeping the top speed's line under Nyquist)")
+    declare_output(p, suffixes=H5, h5_group="imu", what="drive file")
     p.set_defaults(func=_simulate_drive)
 
 
@@ -432,6 +450,13 @@ def _simulate_drive(args):
 
 # --- ldv calibrate road ----------------------------------------------------------------------
 def _register_calibrate_road(calibrate):
+    import inspect
+
+    from nav.navigate import DEFAULT_IMU_SPEC
+    from nav.road_calibration import calibrate_road
+
+    # one source of defaults: the API function's signature
+    D = {k: v.default for k, v in inspect.signature(calibrate_road).parameters.items()}
     p = calibrate.add_parser(
         "road", help="dynamic LDV calibration from a drive",
         description="Road calibration of the LDV scale factor and mount angles (nav."
@@ -441,19 +466,23 @@ def _register_calibrate_road(calibrate):
         "drive (--method self, no GNSS). Writes the spec's calibration JSON.")
     p.add_argument("drive", help="drive file (HDF5: /imu, /ldv track, /init, /gnss)")
     p.add_argument("-o", "--output", required=True, help="calibration JSON to write")
-    p.add_argument("--method", choices=("analytic", "filter", "self"), default="filter")
+    p.add_argument("--method", choices=("analytic", "filter", "self"), default=D["method"],
+                   help="analytic segments vs GNSS, the navigation filter with GNSS positions, "
+                   "or self-contained against the early pure INS (no GNSS)")
     p.add_argument("--gnss-sigma", type=float, default=None, metavar="M",
                    help="GNSS 1-sigma per axis, m (default: /gnss/sigma_m)")
-    p.add_argument("--segment", type=float, default=600.0, metavar="S",
-                   help="segment length of the analytic method, s (default 600)")
-    p.add_argument("--self-window", type=float, default=120.0, metavar="S",
-                   help="driving time used by --method self, s (default 120)")
+    p.add_argument("--segment", type=float, default=D["segment_s"], metavar="S",
+                   help="segment length of the analytic method, s")
+    p.add_argument("--self-window", type=float, default=D["self_window_s"], metavar="S",
+                   help="driving time used by --method self (segments of half of it), s")
     p.add_argument("--calibration", default=None, metavar="CAL.json",
                    help="prior calibration (e.g. from the bench) to start from")
-    p.add_argument("--imu-spec", default="paper", metavar="PRESET",
-                   help="IMU preset for the filter tuning (default paper)")
+    p.add_argument("--imu-spec", default=DEFAULT_IMU_SPEC, metavar="PRESET",
+                   help="IMU preset for the filter tuning")
     p.add_argument("--plot", default=None, metavar="DIR",
                    help="write convergence and segment figures (PNG) here")
+    declare_output(p, suffixes=(".json",), json_key="scale_error", what="calibration JSON")
+    declare_output(p, "plot", kind="folder", what="figure folder")
     p.set_defaults(func=_cmd_calibrate_road)
 
 
@@ -466,7 +495,7 @@ def _cmd_calibrate_road(args):
                               calibration_path=args.calibration, method=args.method,
                               gnss_sigma_m=args.gnss_sigma, segment_s=args.segment,
                               self_window_s=args.self_window, self_segment_s=args.self_window / 2,
-                              options=opts, progress=sys.stderr.isatty())
+                              options=opts, progress=True)
     c = res.calibration
     s = c.sigmas
     print(f"road calibration ({res.method}): scale error {c.scale_error * 1e6:+.1f} +- "
@@ -487,6 +516,9 @@ def _cmd_calibrate_road(args):
             errs.append(f"pitch {d:+.1f} as")
         print("  error against truth: " + ", ".join(errs))
     print(f"written {args.output}")
+    from ldvsig.ldv_params import warn_weak
+
+    warn_weak(c, prog="ldv calibrate road")
 
 
 # --- ldv demo --------------------------------------------------------------------------------
@@ -505,6 +537,7 @@ def _register_demo(sub):
     p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
     p.add_argument("--keep-raw", action="store_true",
                    help="keep the raw drive and its captures in OUTPUT/raw (about 0.8 GB)")
+    declare_output(p, kind="folder", what="demo folder")
     p.set_defaults(func=_cmd_demo)
 
 

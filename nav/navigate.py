@@ -122,6 +122,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 
 import numpy as np
 
@@ -139,7 +140,8 @@ from .result import NavResult
 from .smoother import rts_smooth
 from .strapdown import initial_state
 
-__all__ = ["NavOptions", "NavRun", "navigate", "tuning_from_imu_spec", "heading_floor_m",
+__all__ = ["NavOptions", "NavRun", "navigate", "tuning_from_imu_spec", "default_tuning",
+           "DEFAULT_IMU_SPEC", "heading_floor_m",
            "track_calibration_source", "CALIBRATION_SIGMA_FLOOR"]
 
 _DEG = math.pi / 180.0
@@ -223,7 +225,7 @@ class NavOptions:
     max_ldv_gap_s: float = 2.0
     gate_max_rejections: int = 10
     smooth: bool = False
-    tuning: FilterTuning = FilterTuning()
+    tuning: FilterTuning = dataclasses.field(default_factory=lambda: default_tuning())
     heading_sigma_deg: float | None = None
     fine_alignment: str = "inertial"
 
@@ -271,6 +273,18 @@ class NavRun:
     smoothed: NavResult | None
     alignment: dict
     stats: dict
+
+
+#: The IMU datasheet (:mod:`nav.sim.imu` preset) the filter is tuned for by default: the one
+#: source of the default tuning of :class:`NavOptions` and of ``ldv navigate --imu-spec``.
+DEFAULT_IMU_SPEC = "paper"
+
+
+def default_tuning():
+    """The default :class:`FilterTuning`: the datasheet tuning of :data:`DEFAULT_IMU_SPEC`."""
+    from .sim.imu import imu_preset
+
+    return tuning_from_imu_spec(imu_preset(DEFAULT_IMU_SPEC))
 
 
 def tuning_from_imu_spec(spec, **overrides):
@@ -395,12 +409,9 @@ def track_calibration_source(track):
     ``ldv process --calibration`` records the calibration it scaled the speeds with; such a
     track must not be scaled again.
     """
-    if track is None:
-        return ""
-    v = (track.attrs or {}).get("calibration_source", "")
-    if isinstance(v, bytes):
-        v = v.decode()
-    return str(v).strip()
+    from ldvsig.ldv_params import applied_calibration
+
+    return "" if track is None else applied_calibration(track.attrs)
 
 
 def _ldv_params(drive, track, calibration):
@@ -425,6 +436,12 @@ def _ldv_params(drive, track, calibration):
     k, yaw, pitch = 0.0, yaw0, pitch0
     sigmas, notes = {}, []
     if calibration is not None:
+        from ldvsig.ldv_params import check_calibration_geometry
+
+        check_calibration_geometry(
+            calibration, wavelength_m=nom.get("wavelength_m", getattr(track, "wavelength_m", None)),
+            beam_angle_deg=nom.get("beam_angle_deg", getattr(track, "beam_angle_deg", None)),
+            path=drive.path, where="the drive's LDV")
         applied = track_calibration_source(track)
         if applied:
             # the track's speeds already carry a calibrated scale factor: do not scale twice
@@ -1329,3 +1346,13 @@ def navigate_file(drive_path, output, *, options=None, calibration_path=None, pr
             f["nav"].attrs["drive_repairs"] = "\n".join(drive.repairs)
     run.stats["drive_repairs"] = list(drive.repairs)
     return run
+
+
+class _CallableModule(type(sys.modules[__name__])):
+    """``nav.navigate(drive, ...)`` calls :func:`navigate`; the module stays importable."""
+
+    def __call__(self, *args, **kwargs):
+        return navigate(*args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _CallableModule
