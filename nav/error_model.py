@@ -49,13 +49,15 @@ import numpy as np
 
 from .earth import OMEGA_IE, gravity, radii
 
-__all__ = ["StateLayout", "PAPER14", "EXTENDED18", "layout_for", "system_matrix",
-           "discretize", "process_noise_density", "FULL_LABELS"]
+__all__ = ["StateLayout", "PAPER14", "EXTENDED18", "BEAM20", "LAYOUTS", "layout_for",
+           "system_matrix", "discretize", "process_noise_density", "FULL_LABELS", "N_FULL"]
 
 #: labels of the full 18-state vector (the order of :func:`system_matrix` before selection)
 FULL_LABELS = ("phi_E", "phi_N", "phi_U", "dv_E", "dv_N", "dv_U", "dL", "dlambda", "dh",
                "eps_x", "eps_y", "eps_z", "nabla_x", "nabla_y", "nabla_z",
-               "ldv_dK", "ldv_dyaw", "ldv_dpitch")
+               "ldv_dK", "ldv_dyaw", "ldv_dpitch", "ldv_dtau", "veh_dpitch")
+#: number of full states
+N_FULL = len(FULL_LABELS)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -111,14 +113,19 @@ class StateLayout:
 PAPER14 = StateLayout("paper14", (0, 1, 2, 3, 4, 6, 7, 9, 10, 11, 12, 13, 15, 16))
 #: extended: + dv_U, dh, nabla_z and LDV mount pitch
 EXTENDED18 = StateLayout("extended18", tuple(range(18)))
+#: the beam model's states: extended18 + the LDV latency error ``ldv_dtau`` (s) and the pitch
+#: of the vehicle's direction of motion in b ``veh_dpitch`` (rad, the frame of the
+#: non-holonomic constraints; :mod:`nav.measurements`)
+BEAM20 = StateLayout("beam20", tuple(range(20)))
+#: all layouts by name
+LAYOUTS = {lay.name: lay for lay in (PAPER14, EXTENDED18, BEAM20)}
 
 
 def layout_for(name):
-    """The :class:`StateLayout` called ``name`` ("paper14" or "extended18")."""
-    for lay in (PAPER14, EXTENDED18):
-        if name == lay.name:
-            return lay
-    raise ValueError(f"unknown filter layout {name!r}; expected 'paper14' or 'extended18'")
+    """The :class:`StateLayout` called ``name`` ("paper14", "extended18" or "beam20")."""
+    if name in LAYOUTS:
+        return LAYOUTS[name]
+    raise ValueError(f"unknown filter layout {name!r}; expected one of {sorted(LAYOUTS)}")
 
 
 def system_matrix(lat, h, vel_n, mat_nb, f_n, *, layout=EXTENDED18):
@@ -165,7 +172,7 @@ def system_matrix(lat, h, vel_n, mat_nb, f_n, *, layout=EXTENDED18):
     la, ha = float(lat[0]), float(h[0])
     dg_dh = float(gravity(la, ha - 0.5) - gravity(la, ha + 0.5))
     dg_dl = float(gravity(la - 5e-7, ha) - gravity(la + 5e-7, ha)) / 1e-6
-    big = np.zeros((k, 18, 18))
+    big = np.zeros((k, N_FULL, N_FULL))
     # --- attitude rows: -[w_in x] phi + d_omega_in - C eps
     wie = (0.0, wie_n, wie_u)
     w_in = (wen_e, wie_n + wen_n, wie_u + wen_u)
@@ -215,7 +222,7 @@ def system_matrix(lat, h, vel_n, mat_nb, f_n, *, layout=EXTENDED18):
     big[:, 7, 6] = ve * secl * tl / rn
     big[:, 7, 8] = -ve * secl / rn**2
     big[:, 8, 5] = 1.0
-    if layout.n != 18:
+    if layout.n != N_FULL:
         big = big[:, layout.sel_rows, layout.sel_cols]
     return big[0] if scalar else big
 
@@ -232,7 +239,7 @@ def _neg_skew_into(big, r, c, w):
 
 
 def process_noise_density(*, layout, arw_radps_rthz, vrw_mps_rthz, gyro_bias_rw, accel_bias_rw,
-                          ldv_scale_rw=0.0, ldv_angle_rw=0.0):
+                          ldv_scale_rw=0.0, ldv_angle_rw=0.0, ldv_latency_rw=0.0):
     """Diagonal continuous-time process noise spectral density Qc.
 
     Parameters
@@ -249,7 +256,10 @@ def process_noise_density(*, layout, arw_radps_rthz, vrw_mps_rthz, gyro_bias_rw,
     accel_bias_rw : float
         Accelerometer bias random walk, m/s^2/sqrt(s).
     ldv_scale_rw, ldv_angle_rw : float
-        Random walks of the LDV scale error (1/sqrt(s)) and mount angles (rad/sqrt(s)).
+        Random walks of the LDV scale error (1/sqrt(s)) and mount angles (rad/sqrt(s);
+        also the vehicle's motion pitch).
+    ldv_latency_rw : float
+        Random walk of the LDV latency, s/sqrt(s).
 
     Returns
     -------
@@ -257,13 +267,15 @@ def process_noise_density(*, layout, arw_radps_rthz, vrw_mps_rthz, gyro_bias_rw,
         Diagonal of Qc (state units^2 per second).  The attitude and velocity entries
         apply in n; isotropic sensor noise keeps its form under ``C_b^n``.
     """
-    q = np.zeros(18)
+    q = np.zeros(N_FULL)
     q[0:3] = arw_radps_rthz**2
     q[3:6] = vrw_mps_rthz**2
     q[9:12] = gyro_bias_rw**2
     q[12:15] = accel_bias_rw**2
     q[15] = ldv_scale_rw**2
     q[16:18] = ldv_angle_rw**2
+    q[18] = ldv_latency_rw**2
+    q[19] = ldv_angle_rw**2
     return q[np.asarray(layout.keep)]
 
 

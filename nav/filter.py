@@ -202,6 +202,21 @@ class FilterTuning:
         Initial 1-sigma of the LDV mount yaw and pitch, deg.
     ldv_scale_rw, ldv_angle_rw : float
         Random walks of the LDV scale error (1/sqrt(s)) and mount angles (rad/sqrt(s)).
+    ldv_latency_sigma_s, ldv_latency_rw : float
+        Initial 1-sigma of the LDV latency about the file's nominal ``latency_s`` (s) and
+        its random walk (s/sqrt(s)); ``beam20`` layout only.
+    veh_pitch_sigma_deg : float
+        Initial 1-sigma of the pitch of the vehicle's direction of motion in b about zero
+        (the spec's vehicle moves along body y), deg; ``beam20`` only.
+    ldv_rel_pitch_sigma_deg : float or None
+        Initial 1-sigma of the LDV's pitch relative to the direction of motion (``beam20``;
+        None: ``ldv_pitch_sigma_deg``).  A single beam reads scale and this relative pitch
+        almost only through ``(1 + K)(1 + tan(theta) (p_L - p_v))`` (vertical motion of the
+        head separates them weakly), so with one beam the scale estimate keeps a sigma of
+        about ``tan(theta)`` times this value unless it is set small (the user then asserts
+        that the LDV's nominal pitch relative to the motion is right, and the scale estimate
+        becomes the apparent scale); a Janus pair reads ``1 +- tan(theta)(p_L - p_v)`` and
+        separates them.
     """
 
     arw_deg_rt_h: float = 0.001
@@ -217,6 +232,10 @@ class FilterTuning:
     ldv_pitch_sigma_deg: float = 1.0
     ldv_scale_rw: float = 1e-9
     ldv_angle_rw: float = 1e-9
+    ldv_latency_sigma_s: float = 0.01
+    ldv_latency_rw: float = 1e-7
+    veh_pitch_sigma_deg: float = 1.0
+    ldv_rel_pitch_sigma_deg: float | None = None
 
     def qc(self, layout):
         """Diagonal continuous process noise density of ``layout`` (see error_model)."""
@@ -229,7 +248,8 @@ class FilterTuning:
             * np.sqrt(2.0 / self.gyro_bias_tau_s),
             accel_bias_rw=self.accel_bias_instability_mg * _MG
             * np.sqrt(2.0 / self.accel_bias_tau_s),
-            ldv_scale_rw=self.ldv_scale_rw, ldv_angle_rw=self.ldv_angle_rw)
+            ldv_scale_rw=self.ldv_scale_rw, ldv_angle_rw=self.ldv_angle_rw,
+            ldv_latency_rw=self.ldv_latency_rw)
 
     def sensor_sigmas(self, layout):
         """Initial 1-sigma of the sensor and LDV states of ``layout`` (dict label -> sigma)."""
@@ -241,6 +261,8 @@ class FilterTuning:
         d["ldv_dK"] = self.ldv_scale_sigma
         d["ldv_dyaw"] = self.ldv_yaw_sigma_deg * _DEG
         d["ldv_dpitch"] = self.ldv_pitch_sigma_deg * _DEG
+        d["ldv_dtau"] = self.ldv_latency_sigma_s
+        d["veh_dpitch"] = self.veh_pitch_sigma_deg * _DEG
         return {k: v for k, v in d.items() if k in layout.labels}
 
 
@@ -267,7 +289,8 @@ class ErrorStateFilter:
     p0_sigma : dict
         Initial 1-sigma by state label (missing labels get 0).
     ldv_params : tuple of float
-        Initial LDV scale error, mount yaw (rad) and mount pitch (rad).
+        Initial LDV scale error, mount yaw (rad) and mount pitch (rad), optionally followed
+        by the latency (s) and the vehicle's motion pitch (rad).
     vertical : str
         Vertical channel of the strapdown ("hold", "damped" or "free").
     n_aux : int
@@ -289,7 +312,8 @@ class ErrorStateFilter:
         self.p = np.diag(sig**2)
         self.gyro_bias = np.zeros(3)
         self.accel_bias = np.zeros(3)
-        self.ldv_scale, self.ldv_yaw, self.ldv_pitch = (float(v) for v in ldv_params)
+        lp = [float(v) for v in ldv_params] + [0.0, 0.0]
+        self.ldv_scale, self.ldv_yaw, self.ldv_pitch, self.ldv_latency, self.veh_pitch = lp[:5]
         self._qc = tuning.qc(layout)
         self.last_f = np.zeros((layout.n, layout.n))
 
@@ -405,18 +429,24 @@ class ErrorStateFilter:
                               lon=np.array([nav.lon]), h=np.array([nav.h]),
                               vel_n=nav.vel_n[None], quat_nb=nav.quat_nb[None],
                               gyro_bias=self.gyro_bias[None], accel_bias=self.accel_bias[None],
-                              ldv=np.array([[self.ldv_scale, self.ldv_yaw, self.ldv_pitch]]))
+                              ldv=np.array([self.ldv_params]))
         self.nav = nav.replace(quat_nb=out["quat_nb"][0], vel_n=out["vel_n"][0],
                                lat=float(out["lat"][0]), lon=float(out["lon"][0]),
                                h=float(out["h"][0]))
         self.gyro_bias = out["gyro_bias"][0]
         self.accel_bias = out["accel_bias"][0]
-        self.ldv_scale, self.ldv_yaw, self.ldv_pitch = (float(v) for v in out["ldv"][0])
+        (self.ldv_scale, self.ldv_yaw, self.ldv_pitch, self.ldv_latency,
+         self.veh_pitch) = (float(v) for v in out["ldv"][0])
         corr = x.copy()
         self.x = np.zeros_like(x)
         if self.n_aux:
             self.x[self.n:] = x[self.n:]
         return corr
+
+    @property
+    def ldv_params(self):
+        """(scale error, mount yaw rad, mount pitch rad, latency s, vehicle motion pitch rad)."""
+        return (self.ldv_scale, self.ldv_yaw, self.ldv_pitch, self.ldv_latency, self.veh_pitch)
 
     def reset_aux(self):
         """Zero the accumulator states and their covariance (start of a new interval)."""
@@ -449,8 +479,9 @@ def correct_nominal(layout, dx, *, lat, lon, h, vel_n, quat_nb, gyro_bias, accel
         Nominal attitude quaternion.
     gyro_bias, accel_bias : ndarray, shape (N, 3)
         Bias compensation in use (rad/s, m/s^2, body).
-    ldv : ndarray, shape (N, 3)
-        LDV scale error, mount yaw and mount pitch (rad) in use.
+    ldv : ndarray, shape (N, 3) or (N, 5)
+        LDV scale error, mount yaw and mount pitch (rad) in use (and latency, s, and the
+        vehicle's motion pitch, rad).
 
     Returns
     -------
@@ -462,7 +493,9 @@ def correct_nominal(layout, dx, *, lat, lon, h, vel_n, quat_nb, gyro_bias, accel
     from .rotations import quat_from_rotvec, quat_mul, quat_normalize
 
     dx = np.atleast_2d(dx)
-    full = np.zeros((dx.shape[0], 18))
+    from .error_model import N_FULL
+
+    full = np.zeros((dx.shape[0], N_FULL))
     have = layout.full_index >= 0
     full[:, have] = dx[:, layout.full_index[have]]
     phi = full[:, 0:3]
@@ -471,4 +504,4 @@ def correct_nominal(layout, dx, *, lat, lon, h, vel_n, quat_nb, gyro_bias, accel
     return {"lat": lat - pos[:, 0], "lon": lon - pos[:, 1], "h": h - pos[:, 2],
             "vel_n": vel_n - full[:, 3:6], "quat_nb": q,
             "gyro_bias": gyro_bias + full[:, 9:12], "accel_bias": accel_bias + full[:, 12:15],
-            "ldv": ldv - full[:, 15:18]}
+            "ldv": ldv - full[:, 15:15 + np.shape(ldv)[1]]}

@@ -140,6 +140,12 @@ __all__ = ["NavOptions", "NavRun", "navigate", "tuning_from_imu_spec", "heading_
 
 _DEG = math.pi / 180.0
 _ZUPT, _LDV, _DISP = "zupt", "ldv_velocity", "ldv_displacement"
+#: navigation modes: the aiding sources by name
+MODES = ("ins", "ins+ldv", "ins+gnss", "ins+ldv+gnss")
+
+
+def _uses_ldv(mode):
+    return "ldv" in mode
 
 
 @dataclasses.dataclass(frozen=True)
@@ -148,9 +154,15 @@ class NavOptions:
 
     Attributes
     ----------
-    mode : {"ins", "ins+ldv"}
-    layout : {"paper14", "extended18"}
-        The paper's 14 error states, or 18 with the vertical channel and mount pitch.
+    mode : {"ins", "ins+ldv", "ins+gnss", "ins+ldv+gnss"}
+        Aiding: none, the LDV, GNSS positions (``/gnss``), or both.
+    layout : {"beam20", "paper14", "extended18"}
+        ``beam20`` (default): the spec's beam model (:mod:`nav.measurements`: reading
+        ``(1+K)(u . v_L -+ tan(theta) w . v_L)`` with lever arm and latency, Janus pairs,
+        non-holonomic constraints) with 20 states (18 + latency + the motion's pitch).
+        ``paper14`` / ``extended18``: the paper's 14 error states, or 18 with the vertical
+        channel and mount pitch, with the older LDV model (vehicle moving along the LDV axis,
+        the speed copied along it; kept for comparison and for the road calibration).
     ldv_update : {"velocity", "displacement"}
         Epoch-mean velocity residuals, or displacement increments over
         ``displacement_interval_s`` (an integer number of epochs).
@@ -166,13 +178,25 @@ class NavOptions:
         Frame speed noise when the track carries no ``velocity_sigma_mps``.
     ldv_cross_psd : float
         Spectral density of the vehicle's velocity off the LDV axis, (m/s)^2 s.
+    nhc : bool or None
+        Non-holonomic constraints (``beam20`` only; None: on whenever the LDV or GNSS aids).
+    nhc_sigma_lateral_mps, nhc_sigma_vertical_mps : float
+        1-sigma of the epoch-mean lateral and vertical velocity of the vehicle's motion frame
+        (slip in turns, suspension heave), m/s.
+    ldv_model_psd : float
+        Unmodelled LDV reading noise density of the beam model, (m/s)^2 s.
+    gnss_lever_arm_m : tuple of float
+        IMU to GNSS antenna, body RFU, m.
     vertical : str or None
-        Vertical channel: "hold", "damped", "free" (:mod:`nav.strapdown`) or "ldv" (14-state
+        Vertical channel: "hold", "damped", "free" (:mod:`nav.strapdown`), "vehicle" (free
+        strapdown whose vertical velocity is set at every epoch to that of motion along the
+        vehicle's forward axis: bounded, and exact for a car without heave) or "ldv" (14-state
         filter with the LDV: free strapdown vertical channel whose velocity is slaved to the
         LDV's vertical velocity ``(C~ u s)_U`` at every epoch, zero at stand-stills, so the
         horizontal Coriolis terms and the height follow grades without vertical error states).
-        None: "hold" for pure INS, "ldv" for paper14 with the LDV, "free" (aided by the
-        vertical error states) for extended18 with the LDV.
+        None: "vehicle" for pure INS with ``beam20`` ("hold" with the older layouts),
+        "ldv" for paper14 with the LDV, "free" (aided by the vertical error states) for
+        extended18 / beam20 with aiding.
     in_motion : bool or None
         Force (True) or forbid (False) in-motion alignment; None: when static_s < 30 s.
     in_motion_hypotheses : int
@@ -197,7 +221,7 @@ class NavOptions:
     """
 
     mode: str = "ins+ldv"
-    layout: str = "extended18"
+    layout: str = "beam20"
     ldv_update: str = "velocity"
     update_interval_s: float = 1.0
     predict_dt_s: float = 0.1
@@ -208,6 +232,11 @@ class NavOptions:
     ldv_speed_sigma_floor_mps: float = 2e-3
     ldv_cross_psd: float = 1e-5
     vertical: str | None = None
+    nhc: bool | None = None
+    nhc_sigma_lateral_mps: float = 0.01
+    nhc_sigma_vertical_mps: float = 0.01
+    ldv_model_psd: float = 1e-6
+    gnss_lever_arm_m: tuple = (0.0, 0.0, 0.0)
     in_motion: bool | None = None
     in_motion_hypotheses: int = 360
     in_motion_select_s: float = 300.0
@@ -219,10 +248,14 @@ class NavOptions:
     heading_sigma_deg: float | None = None
 
     def __post_init__(self):
-        if self.mode not in ("ins", "ins+ldv"):
-            raise InputError("mode must be 'ins' or 'ins+ldv'", field="mode", value=self.mode)
-        if self.layout not in ("paper14", "extended18"):
-            raise InputError("filter must be 'paper14' or 'extended18'", field="filter",
+        if self.mode not in MODES:
+            raise InputError(f"mode must be one of {', '.join(MODES)}", field="mode",
+                             value=self.mode)
+        if self.layout not in ("paper14", "extended18", "beam20"):
+            raise InputError("filter must be 'beam20', 'paper14' or 'extended18'",
+                             field="filter", value=self.layout)
+        if "gnss" in self.mode and self.layout != "beam20":
+            raise InputError("GNSS modes need the beam20 filter", field="filter",
                              value=self.layout)
         if self.ldv_update not in ("velocity", "displacement"):
             raise InputError("ldv update must be 'velocity' or 'displacement'",
@@ -468,7 +501,7 @@ def _still_epochs(drive, bounds, frames, options, static_end, *, margin_s=2.0):
     """
     t = drive.imu_t
     still = bounds[1:] <= static_end + 1e-9
-    if options.mode != "ins+ldv" or frames is None:
+    if not _uses_ldv(options.mode) or frames is None:
         return still
     ft, fs = frames.t, np.abs(frames.speed)
     a = np.searchsorted(ft, bounds[:-1] - margin_s)
@@ -547,11 +580,87 @@ def _in_motion_level(drive, frames, t_a, t_b, ldv):
 
 
 # ------------------------------------------------------------------------------------------
+# the beam20 filter's measurement objects
+# ------------------------------------------------------------------------------------------
+def _beam_setup(drive, o, track, frames, vertical, tuning):
+    """Measurement objects and vertical-channel handling of a ``beam20`` run."""
+    from . import measurements as ms
+
+    out = {"ldv": None, "aiding": [], "zupt": ms.Zupt(sigma_mps=o.zupt_sigma_mps),
+           "vertical_aided": vertical == "free", "slave": vertical == "vehicle"}
+    janus = False
+    if _uses_ldv(o.mode) and frames is not None:
+        nom = drive.ldv_nominal or {}
+        theta = float(nom.get("beam_angle_deg", track.beam_angle_deg if track is not None
+                              else float("nan")))
+        if not math.isfinite(theta):
+            raise InputError("beam model needs the beam angle", path=drive.path,
+                             field="/ldv@beam_angle_deg", value=theta)
+        lever = np.asarray(getattr(drive, "ldv_lever_arm_m", np.zeros(3)), dtype=float)
+        beam_dir = getattr(drive, "ldv_beam", "forward") or "forward"
+        fwd = ms.LdvBeam(frames.t, frames.speed, frames.sigma, beam_angle_deg=theta,
+                         beam=beam_dir, lever_arm_m=lever, model_psd=o.ldv_model_psd)
+        obj = fwd
+        aft_track = getattr(drive, "ldv_aft_track", None)
+        if aft_track is not None:
+            fr2 = _ldv_frames(drive, aft_track, o)
+            nom2 = getattr(drive, "ldv_aft_nominal", None) or nom
+            theta2 = float(nom2.get("beam_angle_deg", theta))
+            lever2 = getattr(drive, "ldv_aft_lever_arm_m", None)
+            lever2 = lever if lever2 is None else np.asarray(lever2, dtype=float)
+            lat2 = getattr(drive, "ldv_aft_latency_s", None)
+            # one latency state: the aft track's nominal latency relative to /ldv's shifts
+            # its time tags
+            shift = 0.0 if lat2 is None else float(lat2) - float(drive.ldv_latency_s or 0.0)
+            aft = ms.LdvBeam(fr2.t - shift, fr2.speed, fr2.sigma, beam_angle_deg=theta2,
+                             beam="aft" if beam_dir == "forward" else "forward",
+                             lever_arm_m=lever2, model_psd=o.ldv_model_psd)
+            obj = ms.JanusPair(fwd, aft)
+            janus = True
+        out["ldv"] = obj
+        out["aiding"].append(obj)
+    aided = o.mode != "ins"
+    if (o.nhc if o.nhc is not None else aided) and aided:
+        out["aiding"].append(ms.Nhc(sigma_lateral_mps=o.nhc_sigma_lateral_mps,
+                                    sigma_vertical_mps=o.nhc_sigma_vertical_mps))
+    if "gnss" in o.mode:
+        if drive.gnss_t is None or len(drive.gnss_t) == 0:
+            raise InputError("GNSS mode needs /gnss positions", path=drive.path,
+                             field="/gnss/t")
+        sig = drive.gnss_sigma_m if drive.gnss_sigma_m is not None else 5.0
+        out["aiding"].append(ms.GnssPosition(drive.gnss_t, drive.gnss_lla, sig,
+                                             lever_arm_m=o.gnss_lever_arm_m))
+    rel = tuning.ldv_rel_pitch_sigma_deg
+    if rel is None:
+        rel = tuning.ldv_pitch_sigma_deg
+    out["rel_pitch_sigma"] = rel * _DEG
+    out["janus"] = janus
+    return out
+
+
+def _tie_pitch(filt, rel_sigma):
+    """Prior of the LDV pitch as the motion's pitch plus a relative pitch of ``rel_sigma``.
+
+    ``p_L = p_v + d``: P[pL, pL] = s_v^2 + s_d^2, P[pL, pv] = s_v^2 (the relative pitch is
+    what a single beam cannot tell from the scale; see :mod:`nav.measurements`).
+    """
+    lay = filt.layout
+    i, j = lay.index("ldv_dpitch"), lay.index("veh_dpitch")
+    if i is None or j is None:
+        return
+    sv2 = filt.p[j, j]
+    filt.p[i, :] = 0.0
+    filt.p[:, i] = 0.0
+    filt.p[i, i] = sv2 + rel_sigma**2
+    filt.p[i, j] = filt.p[j, i] = sv2
+
+
+# ------------------------------------------------------------------------------------------
 class _Run:
     """One filter pass over the drive (mutable bookkeeping of a single run)."""
 
     def __init__(self, drive, options, frames, ldv_params, layout, filt, bounds, still,
-                 n_sub, store_smoother, t_motion_start=None):
+                 n_sub, store_smoother, t_motion_start=None, beam=None):
         self.drive = drive
         self.o = options
         self.frames = frames
@@ -581,6 +690,11 @@ class _Run:
         self._g_mps2 = float(gravity(lat_g, filt.nav.h))
         self.slave_vertical = (not layout.vertical and options.mode == "ins+ldv"
                                and (options.vertical in (None, "ldv")))
+        # measurement objects of the beam20 filter (nav.measurements)
+        self.beam = beam
+        if beam is not None:
+            _tie_pitch(filt, beam["rel_pitch_sigma"])
+        self.n_rejected = {}
         self.idx = np.searchsorted(drive.imu_t, bounds, side="right")
         self.imu_dt = drive.imu_dt
         self._record(None, None, np.nan, 0)
@@ -597,7 +711,7 @@ class _Run:
         o["quat"].append(nav.quat_nb.copy())
         o["gyro"].append(f.gyro_bias.copy())
         o["accel"].append(f.accel_bias.copy())
-        o["ldv"].append((f.ldv_scale, f.ldv_yaw, f.ldv_pitch))
+        o["ldv"].append(f.ldv_params)
         o["sig"].append(np.sqrt(np.maximum(np.diag(f.p)[:f.n], 0.0)))
         o["nis"].append(nis)
         o["kind"].append(kind)
@@ -624,6 +738,8 @@ class _Run:
         if self._reset_pending:
             f.reset_aux()
             self._reset_pending = False
+        if self.layout.name == "beam20":
+            return self._epoch_beam(e)
         use_ldv = o.mode == "ins+ldv" and self.frames is not None
         moving_ldv = use_ldv and not self.still[e]
         disp = o.ldv_update == "displacement" and use_ldv
@@ -688,6 +804,108 @@ class _Run:
         if self.slave_vertical:
             self._slave_vertical(e, fr, ja, jb, th, vh, qh)
         self._record(p_prior, phi_ep, nis, kind, corr)
+
+    def _epoch_beam(self, e):
+        """One epoch of the beam20 filter: predict, then every measurement object in turn."""
+        from .measurements import EpochContext
+
+        d, f, o, bm = self.drive, self.f, self.o, self.beam
+        t_a, t_b = self.bounds[e], self.bounds[e + 1]
+        i0, i1 = self.idx[e], self.idx[e + 1]
+        phi_ep = np.eye(len(f.x)) if self.store else None
+        ctx = None
+        if i1 > i0:
+            t_start = f.nav.t
+            v_start, q_start = f.nav.vel_n.copy(), f.nav.quat_nb.copy()
+            gb = f.gyro_bias.copy()
+            hist, dvc = f.integrate(d.imu_t[i0:i1], d.dtheta[i0:i1], d.dvel[i0:i1],
+                                    self.imu_dt[i0:i1])
+            k = len(hist.t)
+            th = np.concatenate([[t_start], hist.t])
+            vh = np.vstack([v_start, hist.vel_n])
+            qh = np.vstack([q_start, hist.quat_nb])
+            c_all = rot.quat_to_mat(hist.quat_nb)
+            fn = np.einsum("kij,kj->ki", c_all, dvc)
+            sub_b = np.linspace(t_a, t_b, self.n_sub + 1)
+            cut = np.searchsorted(hist.t, sub_b[1:-1], side="right")
+            starts = np.concatenate([[0], cut])
+            ends = np.concatenate([cut, [k]])
+            keep = ends > starts
+            starts, ends = starts[keep], ends[keep]
+            last = ends - 1
+            t_prev = np.concatenate([[t_start], hist.t[last[:-1]]])
+            dts = hist.t[last] - t_prev
+            f_n = np.add.reduceat(fn, starts, axis=0) / dts[:, None]
+            phi = f.propagate(hist.lat[last], hist.h[last], hist.vel_n[last], c_all[last],
+                              f_n, dts)
+            if phi_ep is not None:
+                phi_ep = phi @ phi_ep
+            om = d.dtheta[i0:i1] / self.imu_dt[i0:i1, None] - gb
+            w_ie = np.array([0.0, OMEGA_IE * math.cos(f.nav.lat), OMEGA_IE * math.sin(f.nav.lat)])
+            om = om - np.einsum("kji,j->ki", c_all, w_ie)
+            om = np.vstack([om[:1], om])
+            ctx = EpochContext(t_a, t_b, th, vh, qh, om, f, self._g_mps2,
+                               vertical_aided=bm["vertical_aided"])
+        p_prior = f.p.copy() if self.store else None
+        x_prior = f.x.copy()
+        kind, nis = 0, np.nan
+        accepted = False
+        if ctx is not None:
+            objs = [bm["zupt"]] if self.still[e] else bm["aiding"]
+            for obj in objs:
+                m = obj.measure(ctx)
+                if m is None:
+                    if obj is bm["ldv"]:
+                        self.coast_s += t_b - t_a
+                    continue
+                is_ldv = m.kind.startswith("ldv")
+                gate = None if m.kind == "zupt" else self._gate_kind(m.kind, len(m.z))
+                res = f.update(m.z, f.pad(m.h), m.r, gate=gate)
+                self.n_rejected[m.kind] = 0 if res.accepted else \
+                    self.n_rejected.get(m.kind, 0) + 1
+                self.gates.add(m.kind, res)
+                accepted |= res.accepted
+                if m.kind == "zupt":
+                    kind, nis = 1, res.nis
+                elif is_ldv:
+                    kind, nis = (2 if res.accepted else 4), res.nis
+                    if np.isfinite(res.nis):
+                        self.loglik -= 0.5 * (res.nis + math.log(max(np.linalg.det(res.s),
+                                                                     1e-300)))
+                elif m.kind == "gnss" and kind == 0:
+                    kind, nis = (3 if res.accepted else 4), res.nis
+        corr = None
+        if accepted:
+            corr = f.x - x_prior
+            f.feedback()
+        if bm["slave"]:
+            self._slave_vehicle(e)
+        self._record(p_prior, phi_ep, nis, kind, corr)
+
+    def _gate_kind(self, kind, m):
+        """Chi-square gate of ``m`` rows for measurement ``kind`` (None after too many
+        consecutive rejections of that kind: see :meth:`_gate`)."""
+        if self.n_rejected.get(kind, 0) >= self.o.gate_max_rejections:
+            self.forced += 1
+            self.n_rejected[kind] = 0
+            return None
+        g = self.rows.get(m)
+        if g is None:
+            g = self.rows[m] = chi2_threshold(self.o.gate_probability, m)
+        return g
+
+    def _slave_vehicle(self, e):
+        """``vertical="vehicle"``: v_U of motion along the vehicle's forward axis (0 when still)."""
+        from .measurements import _vertical_from_motion
+
+        f = self.f
+        vel = f.nav.vel_n.copy()
+        if self.still[e]:
+            vel[2] = 0.0
+        else:
+            c = rot.quat_to_mat(f.nav.quat_nb[None])
+            vel = _vertical_from_motion(vel[None], c, f)[0]
+        f.nav = f.nav.replace(vel_n=vel)
 
     def extra_update(self, name, z, h, r):
         """Apply an external measurement (an ``extra_updates`` hook of :func:`navigate`) at the
@@ -880,6 +1098,11 @@ def _to_result(arr, layout, nominal_mount, options, *, sig=None, description="",
         if layout.index("ldv_dpitch") is not None:
             kw.update(ldv_mount_pitch_rad=arr["ldv"][:, 2] - nominal_mount[1],
                       ldv_mount_pitch_rad_sigma=col("ldv_dpitch"))
+        if layout.index("ldv_dtau") is not None and arr["ldv"].shape[1] >= 5:
+            extra["ldv_latency_s"] = arr["ldv"][:, 3]
+            extra["ldv_latency_s_sigma"] = col("ldv_dtau")
+            extra["vehicle_pitch_rad"] = arr["ldv"][:, 4]
+            extra["vehicle_pitch_rad_sigma"] = col("veh_dpitch")
     return NavResult(t=arr["t"], lla_deg=lla, vel_enu=arr["vel_n"], att_deg=att,
                      gyro_bias_radps=arr["gyro_bias"], accel_bias_mps2=arr["accel_bias"],
                      extra=extra, mode=options.mode, description=description,
@@ -967,7 +1190,7 @@ def navigate(drive, *, options=None, calibration=None, extra_updates=(), ldv_sta
     t0 = float(drive.imu_t[0])
     static_s = float(drive.init["static_s"])
     track = frames = None
-    if o.mode == "ins+ldv":
+    if _uses_ldv(o.mode):
         track = _ldv_track_for(drive, options=o, progress=progress)
         frames = _ldv_frames(drive, track, o)
     ldv0, nominal_mount, cal_sig, cal_notes = _ldv_params(drive, track, calibration)
@@ -976,28 +1199,36 @@ def navigate(drive, *, options=None, calibration=None, extra_updates=(), ldv_sta
         if len(ldv0) != 3 or not all(math.isfinite(v) for v in ldv0):
             raise InputError("ldv_start must be 3 finite numbers (scale error, yaw, pitch)",
                              field="ldv_start", value=ldv_start)
+    if layout.name == "beam20":
+        ldv0 = tuple(ldv0[:3]) + (float(drive.ldv_latency_s or 0.0), 0.0)
     in_motion = o.in_motion if o.in_motion is not None else static_s < 30.0
-    if in_motion and o.mode != "ins+ldv" and o.in_motion is None:
+    if in_motion and not _uses_ldv(o.mode) and o.in_motion is None:
         raise InputError("stand-still too short for the static alignment pure INS needs "
                          "(< 30 s; --mode ins+ldv aligns on the move)", path=drive.path,
                          field="/init@static_s", value=static_s)
-    if in_motion and o.mode != "ins+ldv":
+    if in_motion and not _uses_ldv(o.mode):
         raise InputError("in-motion alignment needs the LDV (mode ins+ldv)", field="mode",
                          value=o.mode)
     if o.vertical is None:
-        vertical = "hold" if o.mode == "ins" else ("free" if layout.vertical else "ldv")
+        if o.mode == "ins":
+            vertical = "vehicle" if layout.name == "beam20" else "hold"
+        else:
+            vertical = "free" if layout.vertical else "ldv"
     else:
         vertical = o.vertical
-    if vertical not in ("hold", "damped", "free", "ldv"):
-        raise InputError("vertical channel must be hold, damped, free or ldv", field="vertical",
-                         value=vertical)
+    if vertical not in ("hold", "damped", "free", "ldv", "vehicle"):
+        raise InputError("vertical channel must be hold, damped, free, vehicle or ldv",
+                         field="vertical", value=vertical)
+    if vertical == "vehicle" and layout.name != "beam20":
+        raise InputError("the vehicle-slaved vertical channel needs the beam20 filter",
+                         field="vertical", value=vertical)
     if vertical == "free" and not layout.vertical:
         raise InputError("a free vertical channel needs the extended18 filter (or use 'ldv')",
                          field="vertical", value=vertical)
     if vertical == "ldv" and (layout.vertical or o.mode != "ins+ldv"):
         raise InputError("the LDV-slaved vertical channel is for paper14 with the LDV",
                          field="vertical", value=vertical)
-    strap_vertical = "free" if vertical == "ldv" else vertical
+    strap_vertical = "free" if vertical in ("ldv", "vehicle") else vertical
     # epochs
     t_end = float(drive.imu_t[-1])
     # epochs on whole multiples of the update interval (the first one may be shorter)
@@ -1022,7 +1253,11 @@ def navigate(drive, *, options=None, calibration=None, extra_updates=(), ldv_sta
     # filter re-learns the LDV parameters from scratch and the calibration gains nothing)
     base_sig.update({k: v for k, v in cal_sig.items() if k in base_sig})
     n_aux = len(aiding.horizontal_rows(layout)) if (o.ldv_update == "displacement"
-                                                    and o.mode == "ins+ldv") else 0
+                                                    and o.mode == "ins+ldv"
+                                                    and layout.name != "beam20") else 0
+    beam = None
+    if layout.name == "beam20":
+        beam = _beam_setup(drive, o, track, frames, vertical, tn)
     align = {}
     if not in_motion:
         ca = _coarse(drive, t0 + static_s, tn, lat0, h0)
@@ -1034,14 +1269,15 @@ def navigate(drive, *, options=None, calibration=None, extra_updates=(), ldv_sta
         nav0 = initial_state(lat=lat0, lon=lon0, h=h0, t=t0, mat_nb=ca.mat_nb)
         filt = ErrorStateFilter(layout, tn, nav0, sig0, ldv_params=ldv0,
                                 vertical=strap_vertical, n_aux=n_aux)
-        run = _Run(drive, o, frames, ldv0, layout, filt, bounds, still, n_sub, o.smooth)
+        run = _Run(drive, o, frames, ldv0, layout, filt, bounds, still, n_sub, o.smooth,
+                   beam=beam)
         align["coarse_euler_deg"] = ca.euler_deg.tolist()
         align["coarse_euler_sigma_deg"] = ca.euler_sigma_deg.tolist()
         e_start = 0
     else:
         run, e_start, align = _in_motion_start(drive, o, frames, ldv0, layout, base_sig,
                                                bounds, still, n_sub, strap_vertical, n_aux,
-                                               lat0, lon0, h0, progress)
+                                               lat0, lon0, h0, progress, beam=beam)
     static_epochs = int(np.sum(bounds[1:] <= static_end + 1e-9))
     bar = progress_bar(range(e_start, n_ep), total=n_ep - e_start, desc="navigate",
                        unit="epoch", enabled=progress)
@@ -1071,7 +1307,7 @@ def navigate(drive, *, options=None, calibration=None, extra_updates=(), ldv_sta
             f"ZUPT at stand-stills, chi2 gate p={o.gate_probability:g}, vertical {vertical}, "
             f"{'in-motion' if in_motion else 'static'} alignment")
     attrs = _attrs(o, layout, align, stats, vertical, in_motion, ldv0, calibration)
-    with_ldv = o.mode == "ins+ldv"
+    with_ldv = _uses_ldv(o.mode)
     result = _to_result(arr, layout, nominal_mount, o, description=desc, attrs=attrs,
                         with_ldv=with_ldv)
     smoothed = None
@@ -1109,7 +1345,8 @@ def _attrs(o, layout, align, stats, vertical, in_motion, ldv0, calibration):
     import json
 
     a = {"filter": layout.name, "filter_states": ",".join(layout.labels),
-         "ldv_update": o.ldv_update if o.mode == "ins+ldv" else "none",
+         "ldv_update": (("beam model" if layout.name == "beam20" else o.ldv_update)
+                        if _uses_ldv(o.mode) else "none"),
          "update_interval_s": o.update_interval_s, "predict_dt_s": o.predict_dt_s,
          "gate_probability": o.gate_probability, "vertical_channel": vertical,
          "alignment": "in-motion" if in_motion else "static (coarse + ZUPT fine)",
@@ -1188,7 +1425,7 @@ def _widen_to_mixture(f, filts, loglik):
 
 
 def _in_motion_start(drive, o, frames, ldv0, layout, base_sig, bounds, still, n_sub, vertical,
-                     n_aux, lat0, lon0, h0, progress):
+                     n_aux, lat0, lon0, h0, progress, beam=None):
     """Bank of heading hypotheses on the move; returns the selected run."""
     # first epoch with LDV motion: not still, with valid LDV frames over the epoch and
     # one within 2.5 frame intervals of its start.  A stand-still at the start is not
@@ -1229,7 +1466,7 @@ def _in_motion_start(drive, o, frames, ldv0, layout, base_sig, bounds, still, n_
                                 vertical=vertical, n_aux=n_aux)
         filt.p = _velocity_from_ldv_covariance(layout, filt.p, c, s_a, ldv0)
         runs.append(_Run(drive, o, frames, ldv0, layout, filt, bounds, still, n_sub, o.smooth,
-                         t_motion_start=ta))
+                         t_motion_start=ta, beam=beam))
     bar = progress_bar(range(e0, e_sel), total=e_sel - e0, desc="in-motion alignment",
                        unit="epoch", enabled=progress)
     alive = list(range(n_h))
