@@ -35,10 +35,12 @@ def _register_navigate(sub):
         "/init of the drive; writes the spec's /nav.")
     p.add_argument("drive", help="drive file (HDF5, spec layout)")
     p.add_argument("-o", "--output", required=True, help="navigation result file (HDF5 /nav)")
-    p.add_argument("--mode", choices=("ins", "ins+ldv"), default="ins+ldv")
-    p.add_argument("--filter", choices=("paper14", "extended18"), default="extended18",
-                   help="the paper's 14 error states or 18 with the vertical channel and LDV "
-                   "mount pitch (default)")
+    p.add_argument("--mode", choices=("ins", "ins+ldv", "ins+gnss", "ins+ldv+gnss"),
+                   default="ins+ldv", help="aiding: none, LDV, GNSS (/gnss), or both")
+    p.add_argument("--filter", choices=("beam20", "paper14", "extended18"), default="beam20",
+                   help="beam20 (default): the spec's beam model (lever arm, latency, Janus "
+                   "pair, non-holonomic constraints); paper14 / extended18: the older model "
+                   "with the speed along the LDV axis")
     p.add_argument("--ldv-update", choices=("velocity", "displacement"), default="velocity")
     p.add_argument("--update-interval", type=float, default=1.0,
                    help="update/output epoch, s (default 1)")
@@ -53,9 +55,14 @@ def _register_navigate(sub):
                    help="in-motion alignment (default: automatic when static_s < 30 s)")
     p.add_argument("--static-alignment", dest="in_motion", action="store_false",
                    help="never align in motion")
-    p.add_argument("--vertical", choices=("hold", "damped", "free"), default=None,
-                   help="strapdown vertical channel (default: free for extended18 with LDV, "
-                   "else hold)")
+    p.add_argument("--vertical", choices=("hold", "damped", "free", "vehicle"), default=None,
+                   help="strapdown vertical channel (default: free with aiding; vehicle, "
+                   "i.e. vertical velocity of motion along the vehicle's forward axis, for "
+                   "pure INS with beam20; hold with the older filters)")
+    p.add_argument("--no-nhc", dest="nhc", action="store_false", default=None,
+                   help="no non-holonomic constraints (beam20)")
+    p.add_argument("--gnss-lever-arm", type=float, nargs=3, default=None, metavar=("X", "Y", "Z"),
+                   help="IMU to GNSS antenna, body right/forward/up, m")
     p.add_argument("--calibration", default=None, metavar="CAL.json",
                    help="LDV calibration replacing the nominal scale and mount")
     p.add_argument("--imu-spec", default="paper", metavar="PRESET",
@@ -83,6 +90,10 @@ def _cmd_navigate(args):
     kw = {}
     if args.ldv_cross_psd is not None:
         kw["ldv_cross_psd"] = args.ldv_cross_psd
+    if args.nhc is not None:
+        kw["nhc"] = args.nhc
+    if args.gnss_lever_arm is not None:
+        kw["gnss_lever_arm_m"] = tuple(args.gnss_lever_arm)
     opts = NavOptions(mode=args.mode, layout=args.filter, ldv_update=args.ldv_update,
                       update_interval_s=args.update_interval, predict_dt_s=args.predict_dt,
                       displacement_interval_s=args.displacement_interval,
@@ -99,6 +110,9 @@ def _cmd_navigate(args):
         e = a["alignment_euler_deg"]
         print(f"alignment: pitch {e[0]:.4f} roll {e[1]:.4f} heading {e[2]:.4f} deg, heading "
               f"sigma {a.get('alignment_heading_sigma_deg', float('nan')):.4f} deg")
+    if "ldv_latency_s" in r.extra:
+        print(f"LDV latency {r.extra['ldv_latency_s'][-1] * 1e3:.3f} +- "
+              f"{r.extra['ldv_latency_s_sigma'][-1] * 1e3:.3f} ms")
     if r.ldv_scale_error is not None:
         print(f"LDV: scale error {r.ldv_scale_error[-1]:.6f} +- "
               f"{r.ldv_scale_error_sigma[-1]:.6f}, mount yaw "
@@ -112,7 +126,7 @@ def _cmd_navigate(args):
         print(f"repaired: {note}")
     st = run.stats
     if st.get("ldv_long_gaps") or st.get("ldv_frames_outside_imu") or \
-            (args.mode == "ins+ldv" and st.get("ldv_coast_s", 0.0) > 0.0):
+            ("ldv" in args.mode and st.get("ldv_coast_s", 0.0) > 0.0):
         print(f"LDV gaps: {st.get('ldv_long_gaps', 0)} longer than the gap limit (longest "
               f"{st.get('ldv_longest_gap_s', 0.0):.1f} s), coasted {st['ldv_coast_s']:.0f} s; "
               f"{st.get('ldv_frames_outside_imu', 0)} valid frames outside the IMU span")

@@ -210,7 +210,8 @@ class FilterTuning:
         (the spec's vehicle moves along body y), deg; ``beam20`` only.
     ldv_rel_pitch_sigma_deg : float or None
         Initial 1-sigma of the LDV's pitch relative to the direction of motion (``beam20``;
-        None: ``ldv_pitch_sigma_deg``).  A single beam reads scale and this relative pitch
+        None: the LDV pitch and the motion's pitch start independent, with
+        ``ldv_pitch_sigma_deg`` and ``veh_pitch_sigma_deg``).  A single beam reads scale and this relative pitch
         almost only through ``(1 + K)(1 + tan(theta) (p_L - p_v))`` (vertical motion of the
         head separates them weakly), so with one beam the scale estimate keeps a sigma of
         about ``tan(theta)`` times this value unless it is set small (the user then asserts

@@ -263,7 +263,7 @@ class LdvBeam:
                 (("ldv_dK",), (v_l @ g)[:, None]), (("ldv_dyaw",), (k1 * (v_l @ g_y))[:, None]),
                 (("ldv_dpitch",), (k1 * (v_l @ g_p))[:, None])]
         if m >= 3:
-            cols.append((("ldv_dtau",), -np.gradient(pred, te)[:, None]))
+            cols.append((("ldv_dtau",), -np.gradient(pred, te, edge_order=2)[:, None]))
         _place(h, lay, cols)
         if not ctx.vertical_aided:
             h[:, lay.indices("dv_U", "dh", "nabla_z")] = 0.0
@@ -336,6 +336,17 @@ class Nhc:
         self.stride = max(1, int(stride))
 
     def measure(self, ctx):
+        """Epoch-mean lateral and vertical velocity of the motion frame (2 rows), or None."""
+        out = self.window_rows(ctx)
+        if out is None:
+            return None
+        z, h, a, t_mean, v_mean = out
+        hm = refer_to_epoch_end(ctx, h, a, t_mean, v_mean)
+        return Measurement(z, hm, np.diag(self.sig**2), self.kind)
+
+    def window_rows(self, ctx):
+        """Window-mean residuals (2,), their H (2, n) about the window's own states, the dv
+        coefficients (2, 3), the mean time and the mean velocity; None if too few samples."""
         f = ctx.filt
         lay = f.layout
         # every ``stride``-th sample of the epoch (the mean over 1 s needs no more)
@@ -369,8 +380,7 @@ class Nhc:
             rows_z.append(z.mean())
             rows_h.append(h.mean(0))
             rows_a.append(a.mean(0))
-        hm = refer_to_epoch_end(ctx, np.array(rows_h), np.array(rows_a), te.mean(), v.mean(0))
-        return Measurement(np.array(rows_z), hm, np.diag(self.sig**2), self.kind)
+        return np.array(rows_z), np.array(rows_h), np.array(rows_a), te.mean(), v.mean(0)
 
 
 class Zupt:

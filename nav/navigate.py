@@ -254,6 +254,9 @@ class NavOptions:
         if self.layout not in ("paper14", "extended18", "beam20"):
             raise InputError("filter must be 'beam20', 'paper14' or 'extended18'",
                              field="filter", value=self.layout)
+        if self.ldv_update == "displacement" and self.layout == "beam20":
+            raise InputError("displacement updates need the paper14 or extended18 filter",
+                             field="ldv_update", value=self.ldv_update)
         if "gnss" in self.mode and self.layout != "beam20":
             raise InputError("GNSS modes need the beam20 filter", field="filter",
                              value=self.layout)
@@ -631,9 +634,7 @@ def _beam_setup(drive, o, track, frames, vertical, tuning):
         out["aiding"].append(ms.GnssPosition(drive.gnss_t, drive.gnss_lla, sig,
                                              lever_arm_m=o.gnss_lever_arm_m))
     rel = tuning.ldv_rel_pitch_sigma_deg
-    if rel is None:
-        rel = tuning.ldv_pitch_sigma_deg
-    out["rel_pitch_sigma"] = rel * _DEG
+    out["rel_pitch_sigma"] = None if rel is None else rel * _DEG
     out["janus"] = janus
     return out
 
@@ -646,7 +647,7 @@ def _tie_pitch(filt, rel_sigma):
     """
     lay = filt.layout
     i, j = lay.index("ldv_dpitch"), lay.index("veh_dpitch")
-    if i is None or j is None:
+    if i is None or j is None or rel_sigma is None:
         return
     sv2 = filt.p[j, j]
     filt.p[i, :] = 0.0
@@ -1528,7 +1529,7 @@ def navigate_file(drive_path, output, *, options=None, calibration_path=None, pr
     from .result import write_nav
 
     o = options or NavOptions()
-    parts = ("imu", "ldv", "init")
+    parts = ("imu", "ldv", "init") + (("gnss",) if "gnss" in o.mode else ())
     drive = load_drive(drive_path, parts=parts)
     cal = load_calibration(calibration_path) if calibration_path else None
     run = navigate(drive, options=o, calibration=cal, progress=progress)

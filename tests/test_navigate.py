@@ -71,7 +71,8 @@ def test_sins_ldv_short_drive_accuracy_and_calibration(short_drive, layout):
 def test_displacement_update_calibrates(short_drive):
     d = short_drive
     run = navigate(d, options=NavOptions(mode="ins+ldv", ldv_update="displacement",
-                                         displacement_interval_s=3.0, tuning=TUNING))
+                                         layout="extended18", displacement_interval_s=3.0,
+                                         tuning=TUNING))
     res = run.result
     ta = d.truth_attrs
     assert abs(res.ldv_scale_error[-1] - ta["ldv_scale_error"]) < 2e-4
