@@ -117,17 +117,43 @@ def main():
     ap.add_argument("--duration", type=float, default=None, help="truncate drives, s")
     ap.add_argument("--filter", default="beam20")
     ap.add_argument("--seed0", type=int, default=1)
+    ap.add_argument("--save", default=None, metavar="FILE.pkl",
+                    help="append each run's result to this file as it finishes")
+    ap.add_argument("--summarize", default=None, metavar="FILE.pkl",
+                    help="only print the table of the runs saved in FILE")
     args = ap.parse_args()
     import multiprocessing as mp
+    import pickle
+    import sys
 
+    if args.summarize:
+        res = []
+        with open(args.summarize, "rb") as fh:
+            while True:
+                try:
+                    res.append(pickle.load(fh))
+                except EOFError:
+                    break
+        _table(res, args, wall=float("nan"))
+        return
     jobs = [(imu, row, args.seed0 + k, args.duration, args.filter)
-            for imu in args.imu.split(",") for row in args.rows.split(",")
-            for k in range(args.runs)]
+            for imu in args.imu.split(",") for k in range(args.runs)
+            for row in args.rows.split(",")]
     t0 = time.perf_counter()
+    res = []
     with mp.get_context("spawn").Pool(args.procs) as pool:
-        res = pool.map(one_run, jobs, chunksize=1)
-    wall = time.perf_counter() - t0
-    print(f"{len(jobs)} runs in {wall:.0f} s on {args.procs} processes "
+        for i, r in enumerate(pool.imap_unordered(one_run, jobs, chunksize=1)):
+            res.append(r)
+            print(f"[{i + 1}/{len(jobs)}] {r['imu']} {r['row']} seed {r['seed']}: max "
+                  f"{r['max_filt']:.2f} / {r['max_smooth']:.2f} m", file=sys.stderr, flush=True)
+            if args.save:
+                with open(args.save, "ab") as fh:
+                    pickle.dump(r, fh)
+    _table(res, args, wall=time.perf_counter() - t0)
+
+
+def _table(res, args, *, wall):
+    print(f"{len(res)} runs in {wall:.0f} s on {args.procs} processes "
           f"(load {os.getloadavg()[0]:.1f}); filter {args.filter}, datasheet tuning")
     hdr = (f"{'IMU':10s} {'row':26s} {'km':>5s} | {'max filt med/95%':>17s} "
            f"{'max smooth med/95%':>19s} {'% dist (med f/s)':>17s} | "

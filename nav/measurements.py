@@ -323,16 +323,29 @@ def _vertical_from_motion(v, c, f):
 class Nhc:
     """Non-holonomic constraints: lateral and vertical velocity of the motion frame ~ 0.
 
+    A car's sideslip grows with the lateral acceleration (a sideslip angle of about
+    0.5-2 deg per g, T. D. Gillespie, "Fundamentals of Vehicle Dynamics", SAE 1992, ch. 6),
+    so in turns the lateral row's variance grows by ``(beta_per_g a_lat / g s)^2``: without
+    it the slip of every turn is read as a heading error (a 2 cm/s slip at 5 m/s is a
+    14 arcmin heading offset), the filter steers its heading away and becomes inconsistent.
+
     Parameters
     ----------
     sigma_lateral_mps, sigma_vertical_mps : float
-        1-sigma of the epoch-mean lateral (slip) and vertical (suspension) velocity, m/s.
+        1-sigma of the epoch-mean lateral (slip) and vertical (suspension) velocity on a
+        straight road, m/s.
+    sideslip_deg_per_g : float
+        Sideslip angle per g of lateral acceleration the noise allows for, deg/g.
+    stride : int
+        Every ``stride``-th IMU sample of the epoch enters the mean.
     """
 
     kind = "nhc"
 
-    def __init__(self, *, sigma_lateral_mps=0.01, sigma_vertical_mps=0.01, stride=10):
+    def __init__(self, *, sigma_lateral_mps=0.01, sigma_vertical_mps=0.01,
+                 sideslip_deg_per_g=1.0, stride=10):
         self.sig = np.array([sigma_lateral_mps, sigma_vertical_mps], dtype=float)
+        self.beta = math.radians(float(sideslip_deg_per_g)) / 9.80665
         self.stride = max(1, int(stride))
 
     def measure(self, ctx):
@@ -342,7 +355,13 @@ class Nhc:
             return None
         z, h, a, t_mean, v_mean = out
         hm = refer_to_epoch_end(ctx, h, a, t_mean, v_mean)
-        return Measurement(z, hm, np.diag(self.sig**2), self.kind)
+        sig = self.sig.copy()
+        # sideslip in turns: lateral acceleration ~ forward speed x yaw rate
+        c = rot.quat_to_mat(ctx.qh[-1] / np.linalg.norm(ctx.qh[-1]))
+        s_fwd = float(abs((c.T @ v_mean)[1]))
+        a_lat = s_fwd * float(abs(np.mean(ctx.omega_b[1:, 2])))
+        sig[0] = math.hypot(sig[0], self.beta * a_lat * s_fwd)
+        return Measurement(z, hm, np.diag(sig**2), self.kind)
 
     def window_rows(self, ctx):
         """Window-mean residuals (2,), their H (2, n) about the window's own states, the dv

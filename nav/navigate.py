@@ -182,7 +182,9 @@ class NavOptions:
         Non-holonomic constraints (``beam20`` only; None: on whenever the LDV or GNSS aids).
     nhc_sigma_lateral_mps, nhc_sigma_vertical_mps : float
         1-sigma of the epoch-mean lateral and vertical velocity of the vehicle's motion frame
-        (slip in turns, suspension heave), m/s.
+        on a straight road (slip, suspension heave), m/s.
+    nhc_sideslip_deg_per_g : float
+        Sideslip angle per g of lateral acceleration allowed for in turns (deg/g).
     ldv_model_psd : float
         Unmodelled LDV reading noise density of the beam model, (m/s)^2 s.
     gnss_lever_arm_m : tuple of float
@@ -235,6 +237,7 @@ class NavOptions:
     nhc: bool | None = None
     nhc_sigma_lateral_mps: float = 0.01
     nhc_sigma_vertical_mps: float = 0.01
+    nhc_sideslip_deg_per_g: float = 1.0
     ldv_model_psd: float = 1e-6
     gnss_lever_arm_m: tuple = (0.0, 0.0, 0.0)
     in_motion: bool | None = None
@@ -625,7 +628,8 @@ def _beam_setup(drive, o, track, frames, vertical, tuning):
     aided = o.mode != "ins"
     if (o.nhc if o.nhc is not None else aided) and aided:
         out["aiding"].append(ms.Nhc(sigma_lateral_mps=o.nhc_sigma_lateral_mps,
-                                    sigma_vertical_mps=o.nhc_sigma_vertical_mps))
+                                    sigma_vertical_mps=o.nhc_sigma_vertical_mps,
+                                    sideslip_deg_per_g=o.nhc_sideslip_deg_per_g))
     if "gnss" in o.mode:
         if drive.gnss_t is None or len(drive.gnss_t) == 0:
             raise InputError("GNSS mode needs /gnss positions", path=drive.path,
