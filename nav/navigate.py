@@ -856,7 +856,8 @@ class _Run:
         kind, nis = 0, np.nan
         accepted = False
         if ctx is not None:
-            objs = [bm["zupt"]] if self.still[e] else bm["aiding"]
+            objs = ([bm["zupt"]] + [m for m in bm["aiding"] if m.kind == "gnss"]
+                    if self.still[e] else bm["aiding"])
             for obj in objs:
                 m = obj.measure(ctx)
                 if m is None:

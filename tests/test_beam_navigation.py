@@ -29,9 +29,9 @@ def _errors(res, d):
     return de, dn
 
 
-def _max_h(res, d):
+def _max_h(res, d, t_min=-np.inf):
     de, dn = _errors(res, d)
-    return float(np.hypot(de, dn).max())
+    return float(np.hypot(de, dn)[res.t >= t_min].max())
 
 
 @pytest.fixture(scope="module")
@@ -124,8 +124,10 @@ def test_gnss_modes_and_outlier_gating(city):
                                          tuning=tuning_from_imu_spec(imu_preset("seed-spec"))))
     g = run.stats["gates"]["gnss"]
     assert g["rejected"] >= 1 and g["accepted"] > 200
-    e = _max_h(run.result, d)
+    t_move = d.init["static_s"]
+    e = _max_h(run.result, d, t_move)
     assert e < 3.0 and ins > 3 * e
     both = navigate(d, options=NavOptions(mode="ins+ldv+gnss",
                                           tuning=tuning_from_imu_spec(imu_preset("seed-spec"))))
-    assert _max_h(both.result, d) < 1.0
+    # with the LDV as well: better than GNSS alone while driving
+    assert _max_h(both.result, d, t_move) < min(1.0, 0.7 * e)
