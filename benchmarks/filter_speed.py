@@ -1,11 +1,13 @@
-"""Speed of the SINS/LDV filter on the seed paper's 4600 s drive (target: <= 10 s).
+"""Speed of the SINS/LDV filter on a 4600 s drive of the paper's shape (target: <= 5 s).
 
     python benchmarks/filter_speed.py [--drive DRIVE.h5]
 
-Simulates the ``paper`` scenario (200 Hz IMU, 50 Hz LDV) unless a drive is given, then
-times ``nav.navigate.navigate`` for pure INS, the 14-state and the 18-state SINS/LDV
-filters (1 s epochs, 0.1 s and 0.2 s prediction steps) and the RTS smoother, and prints
-seconds, the ratio to real time and to the 10 s target.
+Simulates the ``paper-climb`` scenario with the real vehicle (200 Hz IMU, 50 Hz LDV)
+unless a drive is given, times the whole ``ldv navigate --mode ins+ldv`` command (reading
+the file, alignment, filter, writing /nav) and then ``nav.navigate.navigate`` for pure
+INS, the default beam20 filter (0.1 s and 0.2 s prediction steps), the older 14- and
+18-state filters and the RTS smoother, and prints seconds, the ratio to real time and to
+the 5 s target, with the machine's load average (the machine is shared).
 """
 
 from __future__ import annotations
@@ -26,10 +28,11 @@ def main():
     if args.drive is None:
         from nav.sim.drive import write_simulated_drive
 
-        tmp = Path(tempfile.mkdtemp()) / "paper.h5"
+        tmp = Path(tempfile.mkdtemp()) / "paper-climb.h5"
         t = time.perf_counter()
-        write_simulated_drive(tmp, scenario="paper", imu="paper-residual", seed=1)
-        print(f"simulated the paper drive in {time.perf_counter() - t:.1f} s")
+        write_simulated_drive(tmp, scenario="paper-climb", imu="residual", vehicle="real",
+                              seed=1)
+        print(f"simulated the paper-climb drive in {time.perf_counter() - t:.1f} s")
         path = tmp
     else:
         path = args.drive
@@ -40,20 +43,33 @@ def main():
                             "dvel": d.dvel[:4000]}), options=NavOptions(mode="ins"))
     print(f"drive: {dur:.0f} s, {len(d.imu_t)} IMU samples, "
           f"{int(d.ldv_track.valid.sum())} valid LDV frames")
-    print(f"{'configuration':52s} {'seconds':>8s} {'x real time':>12s} {'/ 10 s target':>14s}")
+    import os
+    import subprocess
+    import sys
+
+    print(f"{'configuration':52s} {'seconds':>8s} {'x real time':>12s} {'/ 5 s target':>13s}"
+          f" {'load':>5s}")
+    out = Path(tempfile.mkdtemp()) / "nav.h5"
+    t = time.perf_counter()
+    cli = "import sys; from nav.cli import main; sys.exit(main())"
+    subprocess.run([sys.executable, "-c", cli, "navigate", str(path), "-o", str(out),
+                    "--mode", "ins+ldv"], check=True, capture_output=True)
+    s = time.perf_counter() - t
+    print(f"{'ldv navigate --mode ins+ldv (whole command)':52s} {s:8.2f} {dur / s:12.0f} "
+          f"{s / 5.0:13.2f} {os.getloadavg()[0]:5.1f}")
     cases = [
         ("pure INS (covariance propagated)", NavOptions(mode="ins")),
+        ("SINS/LDV beam20 (default), predict 0.1 s", NavOptions()),
+        ("SINS/LDV beam20, predict 0.2 s", NavOptions(predict_dt_s=0.2)),
         ("SINS/LDV paper14, predict 0.1 s", NavOptions(layout="paper14")),
         ("SINS/LDV extended18, predict 0.1 s", NavOptions(layout="extended18")),
-        ("SINS/LDV extended18, predict 0.2 s", NavOptions(predict_dt_s=0.2)),
-        ("SINS/LDV extended18, displacement 5 s", NavOptions(ldv_update="displacement")),
-        ("SINS/LDV extended18 + RTS smoother", NavOptions(smooth=True)),
+        ("SINS/LDV beam20 + RTS smoother", NavOptions(smooth=True)),
     ]
     for name, o in cases:
         t = time.perf_counter()
         navigate(d, options=o)
         s = time.perf_counter() - t
-        print(f"{name:52s} {s:8.2f} {dur / s:12.0f} {s / 10.0:14.2f}")
+        print(f"{name:52s} {s:8.2f} {dur / s:12.0f} {s / 5.0:13.2f} {os.getloadavg()[0]:5.1f}")
 
 
 if __name__ == "__main__":

@@ -211,13 +211,13 @@ class FilterTuning:
     ldv_rel_pitch_sigma_deg : float or None
         Initial 1-sigma of the LDV's pitch relative to the direction of motion (``beam20``;
         None: the LDV pitch and the motion's pitch start independent, with
-        ``ldv_pitch_sigma_deg`` and ``veh_pitch_sigma_deg``).  A single beam reads scale and this relative pitch
-        almost only through ``(1 + K)(1 + tan(theta) (p_L - p_v))`` (vertical motion of the
-        head separates them weakly), so with one beam the scale estimate keeps a sigma of
-        about ``tan(theta)`` times this value unless it is set small (the user then asserts
-        that the LDV's nominal pitch relative to the motion is right, and the scale estimate
-        becomes the apparent scale); a Janus pair reads ``1 +- tan(theta)(p_L - p_v)`` and
-        separates them.
+        ``ldv_pitch_sigma_deg`` and ``veh_pitch_sigma_deg``).  A single beam reads the scale
+        and this relative pitch almost only as ``(1 + K)(1 + tan(theta) (p_L - p_v))``
+        (vertical motion of the head separates them weakly), so with one beam the scale
+        estimate keeps a sigma of about tan(theta) times this value unless it is set small
+        (the user then asserts the LDV's nominal pitch relative to the motion, and the scale
+        estimate becomes the apparent scale); a Janus pair reads
+        ``1 +- tan(theta)(p_L - p_v)`` and separates the two.
     """
 
     arw_deg_rt_h: float = 0.001

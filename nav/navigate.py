@@ -814,7 +814,7 @@ class _Run:
         """One epoch of the beam20 filter: predict, then every measurement object in turn."""
         from .measurements import EpochContext
 
-        d, f, o, bm = self.drive, self.f, self.o, self.beam
+        d, f, bm = self.drive, self.f, self.beam
         t_a, t_b = self.bounds[e], self.bounds[e + 1]
         i0, i1 = self.idx[e], self.idx[e + 1]
         phi_ep = np.eye(len(f.x)) if self.store else None

@@ -24,9 +24,13 @@ class _F:
     last_f: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((20, 20)))
 
 
-def _ctx(filt, *, dv=np.zeros(3), phi=np.zeros(3), eps=np.zeros(3)):
+_Z3 = (0.0, 0.0, 0.0)
+
+
+def _ctx(filt, *, dv=_Z3, phi=_Z3, eps=_Z3):
     """A 1 s epoch of a turning, accelerating, climbing vehicle; the 'computed' history is the
     true one perturbed by the errors (computed minus true) dv, phi, eps."""
+    dv, eps = np.asarray(dv, float), np.asarray(eps, float)
     th = np.linspace(10.0, 11.0, 201)
     tt = th - 10.0
     heading = 0.3 + 0.05 * tt
