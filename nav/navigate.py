@@ -10,10 +10,52 @@ Sequence (``navigate``)
    (gyrocompassing) limit ``eps_E / (Omega cos L)``.  The attitude, its 1-sigma and the
    theoretical heading error (:func:`nav.align.predicted_alignment_errors` for the
    filter's tuning) are reported in the ``/nav`` attributes (``alignment_*``).
-3. Navigation.  ``mode="ins"``: free inertial (vertical channel held, see
-   :mod:`nav.strapdown`), covariance still propagated (reported sigmas).
-   ``mode="ins+ldv"``: LDV velocity updates while moving (or displacement-increment
-   updates, ``ldv_update="displacement"``), ZUPT at stops.
+3. Navigation.  ``mode="ins"``: free inertial (vertical velocity of motion along the
+   vehicle's forward axis, see "Vertical channel"), covariance still propagated (reported
+   sigmas).  ``mode="ins+ldv"``: the default ``beam20`` filter applies the measurement
+   objects of :mod:`nav.measurements` every epoch (LDV beam or Janus pair with lever arm
+   and latency, non-holonomic constraints; ZUPT at stops; GNSS positions in the
+   ``ins+gnss`` and ``ins+ldv+gnss`` modes); the older ``paper14``/``extended18`` filters
+   use LDV velocity updates along the LDV axis (or displacement increments,
+   ``ldv_update="displacement"``).
+
+Why the older filter failed on a real vehicle (issue 9)
+-------------------------------------------------------
+Measured with :mod:`nav.sim` (``scratch`` studies summarised; the figures are in the
+README):
+
+- It copied the LDV speed along the LDV axis and added a 3 mm/s "cross-track" velocity
+  of zero, i.e. it assumed the vehicle moves along the LDV axis.  A car moves along its
+  own forward axis, so a mount pitch p reads as a scale change tan(theta) p: on a drive
+  with scale error 1000 ppm and mount pitch 0.1 deg at 60 deg, the old filter reported the
+  scale 3040 ppm off with a 32 ppm sigma (and the mount pitch and yaw as zero), while the
+  navigation itself stayed fine (it only needs the product).  The beam model
+  (:mod:`nav.measurements`) predicts the reading from the INS's own 3-D velocity at the head
+  (lever arm, latency) and estimates scale and pitch through it: a single beam observes
+  only ``(1 + K)(1 + tan(theta)(p_L - p_v))`` and says so (its scale sigma stays at
+  tan(theta) x the pitch prior); a Janus pair separates them (scale 5 ppm +- 20 ppm, pitch
+  0.1002 deg for 0.1 deg, latency 4.95 +- 0.27 ms for 5 ms on a 4600 s drive).
+- On a road with few turns the heading is observable only through forward
+  accelerations (the ``[f x] phi`` coupling puts ``a dpsi`` into the lateral velocity)
+  and through velocity-aided gyrocompassing, and mount yaw and heading enter the lateral
+  residual identically.  So the heading follows whatever lateral velocity the model does
+  not explain: the sideslip of every turn (2 cm/s at 5 m/s is 14 arcmin), ``omega x r``
+  of an ignored lever arm, latency times lateral acceleration.  With white 1 cm/s
+  non-holonomic noise and no sideslip allowance the heading ended 180-360 arcsec off with
+  a 150 arcsec sigma on short real-vehicle drives (heading NEES 3.7); with the sideslip
+  allowance of :class:`nav.measurements.Nhc` the NEES is 1.4.
+- The position error of a few-turn drive is the integral of the heading error times the
+  speed.  With ARW 0.001 deg/sqrt(h) a 300 s stand-still leaves the heading at the
+  earth-rate limit ``ARW / (Omega cos L sqrt(T))`` of about 55 arcsec (60 arcsec with a
+  64 arcsec sigma in seed 1 of the Monte Carlo), the motion removes it only slowly
+  (16 arcsec after 800 s of driving, 10 arcsec with a 26 arcsec sigma at the end), and
+  10 arcsec over 40 km is 2 m of cross-track error per 10 arcsec: the residual-class IMU's
+  error is set by the heading information the drive offers, not by its gyro biases.
+- The held vertical channel drops ``2 Omega cos L v_U`` (1.3e-4 v_U m/s^2) from the
+  horizontal Coriolis terms: 5.6 m after 960 s on the hilly loop with error-free sensors;
+  with ins+ldv the older filter fed vertical-velocity corrections into the held channel and
+  diverged.  The beam filter uses the vertical velocity of motion along the vehicle's
+  forward axis with held or damped channels.
 4. In-motion alignment (``in_motion=True``, automatic when ``static_s`` < 30 s): no
    stand-still needed.  Level from the mean specific force over the first second of
    motion minus the acceleration the LDV implies (``ds/dt u + omega x s u``), taken as
@@ -65,10 +107,17 @@ matrix is formed per prediction sub-step.
 
 Vertical channel
 ----------------
-Pure INS: held.  ``extended18`` with the LDV: free, aided by the vertical rows of the
-LDV update (height dead-reckoned along the LDV axis).  ``paper14`` with the LDV: free
-between epochs, with the vertical velocity slaved to the LDV's ``(C~ u s)_U`` at every
-epoch (``vertical="ldv"``), so grades do not corrupt the horizontal channels.
+``beam20``: pure INS "vehicle" (the strapdown runs free within an epoch and its vertical
+velocity is set at each epoch end to that of motion along the motion frame's forward axis:
+bounded, exact for a car without heave; 6 mm after 960 s on the hilly loop with error-free
+sensors, against 5.6 m held); with aiding "free", aided by the beam and the NHC's vertical
+row; "hold" and "damped" are accepted with aiding (the predictions then use the vertical
+velocity of motion along the forward axis, and the vertical states get no measurement
+columns).  Older layouts, pure INS: held.  ``extended18`` with the LDV: free, aided by
+the vertical rows of the LDV update (height dead-reckoned along the LDV axis).
+``paper14`` with the LDV: free between epochs, with the vertical velocity slaved to the
+LDV's ``(C~ u s)_U`` at every epoch (``vertical="ldv"``), so grades do not corrupt the
+horizontal channels.
 
 Stand-stills (ZUPT)
 -------------------
