@@ -473,8 +473,12 @@ def frame_checks(frames, *, n_sub=64, clip_fraction=1e-3, burst_ratio=5.0):
     clipped = np.zeros(nfr, dtype=bool)
     for k in np.flatnonzero(~const & (reason == 0)):
         row = x[k]
-        for rail, inward in ((fmx[k], np.less), (fmn[k], np.greater)):
-            c = int(np.count_nonzero(row == rail))
+        for rail, inward, ext in ((fmx[k], np.less, mx[k]), (fmn[k], np.greater, mn[k])):
+            # count only in the sub-blocks that reach the rail (one or two, unless clipped)
+            at = np.flatnonzero(ext == rail)
+            if len(at) * L < need:
+                continue
+            c = int(np.count_nonzero(r[k, at] == rail))
             if c < need:
                 continue
             rest = row[inward(row, rail)]
