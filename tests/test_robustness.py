@@ -278,3 +278,44 @@ def test_frame_checks_of_iq_frames():
     z[3, :5000] = 0      # lost samples
     np.testing.assert_array_equal(frame_checks(z), [0, REASON_CONSTANT, REASON_DROPOUT,
                                                     REASON_DROPOUT])
+
+
+def test_mask_fill_and_memory():
+    from ldvsig.spurs import Spur, SpurMemory, fill_masked, mask_bins
+
+    f = np.arange(1000) * 1e3
+    w = np.hanning(1024)
+    weak = mask_bins(f, [Spur(500.4e3, 10.0, 1e3)], window=w)
+    strong = mask_bins(f, [Spur(500.4e3, 1e7, 1e3)], window=w)
+    assert (~weak).sum() >= 3 and not weak[500] and weak[495] and weak[506]
+    assert (~strong).sum() > (~weak).sum()  # a stronger spur leaks farther
+    p = np.tile(np.linspace(1.0, 2.0, 1000), (2, 1))
+    p[:, ~weak] = 1e6
+    np.testing.assert_allclose(fill_masked(p, weak), np.tile(np.linspace(1.0, 2.0, 1000), (2, 1)))
+    mem = SpurMemory(hold_s=1.0)
+    mem.update(0.0, [Spur(2e6, 100.0, 50.0)])
+    mem.update(0.5, [])
+    assert len(mem.missing_from([])) == 1 and mem.missing_from([Spur(2e6 + 20, 5.0, 50.0)]) == []
+    mem.update(1.6, [])
+    assert mem.known() == []
+
+
+def test_whittle_with_masked_bins_stays_unbiased():
+    # a Gaussian line on a Welch-like PSD with its peak bins masked (a spur on top of it)
+    from ldvsig.estimators import estimate_line
+
+    rng = np.random.default_rng(5)
+    f = np.arange(2048) * 1e3
+    k_avg = 100
+    truth = 1.0 + 20 * np.exp(-0.5 * ((f - 1.0e6) / 5e3) ** 2)
+    psd = truth * rng.gamma(k_avg, 1.0 / k_avg, size=(200, f.size))
+    keep = np.ones(f.size, bool)
+    keep[1004:1008] = False  # a spur one line width above the centre
+    psd[:, ~keep] *= 50
+    masked = estimate_line(f, psd, floor=1.0, method="whittle", band=(0.9e6, 1.1e6),
+                           n_averages=k_avg, mask=keep)
+    z = (masked.f_hz - 1.0e6) / masked.sigma_f_hz
+    assert abs(np.mean(z)) < 0.3 and 0.7 < np.std(z) < 1.4, (np.mean(z), np.std(z))
+    plain = estimate_line(f, psd, floor=1.0, method="whittle", band=(0.9e6, 1.1e6),
+                          n_averages=k_avg)
+    assert np.mean(plain.f_hz) - 1.0e6 > 10 * np.mean(masked.sigma_f_hz)  # pulled by it
