@@ -229,6 +229,9 @@ def _register_simulate_capture(simulate):
     p.add_argument("--spur", action="append", default=[], metavar="FREQ:DB",
                    help="add a fixed front-end tone at FREQ Hz, DB over the speckle signal "
                    "power (repeatable; e.g. the AO leak 40e6:20, a supply tone 3e6:10)")
+    p.add_argument("--burst", action="append", default=[], metavar="START:DUR:DB",
+                   help="add a burst of broadband interference at START s for DUR s, DB over "
+                   "the speckle signal power (repeatable; e.g. 0.5:0.002:20)")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--start-time", type=float, default=0.0,
                    help="time of the first sample in the drive's time base, s")
@@ -251,7 +254,7 @@ def _register_simulate_capture(simulate):
 
 
 def _simulate_capture(args):
-    from .simulate import parse_spur, speed_profile_from_spec, write_simulated_capture
+    from .simulate import parse_burst, parse_spur, speed_profile_from_spec, write_simulated_capture
 
     if args.speed_profile is not None:
         speed = speed_profile_from_spec(args.speed_profile)
@@ -274,7 +277,8 @@ def _simulate_capture(args):
         flicker_corner_hz=args.flicker_corner, full_scale_v=args.full_scale,
         signal_rms_v=args.signal_rms, quantize=not args.float32, seed=args.seed,
         start_time_s=args.start_time, truth_rate_hz=args.truth_rate,
-        spurs=[parse_spur(s) for s in args.spur], line_model=args.line_model,
+        spurs=[parse_spur(s) for s in args.spur],
+        bursts=[parse_burst(b) for b in args.burst], line_model=args.line_model,
         spot_size_m=args.spot_size, divergence_rad=args.divergence, heave_mps=args.heave,
         heave_hz=args.heave_hz, progress=sys.stderr.isatty())
     fd = truth.f_doppler_hz

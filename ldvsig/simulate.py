@@ -107,6 +107,7 @@ from .hdf5 import open_h5_read
 __all__ = ["SimTruth", "FrameTruth", "simulate_capture", "write_simulated_capture",
            "read_truth", "write_truth", "frame_truth", "truth_path", "correlation_length_m",
            "doppler_hz", "speed_profile_from_spec", "DEFAULTS", "spur_tones", "parse_spur",
+           "burst_noise", "parse_burst",
            "LINE_MODELS", "BeamLine", "beam_line_spectrum"]
 
 BLOCK = 1 << 20            # samples per generation block (unit of the noise RNG streams)
@@ -120,7 +121,7 @@ DEFAULTS = types.MappingProxyType(dict(
     start_time_s=0.0, f_shift_hz=0.0, signal_rms_v=None, full_scale_v=1.0, quantize=True,
     dc_v=0.0, rin_db_hz=None, flicker_corner_hz=0.0, flicker_min_hz=1.0, dropouts=(),
     dropout_rate_hz=0.0, dropout_mean_s=0.02, dropout_depth=0.0, dropout_ramp_s=2e-4,
-    truth_rate_hz=10000.0, spurs=(), line_model="gaussian", spot_size_m=None,
+    truth_rate_hz=10000.0, spurs=(), bursts=(), line_model="gaussian", spot_size_m=None,
     divergence_rad=None, heave_mps=0.0, heave_hz=1.5))
 
 #: Line models of :func:`simulate_capture` (see :func:`beam_line_spectrum`).
@@ -706,6 +707,77 @@ def spur_tones(start, n, fs, spurs, *, signal_rms_v, seed=0):
     return out.astype(np.float32)
 
 
+def parse_burst(text):
+    """``"START:DURATION:DB"`` -> ``(start_s, duration_s, level_db)`` (``--burst``).
+
+    Raises
+    ------
+    InputError
+        If ``text`` is not three numbers separated by colons.
+    """
+    try:
+        a, d, db = (float(v) for v in str(text).split(":"))
+    except ValueError:
+        raise InputError("expected START_S:DURATION_S:DB (e.g. 0.5:0.002:20)",
+                         field="--burst", value=text) from None
+    return a, d, db
+
+
+def _check_bursts(bursts):
+    out = []
+    for item in bursts or ():
+        try:
+            a, d, db = float(item[0]), float(item[1]), float(item[2])
+        except (TypeError, ValueError, IndexError):
+            raise InputError("a burst is a (start_s, duration_s, level_db) triple",
+                             field="bursts", value=item) from None
+        if not (math.isfinite(a) and a >= 0 and math.isfinite(d) and d > 0):
+            raise InputError("a burst needs start >= 0 and duration > 0 s", field="bursts",
+                             value=item)
+        if not (math.isfinite(db) and -80 <= db <= 80):
+            raise InputError("burst level must be -80..80 dB", field="bursts", value=db)
+        out.append((a, d, db))
+    return tuple(out)
+
+
+def burst_noise(start, n, fs, bursts, *, signal_rms_v, seed=0):
+    """Bursts of broadband interference for samples ``start .. start + n - 1``, V.
+
+    Each burst (an EMI pulse from the vehicle: ignition, relays, a radio) is white
+    Gaussian noise over ``[start_s, start_s + duration_s)`` (time since sample 0),
+    ``level_db`` above the speckle signal's mean power, from its own stream
+    ``SeedSequence(seed, spawn_key=(6, i))`` (drawn whole, so blocks join seamlessly).
+
+    Parameters
+    ----------
+    start, n : int
+        First sample index and number of samples.
+    fs : float
+        Sample rate, Hz.
+    bursts : sequence of (start_s, duration_s, level_db)
+        Bursts.
+    signal_rms_v : float
+        RMS of the speckle signal, V.
+    seed : int
+        Seed.
+
+    Returns
+    -------
+    ndarray of float32, shape (n,)
+    """
+    out = np.zeros(n, dtype=np.float32)
+    for i, (a, d, db) in enumerate(bursts):
+        i0, i1 = int(round(a * fs)), int(round((a + d) * fs))
+        lo, hi = max(i0, start), min(i1, start + n)
+        if hi <= lo:
+            continue
+        rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(6, i)))
+        w = rng.standard_normal(i1 - i0, dtype=np.float32)
+        out[lo - start:hi - start] += np.float32(signal_rms_v * 10 ** (db / 20)) * \
+            w[lo - i0:hi - i0]
+    return out
+
+
 class _Plan:
     """Validated options and derived constants of one simulation."""
 
@@ -774,6 +846,7 @@ class _Plan:
             self.dc ** 2 * self.fs / 2
         sig = o["signal_rms_v"]
         self.spurs = _check_spurs(o["spurs"], self.fs)
+        self.bursts = _check_bursts(o["bursts"])
         if sig is None:
             # total AC rms at full scale / 8 (-18 dBFS): no clipping of Gaussian noise
             # (spurs included: a strong spur takes its share of the headroom)
@@ -867,6 +940,7 @@ class _Plan:
              "dropout_mean_s": self.opts["dropout_mean_s"], "dropout_depth": self.depth,
              "dropout_ramp_s": self.ramp, "truth_rate_hz": self.truth_rate,
              "spurs_hz_db": json.dumps([list(s) for s in self.spurs]),
+             "bursts_s_s_db": json.dumps([list(b) for b in self.bursts]),
              "correlation_length_m": self.L, "grid_step_m": self.L / GRID_PER_L,
              "control_step_samples": self.m, "speed_profile": self.profile.desc,
              "line_model": self.line_model, "heave_mps": self.heave,
@@ -1048,6 +1122,9 @@ def _generate(plan, *, progress=False, use_numba=True):
             if plan.spurs:
                 y += spur_tones(s0, n, fs, plan.spurs, signal_rms_v=plan.sig_rms,
                                 seed=plan.seed)
+            if plan.bursts:
+                y += burst_noise(s0, n, fs, plan.bursts, signal_rms_v=plan.sig_rms,
+                                 seed=plan.seed)
             # white (shot + thermal + RIN) noise, DC, ADC
             w = noise.result() if noise is not None else np.zeros(n, np.float32)
             q, clipped = _finish_block(plan, y, w, use_numba=use_numba)
@@ -1220,6 +1297,10 @@ def simulate_capture(*, duration_s, sample_rate_hz, speed_mps, progress=False, _
     spurs : sequence of (f_hz, level_db), optional
         Fixed front-end tones (:func:`spur_tones`): frequency, Hz, and power over the
         speckle signal's mean power, dB (default none).
+    bursts : sequence of (start_s, duration_s, level_db), optional
+        Bursts of broadband interference (:func:`burst_noise`): start (time since
+        sample 0) and length, s, power over the signal's, dB (default none; they may
+        clip the ADC, as real ones do).
     line_model : {"gaussian", "beam"}, optional
         ``"gaussian"`` (default): a Gaussian line of relative width ``rel_width``.
         ``"beam"``: the line of a focused Gaussian beam from its ray geometry

@@ -105,6 +105,26 @@ def test_narrow_line_detector_ignores_speckle():
     assert len(found) == 1 and abs(found[0].f_hz - 4e6) < 10
 
 
+def test_burst_option():
+    from ldvsig.simulate import burst_noise, parse_burst
+
+    whole = burst_noise(0, 3000, FS, [(1e-4, 1e-4, 20.0)], signal_rms_v=0.1, seed=4)
+    part = burst_noise(1500, 1500, FS, [(1e-4, 1e-4, 20.0)], signal_rms_v=0.1, seed=4)
+    np.testing.assert_array_equal(whole[1500:], part)  # seamless across blocks
+    assert not whole[:1000].any() and not whole[2000:].any()
+    np.testing.assert_allclose(np.std(whole[1000:2000]), 1.0, rtol=0.1)
+    assert parse_burst("0.5:0.002:20") == (0.5, 0.002, 20.0)
+    with pytest.raises(InputError):
+        parse_burst("0.5:20")
+    # a strong burst through the simulator: that frame is invalid with a reason, not others
+    x, _ = simulate_capture(duration_s=0.2, sample_rate_hz=FS, speed_mps=12.0, seed=29,
+                            quantize=False, bursts=[(0.105, 0.002, 40.0)], **GEOM)
+    from ldvsig.pipeline import frame_checks
+
+    r = frame_checks(x.reshape(10, -1))
+    assert r[5] == REASON_INTERFERENCE and not np.delete(r, 5).any()
+
+
 def test_spur_tones_option():
     a = spur_tones(0, 1000, FS, [(1e6, 10.0)], signal_rms_v=0.1, seed=3)
     b = spur_tones(400, 600, FS, [(1e6, 10.0)], signal_rms_v=0.1, seed=3)
