@@ -339,3 +339,22 @@ def test_whittle_with_masked_bins_stays_unbiased():
     plain = estimate_line(f, psd, floor=1.0, method="whittle", band=(0.9e6, 1.1e6),
                           n_averages=k_avg)
     assert np.mean(plain.f_hz) - 1.0e6 > 10 * np.mean(masked.sigma_f_hz)  # pulled by it
+
+
+def test_tone_estimators_ignore_dc_and_report_efficiency_scaled_sigma():
+    from ldvsig.estimators import TONE_EFFICIENCY, TONE_ESTIMATORS, estimate_tone, tone_crb_hz
+
+    rng = np.random.default_rng(8)
+    n, fs = 1024, 1e6
+    t = np.arange(n) / fs
+    f0 = rng.uniform(40e3, 60e3, 400)
+    x = (np.cos(2 * np.pi * f0[:, None] * t + rng.uniform(0, 6.3, (400, 1)))
+         + rng.normal(0, 0.3, (400, n)) + 5.0)  # a DC offset 5x the tone's amplitude
+    eta = 0.5 / 0.09
+    for name in TONE_ESTIMATORS:
+        est = estimate_tone(x, fs, method=name, band=(20e3, 100e3))
+        z = (est.f_hz - f0) / est.sigma_f_hz
+        assert 0.75 < np.std(z) < 1.3, (name, np.std(z))
+        # not the bare bound: scaled by the interpolator's efficiency
+        crb = tone_crb_hz(eta, n, fs)
+        assert np.median(est.sigma_f_hz) > 0.9 * TONE_EFFICIENCY[name][0] * crb, name
