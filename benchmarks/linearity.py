@@ -53,6 +53,13 @@ BENCH = Path("/tmp/ldv-bench/linearity")
 
 
 # --- ensemble (expected PSD) ------------------------------------------------------------------
+def _dummy(n):
+    """Stand-in samples for the analysis (its Welch returns the expected PSD): white noise,
+    so that sample-level checks (constant, clipped, bursts) see an ordinary frame."""
+    rng = np.random.default_rng(0)
+    return (rng.standard_normal((1, n)) * 1000).astype(np.int16)
+
+
 class _ExpectedWelch:
     """Stands in for ``ldvsig.spectrum.Welch``: returns given expected PSD rows."""
 
@@ -127,7 +134,7 @@ def ensemble(config, models, speeds, *, heave=(0.05, 1.5), n_phase=16):
                         acc_p[i0:i0 + p.size] += p / len(parts)
                     psd = expected_psd(welch, acc_f, acc_p, line_power=ps,
                                        noise_density=n0)
-                    res = analyse_frames(np.zeros((1, frame_len), np.int16), FS, config,
+                    res = analyse_frames(_dummy(frame_len), FS, config,
                                          band_hz=pl["band_hz"], zero_hz=0.0,
                                          welch=_ExpectedWelch(welch, psd[None, :]))
                     ests.append(float(res.f_hz[0]))
@@ -138,7 +145,7 @@ def ensemble(config, models, speeds, *, heave=(0.05, 1.5), n_phase=16):
             else:
                 f, p = _line_pmf(model, v, delta)
                 psd = expected_psd(welch, f, p, line_power=ps, noise_density=n0)
-                res = analyse_frames(np.zeros((1, frame_len), np.int16), FS, config,
+                res = analyse_frames(_dummy(frame_len), FS, config,
                                      band_hz=pl["band_hz"], zero_hz=0.0,
                                      welch=_ExpectedWelch(welch, psd[None, :]))
                 f_true = float(doppler_hz(v, wavelength_m=WL, beam_angle_deg=THETA))

@@ -170,7 +170,9 @@ def _profile(capture, estimator=None):
     saved = []
 
     def wrap(owner, name, key):
-        fn = getattr(owner, name)
+        fn = getattr(owner, name, None)
+        if fn is None:  # (a stage renamed in a later version: left out of the table)
+            return
         saved.append((owner, name, fn))
 
         def timed(*a, **k):

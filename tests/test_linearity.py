@@ -35,6 +35,13 @@ def test_expected_psd_is_the_mean_welch_psd_of_a_line():
     np.testing.assert_allclose(white, 3e-9)
 
 
+def _dummy(n):
+    """Stand-in samples for the analysis (its Welch returns the expected PSD): white noise,
+    so that sample-level checks (constant, clipped, bursts) see an ordinary frame."""
+    rng = np.random.default_rng(0)
+    return (rng.standard_normal((1, n)) * 1000).astype(np.int16)
+
+
 class _Info:
     path, sample_rate_hz, wavelength_m, beam_angle_deg = "<ensemble>", FS, WL, THETA
     frequency_shift_hz, n_samples, start_time_s, group = 0.0, int(FS), 0.0, None
@@ -73,7 +80,7 @@ def _bias(config, speeds, line=None, rel=0.005):
             p = np.interp(2 * math.pi * f / v - k0, line.kappa_rad_m, line.density)
         psd = expected_psd(welch, f, p, line_power=0.1, noise_density=1.0 / (FS / 2))
 
-        res = analyse_frames(np.zeros((1, pl["frame_len"]), np.int16), FS, config,
+        res = analyse_frames(_dummy(pl["frame_len"]), FS, config,
                              band_hz=pl["band_hz"], welch=_Expected(welch, psd))
         out.append(float(res.f_hz[0]) / fd - 1)
     return np.array(out)
