@@ -105,6 +105,26 @@ def test_narrow_line_detector_ignores_speckle():
     assert len(found) == 1 and abs(found[0].f_hz - 4e6) < 10
 
 
+def test_burst_option():
+    from ldvsig.simulate import burst_noise, parse_burst
+
+    whole = burst_noise(0, 3000, FS, [(1e-4, 1e-4, 20.0)], signal_rms_v=0.1, seed=4)
+    part = burst_noise(1500, 1500, FS, [(1e-4, 1e-4, 20.0)], signal_rms_v=0.1, seed=4)
+    np.testing.assert_array_equal(whole[1500:], part)  # seamless across blocks
+    assert not whole[:1000].any() and not whole[2000:].any()
+    np.testing.assert_allclose(np.std(whole[1000:2000]), 1.0, rtol=0.1)
+    assert parse_burst("0.5:0.002:20") == (0.5, 0.002, 20.0)
+    with pytest.raises(InputError):
+        parse_burst("0.5:20")
+    # a strong burst through the simulator: that frame is invalid with a reason, not others
+    x, _ = simulate_capture(duration_s=0.2, sample_rate_hz=FS, speed_mps=12.0, seed=29,
+                            quantize=False, bursts=[(0.105, 0.002, 40.0)], **GEOM)
+    from ldvsig.pipeline import frame_checks
+
+    r = frame_checks(x.reshape(10, -1))
+    assert r[5] == REASON_INTERFERENCE and not np.delete(r, 5).any()
+
+
 def test_spur_tones_option():
     a = spur_tones(0, 1000, FS, [(1e6, 10.0)], signal_rms_v=0.1, seed=3)
     b = spur_tones(400, 600, FS, [(1e6, 10.0)], signal_rms_v=0.1, seed=3)
@@ -278,3 +298,63 @@ def test_frame_checks_of_iq_frames():
     z[3, :5000] = 0      # lost samples
     np.testing.assert_array_equal(frame_checks(z), [0, REASON_CONSTANT, REASON_DROPOUT,
                                                     REASON_DROPOUT])
+
+
+def test_mask_fill_and_memory():
+    from ldvsig.spurs import Spur, SpurMemory, fill_masked, mask_bins
+
+    f = np.arange(1000) * 1e3
+    w = np.hanning(1024)
+    weak = mask_bins(f, [Spur(500.4e3, 10.0, 1e3)], window=w)
+    strong = mask_bins(f, [Spur(500.4e3, 1e7, 1e3)], window=w)
+    assert (~weak).sum() >= 3 and not weak[500] and weak[495] and weak[506]
+    assert (~strong).sum() > (~weak).sum()  # a stronger spur leaks farther
+    p = np.tile(np.linspace(1.0, 2.0, 1000), (2, 1))
+    p[:, ~weak] = 1e6
+    np.testing.assert_allclose(fill_masked(p, weak), np.tile(np.linspace(1.0, 2.0, 1000), (2, 1)))
+    mem = SpurMemory(hold_s=1.0)
+    mem.update(0.0, [Spur(2e6, 100.0, 50.0)])
+    mem.update(0.5, [])
+    assert len(mem.missing_from([])) == 1 and mem.missing_from([Spur(2e6 + 20, 5.0, 50.0)]) == []
+    mem.update(1.6, [])
+    assert mem.known() == []
+
+
+def test_whittle_with_masked_bins_stays_unbiased():
+    # a Gaussian line on a Welch-like PSD with its peak bins masked (a spur on top of it)
+    from ldvsig.estimators import estimate_line
+
+    rng = np.random.default_rng(5)
+    f = np.arange(2048) * 1e3
+    k_avg = 100
+    truth = 1.0 + 20 * np.exp(-0.5 * ((f - 1.0e6) / 5e3) ** 2)
+    psd = truth * rng.gamma(k_avg, 1.0 / k_avg, size=(200, f.size))
+    keep = np.ones(f.size, bool)
+    keep[1004:1008] = False  # a spur one line width above the centre
+    psd[:, ~keep] *= 50
+    masked = estimate_line(f, psd, floor=1.0, method="whittle", band=(0.9e6, 1.1e6),
+                           n_averages=k_avg, mask=keep)
+    z = (masked.f_hz - 1.0e6) / masked.sigma_f_hz
+    assert abs(np.mean(z)) < 0.3 and 0.7 < np.std(z) < 1.4, (np.mean(z), np.std(z))
+    plain = estimate_line(f, psd, floor=1.0, method="whittle", band=(0.9e6, 1.1e6),
+                          n_averages=k_avg)
+    assert np.mean(plain.f_hz) - 1.0e6 > 10 * np.mean(masked.sigma_f_hz)  # pulled by it
+
+
+def test_tone_estimators_ignore_dc_and_report_efficiency_scaled_sigma():
+    from ldvsig.estimators import TONE_EFFICIENCY, TONE_ESTIMATORS, estimate_tone, tone_crb_hz
+
+    rng = np.random.default_rng(8)
+    n, fs = 1024, 1e6
+    t = np.arange(n) / fs
+    f0 = rng.uniform(40e3, 60e3, 400)
+    x = (np.cos(2 * np.pi * f0[:, None] * t + rng.uniform(0, 6.3, (400, 1)))
+         + rng.normal(0, 0.3, (400, n)) + 5.0)  # a DC offset 5x the tone's amplitude
+    eta = 0.5 / 0.09
+    for name in TONE_ESTIMATORS:
+        est = estimate_tone(x, fs, method=name, band=(20e3, 100e3))
+        z = (est.f_hz - f0) / est.sigma_f_hz
+        assert 0.75 < np.std(z) < 1.3, (name, np.std(z))
+        # not the bare bound: scaled by the interpolator's efficiency
+        crb = tone_crb_hz(eta, n, fs)
+        assert np.median(est.sigma_f_hz) > 0.9 * TONE_EFFICIENCY[name][0] * crb, name
