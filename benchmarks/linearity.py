@@ -245,6 +245,8 @@ def main():
     ap.add_argument("--duration", type=float, default=8.0,
                     help="Monte-Carlo capture length per speed, s")
     ap.add_argument("--no-monte-carlo", action="store_true")
+    ap.add_argument("--plot", default=None, metavar="PNG",
+                    help="also draw the bias against speed (ensemble lines, Monte-Carlo points)")
     args = ap.parse_args()
     from ldvsig.pipeline import ProcessConfig
     from ldvsig.simulate import beam_line_spectrum
@@ -265,6 +267,7 @@ def main():
                for est in dict.fromkeys([default.estimator, "moment", "whittle"])]
     configs.append(("whittle", default.replace(estimator="whittle", nperseg=16384),
                     " --estimator whittle --nperseg 16384"))
+    curves = {}
     for est, cfg, _ in configs:
         models = [("gaussian 0.5 %", ("gaussian", 0.005), False),
                   ("beam (diffraction-lim.)", ("beam", nominal), False),
@@ -272,11 +275,15 @@ def main():
                   ("beam + heave 0.05 m/s", ("beam", nominal), True)]
         t0 = time.perf_counter()
         table, welch = ensemble(cfg, models, speeds)
+        curves[f"{est}, nperseg {welch.nperseg}"] = table
         _print_table(f"ensemble bias (expected PSD), estimator {est}"
                      f"{' (default)' if cfg == default else ''}, nperseg "
                      f"{welch.nperseg}, window {cfg.welch_window()[0]}; f_est / f_axial - 1 "
                      f"[{time.perf_counter() - t0:.1f} s]", speeds, table, with_sigma=False)
+    mc_tables = {}
     if args.no_monte_carlo:
+        if args.plot:
+            plot(args.plot, speeds, curves, {}, [])
         return
     mc_speeds = [float(s) for s in args.mc_speeds.split(",")]
     models = [("gaussian", {"rel_width": 0.005}),
@@ -286,6 +293,7 @@ def main():
     for flags in ("", " --estimator whittle --nperseg 16384"):
         t0 = time.perf_counter()
         table = monte_carlo(models, mc_speeds, args.duration, flags.split())
+        mc_tables[flags.strip() or "defaults"] = table
         tab = {k: v[:, :2] for k, v in table.items()}
         _print_table(f"Monte Carlo through `ldv process{flags}` (defaults otherwise), "
                      f"{args.duration:g} s per speed, mean +- 2 SE "
@@ -293,6 +301,43 @@ def main():
                      mc_speeds, tab, with_sigma=True)
         for k, v in table.items():
             print(f"  valid frames {k}: " + ", ".join(f"{x * 100:.1f} %" for x in v[:, 2]))
+    if args.plot:
+        plot(args.plot, speeds, curves, mc_tables, mc_speeds)
+
+
+def plot(path, speeds, curves, mc_tables, mc_speeds):
+    """Bias (ppm) against speed: one panel per estimator setting."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(curves), figsize=(4.6 * len(curves), 4.2), sharey=True,
+                             squeeze=False)
+    mc_keys = {"moment, nperseg 4096": "defaults",
+               "whittle, nperseg 16384": "--estimator whittle --nperseg 16384"}
+    for ax, (title, table) in zip(axes[0], curves.items(), strict=True):
+        for name, rows in table.items():
+            ax.plot(speeds, rows[:, 0] * 1e6, marker=".", label=f"{name} (expected PSD)")
+        mc = mc_tables.get(mc_keys.get(title, ""), {})
+        for k, (name, rows) in enumerate(mc.items()):
+            x = np.asarray(mc_speeds) * (1 + 0.04 * (k - 1))
+            ax.errorbar(x, rows[:, 0] * 1e6, yerr=2e6 * rows[:, 1], fmt="o", ms=4, capsize=2,
+                        label=f"{name}: ldv process, 2 SE")
+        ax.axhspan(-20, 20, color="0.9", zorder=0)
+        ax.set_xscale("log")
+        ax.set_ylim(-300, 300)
+        ax.set_xlabel("speed, m/s")
+        ax.set_title(title, fontsize=10)
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0, 0].set_ylabel("f_est / f_D - 1, ppm (grey: +-20 ppm)")
+    axes[0, -1].legend(fontsize=7, loc="lower right")
+    fig.suptitle("Estimated Doppler frequency against speed (20 MS/s, 80 deg, 1550 nm)",
+                 fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    return fig
+
 
 if __name__ == "__main__":
     main()
