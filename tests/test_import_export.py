@@ -288,3 +288,47 @@ def test_allan_ldv_track(tmp_path):
     assert (tmp_path / "out" / "allan.png").stat().st_size > 10000
     doc = json.loads((tmp_path / "out" / "allan.json").read_text())
     assert doc["terms"]["ldv_velocity"]["valid_fraction"] == pytest.approx(0.98, abs=0.01)
+
+
+def test_csv_logger_round_trip_navigates_like_the_original(tmp_path):
+    """A simulated drive written as a logger's CSV (ms, deg/s, g, FRD) and an LDV CSV,
+    imported, navigates like the original drive (the README example)."""
+    from nav.drive import write_drive
+    from nav.navigate import NavOptions, navigate
+    from nav.sim.drive import simulate_drive
+
+    d = simulate_drive("short", seed=2, duration_s=100.0)
+    write_drive(tmp_path / "sim.h5", d)
+    m = fm.axes_matrix("FRD")
+    dt = d.imu_dt
+    w = np.degrees(d.dtheta / dt[:, None]) @ m
+    f = d.dvel / dt[:, None] / 9.80665 @ m
+    with open(tmp_path / "imu.csv", "w") as fh:
+        fh.write("time_ms,gyro_x,gyro_y,gyro_z,acc_x,acc_y,acc_z\n")
+        np.savetxt(fh, np.column_stack([d.imu_t * 1e3, w, f]), fmt="%.17g", delimiter=",")
+    tr = d.ldv_track
+    with open(tmp_path / "ldv.csv", "w") as fh:
+        fh.write("t,velocity,valid,sigma\n")
+        for a, b, c, s in zip(tr.t, tr.velocity_mps, tr.valid, tr.velocity_sigma_mps,
+                              strict=True):
+            fh.write(f"{a:.6f},{b:.17g},{int(c)},{s:.17g}\n")
+    out = tmp_path / "mine.h5"
+    init = d.init
+    assert _run(["import", "drive", "--imu", str(tmp_path / "imu.csv"), "--imu-format", "csv",
+                 "--imu-columns", "t,gx,gy,gz,ax,ay,az", "--time-scale", "0.001",
+                 "--gyro-unit", "deg/s", "--accel-unit", "g", "--imu-frame", "FRD",
+                 "--ldv", str(tmp_path / "ldv.csv"),
+                 "--wavelength", repr(d.ldv_nominal["wavelength_m"]),
+                 "--beam-angle", repr(d.ldv_nominal["beam_angle_deg"]),
+                 "--lat", repr(init["lat_deg"]), "--lon", repr(init["lon_deg"]),
+                 "--height", repr(init["height_m"]), "-o", str(out)]) == 0
+    mine = load_drive(out)
+    assert mine.static_s == pytest.approx(init["static_s"], abs=1.0)
+    np.testing.assert_allclose(mine.dvel, d.dvel, rtol=1e-10, atol=1e-12)   # ms time stamps
+    o = NavOptions(mode="ins+ldv")
+    a = navigate(load_drive(tmp_path / "sim.h5"), options=o).result
+    b = navigate(mine, options=o).result
+    from nav.earth import enu_offset_m
+
+    err = np.linalg.norm(enu_offset_m(a.lla_deg[-1], b.lla_deg[-1])[:2])
+    assert err < 1e-3
