@@ -428,7 +428,8 @@ def _skip_header(lines):
 # ------------------------------------------------------------------------------------------
 _IMU_NAMES = ("t", "gx", "gy", "gz", "ax", "ay", "az")
 _HEADER_GUESS = {
-    "t": ("t", "time", "time_s", "timestamp", "t_s", "sow", "gps_time"),
+    "t": ("t", "time", "time_s", "timestamp", "t_s", "sow", "gps_time", "time_ms", "t_ms",
+          "time_us", "timestamp_s", "seconds"),
     "gx": ("gx", "wx", "gyro_x", "gyrx", "omega_x", "dtheta_x", "dthx", "rate_x"),
     "gy": ("gy", "wy", "gyro_y", "gyry", "omega_y", "dtheta_y", "dthy", "rate_y"),
     "gz": ("gz", "wz", "gyro_z", "gyrz", "omega_z", "dtheta_z", "dthz", "rate_z"),
