@@ -240,6 +240,8 @@ def import_drive(imu_path, output, *, imu_format, ldv_path=None, gnss_path=None,
                              value=(lat_deg, lon_deg))
         pos = (float(lat_deg), float(lon_deg), float(height_m or 0.0))
         init_source = "given"
+        if height_m is None:
+            notes.append("no --height given: the start height is taken as 0 m")
     elif "lat_deg" in imu.init:
         pos = (imu.init["lat_deg"], imu.init["lon_deg"], imu.init.get("height_m", 0.0))
         init_source = f"{imu_format} header"
