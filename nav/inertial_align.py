@@ -52,15 +52,25 @@ velocity error, which is why a sway that corrupts a zero-velocity-update filter 
 disturbance enters its velocity error, where a 1 mm/s ZUPT sees it as tilt and bias) does
 no harm here.  The nine constants are solved by regularised least squares (a Kalman filter
 with constant states, in batch form) with the datasheet priors on the biases; two
-Gauss-Newton passes re-integrate the corrected increments.  The noise level of ``w`` is
-the residual scatter, inflated for its correlation between nodes by the ratio of its
-long-run to its short-run variance (Bartlett window over a quarter of the nodes: the
-sway's low frequencies are what mimic the slow bias signatures), so the weights and the
-covariance stay honest.  What is observable is as in any stand-still: level and the
-horizontal accelerometer biases only together (``phi_E = -nabla_N / g``), heading and
-the east gyro bias only together (``eps_E / (Omega cos L)``); the priors split them, so
-the level follows the accelerometers and the biases stay near their priors unless the
-data say otherwise.  (Inertial-frame fine alignment: G. Yan, sec. 6.3; L. Chang, J. Li,
+Gauss-Newton passes re-integrate the corrected increments.
+
+The noise is generalised-least-squares weighted with a covariance of three parts, the same
+and independent on each i0 axis: the sway, white (``sigma_w``) plus a first-order
+Gauss-Markov part (``sigma_s``, correlation time ``T_c``: the low frequencies of the sway
+are what could mimic the slow bias signatures); the accelerometers' velocity random walk,
+``vrw^2 min(t1, t2)``; and on the horizontal axes the gyros' angle random walk tilting the
+integrated gravity, ``g^2 arw^2 (t1^2 t2 / 2 - t1^3 / 6)`` (``t1 <= t2``; ARW and VRW from
+the datasheet tuning).  The sway parameters are chosen on a small grid by the marginal
+likelihood of the data (:func:`_gls`), so the weights and the covariance follow the record.
+
+What is observable.  Level and the horizontal accelerometer biases are separated only
+through the direction of the earth rate the gyros see: a north accelerometer bias tilts
+the apparent vertical, changing its angle to the rotation axis from ``90 deg - L``, which
+also a gyro bias can do.  Over minutes this is weak, so the priors matter; on the PSINS
+excerpt the data move the level by 0.02-0.05 deg (0.4-0.7 mg) against 1-sigma of
+0.45-0.6 mg.  Heading and the east gyro bias go only together
+(``eps_E / (Omega cos L)``), the vertical gyro bias not at all.
+(Inertial-frame fine alignment: G. Yan, sec. 6.3; L. Chang, J. Li,
 K. Li, "Optimization-based alignment for strapdown inertial navigation system: comparison
 and extension", IEEE TAES 52(4), 2016.)
 
@@ -143,9 +153,10 @@ class FineAlignment:
     euler_sigma_end : ndarray (3,)
         1-sigma of pitch, roll, heading at the end (rad).
     sway_sigma_mps : float
-        Noise level of the base's linear motion used (residual scatter, before inflation).
+        White part of the chosen sway model, m/s.
     correlation_inflation : float
-        Variance factor applied for the residuals' correlation.
+        Variance of the chosen sway model over its white part,
+        ``1 + (sigma_s / sigma_w)^2``.
     coarse : InertialAlignment
     latitude : float
         rad.
@@ -532,21 +543,6 @@ def whiten_reference(r, b):
 
     lo = np.linalg.cholesky(r)
     return solve_triangular(lo, b, lower=True), 2.0 * float(np.sum(np.log(np.diag(lo))))
-
-
-def _long_run_inflation(res, lags):
-    """Long-run over short-run variance of the residual sequences (pooled over axes):
-    ``1 + 2 sum_l (1 - l / (L + 1)) gamma_l / gamma_0`` with Bartlett weights (W. K. Newey,
-    K. D. West, "A simple, positive semi-definite, heteroskedasticity and autocorrelation
-    consistent covariance matrix", Econometrica 55(3), 1987), at least 1."""
-    r = res - res.mean(axis=0)
-    g0 = float(np.sum(r * r))
-    if g0 <= 0:
-        return 1.0
-    s = g0
-    for lag in range(1, min(lags, len(r) - 1) + 1):
-        s += 2.0 * (1.0 - lag / (lags + 1.0)) * float(np.sum(r[lag:] * r[:-lag]))
-    return max(s / g0, 1.0)
 
 
 def accelerometer_level(dvel, dt, *, window=None):
