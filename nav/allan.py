@@ -239,9 +239,10 @@ def _summary(terms):
     return out
 
 
-def allan_file(path, out_dir, *, imu_format=None, progress=False):
+def allan_file(path, out_dir, *, imu_format=None, csv_options=None, progress=False):
     """``ldv allan``: read a drive, track or IMU log; write ``allan.json`` and
     ``allan.png`` into ``out_dir`` (created if missing; other files there are left alone).
+    ``csv_options``: keywords of :func:`nav.imu_formats.read_csv_imu` for ``imu_format="csv"``.
 
     Returns
     -------
@@ -253,9 +254,17 @@ def allan_file(path, out_dir, *, imu_format=None, progress=False):
     res = {"curves": {}, "terms": {}}
     meta = {"source": str(path)}
     if imu_format is not None:
-        from .imu_formats import read_kfgins_imu, read_psins_imu
+        from .imu_formats import read_csv_imu, read_kfgins_imu, read_psins_imu
 
-        log = read_psins_imu(path) if imu_format == "psins" else read_kfgins_imu(path)
+        if imu_format == "psins":
+            log = read_psins_imu(path)
+        elif imu_format == "kf-gins":
+            log = read_kfgins_imu(path)
+        elif imu_format == "csv":
+            log = read_csv_imu(path, **(csv_options or {}))
+        else:
+            raise InputError("IMU format must be psins, kf-gins or csv", field="--imu-format",
+                             value=imu_format)
         r = allan_imu(log.t, log.dtheta, log.dvel)
         res["curves"].update(r["curves"])
         res["terms"].update(r["terms"])

@@ -33,9 +33,24 @@ def _floats3(text, option):
 
 
 # --- ldv import drive ------------------------------------------------------------------------
-def _register_import_drive(imp):
+def _csv_imu_options(p):
     from .imu_formats import ACCEL_UNITS, GYRO_UNITS
 
+    g = p.add_argument_group("generic CSV IMU")
+    g.add_argument("--imu-columns", default=None, metavar="MAP",
+                   help="column map in file order, e.g. t,gx,gy,gz,ax,ay,az (_ skips), or "
+                   "t=time,gx=wx,... against the header")
+    g.add_argument("--gyro-unit", default="rad/s", choices=tuple(GYRO_UNITS),
+                   help="rad, deg (increments) or rad/s, deg/s, deg/h (rates); default rad/s")
+    g.add_argument("--accel-unit", default="m/s^2", choices=tuple(ACCEL_UNITS),
+                   help="m/s (increments) or m/s^2, g (rates); default m/s^2")
+    g.add_argument("--imu-frame", default="RFU", metavar="AXES",
+                   help="directions of the sensor x, y, z axes: RFU (default), FRD, FLU, ...")
+    g.add_argument("--time-scale", type=float, default=1.0,
+                   help="seconds per time unit of the file (0.001 for ms)")
+
+
+def _register_import_drive(imp):
     p = imp.add_parser(
         "drive", help="IMU log (+ LDV track, GNSS, reference) -> drive file",
         description="Build a drive file (docs/formats.md) from an IMU log in the PSINS .imu, "
@@ -52,18 +67,7 @@ def _register_import_drive(imp):
     p.add_argument("--static-s", type=float, default=None, metavar="S",
                    help="initial stand-still, s (default: detected)")
     p.add_argument("-o", "--output", required=True, metavar="DRIVE.h5")
-    g = p.add_argument_group("generic CSV IMU")
-    g.add_argument("--imu-columns", default=None, metavar="MAP",
-                   help="column map in file order, e.g. t,gx,gy,gz,ax,ay,az (_ skips), or "
-                   "t=time,gx=wx,... against the header")
-    g.add_argument("--gyro-unit", default="rad/s", choices=tuple(GYRO_UNITS),
-                   help="rad, deg (increments) or rad/s, deg/s, deg/h (rates); default rad/s")
-    g.add_argument("--accel-unit", default="m/s^2", choices=tuple(ACCEL_UNITS),
-                   help="m/s (increments) or m/s^2, g (rates); default m/s^2")
-    g.add_argument("--imu-frame", default="RFU", metavar="AXES",
-                   help="directions of the sensor x, y, z axes: RFU (default), FRD, FLU, ...")
-    g.add_argument("--time-scale", type=float, default=1.0,
-                   help="seconds per time unit of the file (0.001 for ms)")
+    _csv_imu_options(p)
     g = p.add_argument_group("position and time")
     g.add_argument("--lat", type=float, help="start latitude, deg")
     g.add_argument("--lon", type=float, help="start longitude, deg")
@@ -149,16 +153,19 @@ def _register_allan(sub):
         "and mg, velocity noise) and allan.png.")
     p.add_argument("input", help="drive (/imu), track (/track) or an IMU log with "
                    "--imu-format")
-    p.add_argument("--imu-format", choices=("psins", "kf-gins"), default=None,
+    p.add_argument("--imu-format", choices=("psins", "kf-gins", "csv"), default=None,
                    help="read an IMU text log instead of HDF5")
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder")
+    _csv_imu_options(p)
     p.set_defaults(func=_cmd_allan)
 
 
 def _cmd_allan(args):
     from .allan import allan_file
 
-    rep = allan_file(args.input, args.output, imu_format=args.imu_format,
+    csv = dict(columns=args.imu_columns, gyro_unit=args.gyro_unit,
+               accel_unit=args.accel_unit, frame=args.imu_frame, time_scale=args.time_scale)
+    rep = allan_file(args.input, args.output, imu_format=args.imu_format, csv_options=csv,
                      progress=sys.stderr.isatty())
     for line in rep["summary"]:
         print(line)
