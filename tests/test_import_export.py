@@ -332,3 +332,27 @@ def test_csv_logger_round_trip_navigates_like_the_original(tmp_path):
 
     err = np.linalg.norm(enu_offset_m(a.lla_deg[-1], b.lla_deg[-1])[:2])
     assert err < 1e-3
+
+
+@pytest.mark.parametrize("ncol", [4, 5, 7, 13])
+def test_gnss_layouts(tmp_path, ncol):
+    rows = []
+    for k in range(3):
+        base = [456000.0 + k, 30.0 + 1e-6 * k, 114.0, 20.0]
+        if ncol == 5:
+            base += [0.5]
+        elif ncol == 7:
+            base += [0.3, 0.4, 0.9]
+        elif ncol == 13:
+            base += [0.1, 0.2, 0.0, 0.3, 0.4, 0.9, 0.01, 0.01, 0.02]
+        rows.append(base)
+    p = tmp_path / "g.txt"
+    np.savetxt(p, rows, fmt="%.9f")
+    g = fm.read_gnss_text(p)
+    np.testing.assert_allclose(g.lla[:, 0], [30.0, 30.000001, 30.000002])
+    want = {4: None, 5: 0.5, 7: math.sqrt((0.3**2 + 0.4**2) / 2),
+            13: math.sqrt((0.3**2 + 0.4**2) / 2)}[ncol]
+    if want is None:
+        assert g.sigma_m is None
+    else:
+        np.testing.assert_allclose(g.sigma_m, want)
