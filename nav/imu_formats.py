@@ -197,6 +197,9 @@ def _table(path, lines, ncols, *, names=None, start=0, min_rows=2, integers=Fals
            max_cols=None):
     """Parse the non-comment lines from ``start`` into an (m, ncols) array (fast path via
     numpy, exact error location on failure)."""
+    fast = _table_fast(lines, ncols, start=start, integers=integers, max_cols=max_cols)
+    if fast is not None and len(fast[0]) >= min_rows:
+        return fast
     rows, nums = [], []
     for i in range(start, len(lines)):
         s = lines[i].strip()
@@ -212,6 +215,28 @@ def _table(path, lines, ncols, *, names=None, start=0, min_rows=2, integers=Fals
         raise InputError(f"too few data lines (need at least {min_rows})", path=path,
                          value=len(nums))
     return np.array(nums, dtype=np.int64 if integers else float), np.array(rows)
+
+
+def _table_fast(lines, ncols, *, start, integers, max_cols):
+    """All data lines at once through ``np.loadtxt`` (uniform column count, finite
+    numbers); None when anything is irregular (the caller then parses line by line and
+    names the bad line)."""
+    import io
+
+    rows = [i + 1 for i in range(start, len(lines)) if not _is_comment(lines[i].strip())]
+    if not rows:
+        return None
+    text = "\n".join(lines[r - 1] for r in rows)
+    text = _SPLIT.sub(" ", text)
+    try:
+        arr = np.loadtxt(io.StringIO(text), dtype=np.int64 if integers else float, ndmin=2)
+    except ValueError:
+        return None
+    if arr.shape[1] < ncols or (max_cols is not None and arr.shape[1] > max_cols):
+        return None
+    if not integers and not np.all(np.isfinite(arr[:, :ncols])):
+        return None
+    return np.ascontiguousarray(arr[:, :ncols]), np.array(rows)
 
 
 def _check_times(path, t, rows, field="time"):
