@@ -57,7 +57,7 @@ def _cpu_s(pid):
         return None
 
 
-def stream_run(fs, seconds, workdir, *, warmup_s=2.0, seed=1):
+def stream_run(fs, seconds, workdir, *, warmup_s=2.0, seed=1, batch=1):
     """One paced run; returns a dict of figures."""
     out = Path(workdir) / f"track_{int(fs)}.h5"
     if out.exists():
@@ -68,7 +68,8 @@ def stream_run(fs, seconds, workdir, *, warmup_s=2.0, seed=1):
                                   "--dropout", "1.2:1.3", "--seed", str(seed),
                                   "--realtime", "1"],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    live = subprocess.Popen(LDV + ["live", "-i", "-", "-o", str(out), "--jsonl"],
+    live = subprocess.Popen(LDV + ["live", "-i", "-", "-o", str(out), "--jsonl", "--batch",
+                                   str(batch)],
                             stdin=src.stdout, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     src.stdout.close()
     arrivals = {}
@@ -115,7 +116,8 @@ def stream_run(fs, seconds, workdir, *, warmup_s=2.0, seed=1):
         return (1e3 * np.median(x), 1e3 * np.percentile(x, 99), 1e3 * x.max()) if len(x) \
             else (np.nan,) * 3
 
-    return {"fs": fs, "seconds": seconds, "frames": len(due), "frames_expected": n_exp,
+    return {"fs": fs, "seconds": seconds, "batch": batch, "frames": len(due),
+            "frames_expected": n_exp,
             "gap_or_partial": int(np.sum((status == 2) | (status == 3))),
             "valid_share": float(valid.mean()), "samples_sent": sent,
             "samples_analysed": analysed, "lat_disk_all": stats(lat_disk),
@@ -127,7 +129,8 @@ def stream_run(fs, seconds, workdir, *, warmup_s=2.0, seed=1):
 
 
 def print_run(r):
-    print(f"  {r['fs'] / 1e6:g} MS/s int16, {r['seconds']:g} s: {r['frames']} frames of "
+    print(f"  {r['fs'] / 1e6:g} MS/s int16, {r['seconds']:g} s, --batch {r['batch']}: "
+          f"{r['frames']} frames of "
           f"{r['frames_expected']} expected, {r['lines']} JSON lines, gap/partial "
           f"{r['gap_or_partial']}, valid {100 * r['valid_share']:.1f} %; samples sent "
           f"{r['samples_sent']}, analysed {r['samples_analysed']}")
@@ -227,6 +230,8 @@ def main():
     ap.add_argument("--seconds", type=float, default=60.0, help="stream length, s")
     ap.add_argument("--rate", type=float, default=20e6, help="sample rate, Hz")
     ap.add_argument("--warmup", type=float, default=2.0, help="start-up excluded, s")
+    ap.add_argument("--batch", type=int, nargs="+", default=[1, 2],
+                    help="ldv live --batch values to run (default 1 and 2)")
     ap.add_argument("--find-max", action="store_true", help="search the highest rate")
     ap.add_argument("--max-seconds", type=float, default=10.0)
     ap.add_argument("--nav-seconds", type=float, default=60.0)
@@ -239,12 +244,14 @@ def main():
     with tempfile.TemporaryDirectory(prefix="ldv-live-bench-") as tmp:
         if not args.skip_ldv:
             print("LDV stream -> ldv live (track on disk + JSON lines):")
-            r = stream_run(args.rate, args.seconds, tmp, warmup_s=args.warmup)
-            print_run(r)
+            for batch in args.batch:
+                r = stream_run(args.rate, args.seconds, tmp, warmup_s=args.warmup, batch=batch)
+                print_run(r)
             if args.find_max:
                 best = None
                 for fs in (5e6, 10e6, 20e6, 40e6, 80e6):
-                    q = stream_run(fs, args.max_seconds, tmp, warmup_s=args.warmup)
+                    q = stream_run(fs, args.max_seconds, tmp, warmup_s=args.warmup,
+                                   batch=args.batch[-1])
                     print_run(q)
                     ok = (q["gap_or_partial"] == 0 and q["frames"] == q["frames_expected"]
                           and q["samples_sent"] == q["samples_analysed"]

@@ -282,6 +282,9 @@ class LiveTrack:
         (``self.last_spectrogram``), 0: none.
     max_batch : int
         Most frames analysed in one call when the reader is ahead.
+    min_batch : int
+        Frames analysed together (default 1: each as soon as it is complete; 2 halves the
+        per-frame overhead of the analysis for one frame more of latency).
     source : str
         Name of the source (track attribute ``captures``).
     note : callable
@@ -289,7 +292,7 @@ class LiveTrack:
     """
 
     def __init__(self, meta, config, *, writer=None, hooks=(), spectrogram_bins=0,
-                 max_batch=25, source="stream", note=None):
+                 max_batch=25, min_batch=1, source="stream", note=None):
         from .pipeline import TrackStepper, _welch, plan_capture, track_attrs
 
         self.info = stream_info(meta, source=source)
@@ -311,6 +314,7 @@ class LiveTrack:
         self.hooks = list(hooks)
         self.spec_bins = int(spectrogram_bins)
         self.max_batch = int(max_batch)
+        self.min_batch = max(1, int(min_batch))
         self.note = note or (lambda s: print(f"ldv live: {s}", file=sys.stderr, flush=True))
         self.wall0 = meta.get("wall_time_s")
         self.dtype = np.dtype(meta.get("dtype", "int16"))
@@ -382,7 +386,8 @@ class LiveTrack:
                 self.cur_fill = 0
                 self.cur_partial = False
         self.next_index = s0 + n
-        self._flush_ready()
+        if len(self.ready) >= self.min_batch:
+            self._flush_ready()
 
     def _gap(self, s0, wall_s):
         """Samples ``next_index .. s0 - 1`` never arrived."""
@@ -661,7 +666,8 @@ def _percentiles(x):
 
 
 def run_live(reader, config_for, *, output=None, force=False, fmt=None, out=None, hooks=(),
-             spectrogram_bins=0, extra_readers=(), on_event=None, note=None, source="stream"):
+             spectrogram_bins=0, extra_readers=(), on_event=None, note=None, source="stream",
+             min_batch=1):
     """Run the live path until the source ends or SIGINT/SIGTERM arrives.
 
     Parameters
@@ -689,6 +695,8 @@ def run_live(reader, config_for, *, output=None, force=False, fmt=None, out=None
         Where notes go (default: stderr, ``ldv live: ...``).
     source : str
         Name of the source for the track attributes.
+    min_batch : int
+        Frames analysed together (:class:`LiveTrack`).
 
     Returns
     -------
@@ -754,7 +762,7 @@ def run_live(reader, config_for, *, output=None, force=False, fmt=None, out=None
 
                 _load_fftw_wisdom()
                 live = LiveTrack(live_meta, cfg, hooks=[], spectrogram_bins=spectrogram_bins,
-                                 source=source, note=note)
+                                 source=source, note=note, min_batch=min_batch)
                 if output is not None:
                     writer = LiveTrackWriter(output, attrs=live.attrs, force=force)
                     live.writer = writer

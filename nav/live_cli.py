@@ -68,6 +68,9 @@ def _register_live(sub):
                    "writer (named pipe) (default: yes for TCP, no for a pipe)")
     pr = p.add_argument_group("processing (as ldv process)")
     pr.add_argument("--rate", type=float, default=50.0, help="output rate, Hz (default 50)")
+    pr.add_argument("--batch", type=int, default=1, metavar="N",
+                    help="frames analysed together (default 1: each at once; 2 halves the "
+                    "CPU per frame for one frame more of latency)")
     pr.add_argument("--estimator", default=None, choices=SPECKLE_ESTIMATORS + TONE_ESTIMATORS,
                     help="line estimator (default: that of ldv process)")
     pr.add_argument("--max-speed", type=float, default=None,
@@ -174,7 +177,10 @@ def _cmd_live(args):
     reader = open_source(args.input, meta, stall_s=args.stall, follow=args.follow,
                          idle_exit_s=args.idle_exit, reconnect=args.reconnect)
     fmt = "jsonl" if args.jsonl else ("text" if args.text else None)
+    if args.batch < 1:
+        raise InputError("must be at least 1", field="--batch", value=args.batch)
     summary = run_live(reader, config_for, output=args.output, force=args.force, fmt=fmt,
+                       min_batch=args.batch,
                        hooks=hooks, spectrogram_bins=256 if view is not None else 0,
                        extra_readers=extra, note=_note, source=args.input)
     c = summary["counts"]
