@@ -81,13 +81,15 @@ def test_live_track_through_a_pipe_equals_ldv_process(capture, tmp_path):
     np.testing.assert_array_equal(v, ref.velocity_mps)
     assert all(r["status"] in STATUS.values() for r in rows)
 
-    # a named pipe, raw samples without a header: attributes from the flags
+    # a named pipe, raw samples without a header (attributes from the flags), frames
+    # analysed in pairs
     fifo = tmp_path / "adc.fifo"
     os.mkfifo(fifo)
     out2 = tmp_path / "live2.h5"
     live = subprocess.Popen(LDV + ["live", "-i", str(fifo), "-o", str(out2), "--dtype",
                                    "int16", "--sample-rate", str(FS), "--wavelength", "1.55e-6",
-                                   "--beam-angle", "80"], stderr=subprocess.PIPE, text=True)
+                                   "--beam-angle", "80", "--batch", "2"],
+                            stderr=subprocess.PIPE, text=True)
     with h5py.File(capture) as f, open(fifo, "wb") as w:
         w.write(f["capture/adc"][()].astype("<i2").tobytes())
     assert live.wait(timeout=60) == 0, live.stderr.read()
