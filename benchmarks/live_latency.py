@@ -62,9 +62,14 @@ def stream_run(fs, seconds, workdir, *, warmup_s=2.0, seed=1, batch=1):
     out = Path(workdir) / f"track_{int(fs)}.h5"
     if out.exists():
         out.unlink()
+    # the speed ramp 12 -> 28 m/s, scaled down where the rate cannot hold 28 m/s (1550 nm,
+    # 80 deg: the line's upper edge below Nyquist)
+    v_alias = fs / 2 / 1.015 * 1.55e-6 / (2 * np.cos(np.radians(80.0)))
+    v_hi = min(28.0, 0.9 * v_alias)
     src = subprocess.Popen(LDV + ["simulate", "capture", "--stream", "-o", "-",
                                   "--sample-rate", str(fs), "--loop", "2",
-                                  "--duration", str(seconds), "--speed-profile", "ramp:12:28",
+                                  "--duration", str(seconds), "--speed-profile",
+                                  f"ramp:{v_hi * 12 / 28:.3f}:{v_hi:.3f}",
                                   "--dropout", "1.2:1.3", "--seed", str(seed),
                                   "--realtime", "1"],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
@@ -95,6 +100,9 @@ def stream_run(fs, seconds, workdir, *, warmup_s=2.0, seed=1, batch=1):
     th.join(timeout=5)
     err_live = live.stderr.read().decode()
     err_src = src.stderr.read().decode()
+    if not out.exists():
+        raise RuntimeError(f"ldv live wrote no track: {err_live.strip()[-300:]} | source: "
+                           f"{err_src.strip()[-300:]}")
     with h5py.File(out, "r") as f:
         status = f["live/status"][()]
         due = f["live/due_wall_s"][()]
@@ -236,6 +244,7 @@ def main():
     ap.add_argument("--max-seconds", type=float, default=10.0)
     ap.add_argument("--nav-seconds", type=float, default=60.0)
     ap.add_argument("--skip-ldv", action="store_true")
+    ap.add_argument("--skip-main", action="store_true", help="only the --find-max search")
     ap.add_argument("--skip-nav", action="store_true")
     args = ap.parse_args()
     os.environ.setdefault("MPLBACKEND", "Agg")
@@ -244,7 +253,7 @@ def main():
     with tempfile.TemporaryDirectory(prefix="ldv-live-bench-") as tmp:
         if not args.skip_ldv:
             print("LDV stream -> ldv live (track on disk + JSON lines):")
-            for batch in args.batch:
+            for batch in ([] if args.skip_main else args.batch):
                 r = stream_run(args.rate, args.seconds, tmp, warmup_s=args.warmup, batch=batch)
                 print_run(r)
             if args.find_max:
