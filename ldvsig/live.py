@@ -7,7 +7,8 @@ frame is analysed by :func:`ldvsig.pipeline.analyse_frames` and tracked by
 :class:`ldvsig.pipeline.TrackStepper` -- the very functions ``ldv process`` runs --
 as soon as its last sample has arrived (several at once when the reader is
 ahead), so the finished live track equals the one ``ldv process`` makes from the
-same samples, frame for frame.
+same samples, frame for frame: the same decisions, the numbers to rounding (blocks of
+one frame and of 25 may round the last bits of vectorised sums differently).
 
 One term of the track is not causal: ``velocity_sigma_mps`` carries a chirp term
 (:func:`ldvsig.pipeline.add_chirp_sigma_hz`) from the local slope of the track,

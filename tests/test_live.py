@@ -58,11 +58,14 @@ def test_live_track_through_a_pipe_equals_ldv_process(capture, tmp_path):
     with _swmr(out) as f:
         g = f["track"]
         assert g["t"].shape == (len(ref),)
-        for key in ("t", "f_doppler_hz", "velocity_mps", "valid", "snr_db", "width_hz"):
-            np.testing.assert_array_equal(g[key][()], getattr(ref, key), err_msg=key)
-        # the chirp term's central slope is revised in the file: equal to ldv process
-        np.testing.assert_allclose(g["velocity_sigma_mps"][()], ref.velocity_sigma_mps,
-                                   rtol=1e-12, atol=0)
+        # the decisions are the same, frame for frame; the numbers to rounding (vectorised
+        # maths over blocks of 1 and of 25 frames may round differently in the last bits)
+        np.testing.assert_array_equal(g["t"][()], ref.t)
+        np.testing.assert_array_equal(g["valid"][()], ref.valid)
+        for key in ("f_doppler_hz", "velocity_mps", "snr_db", "width_hz",
+                    "velocity_sigma_mps"):  # (sigma: the chirp term revised in the file)
+            np.testing.assert_allclose(g[key][()], getattr(ref, key), rtol=1e-9, atol=0,
+                                       err_msg=key)
         assert g.attrs["frame_len"] == ref.attrs["frame_len"]
         assert g.attrs["nperseg"] == ref.attrs["nperseg"]
         status = f["live/status"][()]
@@ -78,7 +81,7 @@ def test_live_track_through_a_pipe_equals_ldv_process(capture, tmp_path):
     np.testing.assert_array_equal([final[k]["valid"] for k in range(len(ref))], ref.valid)
     v = np.array([np.nan if final[k]["velocity_mps"] is None else final[k]["velocity_mps"]
                   for k in range(len(ref))])
-    np.testing.assert_array_equal(v, ref.velocity_mps)
+    np.testing.assert_allclose(v, ref.velocity_mps, rtol=1e-12, atol=0)
     assert all(r["status"] in STATUS.values() for r in rows)
 
     # a named pipe, raw samples without a header (attributes from the flags), frames
@@ -94,7 +97,9 @@ def test_live_track_through_a_pipe_equals_ldv_process(capture, tmp_path):
         w.write(f["capture/adc"][()].astype("<i2").tobytes())
     assert live.wait(timeout=60) == 0, live.stderr.read()
     with _swmr(out2) as f:
-        np.testing.assert_array_equal(f["track/velocity_mps"][()], ref.velocity_mps)
+        np.testing.assert_array_equal(f["track/valid"][()], ref.valid)
+        np.testing.assert_allclose(f["track/velocity_mps"][()], ref.velocity_mps, rtol=1e-12,
+                                   atol=0)
 
 
 def _meta_of(path):
