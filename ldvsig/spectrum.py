@@ -558,7 +558,7 @@ def _trimmed_floor(sel, *, n_averages=None, clip=None):
     """
     k = 1e6 if n_averages is None or not np.isfinite(n_averages) else float(n_averages)
     clip, frac, bias = _trim_constants(k, None if clip is None else float(clip),
-                                       n_averages is None)
+                                       n_averages is None or not np.isfinite(n_averages))
     med = np.median(sel, axis=-1) / bias
     est = med
     for _ in range(2):  # re-clip about the improved level
