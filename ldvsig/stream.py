@@ -597,6 +597,10 @@ def serve_stream(dest, meta, blocks, *, speed=1.0, chunk=None, header=True, note
         elif dest == "-":
             out = sys.stdout.buffer
         else:
+            p = Path(dest)
+            if p.exists() and not stat.S_ISFIFO(p.stat().st_mode):
+                raise InputError("output exists and is not a named pipe (refusing to replace "
+                                 "it)", path=dest, field="--output")
             out = open(dest, "wb")  # noqa: SIM115 - closed in finally
         if out is not None:
             out.write(head(0))
