@@ -150,6 +150,12 @@ def _cmd_live(args):
     if args.output is None and not (args.jsonl or args.text) and args.nav_output is None:
         raise InputError("nothing to write: give -o TRACK.h5, --jsonl or --text",
                          field="--output")
+    from pathlib import Path
+
+    for opt, out in (("--output", args.output), ("--nav-output", args.nav_output)):
+        if out is not None and Path(out).exists() and not args.force:
+            raise InputError("output exists (refusing to replace it; --force to)", path=out,
+                             field=opt)
     meta = {"kind": "ldv", "dtype": args.dtype, "sample_rate_hz": args.sample_rate,
             "wavelength_m": args.wavelength, "beam_angle_deg": args.beam_angle,
             "start_time_s": args.start_time, "frequency_shift_hz": args.stream_shift,
