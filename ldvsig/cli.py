@@ -52,8 +52,9 @@ class _Parser(argparse.ArgumentParser):
         self._negative_number_matcher = _NEGATIVE_NUMBER
 
     def error(self, message):
-        """One line, exit status 2 (the usage is one ``--help`` away)."""
-        self.exit(2, f"{self.prog}: error: {' '.join(str(message).split())} "
+        """One line ``ldv: error: ...``, exit status 2 (the usage is one ``--help`` away)."""
+        root = self.prog.split()[0]
+        self.exit(2, f"{root}: error: {' '.join(str(message).split())} "
                   f"(see {self.prog} --help)\n")
 
 
@@ -254,7 +255,10 @@ def run(argv, registrars, *, prog="ldv"):
     from .atomic import Terminated
     from .progress import cli_policy
 
-    args = build_parser(registrars, prog=prog).parse_args(argv)
+    try:
+        args = build_parser(registrars, prog=prog).parse_args(argv)
+    except SystemExit as e:         # usage error (one line printed), --help, --version
+        return e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
     quiet = bool(getattr(args, "quiet", False))
     try:
         with _sigterm_as_interrupt(), cli_policy(

@@ -45,7 +45,7 @@ def test_version_and_one_line_usage_errors():
     r = _ldv("demo", "--seed", "-1", "-o", "x")
     assert r.returncode == 2
     assert r.stderr.strip().splitlines() == [
-        "ldv demo: error: argument --seed: seed must be >= 0: -1 (see ldv demo --help)"]
+        "ldv: error: argument --seed: seed must be >= 0: -1 (see ldv demo --help)"]
 
 
 def test_negative_numbers_are_values(tmp_path):
@@ -83,11 +83,7 @@ def test_every_option_has_help_and_default_shown():
 
     def grab(sub, groups):
         seen["sub"] = sub
-    try:
-        ldvsig.cli.run(["--help"], [ldvsig.cli.register, calib.cli.register, nav.cli.register,
-                                    grab])
-    except SystemExit:
-        pass
+    ldvsig.cli.build_parser([ldvsig.cli.register, calib.cli.register, nav.cli.register, grab])
     missing, nodefault = [], []
     for leaf in ldvsig.cli._leaves_of(seen["sub"]):
         fmt = leaf._get_formatter()

@@ -72,8 +72,7 @@ def test_process_cli_defaults_are_the_api_defaults():
 
     def grab(sub, groups):
         seen["p"] = sub.choices["process"]
-    with pytest.raises(SystemExit):
-        ldvsig.cli.run(["--help"], [ldvsig.cli.register, grab])
+    ldvsig.cli.build_parser([ldvsig.cli.register, grab])
     a = seen["p"].parse_args(["c.h5", "-o", "t.h5"])
     cfg = ProcessConfig()
     assert (a.rate, a.estimator, a.min_speed, a.min_snr, a.min_detection, a.workers,
@@ -91,9 +90,7 @@ def test_navigate_cli_defaults_are_the_api_defaults():
 
     def grab(sub, groups):
         seen["n"] = sub.choices["navigate"]
-    with pytest.raises(SystemExit):
-        ldvsig.cli.run(["--help"], [ldvsig.cli.register, calib.cli.register, nav.cli.register,
-                                    grab])
+    ldvsig.cli.build_parser([ldvsig.cli.register, calib.cli.register, nav.cli.register, grab])
     a = seen["n"].parse_args(["d.h5", "-o", "n.h5"])
     opts = nav.cli.nav_options_from_args(a)
     assert opts == NavOptions()
