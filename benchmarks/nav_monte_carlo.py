@@ -161,6 +161,10 @@ def _table(res, args, *, wall):
            f"{'lat err med|95% ms':>18s} | {'NEES pos f (in,mean)':>21s} "
            f"{'NEES hdg f':>14s} {'NEES pos s':>14s}")
     print(hdr)
+    md = ["| IMU | row | runs | km | max filt. med / 95 % (m) | max smoothed med / 95 % (m) "
+          "| med. % of distance filt. / sm. | final dK med. (sigma) ppm | within 20 ppm / 2 sigma "
+          "| latency err. med. (ms) | NEES pos. mean (share in 95 % bounds) | NEES heading |",
+          "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for imu in args.imu.split(","):
         for row in args.rows.split(","):
             rr = [r for r in res if r["imu"] == imu and r["row"] == row]
@@ -185,10 +189,21 @@ def _table(res, args, *, wall):
                   f"{np.nanmedian(np.abs(le)):7.2f} | {np.nanpercentile(np.abs(le), 95):7.2f} | "
                   f"{pf[0]:6.2f} {pf[1]:6.2f}        {hf[0]:5.2f} {hf[1]:6.2f}  "
                   f"{ps[0]:5.2f} {ps[1]:6.2f}")
+            md.append(f"| {imu} | ({row}) {ROWS[row]} | {len(rr)} | {km:.1f} | "
+                      f"{np.median(mf):.2f} / {np.percentile(mf, 95):.2f} | "
+                      f"{np.median(ms):.2f} / {np.percentile(ms, 95):.2f} | "
+                      f"{pct[0]:.4f} / {pct[1]:.4f} | "
+                      f"{np.median(np.abs(dk)):.0f} ({np.median(sk):.0f}) | "
+                      f"{np.mean(np.abs(dk) < 20):.2f} / {np.mean(np.abs(dk) < 2 * sk):.2f} | "
+                      f"{np.nanmedian(np.abs(le)):.2f} | "
+                      f"{pf[1]:.2f} ({pf[0]:.2f}) | {hf[1]:.2f} ({hf[0]:.2f}) |")
             print(f"{'':10s}   scale sigma median {np.median(sk):.0f} ppm; NEES 95% bounds "
                   f"pos [{pf[2]:.2f}, {pf[3]:.2f}], hdg [{hf[2]:.2f}, {hf[3]:.2f}]; "
                   f"nav {np.median([r['t_nav'] for r in rr]):.1f} s/run, "
                   f"sim {np.median([r['t_sim'] for r in rr]):.1f} s/run")
+
+    print()
+    print("\n".join(md))
 
 
 if __name__ == "__main__":
