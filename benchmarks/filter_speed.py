@@ -21,6 +21,8 @@ from pathlib import Path
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--drive", default=None)
+    ap.add_argument("--quick", action="store_true",
+                    help="only the whole command and the default filter")
     args = ap.parse_args()
     from nav.drive import load_drive
     from nav.navigate import NavOptions, navigate
@@ -65,6 +67,8 @@ def main():
         ("SINS/LDV extended18, predict 0.1 s", NavOptions(layout="extended18")),
         ("SINS/LDV beam20 + RTS smoother", NavOptions(smooth=True)),
     ]
+    if args.quick:
+        cases = cases[1:2]
     for name, o in cases:
         t = time.perf_counter()
         navigate(d, options=o)
