@@ -1136,8 +1136,8 @@ def _generate(plan, *, progress=False, use_numba=True):
             q, clipped = _finish_block(plan, y, w, use_numba=use_numba)
             if plan.iq:
                 q, clipped = _quadrature_block(plan, q, clipped, b, n, m, fs, k, x_c, v_c,
-                                               phi_c, g_c, fld, j_lo, inv_dx, w_shift, psi0,
-                                               amp, sigma_w, use_numba)
+                                               vp_c, phi_c, g_c, fld, j_lo, inv_dx, w_shift,
+                                               psi0, amp, sigma_w, use_numba)
             # truth instants inside this block
             j_a = int(math.ceil(s0 / fs * plan.truth_rate - 1e-9))
             j_b = min(n_tr, int(math.ceil((s0 + n) / fs * plan.truth_rate - 1e-9)))
@@ -1162,8 +1162,8 @@ def _generate(plan, *, progress=False, use_numba=True):
         pool.shutdown()
 
 
-def _quadrature_block(plan, q_i, clipped, b, n, m, fs, k, x_c, v_c, phi_c, g_c, fld, j_lo,
-                      inv_dx, w_shift, psi0, amp, sigma_w, use_numba):
+def _quadrature_block(plan, q_i, clipped, b, n, m, fs, k, x_c, v_c, vp_c, phi_c, g_c, fld,
+                      j_lo, inv_dx, w_shift, psi0, amp, sigma_w, use_numba):
     """I/Q detection: the in-phase samples ``q_i`` and the quadrature part of one block.
 
     A quadrature receiver records ``A g a(x) exp(j phase)`` (real and imaginary
@@ -1173,8 +1173,8 @@ def _quadrature_block(plan, q_i, clipped, b, n, m, fs, k, x_c, v_c, phi_c, g_c, 
     with its own white noise stream (spawn key 4).  Returns ``(n, 2)`` int16 I/Q
     pairs (complex64 volts without quantisation) and the clipped count.
     """
-    y_q = _synth_block(n, m, fs, k, x_c, v_c, phi_c, g_c, fld, float(j_lo), inv_dx, w_shift,
-                       psi0 - 0.5 * math.pi, amp, use_numba=use_numba)
+    y_q = _synth_block(n, m, fs, k, x_c, v_c, vp_c, phi_c, g_c, fld, float(j_lo), inv_dx,
+                       w_shift, psi0 - 0.5 * math.pi, amp, use_numba=use_numba)
     w_q = _gaussian_rows(plan.seed, (4, b), (n,)) if sigma_w > 0 else np.zeros(n, np.float32)
     q_q, c_q = _finish_block(plan, y_q, w_q, use_numba=use_numba)
     if plan.quantize:

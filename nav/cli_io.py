@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import sys
 
+from ldvsig.cli import H5, declare_output
 from ldvsig.errors import InputError
 
 __all__ = ["register"]
@@ -58,7 +59,9 @@ def _register_import_drive(imp):
         "sigma), GNSS positions and a KF-GINS reference trajectory; all converted to the "
         "spec's frames (body RFU, ENU) and one time base.")
     p.add_argument("--imu", required=True, metavar="FILE", help="IMU log")
-    p.add_argument("--imu-format", required=True, choices=("psins", "kf-gins", "csv"))
+    p.add_argument("--imu-format", required=True, choices=("psins", "kf-gins", "csv"),
+                   help="IMU log format: PSINS .imu, KF-GINS IMU text, or a generic CSV with "
+                   "--imu-columns")
     p.add_argument("--ldv", metavar="TRACK", help="LDV track CSV: t, velocity[, valid[, "
                    "sigma]] (header optional)")
     p.add_argument("--gnss", metavar="FILE", help="GNSS positions: t, lat, lon, h[, sigma "
@@ -66,7 +69,9 @@ def _register_import_drive(imp):
     p.add_argument("--truth", metavar="FILE", help="reference trajectory (KF-GINS .nav)")
     p.add_argument("--static-s", type=float, default=None, metavar="S",
                    help="initial stand-still, s (default: detected)")
-    p.add_argument("-o", "--output", required=True, metavar="DRIVE.h5")
+    p.add_argument("-o", "--output", required=True, metavar="DRIVE.h5",
+                   help="drive file to write (HDF5)")
+    declare_output(p, suffixes=H5, h5_group="imu", what="drive file")
     _csv_imu_options(p)
     g = p.add_argument_group("position and time")
     g.add_argument("--lat", type=float, help="start latitude, deg")
@@ -74,8 +79,10 @@ def _register_import_drive(imp):
     g.add_argument("--height", type=float, help="start height, m")
     g.add_argument("--ldv-time-offset", type=float, default=0.0, metavar="S",
                    help="added to the LDV times, s")
-    g.add_argument("--gnss-time-offset", type=float, default=0.0, metavar="S")
-    g.add_argument("--truth-time-offset", type=float, default=0.0, metavar="S")
+    g.add_argument("--gnss-time-offset", type=float, default=0.0, metavar="S",
+                   help="added to the GNSS times, s (default 0)")
+    g.add_argument("--truth-time-offset", type=float, default=0.0, metavar="S",
+                   help="added to the reference trajectory's times, s (default 0)")
     g = p.add_argument_group("nominal LDV")
     g.add_argument("--wavelength", type=float, help="laser wavelength in air, m")
     g.add_argument("--beam-angle", type=float, help="beam angle theta, deg")
@@ -125,13 +132,16 @@ def _register_export(sub):
         "KF-GINS navigation text (week, seconds, lat, lon, h, v N E D, roll pitch yaw) for a "
         "line-by-line comparison with that tool.")
     p.add_argument("nav", help="navigation result (HDF5 /nav)")
-    p.add_argument("--format", required=True, choices=("csv", "kml", "geojson", "kf-gins"))
+    p.add_argument("--format", required=True, choices=("csv", "kml", "geojson", "kf-gins"),
+                   help="output format")
     p.add_argument("--output-rate", type=float, default=None, metavar="HZ",
                    help="resample to this rate (default: every /nav row)")
     p.add_argument("--group", default="nav", help="HDF5 group (default nav)")
     p.add_argument("--gps-week", type=int, default=0,
                    help="GNSS week written in the KF-GINS format's first column (default 0)")
-    p.add_argument("-o", "--output", required=True)
+    p.add_argument("-o", "--output", required=True, help="file to write")
+    declare_output(p, suffixes=(".csv", ".kml", ".geojson", ".json", ".txt", ".nav"),
+                   what="export file")
     p.set_defaults(func=_cmd_export)
 
 
@@ -156,6 +166,7 @@ def _register_allan(sub):
     p.add_argument("--imu-format", choices=("psins", "kf-gins", "csv"), default=None,
                    help="read an IMU text log instead of HDF5")
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder")
+    declare_output(p, kind="folder", what="Allan folder")
     _csv_imu_options(p)
     p.set_defaults(func=_cmd_allan)
 

@@ -144,7 +144,7 @@ def _bad_inputs(tmp, good):
     full = dict(sample_rate_hz=FS, start_time_s=0.0, **GEOM)
     cases["missing attr"] = ([h5("noattr.h5", np.zeros(80000, np.int16),
                                  sample_rate_hz=FS, start_time_s=0.0, wavelength_m=1.55e-6)], [])
-    cases["wrong dtype"] = ([h5("int32.h5", np.zeros(80000, np.int32), **full)], [])
+    cases["wrong dtype"] = ([h5("int64.h5", np.zeros(80000, np.int64), **full)], [])
     cases["empty"] = ([h5("empty.h5", np.zeros(0, np.int16), **full)], [])
     # (NaN samples are no longer bad input: that frame is invalid, reason "nonfinite";
     # tests/test_robustness.py)
