@@ -183,6 +183,21 @@ def _input_paths(args, skip):
     return out
 
 
+def _is_stream(path):
+    """Standard output (``-``), a socket address (``tcp://...``) or a named pipe / device:
+    a stream the command writes to as it goes, not a file it makes (no file checks)."""
+    import stat
+
+    text = str(path)
+    if text == "-" or "://" in text:
+        return True
+    try:
+        mode = os.stat(text).st_mode
+    except OSError:
+        return False
+    return stat.S_ISFIFO(mode) or stat.S_ISCHR(mode) or stat.S_ISSOCK(mode)
+
+
 def check_outputs(args):
     """Run the declared output checks on a parsed namespace (raises InputError)."""
     from .atomic import check_output
@@ -192,7 +207,7 @@ def check_outputs(args):
     inputs = _input_paths(args, dests)
     for sp in specs:
         path = getattr(args, sp.dest, None)
-        if path is None:
+        if path is None or _is_stream(path):
             continue
         if sp.kind != "folder" and os.path.realpath(path) in inputs:
             raise InputError("output would overwrite an input", path=path, field=sp.option)
