@@ -174,8 +174,11 @@ class Welch:
     scaling : {"density", "spectrum"}, optional
         V^2/Hz or V^2 (see the module docstring).
     planner_effort : str, optional
-        FFTW planner flag (default ``"FFTW_MEASURE"``: about 0.1 s per new
-        block shape, once per process thanks to FFTW wisdom).
+        FFTW planner flag (default ``"FFTW_ESTIMATE"``: the plan is chosen without
+        timing, so every process -- ``ldv process``, ``ldv live``, the workers of
+        ``ldv batch`` -- computes the same numbers to the last bit; ``"FFTW_MEASURE"``
+        picks among algorithms by timing them, whose rounding differs at 1e-7, and
+        measured no faster on the pipeline's block sizes).
     use_pyfftw : bool, optional
         False forces the scipy.fft path.
     return_onesided : bool, optional
@@ -192,7 +195,7 @@ class Welch:
     """
 
     def __init__(self, fs, *, nperseg, noverlap=None, window="hann", nfft=None, threads=1,
-                 dtype=np.float32, scaling="density", planner_effort="FFTW_MEASURE",
+                 dtype=np.float32, scaling="density", planner_effort="FFTW_ESTIMATE",
                  use_pyfftw=True, return_onesided=True):
         fs = float(fs)
         if not np.isfinite(fs) or fs <= 0:
