@@ -15,7 +15,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from scipy.stats import chi2
+import scipy.special
 
 __all__ = ["UpdateResult", "predict", "update", "guard_covariance", "chi2_threshold",
            "GateCounter", "FilterTuning", "ErrorStateFilter", "correct_nominal"]
@@ -51,7 +51,9 @@ def chi2_threshold(probability, dof):
     """Chi-square gate threshold: ``P(chi2_dof <= threshold) = probability``."""
     if not 0.0 < probability < 1.0:
         raise ValueError(f"gate probability must lie in (0, 1), got {probability!r}")
-    return float(chi2.ppf(probability, dof))
+    # chdtri(k, q) is the inverse of the chi-square survival function (scipy.stats' chi2.ppf
+    # without importing scipy.stats, which costs 0.8 s of every command's start-up)
+    return float(scipy.special.chdtri(dof, 1.0 - probability))
 
 
 def guard_covariance(p, *, floor=0.0):
