@@ -85,19 +85,22 @@ def main():
         ref = load_reference(drive)
         d = load_drive(drive, parts="all")
         runs = {"ins": out / f"{preset}-ins.h5", "ldv": out / f"{preset}-ldv.h5"}
-        _ldv("navigate", drive, "--mode", "ins", "--imu-spec", preset, "-o", runs["ins"])
-        _ldv("navigate", drive, "--mode", "ins+ldv", "--smooth", "--imu-spec", preset,
+        # the older 18-state filter (this table is on the earlier simulator's drive, in which
+        # the vehicle moves along the LDV axis); the beam filter: nav_monte_carlo.py
+        x18 = ("--filter", "extended18")
+        _ldv("navigate", drive, "--mode", "ins", *x18, "--imu-spec", preset, "-o", runs["ins"])
+        _ldv("navigate", drive, "--mode", "ins+ldv", "--smooth", *x18, "--imu-spec", preset,
              "-o", runs["ldv"])
         runs["ldv14"] = out / f"{preset}-ldv-paper14.h5"
         _ldv("navigate", drive, "--mode", "ins+ldv", "--smooth", "--filter", "paper14",
              "--imu-spec", preset, "-o", runs["ldv14"])
         runs["ldv_disp"] = out / f"{preset}-ldv-displacement.h5"
-        _ldv("navigate", drive, "--mode", "ins+ldv", "--ldv-update", "displacement",
+        _ldv("navigate", drive, "--mode", "ins+ldv", "--ldv-update", "displacement", *x18,
              "--imu-spec", preset, "-o", runs["ldv_disp"])
         if preset == "paper-residual":
             runs["ldv_generic"] = out / f"{preset}-ldv-generic-tuning.h5"
-            _ldv("navigate", drive, "--mode", "ins+ldv", "--smooth", "--imu-spec", "paper",
-                 "-o", runs["ldv_generic"])
+            _ldv("navigate", drive, "--mode", "ins+ldv", "--smooth", *x18, "--imu-spec",
+                 "paper", "-o", runs["ldv_generic"])
         ins = _load(runs["ins"])
         filt = _load(runs["ldv"], "nav_filtered")
         smo = _load(runs["ldv"], "nav")
