@@ -40,7 +40,7 @@ def _register_navigate(sub):
         "motion, then navigate: pure INS (--mode ins) or with LDV velocity aiding, online "
         "LDV calibration and ZUPT at stops (--mode ins+ldv). Reads only /imu, /ldv and "
         "/init of the drive; writes the spec's /nav.")
-    from nav.navigate import DEFAULT_IMU_SPEC, NavOptions
+    from nav.options import DEFAULT_IMU_SPEC, NavOptions
 
     D = ldvsig.cli._defaults(NavOptions)     # one source of defaults: the API's dataclass
     p.add_argument("drive", help="drive file (HDF5, spec layout)")
@@ -103,7 +103,7 @@ def _tuning_for(preset, option="--imu-spec"):
 
 def nav_options_from_args(args):
     """The :class:`nav.navigate.NavOptions` of parsed ``ldv navigate`` options."""
-    from nav.navigate import NavOptions
+    from nav.options import NavOptions
 
     kw = {}
     if args.nhc is not None:
@@ -466,7 +466,7 @@ def _simulate_drive(args):
 def _register_calibrate_road(calibrate):
     import inspect
 
-    from nav.navigate import DEFAULT_IMU_SPEC
+    from nav.options import DEFAULT_IMU_SPEC
     from nav.road_calibration import calibrate_road
 
     # one source of defaults: the API function's signature
