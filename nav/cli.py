@@ -81,6 +81,9 @@ def _register_navigate(sub):
     p.add_argument("--fine-alignment", choices=("inertial", "zupt"), default=D["fine_alignment"],
                    help="stand-still attitude and biases: inertial-frame alignment that "
                    "admits a swaying base (default), or the filter's own ZUPT alignment")
+    p.add_argument("--position-sigma", type=float, default=D["position_sigma_m"], metavar="M",
+                   help="1-sigma of the /init start position on each axis, m (default "
+                   "%(default)s; a surveyed marker: 0.01)")
     p.add_argument("--imu-spec", default=DEFAULT_IMU_SPEC, metavar="PRESET",
                    help="IMU datasheet the filter is tuned for (nav.sim.imu presets; "
                    f"default {DEFAULT_IMU_SPEC} = the seed's sensors)")
@@ -115,6 +118,7 @@ def nav_options_from_args(args):
                       displacement_interval_s=args.displacement_interval,
                       gate_probability=args.gate, smooth=args.smooth, in_motion=args.in_motion,
                       vertical=args.vertical, fine_alignment=args.fine_alignment,
+                      position_sigma_m=args.position_sigma,
                       ldv_cross_psd=args.ldv_cross_psd, tuning=_tuning_for(args.imu_spec), **kw)
 
 

@@ -135,6 +135,7 @@ class LiveNavigator:
         from .align import coarse_align
         from .filter import ErrorStateFilter
         from .navigate import _DEG as deg
+        from .navigate import position_sigmas
         from .strapdown import initial_state
 
         tn = self.o.tuning
@@ -144,8 +145,8 @@ class LiveNavigator:
         ca = coarse_align(dth, dv, t=ts, lat=self.lat0, h=self.h0,
                           gyro_bias_sigma_radps=tn.gyro_bias_deg_h * deg / 3600.0,
                           accel_bias_sigma_mps2=tn.accel_bias_mg * 9.80665e-3)
-        base = {"dv_E": 0.01, "dv_N": 0.01, "dv_U": 0.01, "dL": 1.0 / 6.4e6,
-                "dlambda": 1.0 / 6.4e6, "dh": 1.0}
+        base = {"dv_E": 0.01, "dv_N": 0.01, "dv_U": 0.01,
+                **position_sigmas(self.o.position_sigma_m, self.lat0, self.h0)}
         base.update(tn.sensor_sigmas(self.layout))
         hsig = max(ca.phi_sigma[2], 0.5 * _DEG) if self.o.heading_sigma_deg is None \
             else self.o.heading_sigma_deg * _DEG

@@ -190,7 +190,7 @@ from .smoother import rts_smooth
 from .strapdown import initial_state
 
 __all__ = ["NavOptions", "NavRun", "navigate", "tuning_from_imu_spec", "default_tuning",
-           "DEFAULT_IMU_SPEC", "heading_floor_m",
+           "DEFAULT_IMU_SPEC", "heading_floor_m", "position_sigmas",
            "track_calibration_source", "CALIBRATION_SIGMA_FLOOR"]
 
 _DEG = math.pi / 180.0
@@ -275,6 +275,12 @@ class NavOptions:
     heading_sigma_deg : float or None
         Initial heading 1-sigma of the fine alignment (None: the coarse alignment's own
         figure, at least 0.5 deg; the level starts at the coarse figure, at least 1e-4 rad).
+    position_sigma_m : float
+        1-sigma of the ``/init`` start position, m, on each of east, north and up: how well
+        the start point is known (a surveyed marker: centimetres; a GNSS fix: metres).  The
+        LDV and the non-holonomic constraints measure velocity only, so without GNSS this
+        prior is never reduced: it stays in the position sigma for the whole drive.  Static
+        start only (the in-motion alignment starts from 5 m).
     fine_alignment : {"inertial", "zupt"}
         "inertial": the stand-still attitude and sensor biases come from the inertial-frame
         (anti-sway) alignment of :mod:`nav.inertial_align`, which replaces the filter's at
@@ -308,6 +314,7 @@ class NavOptions:
     smooth: bool = False
     tuning: FilterTuning = dataclasses.field(default_factory=lambda: default_tuning())
     heading_sigma_deg: float | None = None
+    position_sigma_m: float = 1.0
     fine_alignment: str = "inertial"
 
     def __post_init__(self):
@@ -336,6 +343,9 @@ class NavOptions:
         if self.fine_alignment not in ("inertial", "zupt"):
             raise InputError("fine alignment must be 'inertial' or 'zupt'",
                              field="--fine-alignment", value=self.fine_alignment)
+        if not (math.isfinite(self.position_sigma_m) and self.position_sigma_m > 0.0):
+            raise InputError("start position sigma must be > 0 m", field="--position-sigma",
+                             value=self.position_sigma_m)
         if not 0.0 < self.gate_probability < 1.0:
             raise InputError("gate probability must lie in (0, 1)", field="gate",
                              value=self.gate_probability)
@@ -1330,8 +1340,8 @@ def navigate(drive, *, options=None, calibration=None, extra_updates=(), ldv_sta
     static_end = t0 + (0.0 if in_motion else static_s)
     still = _still_epochs(drive, bounds, frames, o, static_end)
     tn = o.tuning
-    base_sig = {"dv_E": 0.05, "dv_N": 0.05, "dv_U": 0.05, "dL": 1.0 / 6.4e6,
-                "dlambda": 1.0 / 6.4e6, "dh": 1.0}
+    base_sig = {"dv_E": 0.05, "dv_N": 0.05, "dv_U": 0.05,
+                **position_sigmas(o.position_sigma_m, lat0, h0)}
     base_sig.update(tn.sensor_sigmas(layout))
     # a calibration's own uncertainty replaces the tuning's default LDV sigmas (else the
     # filter re-learns the LDV parameters from scratch and the calibration gains nothing)
@@ -1412,6 +1422,15 @@ def navigate(drive, *, options=None, calibration=None, extra_updates=(), ldv_sta
                               attrs=attrs_s, with_ldv=with_ldv)
     stats["total_seconds"] = time.perf_counter() - tick
     return NavRun(result, smoothed, align, stats)
+
+
+def position_sigmas(sigma_m, lat, h):
+    """Initial 1-sigma of the position error states ``dL``, ``dlambda`` (rad) and ``dh`` (m)
+    for ``sigma_m`` metres on each of east, north and up at latitude ``lat`` (rad), height
+    ``h`` (m): ``dL = s / (R_M + h)``, ``dlambda = s / ((R_N + h) cos L)``."""
+    r_m, r_n = radii(lat)
+    return {"dL": sigma_m / (float(r_m) + h),
+            "dlambda": sigma_m / ((float(r_n) + h) * math.cos(lat)), "dh": sigma_m}
 
 
 def _alignment_report(run, lat, h, tuning):

@@ -85,16 +85,22 @@ def test_pure_ins_vertical_channel_on_the_hilly_loop():
 
 def test_nees_with_tuning_unlike_the_realisation():
     """Turn-on biases drawn from the datasheet (never the tuning's values): the run-averaged
-    position and heading NEES stay inside their 95 % bounds."""
+    position and heading NEES stay inside their 95 % bounds.
+
+    The simulated /init position is exact, so the filter is told so (1 cm, a surveyed start):
+    the LDV and the NHC measure velocity only, so a 1 m start prior would stay in the position
+    sigma for the whole drive (0.9-1.0 m of the 0.9-1.1 m at the end) and hide the filter's
+    own error growth (position NEES 0.2-0.35 per dof with either fine alignment)."""
     seeds = (11, 12, 13, 14)
     pos, hdg = [], []
     for s in seeds:
         d = simulate_drive("short", imu="residual", vehicle="real", seed=s, beam_angle_deg=60.0)
-        r = navigate(d, options=NavOptions(tuning=TUNING)).result
+        r = navigate(d, options=NavOptions(tuning=TUNING, position_sigma_m=0.01)).result
         de, dn = _errors(r, d)
         ps = r.extra["pos_sigma_m"]
-        # from 60 s into the motion: the simulated /init position is exact, while the filter
-        # starts with 1 m of position sigma, so the first minute is conservative by design
+        # from 60 s into the motion: the stand-still heading sigma carries the tuning's 1.5x
+        # margin on the datasheet turn-on biases (tuning_from_imu_spec), so the first
+        # minute of motion is conservative by design (NEES 0.1-0.2 per dof)
         mv = r.t > d.init["static_s"] + 60
         pos.append(((de / ps[:, 0]) ** 2 + (dn / ps[:, 1]) ** 2)[mv])
         tr = d.truth
