@@ -1465,6 +1465,7 @@ def _attrs(o, layout, align, stats, vertical, in_motion, ldv0, calibration):
          "alignment": "in-motion" if in_motion else (
              "static (inertial-frame coarse + fine)" if o.fine_alignment == "inertial"
              else "static (coarse + ZUPT fine)"),
+         "initial_position_sigma_m": (5.0 if in_motion else o.position_sigma_m),
          "ldv_initial_scale_error": ldv0[0], "ldv_initial_mount_yaw_rad": ldv0[1],
          "ldv_initial_mount_pitch_rad": ldv0[2],
          "calibration_source": "" if calibration is None else str(calibration.source),

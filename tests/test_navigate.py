@@ -335,3 +335,26 @@ def test_extra_updates_hook_applies_gated_measurements(short_drive):
     run = navigate(d, options=o, extra_updates=[Truth(1e4)])      # 10 km off: all gated
     assert run.stats["gates"]["truth_position"]["accepted"] == 0
     np.testing.assert_allclose(run.result.lla_deg, base.lla_deg, rtol=0, atol=1e-12)
+
+
+def test_start_position_sigma_in_metres(short_drive):
+    """``position_sigma_m`` is the /init prior in metres on east, north and up (analytic), and
+    it stays in the position sigma: the LDV measures velocity only."""
+    import math
+
+    from nav.earth import radii
+    from nav.navigate import position_sigmas
+
+    lat, h = math.radians(60.0), 100.0
+    r_m, r_n = radii(lat)
+    s = position_sigmas(2.0, lat, h)
+    assert s["dL"] * (r_m + h) == pytest.approx(2.0)
+    assert s["dlambda"] * (r_n + h) * math.cos(lat) == pytest.approx(2.0)
+    assert s["dh"] == 2.0
+    with pytest.raises(InputError, match="start position sigma"):
+        NavOptions(position_sigma_m=0.0)
+    r = navigate(short_drive, options=NavOptions(tuning=TUNING, position_sigma_m=3.0)).result
+    ps = r.extra["pos_sigma_m"]
+    assert ps[0, :2] == pytest.approx([3.0, 3.0], rel=1e-3)
+    assert np.all(ps[-1, :2] >= 3.0) and np.all(ps[-1, :2] < 3.5)
+    assert r.attrs["initial_position_sigma_m"] == 3.0
