@@ -191,7 +191,7 @@ from .smoother import rts_smooth
 from .strapdown import initial_state
 
 __all__ = ["NavOptions", "NavRun", "navigate", "tuning_from_imu_spec", "default_tuning",
-           "DEFAULT_IMU_SPEC", "heading_floor_m",
+           "DEFAULT_IMU_SPEC", "heading_floor_m", "position_sigmas",
            "track_calibration_source", "CALIBRATION_SIGMA_FLOOR"]
 
 _DEG = math.pi / 180.0
@@ -1179,8 +1179,8 @@ def navigate(drive, *, options=None, calibration=None, extra_updates=(), ldv_sta
     static_end = t0 + (0.0 if in_motion else static_s)
     still = _still_epochs(drive, bounds, frames, o, static_end)
     tn = o.tuning
-    base_sig = {"dv_E": 0.05, "dv_N": 0.05, "dv_U": 0.05, "dL": 1.0 / 6.4e6,
-                "dlambda": 1.0 / 6.4e6, "dh": 1.0}
+    base_sig = {"dv_E": 0.05, "dv_N": 0.05, "dv_U": 0.05,
+                **position_sigmas(o.position_sigma_m, lat0, h0)}
     base_sig.update(tn.sensor_sigmas(layout))
     # a calibration's own uncertainty replaces the tuning's default LDV sigmas (else the
     # filter re-learns the LDV parameters from scratch and the calibration gains nothing)
@@ -1263,6 +1263,15 @@ def navigate(drive, *, options=None, calibration=None, extra_updates=(), ldv_sta
     return NavRun(result, smoothed, align, stats)
 
 
+def position_sigmas(sigma_m, lat, h):
+    """Initial 1-sigma of the position error states ``dL``, ``dlambda`` (rad) and ``dh`` (m)
+    for ``sigma_m`` metres on each of east, north and up at latitude ``lat`` (rad), height
+    ``h`` (m): ``dL = s / (R_M + h)``, ``dlambda = s / ((R_N + h) cos L)``."""
+    r_m, r_n = radii(lat)
+    return {"dL": sigma_m / (float(r_m) + h),
+            "dlambda": sigma_m / ((float(r_n) + h) * math.cos(lat)), "dh": sigma_m}
+
+
 def _alignment_report(run, lat, h, tuning):
     f = run.f
     eul = np.degrees(rot.quat_nb_to_euler(f.nav.quat_nb))
@@ -1295,6 +1304,7 @@ def _attrs(o, layout, align, stats, vertical, in_motion, ldv0, calibration):
          "alignment": "in-motion" if in_motion else (
              "static (inertial-frame coarse + fine)" if o.fine_alignment == "inertial"
              else "static (coarse + ZUPT fine)"),
+         "initial_position_sigma_m": (5.0 if in_motion else o.position_sigma_m),
          "ldv_initial_scale_error": ldv0[0], "ldv_initial_mount_yaw_rad": ldv0[1],
          "ldv_initial_mount_pitch_rad": ldv0[2],
          "calibration_source": "" if calibration is None else str(calibration.source),

@@ -8,6 +8,7 @@ the navigator.
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import TYPE_CHECKING
 
 from ldvsig.errors import InputError
@@ -34,7 +35,6 @@ def default_tuning():
     return tuning_from_imu_spec(imu_preset(DEFAULT_IMU_SPEC))
 
 
-@dataclasses.dataclass(frozen=True)
 class NavOptions:
     """Options of :func:`navigate` (SI units unless the name says otherwise).
 
@@ -106,6 +106,12 @@ class NavOptions:
     heading_sigma_deg : float or None
         Initial heading 1-sigma of the fine alignment (None: the coarse alignment's own
         figure, at least 0.5 deg; the level starts at the coarse figure, at least 1e-4 rad).
+    position_sigma_m : float
+        1-sigma of the ``/init`` start position, m, on each of east, north and up: how well
+        the start point is known (a surveyed marker: centimetres; a GNSS fix: metres).  The
+        LDV and the non-holonomic constraints measure velocity only, so without GNSS this
+        prior is never reduced: it stays in the position sigma for the whole drive.  Static
+        start only (the in-motion alignment starts from 5 m).
     fine_alignment : {"inertial", "zupt"}
         "inertial": the stand-still attitude and sensor biases come from the inertial-frame
         (anti-sway) alignment of :mod:`nav.inertial_align`, which replaces the filter's at
@@ -139,6 +145,7 @@ class NavOptions:
     smooth: bool = False
     tuning: FilterTuning = dataclasses.field(default_factory=lambda: default_tuning())
     heading_sigma_deg: float | None = None
+    position_sigma_m: float = 1.0
     fine_alignment: str = "inertial"
 
     def __post_init__(self):
@@ -167,6 +174,9 @@ class NavOptions:
         if self.fine_alignment not in ("inertial", "zupt"):
             raise InputError("fine alignment must be 'inertial' or 'zupt'",
                              field="--fine-alignment", value=self.fine_alignment)
+        if not (math.isfinite(self.position_sigma_m) and self.position_sigma_m > 0.0):
+            raise InputError("start position sigma must be > 0 m", field="--position-sigma",
+                             value=self.position_sigma_m)
         if not 0.0 < self.gate_probability < 1.0:
             raise InputError("gate probability must lie in (0, 1)", field="gate",
                              value=self.gate_probability)
