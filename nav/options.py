@@ -35,6 +35,7 @@ def default_tuning():
     return tuning_from_imu_spec(imu_preset(DEFAULT_IMU_SPEC))
 
 
+@dataclasses.dataclass(frozen=True)
 class NavOptions:
     """Options of :func:`navigate` (SI units unless the name says otherwise).
 
