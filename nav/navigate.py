@@ -659,7 +659,7 @@ class _Run:
     # -- one epoch ------------------------------------------------------------------------
     def epoch(self, e):
         """Predict over epoch ``e`` in sub-steps, then update (ZUPT / LDV) and feed back."""
-        d, f, o = self.drive, self.f, self.o
+        f, o = self.f, self.o
         t_a, t_b = self.bounds[e], self.bounds[e + 1]
         i0, i1 = self.idx[e], self.idx[e + 1]
         phi_ep = None
@@ -679,26 +679,7 @@ class _Run:
         ja, jb = (np.searchsorted(fr.t, [t_a, t_b], side="right") if use_ldv else (0, 0))
         th = vh = qh = None
         if i1 > i0:
-            t_start = f.nav.t
-            v_start, q_start = f.nav.vel_n.copy(), f.nav.quat_nb.copy()
-            hist, dvc = f.integrate(d.imu_t[i0:i1], d.dtheta[i0:i1], d.dvel[i0:i1],
-                                    self.imu_dt[i0:i1])
-            k = len(hist.t)
-            th = np.concatenate([[t_start], hist.t])
-            vh = np.vstack([v_start, hist.vel_n])
-            qh = np.vstack([q_start, hist.quat_nb])
-            c_all = rot.quat_to_mat(hist.quat_nb)
-            fn = np.einsum("kij,kj->ki", c_all, dvc)
-            sub_b = np.linspace(t_a, t_b, self.n_sub + 1)
-            cut = np.searchsorted(hist.t, sub_b[1:-1], side="right")
-            starts = np.concatenate([[0], cut])
-            ends = np.concatenate([cut, [k]])
-            keep = ends > starts
-            starts, ends = starts[keep], ends[keep]
-            last = ends - 1
-            t_prev = np.concatenate([[t_start], hist.t[last[:-1]]])
-            dts = hist.t[last] - t_prev
-            f_n = np.add.reduceat(fn, starts, axis=0) / dts[:, None]
+            hist, th, vh, qh, c_all, last, f_n, dts = self._integrate_epoch(i0, i1, t_a, t_b)
             aux_h = None
             if disp and jb > ja:
                 aux_h = self._disp_accumulate(fr, ja, jb, th, vh, qh, hist.t[last])
@@ -737,6 +718,40 @@ class _Run:
             self._slave_vertical(e, fr, ja, jb, th, vh, qh)
         self._record(p_prior, phi_ep, nis, kind, corr)
 
+    def _integrate_epoch(self, i0, i1, t_a, t_b):
+        """Strapdown over IMU samples ``i0:i1`` of the epoch ``t_a..t_b``, and what the
+        prediction and the measurements need of it.
+
+        Returns
+        -------
+        hist : strapdown history; th, vh, qh : times (s), ENU velocity (m/s) and attitude
+        quaternions from the epoch start on; c_all : C_b^n per sample; last : index of the
+        last sample of each prediction sub-step; f_n : mean specific force per sub-step
+        (ENU, m/s^2); dts : sub-step lengths (s).
+        """
+        d, f = self.drive, self.f
+        t_start = f.nav.t
+        v_start, q_start = f.nav.vel_n.copy(), f.nav.quat_nb.copy()
+        hist, dvc = f.integrate(d.imu_t[i0:i1], d.dtheta[i0:i1], d.dvel[i0:i1],
+                                self.imu_dt[i0:i1])
+        k = len(hist.t)
+        th = np.concatenate([[t_start], hist.t])
+        vh = np.vstack([v_start, hist.vel_n])
+        qh = np.vstack([q_start, hist.quat_nb])
+        c_all = rot.quat_to_mat(hist.quat_nb)
+        fn = np.einsum("kij,kj->ki", c_all, dvc)
+        sub_b = np.linspace(t_a, t_b, self.n_sub + 1)
+        cut = np.searchsorted(hist.t, sub_b[1:-1], side="right")
+        starts = np.concatenate([[0], cut])
+        ends = np.concatenate([cut, [k]])
+        keep = ends > starts
+        starts, ends = starts[keep], ends[keep]
+        last = ends - 1
+        t_prev = np.concatenate([[t_start], hist.t[last[:-1]]])
+        dts = hist.t[last] - t_prev
+        f_n = np.add.reduceat(fn, starts, axis=0) / dts[:, None]
+        return hist, th, vh, qh, c_all, last, f_n, dts
+
     def _epoch_beam(self, e):
         """One epoch of the beam20 filter: predict, then every measurement object in turn."""
         from .measurements import EpochContext
@@ -747,27 +762,8 @@ class _Run:
         phi_ep = np.eye(len(f.x)) if self.store else None
         ctx = None
         if i1 > i0:
-            t_start = f.nav.t
-            v_start, q_start = f.nav.vel_n.copy(), f.nav.quat_nb.copy()
             gb = f.gyro_bias.copy()
-            hist, dvc = f.integrate(d.imu_t[i0:i1], d.dtheta[i0:i1], d.dvel[i0:i1],
-                                    self.imu_dt[i0:i1])
-            k = len(hist.t)
-            th = np.concatenate([[t_start], hist.t])
-            vh = np.vstack([v_start, hist.vel_n])
-            qh = np.vstack([q_start, hist.quat_nb])
-            c_all = rot.quat_to_mat(hist.quat_nb)
-            fn = np.einsum("kij,kj->ki", c_all, dvc)
-            sub_b = np.linspace(t_a, t_b, self.n_sub + 1)
-            cut = np.searchsorted(hist.t, sub_b[1:-1], side="right")
-            starts = np.concatenate([[0], cut])
-            ends = np.concatenate([cut, [k]])
-            keep = ends > starts
-            starts, ends = starts[keep], ends[keep]
-            last = ends - 1
-            t_prev = np.concatenate([[t_start], hist.t[last[:-1]]])
-            dts = hist.t[last] - t_prev
-            f_n = np.add.reduceat(fn, starts, axis=0) / dts[:, None]
+            hist, th, vh, qh, c_all, last, f_n, dts = self._integrate_epoch(i0, i1, t_a, t_b)
             phi = f.propagate(hist.lat[last], hist.h[last], hist.vel_n[last], c_all[last],
                               f_n, dts)
             if phi_ep is not None:
