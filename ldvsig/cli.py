@@ -371,6 +371,35 @@ def _defaults(cls):
             if f.default is not dataclasses.MISSING}
 
 
+def process_config(args, *, workers=None):
+    """The :class:`ldvsig.pipeline.ProcessConfig` of parsed ``ldv process`` options.
+
+    One place for ``ldv process`` and ``ldv live`` (which must analyse and track alike).
+    ``max_speed_mps`` stays None without ``--max-speed``: the default range, capped by what
+    the captures' sample rate can hold (:func:`ldvsig.pipeline.fit_max_speed`).
+    """
+    from .ldv_params import load_calibration
+    from .pipeline import ProcessConfig
+
+    cal = None if args.calibration is None else load_calibration(args.calibration)
+    window = args.window
+    if window is not None and ":" in window:
+        name, _, par = window.partition(":")
+        try:
+            window = (name, float(par))
+        except ValueError:
+            raise InputError("window parameter must be a number", field="--window",
+                             value=args.window) from None
+    extra = {} if getattr(args, "estimator", None) is None else {"estimator": args.estimator}
+    return ProcessConfig(rate_hz=args.rate, max_speed_mps=args.max_speed,
+                         min_speed_mps=args.min_speed, frequency_shift_hz=args.frequency_shift,
+                         calibration=cal, nperseg=args.nperseg, overlap=args.overlap,
+                         window=window, reverse=False if args.forward_only else None,
+                         min_snr_db=args.min_snr, min_detection=args.min_detection,
+                         workers=args.workers if workers is None else workers,
+                         detect_spurs=not args.no_spur_search, **extra)
+
+
 def _register_process(sub):
     from .pipeline import SPECKLE_ESTIMATORS, TONE_ESTIMATORS, ProcessConfig
 
@@ -425,10 +454,8 @@ def _cmd_process(args):
     import numpy as np
 
     from .atomic import atomic_path
-    from .ldv_params import load_calibration
     from .pipeline import (
         DEFAULT_MAX_SPEED_MPS,
-        ProcessConfig,
         _capture_infos,
         _check_geometry,
         fit_max_speed,
@@ -442,24 +469,7 @@ def _cmd_process(args):
             raise InputError("output would overwrite an input capture", path=args.output,
                              field="--output")
     options = capture_options(args)
-    cal = None if args.calibration is None else load_calibration(args.calibration)
-    window = args.window
-    if window is not None and ":" in window:
-        name, _, par = window.partition(":")
-        try:
-            window = (name, float(par))
-        except ValueError:
-            raise InputError("window parameter must be a number", field="--window",
-                             value=args.window) from None
-    cfg = ProcessConfig(rate_hz=args.rate, estimator=args.estimator,
-                        max_speed_mps=args.max_speed,
-                        min_speed_mps=args.min_speed,
-                        frequency_shift_hz=args.frequency_shift, calibration=cal,
-                        nperseg=args.nperseg, overlap=args.overlap, window=window,
-                        reverse=False if args.forward_only else None,
-                        min_snr_db=args.min_snr,
-                        min_detection=args.min_detection, workers=args.workers,
-                        detect_spurs=not args.no_spur_search)
+    cfg = process_config(args)
     if args.max_speed is None:  # the default range, capped by what the captures can hold
         fitted = fit_max_speed(cfg, _check_geometry(_capture_infos(args.capture, args.group,
                                                                    options)))

@@ -110,31 +110,15 @@ def _register_live(sub):
 
 
 def _config_for(args):
-    from ldvsig.ldv_params import load_calibration
-    from ldvsig.pipeline import ProcessConfig, fit_max_speed
+    from ldvsig.cli import process_config
+    from ldvsig.pipeline import DEFAULT_MAX_SPEED_MPS, fit_max_speed
 
-    cal = None if args.calibration is None else load_calibration(args.calibration)
-    window = args.window
-    if window is not None and ":" in window:
-        name, _, par = window.partition(":")
-        try:
-            window = (name, float(par))
-        except ValueError:
-            raise InputError("window parameter must be a number", field="--window",
-                             value=args.window) from None
-    extra = {} if args.estimator is None else {"estimator": args.estimator}
-    cfg = ProcessConfig(rate_hz=args.rate, **extra,
-                        max_speed_mps=40.0 if args.max_speed is None else args.max_speed,
-                        min_speed_mps=args.min_speed, frequency_shift_hz=args.frequency_shift,
-                        calibration=cal, nperseg=args.nperseg, overlap=args.overlap,
-                        window=window, reverse=False if args.forward_only else None,
-                        min_snr_db=args.min_snr, min_detection=args.min_detection, workers=1,
-                        detect_spurs=not args.no_spur_search)
+    cfg = process_config(args, workers=1)       # exactly as ldv process builds it
 
     def config_for(info):
         if args.max_speed is None:
             fitted = fit_max_speed(cfg, [info])
-            if fitted.max_speed_mps != cfg.max_speed_mps:
+            if fitted.max_speed_mps != DEFAULT_MAX_SPEED_MPS:
                 _note(f"max speed {fitted.max_speed_mps:g} m/s (the sample rate's Nyquist "
                       "limit; --max-speed to change)")
             return fitted
