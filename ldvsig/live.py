@@ -277,7 +277,9 @@ class LiveTrack:
     writer : LiveTrackWriter, optional
         Where rows go (None: nowhere).
     hooks : sequence of callables
-        Called with each list of new rows, in order (stdout printer, navigator, view).
+        Called with each list of new rows, in order (stdout printer, navigator, view);
+        hooks with a true ``before_disk`` attribute (the stdout printer) run before the
+        track file's flush, the others after it.
     spectrogram_bins : int
         Keep this many spectrogram bins per frame for hooks that want them
         (``self.last_spectrogram``), 0: none.
@@ -587,6 +589,12 @@ class LiveTrack:
                     i >= changed_from:
                 revised.append(i)
         rows = [self._live_row(i) for i in range(first, end)]
+        # the lines on stdout first (hooks with ``before_disk``): a frame is printed as soon
+        # as it is decided; then the file's flush (the slower), then the other hooks
+        out = [self._live_row(i) for i in sorted(set(confirmed)) if i < first] + rows
+        for h in self.hooks:
+            if getattr(h, "before_disk", False):
+                h(out, self)
         if self.writer is not None:
             conf = set(confirmed)
             for i in revised:
@@ -599,10 +607,10 @@ class LiveTrack:
         self.n_rows = end
         for r in rows:
             self.counts[STATUS[r.status]] += 1
-        out = [self._live_row(i) for i in sorted(set(confirmed)) if i < first] + rows
         self.revised_count += len(revised)
         for h in self.hooks:
-            h(out, self)
+            if not getattr(h, "before_disk", False):
+                h(out, self)
 
     def _live_row(self, i):
         rc = self.rec
@@ -635,6 +643,8 @@ def _same(a, b):
 # ---------------------------------------------------------------------------------------------
 class _Printer:
     """Print one line per frame on ``out`` (JSON lines or text), flushed per line."""
+
+    before_disk = True  # printed before the track file's flush (see LiveTrack._emit)
 
     def __init__(self, out, fmt):
         self.out = out
