@@ -83,7 +83,9 @@ def stream_run(fs, seconds, workdir, *, warmup_s=2.0, seed=1, batch=1):
         for line in live.stdout:
             now = time.time()
             d = json.loads(line)
-            arrivals[d["frame"]] = now
+            # the frame's first line, as for the row on disk (its first flush): a frame whose
+            # validity M-of-N confirmation revises later is printed again with "revised"
+            arrivals.setdefault(d["frame"], now)
 
     th = threading.Thread(target=read_lines, daemon=True)
     th.start()
