@@ -3,10 +3,11 @@
 Measured side by side in one run, on the same archive of simulated captures:
 
 1. direct: ``process_capture`` in this process, one analysis thread, capture after capture
-   (the single-machine work, no Dask);
+   (the single-machine work, no Dask), and the ``ldv process`` command itself (its
+   function, in this process, ``--workers 1``: checks, processing and the written track);
 2. ``ldv batch process`` machinery (:func:`nav.batch.run_batch`) on a local Dask cluster
    of 1 and of 2 single-threaded worker processes (wall time, efficiency against 1 worker);
-3. the overhead per task: (batch with 1 worker - direct) / number of blocks;
+3. the overhead per task: (batch with 1 worker - the direct command) / number of tasks;
 4. the per-block cost split into frame analysis (runs on workers) and tracking (runs once
    per capture, sequentially), and the size of the summaries that travel per frame.
 
@@ -75,6 +76,15 @@ def main():
         process_capture(p, cfg)
     direct = time.perf_counter() - t0
     direct_cpu = time.process_time() - c0
+    from nav.batch import run_command
+
+    (tmp / "direct").mkdir(exist_ok=True)
+    t0 = time.perf_counter()
+    for p in caps:
+        st, msg = run_command(["process", str(p), "-o", str(tmp / "direct" / p.name),
+                               "--workers", "1", "--force", "--quiet"])
+        assert st == 0, msg
+    direct_cmd = time.perf_counter() - t0
 
     # 4. per-block cost: analysis alone on one block, tracking share, summary size
     info = _capture_infos([str(caps[0])], None)[0]
@@ -117,7 +127,7 @@ def main():
             cluster.close()
     fpt = fpc * max(1, int(round(4.0 / cfg.chunk_s)))  # process_capture's default task_s
     tasks = a.captures * -(-frames_per_capture // fpt)
-    overhead = (walls[1] - direct) / tasks
+    overhead = (walls[1] - direct_cmd) / tasks
 
     rt = a.captures * a.seconds
     print()
@@ -125,6 +135,8 @@ def main():
     print("|---|---|---|---|---|")
     print(f"| direct, 1 thread, no Dask | {direct:.2f} | {rt / direct:.2f} | "
           f"{n_samples / direct / 1e6:.1f} | – |")
+    print(f"| ldv process --workers 1, one after the other | {direct_cmd:.2f} | "
+          f"{rt / direct_cmd:.2f} | {n_samples / direct_cmd / 1e6:.1f} | – |")
     for n in (1, 2):
         eff = walls[1] / (n * walls[n])
         print(f"| ldv batch process, {n} worker(s) | {walls[n]:.2f} | {rt / walls[n]:.2f} | "
@@ -132,8 +144,8 @@ def main():
     print()
     print(f"direct CPU time {direct_cpu:.2f} s for {direct:.2f} s wall")
     print(f"tasks: {tasks} of up to {fpt} frames ({fpt // fpc} blocks of {fpc}); overhead per "
-          f"task against the direct run: {overhead * 1e3:.1f} ms "
-          f"({100 * overhead * tasks / direct:.1f} % of the work)")
+          f"task against the direct command: {overhead * 1e3:.1f} ms "
+          f"({100 * overhead * tasks / direct_cmd:.1f} % of the work)")
     print(f"per frame ({plan['frame_len']} samples): {per_frame_s * 1e3:.2f} ms in all, "
           f"analysis {analysis_share * 100:.0f} %, tracking and assembly "
           f"{tracking_per_frame_s * 1e3:.3f} ms")

@@ -39,6 +39,7 @@ import concurrent.futures
 import contextlib
 import csv
 import dataclasses
+import functools
 import io
 import json
 import math
@@ -206,15 +207,23 @@ def open_client(scheduler=None, *, n_workers=None, dashboard=True):
 
 
 # ------------------------------------------------------------------------- running
-def _parse_command(argv):
-    """Parse one ``ldv`` command line; argparse errors become an InputError."""
+@functools.lru_cache(maxsize=1)
+def _parser():
+    """The ``ldv`` parser, built once per process (it takes about 0.3 s)."""
     from .cli import build_parser
 
-    parser = build_parser()
+    return build_parser()
+
+
+_PARSE_LOCK = threading.Lock()
+
+
+def _parse_command(argv):
+    """Parse one ``ldv`` command line; argparse errors become an InputError."""
     err = io.StringIO()
     try:
-        with contextlib.redirect_stderr(err):
-            return parser.parse_args(argv)
+        with _PARSE_LOCK, contextlib.redirect_stderr(err):
+            return _parser().parse_args(argv)
     except SystemExit:
         lines = [x for x in err.getvalue().strip().splitlines() if x.strip()]
         raise InputError(lines[-1] if lines else "bad options", field="--options",
