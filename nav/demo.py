@@ -489,17 +489,27 @@ def verdicts(summaries, navs, cal, settings, drive):
           else math.nan)
     y0 = (math.degrees(float(nv.ldv_mount_yaw_rad_sigma[0])) if nv.ldv_mount_yaw_rad_sigma
           is not None else math.nan)
-    learn = (f"the nominal run starts from the nominal scale and mount (1-sigma {s0:.0f} ppm "
-             f"and {y0:.2g} deg) and learns them online from the LDV and ZUPTs: its scale "
-             f"sigma is within 2x of its final value after {conv:.0f} s of driving"
-             if math.isfinite(conv) else
-             "the nominal run learns the scale and mount online")
+    s1 = (float(nv.ldv_scale_error_sigma[-1]) * 1e6 if nv.ldv_scale_error_sigma is not None
+          else math.nan)
+    learned = math.isfinite(conv) and not s1 > 0.5 * s0
+    if learned:
+        learn = (f"the nominal run starts from the nominal scale and mount (1-sigma {s0:.0f} "
+                 f"ppm and {y0:.2g} deg) and learns them online from the LDV and ZUPTs: its "
+                 f"scale sigma is within 2x of its final value after {conv:.0f} s of driving")
+        close = "so the prior calibration matters mainly before that"
+    else:
+        learn = (f"the nominal run starts from the nominal scale and mount (1-sigma {s0:.0f} "
+                 f"ppm and {y0:.2g} deg); with one beam the scale cannot be told apart from "
+                 f"the mount pitch relative to the motion (the beam model reads their "
+                 f"product), so its scale sigma stays at {s1:.0f} ppm")
+        close = ("while the navigation needs only that product, which the LDV and the "
+                 "inertial solution observe on the move")
     if not math.isfinite(sig) or abs(d) <= sig:
         out.append(f"{head}: the difference, {d:+.2f} m, lies within the filter's own "
                    f"1-sigma of the drift ({sig:.2f} m), so on this drive neither is "
                    f"significantly better. "
-                   f"Why so close: {learn}, so the prior calibration matters mainly before "
-                   f"that; {cal_txt}." if cal_txt else f"{head}: not significant ({learn}).")
+                   f"Why so close: {learn}, {close}; {cal_txt}." if cal_txt else
+                   f"{head}: not significant ({learn}).")
     elif d < 0:
         out.append(f"{head}: calibrated is better by {-d:.2f} m (more than the filter's "
                    f"1-sigma {sig:.2f} m). It starts with the scale and mount nearly known "
