@@ -242,3 +242,8 @@ class LiveView:
         self.proc.join(timeout=10.0)
         if self.proc.is_alive():
             self.proc.terminate()
+            self.proc.join(timeout=5.0)
+        # updates the drawer never took must not hold the process at exit (the queue's
+        # feeder thread would wait for a reader that is gone)
+        self.q.cancel_join_thread()
+        self.q.close()
