@@ -585,8 +585,11 @@ def _register_simulate_capture(simulate):
     p.set_defaults(func=_simulate_capture)
 
 
-def _simulate_capture(args):
-    from .simulate import parse_burst, parse_spur, speed_profile_from_spec, write_simulated_capture
+def speed_and_dropouts(args):
+    """Speed (m/s, a profile, or 20 m/s by default) and ``(start, stop)`` dropouts (s) of
+    parsed ``ldv simulate capture`` options (``--speed``, ``--speed-profile``, ``--dropout``);
+    shared by the file and the ``--stream`` paths."""
+    from .simulate import speed_profile_from_spec
 
     if args.speed_profile is not None:
         speed = speed_profile_from_spec(args.speed_profile)
@@ -600,6 +603,13 @@ def _simulate_capture(args):
             raise InputError("expected START:STOP in seconds", field="--dropout",
                              value=d) from None
         drops.append((a, b))
+    return speed, drops
+
+
+def _simulate_capture(args):
+    from .simulate import parse_burst, parse_spur, write_simulated_capture
+
+    speed, drops = speed_and_dropouts(args)
     info, truth = write_simulated_capture(
         args.output, format=args.format, duration_s=args.duration,
         sample_rate_hz=args.sample_rate, speed_mps=speed, wavelength_m=args.wavelength,

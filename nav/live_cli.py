@@ -239,7 +239,7 @@ def _register_capture_stream(simulate):
 
 
 def _stream_capture(args):
-    from ldvsig.simulate import speed_profile_from_spec
+    from ldvsig.cli import speed_and_dropouts
     from ldvsig.stream import replay_stream, serve_stream, simulated_stream
 
     def note(t):
@@ -248,16 +248,7 @@ def _stream_capture(args):
     if args.replay is not None:
         meta, blocks = replay_stream(args.replay, group=args.replay_group)
     else:
-        speed = speed_profile_from_spec(args.speed_profile) if args.speed_profile else \
-            (20.0 if args.speed is None else args.speed)
-        drops = []
-        for d in args.dropout:
-            try:
-                a, b = (float(x) for x in d.split(":"))
-            except ValueError:
-                raise InputError("expected START:STOP in seconds", field="--dropout",
-                                 value=d) from None
-            drops.append((a, b))
+        speed, drops = speed_and_dropouts(args)
         meta, blocks = simulated_stream(
             duration_s=None if args.endless else args.duration, loop_s=args.loop,
             sample_rate_hz=args.sample_rate, speed_mps=speed, wavelength_m=args.wavelength,
