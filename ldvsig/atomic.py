@@ -32,6 +32,7 @@ from pathlib import Path
 from .errors import InputError
 
 __all__ = ["atomic_path", "atomic_dir", "check_output", "Terminated", "deferred_signals",
+           "note_stop_signal", "clear_stop_signal", "stop_signal", "raise_if_stopped",
            "TEMP_PREFIX"]
 
 #: every temporary made here starts with this (hidden, and easy to find if a
@@ -41,6 +42,44 @@ TEMP_PREFIX = ".ldv-tmp."
 
 class Terminated(KeyboardInterrupt):
     """Raised by the CLI's SIGTERM handler: the same clean-up path as Ctrl-C."""
+
+
+class _Pending:
+    """The stop signal the CLI's handlers have seen, if any (``signum`` or 0).
+
+    An exception raised by a signal handler lands wherever Python happens to be;
+    inside a finaliser or a weakref callback it is printed as "Exception ignored"
+    and lost, and the command would carry on and commit its outputs.  The handler
+    therefore also records the signal here, and every commit
+    (:func:`atomic_path`, :func:`atomic_dir`) and the CLI's exit check it, so a
+    swallowed signal still stops the command before it writes anything.
+    Process-wide by nature, like signal dispositions themselves.
+    """
+
+    signum = 0
+
+
+def note_stop_signal(signum):
+    """Record that a stop signal (SIGINT/SIGTERM) arrived; see :class:`_Pending`."""
+    _Pending.signum = int(signum)
+
+
+def clear_stop_signal():
+    """Forget a recorded stop signal (the CLI does this when a command starts)."""
+    _Pending.signum = 0
+
+
+def stop_signal():
+    """The recorded stop signal number, 0 when none arrived."""
+    return _Pending.signum
+
+
+def raise_if_stopped():
+    """Raise :class:`Terminated` or ``KeyboardInterrupt`` if a stop signal was recorded."""
+    if _Pending.signum == signal.SIGTERM:
+        raise Terminated()
+    if _Pending.signum:
+        raise KeyboardInterrupt()
 
 
 @contextlib.contextmanager
@@ -95,6 +134,7 @@ def atomic_path(path, *, suffix=None):
     try:
         yield Path(tmp)
         with deferred_signals():
+            raise_if_stopped()
             os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
@@ -149,6 +189,7 @@ def atomic_dir(path):
         _publish_mode(tmp)
         yield tmp
         with deferred_signals():
+            raise_if_stopped()
             if path.is_dir():
                 _check_merge(tmp, path)
                 _merge(tmp, path)

@@ -232,22 +232,36 @@ def _sigterm_as_interrupt():
     """SIGTERM (kill, job schedulers) -> :class:`~ldvsig.atomic.Terminated`, like Ctrl-C.
 
     Every writer cleans its temporaries on ``BaseException``, so the same clean-up
-    runs for both signals.  The previous handler is restored afterwards.
+    runs for both signals.  Both handlers also record the signal
+    (:func:`~ldvsig.atomic.note_stop_signal`): an exception raised inside a
+    finaliser is swallowed by Python, and the record still stops every later
+    commit and sets the exit status.  The previous handlers are restored afterwards.
     """
-    from .atomic import Terminated
+    from .atomic import Terminated, clear_stop_signal, note_stop_signal
 
-    def handler(signum, frame):
+    def on_term(signum, frame):
+        note_stop_signal(signum)
         raise Terminated()
 
+    def on_int(signum, frame):
+        note_stop_signal(signum)
+        raise KeyboardInterrupt()
+
+    clear_stop_signal()
     try:
-        old = signal.signal(signal.SIGTERM, handler)
+        old_term = signal.signal(signal.SIGTERM, on_term)
     except ValueError:          # not the main thread: leave signals alone
         yield
         return
+    old_int = signal.getsignal(signal.SIGINT)
+    if old_int is signal.default_int_handler:     # leave a caller's own handler alone
+        signal.signal(signal.SIGINT, on_int)
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, old)
+        signal.signal(signal.SIGTERM, old_term)
+        if old_int is signal.default_int_handler:
+            signal.signal(signal.SIGINT, old_int)
 
 
 def run(argv, registrars, *, prog="ldv"):
@@ -267,7 +281,7 @@ def run(argv, registrars, *, prog="ldv"):
         Exit status: 0 on success, 2 on bad input (one line on stderr), 130 on
         SIGINT, 143 on SIGTERM.
     """
-    from .atomic import Terminated
+    from .atomic import Terminated, raise_if_stopped
     from .progress import cli_policy
 
     try:
@@ -282,6 +296,7 @@ def run(argv, registrars, *, prog="ldv"):
             check_outputs(args)
             with contextlib.redirect_stdout(null) if quiet else contextlib.nullcontext():
                 status = args.func(args)
+            raise_if_stopped()       # a signal swallowed inside a finaliser still counts
     except InputError as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 2

@@ -163,7 +163,10 @@ def quick_trajectory(*, start=None):
 def _stage(timings, name, progress):
     class _T:
         def __enter__(self):
+            from ldvsig.atomic import raise_if_stopped
             from ldvsig.progress import status_enabled
+
+            raise_if_stopped()        # a stop signal swallowed by a finaliser ends here
 
             if progress and status_enabled():         # not with ldv --quiet
                 print(f"ldv demo: {name} ...", file=sys.stderr, flush=True)

@@ -97,3 +97,37 @@ def test_every_option_has_help_and_default_shown():
                     f"({a.default})" not in a.help:
                 nodefault.append(f"{leaf.prog} {a.option_strings[0]}")
     assert missing == [] and nodefault == [], (missing, nodefault)
+
+
+SWALLOWED = textwrap.dedent("""
+    import os, signal, sys, weakref
+    from ldvsig.atomic import atomic_path
+    from ldvsig.cli import run
+
+    class Holder:
+        pass
+
+    def work(args):
+        # SIGTERM arrives while Python runs a weakref callback: the handler's
+        # exception is printed as "Exception ignored" and lost
+        h = Holder()
+        weakref.finalize(h, os.kill, os.getpid(), signal.SIGTERM)
+        del h
+        with atomic_path(args.out) as tmp:
+            tmp.write_text("result")
+
+    def reg(sub, groups):
+        p = sub.add_parser("x")
+        p.add_argument("out")
+        p.set_defaults(func=work)
+
+    sys.exit(run(["x", sys.argv[1]], [reg]))
+""")
+
+
+def test_signal_swallowed_by_a_finaliser_still_stops_the_command(tmp_path):
+    out = tmp_path / "r.txt"
+    r = subprocess.run([sys.executable, "-c", SWALLOWED, str(out)], capture_output=True,
+                       text=True)
+    assert r.returncode == 143, r.stderr
+    assert list(tmp_path.iterdir()) == []
