@@ -247,6 +247,13 @@ def _sigterm_as_interrupt():
         note_stop_signal(signum)
         raise KeyboardInterrupt()
 
+    def unraisable(info, _previous=sys.unraisablehook):
+        # the handlers' exception, raised inside a finaliser: recorded already, so
+        # it is not printed as "Exception ignored ... Traceback" (others are)
+        if isinstance(info.exc_value, KeyboardInterrupt):
+            return
+        _previous(info)
+
     clear_stop_signal()
     try:
         old_term = signal.signal(signal.SIGTERM, on_term)
@@ -256,9 +263,11 @@ def _sigterm_as_interrupt():
     old_int = signal.getsignal(signal.SIGINT)
     if old_int is signal.default_int_handler:     # leave a caller's own handler alone
         signal.signal(signal.SIGINT, on_int)
+    old_hook, sys.unraisablehook = sys.unraisablehook, unraisable
     try:
         yield
     finally:
+        sys.unraisablehook = old_hook
         signal.signal(signal.SIGTERM, old_term)
         if old_int is signal.default_int_handler:
             signal.signal(signal.SIGINT, old_int)

@@ -130,4 +130,7 @@ def test_signal_swallowed_by_a_finaliser_still_stops_the_command(tmp_path):
     r = subprocess.run([sys.executable, "-c", SWALLOWED, str(out)], capture_output=True,
                        text=True)
     assert r.returncode == 143, r.stderr
+    assert "Traceback" not in r.stderr and "Exception ignored" not in r.stderr, r.stderr
+    assert r.stderr.strip().splitlines() == [
+        "ldv: terminated (SIGTERM); nothing half-written left behind"]
     assert list(tmp_path.iterdir()) == []
