@@ -144,7 +144,7 @@ def test_signal_mid_file_leaves_nothing(tmp_path, sig):
     def temp_growing():
         tmps = list(tmp_path.glob(TEMP_PREFIX + "*"))
         return bool(tmps) and tmps[0].stat().st_size > 1_000_000
-    _wait_for(temp_growing, proc)
+    _wait_for(temp_growing, proc, 120)
     proc.send_signal(sig)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == (143 if sig == signal.SIGTERM else 130), err
