@@ -22,6 +22,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import pickle
 import tempfile
@@ -165,9 +166,9 @@ def main():
     print(f"On paper, 2 h at 20 MS/s int16 ({data / 1e9:.0f} GB, {frames2:.0f} frames), "
           "finished in 10 min:")
     print(f"- analysis: {core_s / 3600:.1f} core-hours at the measured "
-          f"{1 / core_s_per_sample / 1e6:.1f} MS/s per core -> {workers:.0f} single-core "
-          f"workers ({workers / 2:.0f} machines like this one) with no idle time; "
-          f"{1.25 * workers:.0f} with 80 % efficiency")
+          f"{1 / core_s_per_sample / 1e6:.1f} MS/s per core -> {math.ceil(workers)} single-core "
+          f"workers ({math.ceil(workers / 2)} machines like this one) with no idle time "
+          f"({workers:.2f} exactly); {math.ceil(1.25 * workers)} with 80 % efficiency")
     print(f"- tracking, sequential on the client: {track_s:.0f} s "
           f"({'fits' if track_s < target else 'does NOT fit'} in the 600 s; it overlaps the "
           "analysis as results arrive)")
