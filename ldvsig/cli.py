@@ -303,6 +303,9 @@ def run(argv, registrars, *, prog="ldv"):
                 force=True if getattr(args, "progress", False) else None, quiet=quiet), \
                 (open(os.devnull, "w") if quiet else contextlib.nullcontext()) as null:
             check_outputs(args)
+            # data a command writes to stdout (``-o -``, ``--jsonl``) is its output, not
+            # chatter: --quiet silences messages only, so keep the real stream for it
+            args.data_stdout = sys.stdout
             with contextlib.redirect_stdout(null) if quiet else contextlib.nullcontext():
                 status = args.func(args)
             raise_if_stopped()       # a signal swallowed inside a finaliser still counts

@@ -537,7 +537,7 @@ class Pacer:
 
 
 def serve_stream(dest, meta, blocks, *, speed=1.0, chunk=None, header=True, note=print,
-                 wall_time_s=None):
+                 wall_time_s=None, stdout=None):
     """Send ``blocks`` (iterable of sample arrays) to ``dest`` paced at real time.
 
     Parameters
@@ -561,6 +561,9 @@ def serve_stream(dest, meta, blocks, *, speed=1.0, chunk=None, header=True, note
     wall_time_s : float, optional
         Wall-clock time (``time.time()``) at which sample 0 is due (default: now); two
         streams given the same one (e.g. the LDV and the IMU) are paced in step.
+    stdout : text stream, optional
+        The stream whose ``.buffer`` ``-`` means (default ``sys.stdout``; the CLI passes the
+        real one, which ``--quiet`` does not silence).
 
     Returns
     -------
@@ -595,7 +598,7 @@ def serve_stream(dest, meta, blocks, *, speed=1.0, chunk=None, header=True, note
             srv.setblocking(False)
             note(f"serving on {dest}")
         elif dest == "-":
-            out = sys.stdout.buffer
+            out = (stdout or sys.stdout).buffer
         else:
             p = Path(dest)
             if p.exists() and not stat.S_ISFIFO(p.stat().st_mode):

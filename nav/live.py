@@ -460,8 +460,11 @@ class LiveNavHook:
 
 
 # ---------------------------------------------------------------------------------------------
-def serve_imu(drive_path, dest, *, speed=1.0, wall_time_s=None):
+def serve_imu(drive_path, dest, *, speed=1.0, wall_time_s=None, stdout=None):
     """Stream a drive's /imu as an IMU stream (header with /init and /ldv mount attrs).
+
+    ``dest``, ``speed``, ``wall_time_s`` and ``stdout`` as for
+    :func:`ldvsig.stream.serve_stream`.
 
     Returns the number of records sent.
     """
@@ -485,4 +488,4 @@ def serve_imu(drive_path, dest, *, speed=1.0, wall_time_s=None):
                 if k in f["ldv"].attrs:
                     meta[k] = float(f["ldv"].attrs[k])
     return serve_stream(dest, meta, [rec], speed=speed, chunk=1, wall_time_s=wall_time_s,
-                        note=lambda s: print(f"ldv simulate imu: {s}", file=sys.stderr))
+                        stdout=stdout, note=lambda s: print(f"ldv simulate imu: {s}", file=sys.stderr))

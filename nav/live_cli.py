@@ -172,7 +172,8 @@ def _cmd_live(args):
     summary = run_live(reader, config_for, output=args.output, force=args.force, fmt=fmt,
                        min_batch=args.batch,
                        hooks=hooks, spectrogram_bins=256 if view is not None else 0,
-                       extra_readers=extra, note=_note, source=args.input)
+                       extra_readers=extra, note=_note, source=args.input,
+                       out=getattr(args, "data_stdout", None))
     c = summary["counts"]
     med, p99, _mx = summary["latency_disk_s"]
     msg = (f"{summary['frames']} frames ({', '.join(f'{k} {v}' for k, v in c.items() if v)}), "
@@ -259,7 +260,8 @@ def _stream_capture(args):
             signal_rms_v=args.signal_rms, quantize=not args.float32, seed=args.seed,
             start_time_s=args.start_time, truth_rate_hz=args.truth_rate)
     n = serve_stream(args.output, meta, blocks, speed=args.realtime,
-                     header=not args.no_header, note=note, wall_time_s=args.wall_time)
+                     header=not args.no_header, note=note, wall_time_s=args.wall_time,
+                     stdout=getattr(args, "data_stdout", None))
     note(f"{n} samples sent ({n / meta['sample_rate_hz']:.3f} s)")
 
 
@@ -282,5 +284,6 @@ def _register_simulate_imu(simulate):
 def _cmd_simulate_imu(args):
     from .live import serve_imu
 
-    n = serve_imu(args.drive, args.output, speed=args.realtime, wall_time_s=args.wall_time)
+    n = serve_imu(args.drive, args.output, speed=args.realtime, wall_time_s=args.wall_time,
+                  stdout=getattr(args, "data_stdout", None))
     print(f"ldv simulate imu: {n} records sent", file=sys.stderr)

@@ -102,6 +102,23 @@ def test_live_track_through_a_pipe_equals_ldv_process(capture, tmp_path):
                                    atol=0)
 
 
+def test_quiet_silences_messages_not_the_data_on_stdout(capture, tmp_path):
+    """``--quiet`` means no chatter: the samples of ``-o -`` and the ``--jsonl`` rows are
+    the commands' output and still flow (they were swallowed once)."""
+    ref = process_capture(capture, fit_max_speed(ProcessConfig(),
+                                                 [stream_info(_meta_of(capture))]))
+    out = tmp_path / "quiet.h5"
+    cmd = (_cli("simulate", "capture", "--stream", "--replay", capture, "-o", "-",
+                "--realtime", "0", "--quiet") + " | "
+           + _cli("live", "--input", "-", "-o", out, "--jsonl", "--quiet"))
+    p = subprocess.run(cmd, shell=True, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    rows = [json.loads(s) for s in p.stdout.splitlines()]   # nothing but JSON rows
+    assert len([r for r in rows if not r.get("revised")]) == len(ref)
+    with _swmr(out) as f:
+        np.testing.assert_array_equal(f["track/valid"][()], ref.valid)
+
+
 def _meta_of(path):
     with h5py.File(path) as f:
         a = f["capture"].attrs
