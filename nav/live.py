@@ -488,4 +488,5 @@ def serve_imu(drive_path, dest, *, speed=1.0, wall_time_s=None, stdout=None):
                 if k in f["ldv"].attrs:
                     meta[k] = float(f["ldv"].attrs[k])
     return serve_stream(dest, meta, [rec], speed=speed, chunk=1, wall_time_s=wall_time_s,
-                        stdout=stdout, note=lambda s: print(f"ldv simulate imu: {s}", file=sys.stderr))
+                        stdout=stdout,
+                        note=lambda s: print(f"ldv simulate imu: {s}", file=sys.stderr))
