@@ -5,8 +5,12 @@ coarse + fine, nav.inertial_align), as `ldv navigate --mode ins` runs them.
     python benchmarks/excerpt_alignment.py [--plot FIG.png]
 
 Prints heading (the file's header says 90.6 deg), pitch and roll against the
-accelerometers' level (mean specific force over the last 10 s), and the estimated
-accelerometer biases against their prior (the `paper` tuning: 0.75 mg, 2 sigma 1.5 mg).
+accelerometers' level at the end epoch (`accelerometer_level_tracked`: every sample's
+specific force carried to the last epoch through the gyro-tracked sway; the mean over the
+last 10 s is printed too, it is off by the base's tilt within those 10 s), the part of
+that difference the estimated horizontal biases explain (pitch -nabla_y / g, roll
+nabla_x / g), and the estimated accelerometer biases against their prior (the `paper`
+tuning: 0.75 mg, 2 sigma 1.5 mg).
 """
 
 from __future__ import annotations
@@ -22,7 +26,11 @@ import numpy as np
 from nav.cli import _tuning_for
 from nav.drive import Drive
 from nav.imu_formats import read_psins_imu
-from nav.inertial_align import accelerometer_level, coarse_align_inertial
+from nav.inertial_align import (
+    accelerometer_level,
+    accelerometer_level_tracked,
+    coarse_align_inertial,
+)
 from nav.navigate import NavOptions, navigate
 
 HERE = Path(__file__).resolve().parent.parent
@@ -36,13 +44,17 @@ def main(plot=None):
             "height_m": log.init["height_m"], "static_s": 300.0}
     drive = Drive(imu_t=log.t, dtheta=log.dtheta, dvel=log.dvel, init=init)
     tuning = _tuning_for("paper")
-    lv = np.degrees(accelerometer_level(log.dvel, 0.01, window=1000))
+    lv10 = np.degrees(accelerometer_level(log.dvel, 0.01, window=1000))
+    lv = np.degrees(accelerometer_level_tracked(log.dtheta, log.dvel, t=log.t, lat=lat,
+                                                h=init["height_m"]))
     ica = coarse_align_inertial(log.dtheta, log.dvel, t=log.t, lat=lat, h=init["height_m"])
     print(f"header heading 90.6 deg (PSINS yaw {log.attrs['psins_yaw0_deg']} deg, "
-          f"counter-clockwise: heading = -yaw); accelerometer level (last 10 s): pitch "
-          f"{lv[0]:.4f} roll {lv[1]:.4f} deg; accel bias prior {tuning.accel_bias_mg} mg")
+          f"counter-clockwise: heading = -yaw); accel bias prior {tuning.accel_bias_mg} mg")
+    print(f"accelerometer level at the end epoch (sway tracked): pitch {lv[0]:.4f} roll "
+          f"{lv[1]:.4f} deg; mean over the last 10 s: pitch {lv10[0]:.4f} roll "
+          f"{lv10[1]:.4f} deg (off by {lv10[0] - lv[0]:+.4f} {lv10[1] - lv[1]:+.4f})")
     print(f"{'method':44s} {'heading':>9s} {'pitch-acc':>9s} {'roll-acc':>9s}  "
-          f"accel bias x y z (mg)")
+          f"accel bias x y z (mg)   [bias/g: pitch roll (deg)]")
     print(f"{'inertial-frame coarse (no biases)':44s} {ica.euler_end_deg[2]:9.4f} "
           f"{ica.euler_end_deg[0] - lv[0]:9.4f} {ica.euler_end_deg[1] - lv[1]:9.4f}")
     runs = {}
@@ -56,10 +68,12 @@ def main(plot=None):
         a = run.alignment
         e = np.array(a["alignment_euler_deg"])
         acc = np.asarray(run.result.accel_bias_mps2)[-1] / 9.80665e-3
+        shift = np.degrees(np.array([-acc[1], acc[0]]) * 9.80665e-3 / 9.7955)
         if mode == "zupt":
             print(f"{'  (its double-vector coarse)':44s} {a['coarse_euler_deg'][2]:9.4f}")
         print(f"{label:44s} {e[2]:9.4f} {e[0] - lv[0]:9.4f} {e[1] - lv[1]:9.4f}  "
-              f"{acc[0]:6.3f} {acc[1]:6.3f} {acc[2]:6.3f}   ({sec:.1f} s, load "
+              f"{acc[0]:6.3f} {acc[1]:6.3f} {acc[2]:6.3f}   [{shift[0]:+.4f} {shift[1]:+.4f}]"
+              f"   ({sec:.1f} s, load "
               f"{os.getloadavg()[0]:.1f})")
         if mode == "inertial":
             print(f"{'':44s} sigma heading {a['alignment_phi_sigma_deg'][2]:.4f}, level "

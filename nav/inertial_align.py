@@ -63,13 +63,21 @@ integrated gravity, ``g^2 arw^2 (t1^2 t2 / 2 - t1^3 / 6)`` (``t1 <= t2``; ARW an
 the datasheet tuning).  The sway parameters are chosen on a small grid by the marginal
 likelihood of the data (:func:`_gls`), so the weights and the covariance follow the record.
 
-What is observable.  Level and the horizontal accelerometer biases are separated only
-through the direction of the earth rate the gyros see: a north accelerometer bias tilts
-the apparent vertical, changing its angle to the rotation axis from ``90 deg - L``, which
-also a gyro bias can do.  Over minutes this is weak, so the priors matter; on the PSINS
-excerpt the data move the level by 0.02-0.05 deg (0.4-0.7 mg) against 1-sigma of
-0.45-0.6 mg.  Heading and the east gyro bias go only together
-(``eps_E / (Omega cos L)``), the vertical gyro bias not at all.
+What is observable.  Level and the horizontal accelerometer biases are separated in two
+weak ways: through the direction of the earth rate the gyros see (a north accelerometer
+bias tilts the apparent vertical, changing its angle to the rotation axis from
+``90 deg - L``, which also a gyro bias can do), and, on a swaying base, through the
+base's tilts, which turn the body-fixed bias against gravity (rotation modulation: a
+tilt of 0.2 deg about the forward axis puts 0.35 % of an x bias into the vertical).  Over
+minutes both are weak, so the priors matter.  The end attitude's level differs from the
+accelerometers' own (:func:`accelerometer_level_tracked`) by exactly the horizontal bias
+estimates over g.  On the PSINS excerpt the estimates are -0.69 and 0.37 mg (1-sigma
+0.51 and 0.60 mg, prior 0.75 mg), so roll is 0.040 deg and pitch 0.021 deg off the
+accelerometers' level; the tilt steps carry most of it (with the tilts taken out of the
+bias sensitivities, nabla_x is -0.21 +- 0.67 mg and nabla_y 0.00 +- 0.75 mg), and on
+simulated tilt steps of that size the estimate recovers a true -0.7 mg bias.  Heading
+and the east gyro bias go only together (``eps_E / (Omega cos L)``), the vertical gyro
+bias not at all.
 (Inertial-frame fine alignment: G. Yan, sec. 6.3; L. Chang, J. Li,
 K. Li, "Optimization-based alignment for strapdown inertial navigation system: comparison
 and extension", IEEE TAES 52(4), 2016.)
@@ -92,7 +100,7 @@ from . import rotations as rot
 __all__ = ["InertialAlignment", "FineAlignment", "coarse_align_inertial",
            "fine_align_inertial", "attitude_history", "standstill_rows", "static_alignment",
            "reset_filter", "attitude_chain", "attitude_chain_reference",
-           "accelerometer_level"]
+           "accelerometer_level", "accelerometer_level_tracked"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -550,7 +558,8 @@ def accelerometer_level(dvel, dt, *, window=None):
 
     ``f = C_n^b [0, 0, g]`` gives ``pitch = asin(f_y / |f|)``, ``roll = -atan2(f_x, f_z)``
     (spec Euler angles, :mod:`nav.rotations`); the accelerometers' own level, biases
-    included.
+    included, of the window's mean attitude.  On a swaying base the level of one epoch
+    is :func:`accelerometer_level_tracked`.
 
     Parameters
     ----------
@@ -566,6 +575,45 @@ def accelerometer_level(dvel, dt, *, window=None):
     if window is not None:
         dvel, dt = dvel[-window:], dt[-window:]
     f = dvel.sum(0) / dt.sum()
+    return (math.asin(float(f[1] / np.linalg.norm(f))), -math.atan2(float(f[0]), float(f[2])))
+
+
+def accelerometer_level_tracked(dtheta, dvel, *, t, lat, h=0.0, path=None):
+    """Pitch and roll (rad) that the raw accelerometers show at the end of the last sample,
+    the base's sway tracked by the gyros.
+
+    The level to compare an alignment's end attitude with.  On a base that tilts (people
+    stepping on a vehicle), a mean of the specific force over a window is the level of the
+    window's mean attitude, not that of its last epoch: on the PSINS excerpt the base
+    turns by 0.05 deg in roll during the last 10 s, and the 10-s mean sits 0.010 deg off.
+    Here every sample's specific force is carried into the body frame of the last epoch
+    through the gyro-tracked attitude relative to the earth,
+
+        f^b(T) = C_n^b(T) sum_k C_b^n(t_k) (dv_k + dtheta_k x dv_k / 2) / sum_k dt_k,
+
+    with ``C_b^n(t) = C_i0^n(t) C C_b^ib0(t)`` (module docstring) and ``C`` from
+    :func:`coarse_align_inertial`.  A constant error of ``C`` cancels to first order, so
+    this is the accelerometers' own level (their biases included, no bias estimated), as
+    :func:`accelerometer_level` is over a still window.
+
+    Parameters
+    ----------
+    dtheta, dvel, t, lat, h, path
+        As :func:`coarse_align_inertial`.
+
+    Returns
+    -------
+    tuple of float
+        ``(pitch, roll)``, rad, spec Euler angles (:mod:`nav.rotations`).
+    """
+    ca = coarse_align_inertial(dtheta, dvel, t=t, lat=lat, h=h, check=False, path=path)
+    t, dts, dtheta, dvel = _intervals(t, dtheta, dvel, path)
+    c = rot.quat_to_mat(attitude_chain(dtheta))
+    t_start = float(t[0] - dts[0])
+    r = _earth_rotation(lat, np.concatenate([[0.0], t - t_start]))
+    c_nb = np.einsum("kji,jl,klm->kim", r, ca.mat_nb_start, c)      # C_b^n at sample ends
+    f_n = np.einsum("kij,kj->i", c_nb[:-1], dvel + 0.5 * np.cross(dtheta, dvel))
+    f = c_nb[-1].T @ f_n
     return (math.asin(float(f[1] / np.linalg.norm(f))), -math.atan2(float(f[0]), float(f[2])))
 
 

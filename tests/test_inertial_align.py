@@ -13,6 +13,7 @@ from nav.earth import OMEGA_IE, gravity, omega_ie_n
 from nav.imu_formats import read_psins_imu
 from nav.inertial_align import (
     accelerometer_level,
+    accelerometer_level_tracked,
     attitude_chain,
     attitude_chain_reference,
     coarse_align_inertial,
@@ -99,6 +100,18 @@ def test_synthetic_sway_heading_and_level():
     assert np.all(np.abs(fa.gyro_bias_radps - eps) < 3 * fa.gyro_bias_sigma_radps)
 
 
+def test_tracked_accelerometer_level_is_that_of_the_end_epoch():
+    """The accelerometers' level at the last epoch of a swaying stand-still (their bias
+    included): the gyro-tracked one recovers it, a mean over the last 10 s does not."""
+    t, dth, dv, lat, c_end, _, _, nab = _swaying_standstill(3)
+    f = c_end.T @ np.array([0.0, 0.0, float(gravity(lat, 0.0))]) + nab
+    truth = np.degrees([math.asin(f[1] / np.linalg.norm(f)), -math.atan2(f[0], f[2])])
+    tracked = np.degrees(accelerometer_level_tracked(dth, dv, t=t, lat=lat))
+    window = np.degrees(accelerometer_level(dv, 1 / 50, window=500))
+    assert np.all(np.abs(tracked - truth) < 1e-3)
+    assert np.all(np.abs(window - truth) > 0.02)        # the sway of the last 10 s
+
+
 @pytest.fixture(scope="module")
 def excerpt():
     return read_psins_imu(EXCERPT)
@@ -132,9 +145,18 @@ def test_excerpt_alignment_figures(excerpt):
     # biases within 2 sigma of their prior
     assert np.all(np.abs(fa.accel_bias_mps2) < 2 * 0.75 * MG)
     assert np.all(np.abs(fa.gyro_bias_radps) < 2 * 0.012 * DPH)
-    # level against the accelerometers' over the last 10 s: the coarse within 0.03 deg;
-    # the fine within 2 of its own sigma (it moves the level by its horizontal bias
-    # estimate, nabla / g: see the report for the figures)
-    lv = np.degrees(accelerometer_level(log.dvel, 0.01, window=1000))
-    assert np.all(np.abs(ca.euler_end_deg[:2] - lv) < 0.03)
+    # level against the accelerometers' own at the end epoch, the sway tracked by the
+    # gyros (a mean over the last 10 s is 0.010 deg off in roll: the base tilts in them)
+    lv = np.degrees(accelerometer_level_tracked(log.dtheta, log.dvel, t=log.t, lat=lat, h=h))
+    lv10 = np.degrees(accelerometer_level(log.dvel, 0.01, window=1000))
+    assert abs(lv10[1] - lv[1]) > 0.008
+    # the coarse alignment (no biases) is the accelerometers' level
+    assert np.all(np.abs(ca.euler_end_deg[:2] - lv) < 0.001)
+    # the fine one differs from it by exactly its horizontal bias estimates over g
+    # (pitch by -nabla_y / g, roll by nabla_x / g), within 2 of its own sigma ...
+    shift = np.degrees(np.array([-fa.accel_bias_mps2[1], fa.accel_bias_mps2[0]]) / 9.7955)
+    np.testing.assert_allclose(fa.euler_end_deg[:2] - lv, shift, atol=0.002)
     assert np.all(np.abs(fa.euler_end_deg[:2] - lv) < 2 * fa.euler_sigma_end_deg[:2])
+    # ... pitch within the issue's 0.03 deg; roll is 0.040 deg off, since the data (the
+    # base's tilt steps turn the body-fixed x bias) put -0.69 +- 0.51 mg into nabla_x
+    assert abs(fa.euler_end_deg[0] - lv[0]) < 0.03
