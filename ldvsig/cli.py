@@ -288,7 +288,11 @@ def run(argv, registrars, *, prog="ldv"):
     -------
     int
         Exit status: 0 on success, 2 on bad input (one line on stderr), 130 on
-        SIGINT, 143 on SIGTERM.
+        SIGINT, 143 on SIGTERM, 141 (128 + SIGPIPE, as a tool killed by SIGPIPE
+        reports in the shell) when the reader of an output stream went away
+        (``ldv ... | head``): nothing is printed, temporaries are removed as for a
+        signal, and standard output is pointed at ``/dev/null`` so that Python's
+        final flush does not print a traceback either.
     """
     from .atomic import Terminated, raise_if_stopped
     from .progress import cli_policy
@@ -297,15 +301,23 @@ def run(argv, registrars, *, prog="ldv"):
         args = build_parser(registrars, prog=prog).parse_args(argv)
     except SystemExit as e:         # usage error (one line printed), --help, --version
         return e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
+    except BrokenPipeError:         # ldv CMD --help | head
+        _quiet_broken_stdout()
+        return EXIT_BROKEN_PIPE
     quiet = bool(getattr(args, "quiet", False))
     try:
         with _sigterm_as_interrupt(), cli_policy(
                 force=True if getattr(args, "progress", False) else None, quiet=quiet), \
                 (open(os.devnull, "w") if quiet else contextlib.nullcontext()) as null:
             check_outputs(args)
+            args._stdout = sys.stdout    # data asked for on "-" go here even with --quiet
             with contextlib.redirect_stdout(null) if quiet else contextlib.nullcontext():
                 status = args.func(args)
             raise_if_stopped()       # a signal swallowed inside a finaliser still counts
+            sys.stdout.flush()       # a closed pipe shows here, not in the exit's flush
+    except BrokenPipeError:          # before OSError: the reader went away, not an error
+        _quiet_broken_stdout()
+        return EXIT_BROKEN_PIPE
     except InputError as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 2
@@ -321,6 +333,30 @@ def run(argv, registrars, *, prog="ldv"):
         print(f"{prog}: error: {where}{e.strerror or e}", file=sys.stderr)
         return 2
     return int(status or 0)
+
+
+EXIT_BROKEN_PIPE = 128 + 13     # 141: SIGPIPE's status in the shell (head, cat, yes ...)
+
+
+def _quiet_broken_stdout():
+    """Point file descriptor 1 at ``/dev/null`` if standard output is a closed pipe, so
+    that the interpreter's flush at exit finds a writable stream (no "Exception ignored"
+    message).  An in-process caller's own ``sys.stdout`` (not a broken pipe) is left
+    alone."""
+    try:
+        sys.stdout.flush()
+        return
+    except BrokenPipeError:
+        pass
+    except (OSError, ValueError, AttributeError):
+        return
+    try:
+        fd = sys.stdout.fileno()
+        null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(null, fd)
+        os.close(null)
+    except (OSError, ValueError, AttributeError):
+        pass
 
 
 def build_parser(registrars, *, prog="ldv"):

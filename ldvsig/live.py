@@ -650,6 +650,7 @@ class _Printer:
         self.out = out
         self.fmt = fmt
         self.latency = []
+        self.broken = False     # the reader of ``out`` went away (``| head``)
 
     def __call__(self, rows, live):
         lines = []
@@ -664,6 +665,7 @@ class _Printer:
                 self.out.flush()
         except BrokenPipeError:
             self.fmt = None
+            self.broken = True
             return
         now = time.time()
         self.latency.extend(now - r.received_wall_s for r in rows)
@@ -714,7 +716,8 @@ def run_live(reader, config_for, *, output=None, force=False, fmt=None, out=None
     dict
         Summary: ``frames``, ``counts`` (per status), ``samples``, ``latency_disk_s`` and
         ``latency_stdout_s`` (median, p99, max), ``signal`` (the one that stopped it, or
-        None), ``live`` (the LiveTrack).
+        None), ``live`` (the LiveTrack), ``pipe_closed`` (the reader of the lines went
+        away; without a track file or hooks that ends the run).
     """
     note = note or (lambda s: print(f"ldv live: {s}", file=sys.stderr, flush=True))
     out = sys.stdout if out is None else out
@@ -787,6 +790,8 @@ def run_live(reader, config_for, *, output=None, force=False, fmt=None, out=None
                 live.feed(ev[1], ev[2], ev[3])
                 if on_event is not None:
                     on_event(live)
+                if printer is not None and printer.broken and output is None and not hooks:
+                    break           # the lines were the only product and nobody reads them
     except InputError:
         raise
     finally:
@@ -813,4 +818,5 @@ def run_live(reader, config_for, *, output=None, force=False, fmt=None, out=None
             "samples": 0 if live is None else live.n_samples,
             "latency_disk_s": _percentiles([] if live is None else live.latency_disk),
             "latency_stdout_s": _percentiles(printer.latency if printer else []),
-            "signal": stop["sig"], "error": error, "live": live}
+            "signal": stop["sig"], "error": error, "live": live,
+            "pipe_closed": bool(printer is not None and printer.broken)}

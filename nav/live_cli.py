@@ -186,6 +186,10 @@ def _cmd_live(args):
     sig = summary["signal"]
     if summary["error"] is not None:
         return 2
+    if sig is None and summary.get("pipe_closed") and not args.output and not hooks:
+        from ldvsig.cli import EXIT_BROKEN_PIPE
+
+        return EXIT_BROKEN_PIPE     # the lines were the product: as ldv run() for | head
     return 0 if sig is None else 128 + int(sig)
 
 

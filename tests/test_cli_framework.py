@@ -134,3 +134,37 @@ def test_signal_swallowed_by_a_finaliser_still_stops_the_command(tmp_path):
     assert r.stderr.strip().splitlines() == [
         "ldv: terminated (SIGTERM); nothing half-written left behind"]
     assert list(tmp_path.iterdir()) == []
+
+
+PRINTER = textwrap.dedent("""
+    import sys
+    from ldvsig.atomic import atomic_path
+    from ldvsig.cli import run
+
+    def work(args):
+        with atomic_path(args.out) as tmp:          # a file half written when the pipe breaks
+            open(tmp, "w").write("partial")
+            for i in range(10**6):
+                print(f"line {i}")
+
+    def reg(sub, groups):
+        p = sub.add_parser("x")
+        p.add_argument("out")
+        p.set_defaults(func=work)
+
+    sys.exit(run(["x", sys.argv[1]], [reg]))
+""")
+
+
+def test_stdout_closed_early_exits_141_quietly(tmp_path):
+    """``ldv CMD | head``: a reader that goes away ends any command with 141 (SIGPIPE's
+    status in the shell), nothing on stderr, and no half-written output left."""
+    p = subprocess.Popen([sys.executable, "-c", PRINTER, str(tmp_path / "r.txt")],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert p.stdout.readline() == b"line 0\n"
+    p.stdout.close()
+    err = p.stderr.read().decode()
+    assert p.wait(timeout=60) == 141
+    assert err == ""
+    assert list(tmp_path.iterdir()) == []
+

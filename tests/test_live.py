@@ -110,6 +110,24 @@ def _meta_of(path):
                 "beam_angle_deg": float(a["beam_angle_deg"]), "start_time_s": 0.0}
 
 
+def test_jsonl_into_a_pipe_closed_early(capture, tmp_path):
+    """``ldv live ... --jsonl | head -1``: without a track file the lines are the only
+    product, so the reader going away ends the run, quietly, status 141; with ``-o`` the
+    track is still recorded to the end (status 0)."""
+    src = _cli("simulate", "capture", "--stream", "--replay", capture, "-o", "-",
+               "--realtime", "0")
+    for extra, want in (((), 141), (("-o", str(tmp_path / "t.h5")), 0)):
+        cmd = (src + " | " + _cli("live", "--input", "-", "--jsonl", *extra)
+               + " | head -1; echo status ${PIPESTATUS[1]} >&2")
+        p = subprocess.run(cmd, shell=True, executable="/bin/bash", capture_output=True,
+                           text=True, timeout=120)
+        assert json.loads(p.stdout.splitlines()[0])["frame"] == 0
+        assert f"status {want}" in p.stderr, p.stderr
+        assert "Traceback" not in p.stderr and "Exception ignored" not in p.stderr, p.stderr
+    with _swmr(tmp_path / "t.h5") as f:
+        assert f["track"]["t"].shape[0] == 50           # 1 s of 20 ms frames
+
+
 def test_gaps_partial_frames_and_bad_samples_are_invalid_rows_not_errors():
     """Lost samples (a reconnect stating a later first_sample), a partial frame and
     non-finite samples: rows marked invalid with their reason, the rest tracked."""
