@@ -134,23 +134,56 @@ def _register_export(sub):
     p.add_argument("nav", help="navigation result (HDF5 /nav)")
     p.add_argument("--format", required=True, choices=("csv", "kml", "geojson", "kf-gins"),
                    help="output format")
-    p.add_argument("--output-rate", type=float, default=None, metavar="HZ",
-                   help="resample to this rate (default: every /nav row)")
+    p.add_argument("--output-rate", type=_output_rate, default=None, metavar="HZ|imu",
+                   help="rows written: 'imu' = the navigation solution at every IMU epoch "
+                   "of the drive (the strapdown run again from the drive's IMU between the "
+                   "stored filter rows, from each row's corrected state and bias "
+                   "estimates); a number = a regular grid of that rate from the first "
+                   "epoch, interpolated from that full-rate solution (from the stored rows "
+                   "when the drive is not found). Default: the stored /nav rows")
+    p.add_argument("--drive", default=None, metavar="DRIVE.h5",
+                   help="the drive the result came from, for --output-rate (default: the "
+                   "one the /nav group names, drive_file, or that name beside NAV)")
     p.add_argument("--group", default="nav", help="HDF5 group (default nav)")
     p.add_argument("--gps-week", type=int, default=0,
                    help="GNSS week written in the KF-GINS format's first column (default 0)")
-    p.add_argument("-o", "--output", required=True, help="file to write")
+    p.add_argument("-o", "--output", required=True,
+                   help="file to write; - writes to standard output")
     declare_output(p, suffixes=(".csv", ".kml", ".geojson", ".json", ".txt", ".nav"),
                    what="export file")
     p.set_defaults(func=_cmd_export)
 
 
+def _output_rate(text):
+    """``--output-rate``: ``imu`` or a rate in Hz > 0."""
+    import argparse
+    import math
+
+    if str(text).strip().lower() == "imu":
+        return "imu"
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a rate in Hz or imu, not {text!r}") \
+            from None
+    if not (v > 0 and math.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"must be > 0 Hz, not {text!r}")
+    return v
+
+
 def _cmd_export(args):
     from .export import export_nav
 
-    n = export_nav(args.nav, args.output, fmt=args.format, output_rate_hz=args.output_rate,
-                   group=args.group, gps_week=args.gps_week)
-    print(f"{n} rows -> {args.output}")
+    out = getattr(args, "_stdout", sys.stdout) if args.output == "-" else args.output
+    rep = {}
+    n = export_nav(args.nav, out, fmt=args.format, output_rate_hz=args.output_rate,
+                   group=args.group, gps_week=args.gps_week, drive=args.drive, report=rep)
+    how = "" if rep.get("source", "rows") == "rows" else f" ({rep['source']})"
+    if args.output == "-":          # the data are on stdout: the summary goes to stderr
+        if not args.quiet:
+            print(f"{n} rows{how} -> standard output", file=sys.stderr)
+    else:
+        print(f"{n} rows{how} -> {args.output}")
 
 
 # --- ldv allan -------------------------------------------------------------------------------

@@ -1470,6 +1470,8 @@ def navigate_file(drive_path, output, *, options=None, calibration_path=None, pr
     -------
     NavRun
     """
+    from pathlib import Path
+
     import h5py
 
     from ldvsig.atomic import atomic_path
@@ -1493,6 +1495,9 @@ def navigate_file(drive_path, output, *, options=None, calibration_path=None, pr
             write_nav(f.create_group("nav"), run.result)
         if drive.repairs:
             f["nav"].attrs["drive_repairs"] = "\n".join(drive.repairs)
+        for g in ("nav", "nav_filtered"):    # for ldv export --output-rate imu
+            if g in f:
+                f[g].attrs["drive_file"] = str(Path(drive_path).resolve())
     run.stats["drive_repairs"] = list(drive.repairs)
     return run
 

@@ -356,3 +356,108 @@ def test_gnss_layouts(tmp_path, ncol):
         assert g.sigma_m is None
     else:
         np.testing.assert_allclose(g.sigma_m, want)
+
+
+# --- full-rate output ------------------------------------------------------------------------
+def _errors(t, lla, vel, att, truth):
+    """Horizontal position (m), speed (m/s) and |attitude| (deg) errors at the truth epochs."""
+    from nav import earth
+
+    tt, tl, tv, ta = truth
+    k = np.searchsorted(tt, t - 1e-7)
+    assert np.all(np.abs(tt[k] - t) < 1e-6)            # truth at every output epoch
+    rm, rn = earth.radii(np.radians(tl[k, 0]))
+    dn = np.radians(lla[:, 0] - tl[k, 0]) * rm
+    de = np.radians(lla[:, 1] - tl[k, 1]) * rn * np.cos(np.radians(tl[k, 0]))
+    da = att - ta[k]
+    da[:, 2] = (da[:, 2] + 180.0) % 360.0 - 180.0
+    return np.hypot(dn, de), np.linalg.norm(vel - tv[k], axis=1), np.abs(da)
+
+
+def test_full_rate_export_agrees_with_truth_at_every_imu_epoch(tmp_path):
+    """``--output-rate imu`` on a simulated drive with body motion (truth at the IMU rate):
+    one row per IMU epoch, the stored rows unchanged at theirs, and between them errors no
+    larger than those of the neighbouring stored rows (the strapdown from each corrected
+    row); linear interpolation of the 1 Hz rows is several times worse."""
+    from nav.export import resample_nav
+    from nav.result import load_nav
+
+    drive = tmp_path / "sim.h5"
+    nav = tmp_path / "nav.h5"
+    assert _run(["simulate", "drive", "--scenario", "short", "--duration", "90", "--seed",
+                 "2", "--truth-rate", "200", "--vehicle", "real", "-o", str(drive),
+                 "-q"]) == 0
+    assert _run(["navigate", str(drive), "-o", str(nav), "-q"]) == 0
+    assert _run(["export", str(nav), "--format", "csv", "--output-rate", "imu", "-o",
+                 str(tmp_path / "full.csv"), "-q"]) == 0
+    d = np.loadtxt(tmp_path / "full.csv", delimiter=",", skiprows=1)
+    res = load_nav(nav)
+    with h5py.File(drive) as f:
+        imu_t = f["imu/t"][()]
+        truth = tuple(f[f"truth/{k}"][()] for k in ("t", "lla", "vel_enu", "att_deg"))
+    in_span = imu_t[(imu_t >= res.t[0] - 1e-9) & (imu_t <= res.t[-1] + 1e-9)]
+    np.testing.assert_allclose(d[:, 0], in_span, atol=1e-6)      # every IMU epoch
+    at = np.searchsorted(d[:, 0], res.t - 1e-7)
+    np.testing.assert_allclose(d[at, 1:3], res.lla_deg[:, :2], atol=1e-9)
+    np.testing.assert_allclose(d[at, 4:7], res.vel_enu, atol=1e-5)
+    full = _errors(d[:, 0], d[:, 1:4], d[:, 4:7], d[:, 7:10], truth)
+    rows = _errors(res.t, res.lla_deg, res.vel_enu, res.att_deg, truth)
+    k = np.clip(np.searchsorted(res.t, d[:, 0], side="right") - 1, 0, len(res.t) - 2)
+    for e_full, e_rows, tol in zip(full, rows, (0.03, 0.004, 0.01), strict=True):
+        bound = np.maximum(e_rows[k], e_rows[k + 1])
+        assert np.all(e_full <= bound + tol)
+    assert full[1].max() < 1.1 * rows[1].max() and full[0].max() < 1.1 * rows[0].max()
+    ri = resample_nav(res.t, res.lla_deg, res.vel_enu, res.att_deg, 200.0)
+    interp = _errors(*ri, truth)
+    assert interp[1].max() > 3 * full[1].max()          # speed between the rows
+    assert interp[2][:, 2].max() > 3 * full[2][:, 2].max()   # heading between the rows
+    # a rate in Hz samples that full-rate solution on its grid
+    assert _run(["export", str(nav), "--format", "csv", "--output-rate", "40", "-o",
+                 str(tmp_path / "r40.csv"), "-q"]) == 0
+    r40 = np.loadtxt(tmp_path / "r40.csv", delimiter=",", skiprows=1)
+    np.testing.assert_allclose(r40[:, 4:7], d[::5, 4:7][:len(r40)], atol=2e-5)
+
+
+def test_full_rate_export_needs_the_drive(tmp_path, capsys):
+    """Without the drive, ``--output-rate imu`` is one line and exit 2."""
+    from nav.result import NavResult, save_nav
+
+    t = np.arange(5.0)
+    save_nav(tmp_path / "n.h5", NavResult(t=t, lla_deg=np.tile([30.0, 110.0, 5.0], (5, 1)),
+                                          vel_enu=np.zeros((5, 3)),
+                                          att_deg=np.tile([0.0, 0.0, 10.0], (5, 1))))
+    assert _run(["export", str(tmp_path / "n.h5"), "--format", "csv", "--output-rate", "imu",
+                 "-o", str(tmp_path / "x.csv")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "needs the drive" in err[0]
+    assert not (tmp_path / "x.csv").exists()
+
+
+def test_export_to_a_pipe_closed_early(tmp_path):
+    """``ldv export NAV -o - | head``: the CSV on stdout (same bytes as the file), and a
+    reader that goes away ends the command quietly with 141, no traceback."""
+    import subprocess
+    import sys
+
+    from nav.result import NavResult, save_nav
+
+    n = 20000
+    t = np.arange(n) * 0.01
+    save_nav(tmp_path / "n.h5", NavResult(t=t, lla_deg=np.tile([30.0, 110.0, 5.0], (n, 1)),
+                                          vel_enu=np.zeros((n, 3)),
+                                          att_deg=np.tile([0.0, 0.0, 10.0], (n, 1))))
+    ldv = [sys.executable, "-c", "import nav.cli; nav.cli.main()", "export",
+           str(tmp_path / "n.h5"), "--format", "csv", "-o"]
+    whole = subprocess.run(ldv + ["-"], capture_output=True, timeout=120)
+    assert whole.returncode == 0, whole.stderr
+    assert _run(["export", str(tmp_path / "n.h5"), "--format", "csv", "-o",
+                 str(tmp_path / "n.csv"), "-q"]) == 0
+    assert whole.stdout == (tmp_path / "n.csv").read_bytes()
+    assert whole.stderr.decode().strip() == f"{n} rows -> standard output"
+    p = subprocess.Popen(ldv + ["-"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert p.stdout.readline().startswith(b"t_s,lat_deg")
+    p.stdout.close()                                      # as head does
+    err = p.stderr.read().decode()
+    assert p.wait(timeout=120) == 141
+    assert "Traceback" not in err and "Exception ignored" not in err and \
+        "Broken pipe" not in err, err
