@@ -461,3 +461,32 @@ def test_export_to_a_pipe_closed_early(tmp_path):
     assert p.wait(timeout=120) == 141
     assert "Traceback" not in err and "Exception ignored" not in err and \
         "Broken pipe" not in err, err
+
+
+def test_full_rate_from_true_rows_of_an_ideal_imu_is_the_truth(tmp_path):
+    """:func:`nav.export.full_rate_nav` alone: rows that are the truth at 1 Hz (some off the
+    IMU epochs, zero biases) and an ideal IMU give the truth at every IMU epoch (the
+    strapdown's own error over 1 s: 4 um, 11 um/s, 5e-5 deg), on a drive with body
+    motion."""
+    from nav.export import full_rate_nav
+    from nav.result import NavResult
+
+    drive = tmp_path / "ideal.h5"
+    assert _run(["simulate", "drive", "--scenario", "short", "--duration", "80", "--imu",
+                 "ideal", "--truth-rate", "400", "--vehicle", "real", "--seed", "4", "-o",
+                 str(drive), "-q"]) == 0
+    with h5py.File(drive) as f:
+        imu_t, dth, dv = f["imu/t"][()], f["imu/dtheta"][()], f["imu/dvel"][()]
+        truth = tuple(f[f"truth/{k}"][()] for k in ("t", "lla", "vel_enu", "att_deg"))
+    tt = truth[0]
+    pick = np.searchsorted(tt, np.arange(1.0, 79.0, 1.0) - 1e-9)
+    pick[1::2] += 1                  # every other row half a sample late (truth at 400 Hz)
+    rows = NavResult(t=tt[pick], lla_deg=truth[1][pick], vel_enu=truth[2][pick],
+                     att_deg=truth[3][pick])
+    dts = np.diff(imu_t, prepend=2 * imu_t[0] - imu_t[1])
+    t, lla, vel, att = full_rate_nav(rows, imu_t, dth, dv, dts)
+    span = imu_t[(imu_t >= rows.t[0] - 1e-9) & (imu_t <= rows.t[-1] + 1e-9)]
+    np.testing.assert_allclose(t, np.union1d(np.round(span, 9), np.round(rows.t, 9)),
+                               atol=1e-9)           # every IMU epoch, and the rows' own
+    dp, dvv, da = _errors(t, lla, vel, att, truth)
+    assert dp.max() < 1e-4 and dvv.max() < 1e-4 and da.max() < 2e-4     # m, m/s, deg
