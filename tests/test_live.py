@@ -313,23 +313,30 @@ def test_live_navigator_matches_the_batch_forward_filter(tmp_path):
 
 
 def test_growing_swmr_capture_is_read_while_it_grows(tmp_path):
-    """A capture written by another writer in SWMR mode is read as it grows, to its end."""
-    from ldvsig.stream import SwmrCaptureWriter
+    """A capture written by another process in SWMR mode is read as it grows, to its end.
 
+    (The writer is a separate process, as in use: within one process HDF5 shares the
+    file's metadata between the two handles, so a reader thread could see a resize before
+    the samples written into it.)"""
     path = tmp_path / "grow.h5"
     data = (np.arange(50000) % 3000 - 1500).astype(np.int16)
     meta = {"dtype": "int16", "sample_rate_hz": FS, "start_time_s": 1.5, **GEOM}
-    w = SwmrCaptureWriter(path, meta)
+    writer = (
+        "import json, sys, time\n"
+        "import numpy as np\n"
+        "from ldvsig.stream import SwmrCaptureWriter\n"
+        "data = (np.arange(50000) % 3000 - 1500).astype(np.int16)\n"
+        "w = SwmrCaptureWriter(sys.argv[1], json.loads(sys.argv[2]))\n"
+        "print('open', flush=True)\n"
+        "for a in range(0, len(data), 10000):\n"
+        "    w.write(data[a:a + 10000])\n"
+        "    time.sleep(0.1)\n"
+        "w.close()\n")
+    proc = subprocess.Popen([sys.executable, "-c", writer, str(path), json.dumps(meta)],
+                            stdout=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "open"
     rd = open_source(str(path), stall_s=5.0)
 
-    def write():
-        for a in range(0, len(data), 10000):
-            w.write(data[a:a + 10000])
-            time.sleep(0.1)
-        w.close()
-
-    th = threading.Thread(target=write)
-    th.start()
     got, metas, end = [], [], None
     t_end = time.monotonic() + 30
     while end is None and time.monotonic() < t_end:
@@ -343,7 +350,7 @@ def test_growing_swmr_capture_is_read_while_it_grows(tmp_path):
             metas.append(ev[1])
         elif ev[0] == "end":
             end = ev[1]
-    th.join()
+    assert proc.wait(timeout=30) == 0
     assert end == "end of capture" and len(got) >= 3      # read in pieces, as it grew
     assert metas[0]["start_time_s"] == 1.5 and metas[0]["sample_rate_hz"] == FS
     np.testing.assert_array_equal(np.concatenate([g[1] for g in got]), data)
