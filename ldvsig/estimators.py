@@ -44,7 +44,8 @@ import scipy.special
 from . import _kernels
 from .errors import InputError
 
-__all__ = ["LineEstimate", "estimate_line", "estimate_tone", "tone_crb_hz", "tone_sigma_hz",
+__all__ = ["LineEstimate", "estimate_line", "SpectralKernel", "spectral_kernel",
+           "NARROW_LINE_BINS", "estimate_tone", "tone_crb_hz", "tone_sigma_hz",
            "tone_speckle_sigma_hz", "TONE_EFFICIENCY",
            "centroid_limit_hz", "centroid_limit", "speckle_crb_hz", "chirp_sigma_hz",
            "ESTIMATORS",
@@ -56,6 +57,104 @@ TONE_ESTIMATORS = ("parabolic", "gaussian", "jacobsen", "quinn2", "macleod", "ca
 ESTIMATORS = SPECKLE_ESTIMATORS + TONE_ESTIMATORS
 
 _SQRT2PI = np.sqrt(2.0 * np.pi)
+
+#: Gauss-Hermite order of the kernel-convolved line model (Gaussian line of rms width
+#: up to ``NARROW_LINE_BINS`` convolved with the window's kernel): 48 nodes hold the
+#: model to 1e-7 of its peak there (tests/test_estimators.py)
+_GH_NODES = 48
+#: Line rms width (kernel removed), bins, below which the Whittle fit models the line
+#: as a Gaussian convolved with the window's spectral kernel (:class:`SpectralKernel`)
+#: instead of a Gaussian of the kernel-broadened variance.  Above it the two agree: the
+#: Gaussian model's bias falls with the width like the aliasing of a sampled Gaussian,
+#: measured under 0.2 ppm of f_D from 0.9 bins (``benchmarks/linearity.py``).
+NARROW_LINE_BINS = 1.5
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class SpectralKernel:
+    """A window's spectral kernel ``|W(nu)|^2``, unit area, on a fine grid of bins.
+
+    The expected periodogram of a stationary process of spectrum ``S`` is ``S``
+    convolved with this kernel (Percival & Walden, "Spectral Analysis for Physical
+    Applications", CUP 1993, ch. 6; overlap and averaging leave the expectation
+    unchanged): a Welch bin ``k`` of a line of power ``P`` (V^2) and shape ``g`` reads
+    ``P / df int g(nu) K(k - nu) dnu`` on top of the floor.  Values and slopes are
+    tabulated every ``step_bins`` over ``|nu| <= radius_bins`` (zero beyond) and
+    read by cubic Hermite interpolation (:meth:`__call__`).  Made by
+    :func:`spectral_kernel` (``Welch.spectral_kernel``).
+
+    Attributes
+    ----------
+    step_bins : float
+        Grid step, bins.
+    radius_bins : float
+        Half-width of the table, bins.
+    values : ndarray
+        ``K(nu)`` on ``nu = -radius_bins + i step_bins``, 1/bin (unit area over all nu).
+    slopes : ndarray
+        ``dK/dnu`` there, 1/bin^2.
+    """
+
+    step_bins: float
+    radius_bins: float
+    values: np.ndarray
+    slopes: np.ndarray
+
+    def __call__(self, nu):
+        """``(K(nu), dK/dnu(nu))`` by cubic Hermite interpolation (0 outside the table)."""
+        h = self.step_bins
+        z = (np.asarray(nu, dtype=float) + self.radius_bins) / h
+        n = self.values.shape[0]
+        i = np.clip(np.floor(z), 0, n - 2).astype(np.intp)
+        t = z - i
+        inside = (t >= 0.0) & (t <= 1.0)
+        y0, y1 = self.values[i], self.values[i + 1]
+        m0, m1 = self.slopes[i] * h, self.slopes[i + 1] * h
+        t2 = t * t
+        t3 = t2 * t
+        k = (2 * t3 - 3 * t2 + 1) * y0 + (t3 - 2 * t2 + t) * m0 + (3 * t2 - 2 * t3) * y1 \
+            + (t3 - t2) * m1
+        dk = ((6 * t2 - 6 * t) * (y0 - y1) + (3 * t2 - 4 * t + 1) * m0
+              + (3 * t2 - 2 * t) * m1) / h
+        return np.where(inside, k, 0.0), np.where(inside, dk, 0.0)
+
+
+def spectral_kernel(window, nfft=None, *, oversample=32, radius_bins=64):
+    """The spectral kernel of a Welch window: :class:`SpectralKernel`.
+
+    ``K(nu) = |W(nu)|^2 / (nfft sum w^2)`` with ``W(nu) = sum_n w_n e^{-2 pi j nu n /
+    nfft}`` the window's DTFT at ``nu`` bins, and its slope ``2 Re(conj(W) dW/dnu)``,
+    both exact on the grid (zero-padded FFTs of ``w_n`` and ``n w_n``).  By Parseval
+    ``K`` has unit area over all ``nu``.
+
+    Parameters
+    ----------
+    window : array_like, shape (nperseg,)
+        Window samples.
+    nfft : int, optional
+        FFT length (default ``nperseg``).
+    oversample : int
+        Grid points per bin.
+    radius_bins : int
+        Half-width of the table, bins.
+    """
+    w = np.asarray(window, dtype=float)
+    if w.ndim != 1 or w.size < 2:
+        raise InputError("window must be 1-D with at least 2 samples", field="window",
+                         value=w.shape)
+    nfft = w.size if nfft is None else int(nfft)
+    over = int(oversample)
+    rad = int(radius_bins)
+    nfine = nfft * over
+    n = np.arange(w.size)
+    wf = np.fft.fft(w, nfine)
+    dwf = np.fft.fft(-2j * np.pi * n / nfft * w, nfine)
+    idx = np.arange(-rad * over, rad * over + 1) % nfine
+    norm = nfft * float((w * w).sum())
+    vals = np.abs(wf[idx]) ** 2 / norm
+    slopes = 2.0 * np.real(np.conj(wf[idx]) * dwf[idx]) / norm
+    return SpectralKernel(step_bins=1.0 / over, radius_bins=float(rad), values=vals,
+                          slopes=slopes)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -304,7 +403,8 @@ def _window_sums(q, cs, kl, kh, wl, wh):
 
 def estimate_line(freqs_hz, psd, *, floor, method="moment", band=None, n_averages=None,
                   bin_correlation=35.0 / 18.0, kernel_var_hz2=None, halfwidth=3.0,
-                  smooth_bins=5, n_iter=None, min_significance=5.0, init=None, mask=None):
+                  smooth_bins=5, n_iter=None, min_significance=5.0, init=None, mask=None,
+                  kernel=None):
     """Estimate a speckle (Gaussian) Doppler line on averaged periodograms.
 
     Parameters
@@ -344,6 +444,13 @@ def estimate_line(freqs_hz, psd, *, floor, method="moment", band=None, n_average
         :func:`ldvsig.spurs.mask_bins`): the moment estimator sees them linearly
         interpolated from their neighbours, the Whittle fit leaves them out of its
         likelihood (the maximum-likelihood estimate from the remaining bins).
+    kernel : SpectralKernel, optional
+        The Welch window's spectral kernel (``Welch.spectral_kernel``; in
+        ``Welch.line_kwargs``).  Given, "whittle" fits lines narrower than
+        :data:`NARROW_LINE_BINS` (rms, kernel removed) with the Gaussian line
+        convolved with it -- the periodogram's expectation -- instead of a Gaussian of
+        the broadened width, which misplaces a sub-bin line's centre by up to 1e-2 bins
+        depending on where it falls between bins (scalloping; ``benchmarks/linearity.py``).
 
     Returns
     -------
@@ -390,7 +497,7 @@ def estimate_line(freqs_hz, psd, *, floor, method="moment", band=None, n_average
             s0 = np.sqrt(np.asarray(init.width_hz, float).reshape(-1) ** 2 / df ** 2 + kv)
             res = dict(res, mu=mu0, s_obs=s0)
         res = _whittle(p2, fl, lo, hi, kv, res, n_averages, bin_correlation,
-                       12 if n_iter is None else int(n_iter), keep=keep)
+                       12 if n_iter is None else int(n_iter), keep=keep, kernel=kernel)
     mu, s_obs = res["mu"], res["s_obs"]
     width = np.sqrt(np.maximum(s_obs ** 2 - kv, 0.0)) * df
     peak = res["peak"]
@@ -483,8 +590,54 @@ def _moment(p, fl, lo, hi, kv, halfwidth, smooth_bins, n_averages, bin_corr, n_i
             "ok": ok, "n_iter": np.full(nf, n_iter)}
 
 
-def _whittle(p, fl, lo, hi, kv, start, n_averages, bin_corr, n_iter, span=6.0, keep=None):
-    """Fisher scoring of the gamma (Whittle) likelihood on a local band per frame."""
+def _whittle(p, fl, lo, hi, kv, start, n_averages, bin_corr, n_iter, span=6.0, keep=None,
+             kernel=None, narrow_bins=NARROW_LINE_BINS):
+    """Fisher scoring of the gamma (Whittle) likelihood on a local band per frame.
+
+    Frames whose starting line width (kernel removed) is under ``narrow_bins`` are
+    fitted with the kernel-convolved line model when ``kernel`` is given
+    (:func:`_whittle_fit` with ``kernel``), the others with the Gaussian model of the
+    kernel-broadened width.
+    """
+    nf = p.shape[0]
+    if kernel is None or nf == 0:
+        return _whittle_fit(p, fl, lo, hi, kv, start, n_averages, bin_corr, n_iter, span,
+                            keep)
+    s_line = np.sqrt(np.maximum(np.asarray(start["s_obs"], float) ** 2 - kv, 0.0))
+    narrow = s_line < float(narrow_bins)
+    if not narrow.any():
+        return _whittle_fit(p, fl, lo, hi, kv, start, n_averages, bin_corr, n_iter, span,
+                            keep)
+    out = None
+    for rows, kern in ((np.flatnonzero(~narrow), None), (np.flatnonzero(narrow), kernel)):
+        if rows.size == 0:
+            continue
+        sub = {k: np.asarray(v)[rows] for k, v in start.items()}
+        res = _whittle_fit(p[rows], fl[rows], lo[rows], hi[rows], kv, sub, n_averages,
+                           bin_corr, n_iter, span, keep, kernel=kern)
+        if out is None:
+            out = {k: np.zeros(nf, dtype=np.asarray(v).dtype) for k, v in res.items()}
+        for k, v in res.items():
+            out[k][rows] = v
+    return out
+
+
+def _whittle_fit(p, fl, lo, hi, kv, start, n_averages, bin_corr, n_iter, span=6.0, keep=None,
+                 kernel=None):
+    """Fisher scoring of the Whittle likelihood of one line model on a local band per frame.
+
+    ``kernel`` None: the line is ``A exp(-(k - mu)^2 / (2 s^2))`` in bins, ``s`` the
+    kernel-broadened width, parameters ``(mu, ln s, ln A, ln N)``.  With a
+    :class:`SpectralKernel` ``K``: the line is the expected Welch periodogram of a
+    Gaussian line of rms ``s_l`` bins and power ``Pb df``,
+    ``Pb int phi((nu - mu) / s_l) / s_l K(k - nu) dnu`` (the line convolved with the
+    window's kernel, Percival & Walden 1993 ch. 6), by Gauss-Hermite quadrature over
+    the Gaussian (:data:`_GH_NODES` nodes; ``int phi(u) f(u) du ~ sum_j w_j f(u_j)``,
+    Abramowitz & Stegun 25.4.46), parameters ``(mu, ln s_l, ln Pb, ln N)``.  On a line
+    narrower than a bin the Gaussian of the broadened width misplaces the centre with
+    the line's place between bins (scalloping); the convolved model is the
+    periodogram's exact expectation, so the fit is unbiased there.
+    """
     nf, nb = p.shape
     mu = start["mu"].copy()
     s = np.maximum(start["s_obs"], 0.5)
@@ -501,34 +654,54 @@ def _whittle(p, fl, lo, hi, kv, start, n_averages, bin_corr, n_iter, span=6.0, k
         mask &= keep[kidx]
     P = np.take_along_axis(p, kidx, axis=1)
     kf = kidx.astype(float)
-    theta = np.stack([mu, np.log(s), np.log(A), np.log(N)], axis=1)
+    if kernel is None:
+        theta = np.stack([mu, np.log(s), np.log(A), np.log(N)], axis=1)
+    else:
+        s_l = np.sqrt(np.maximum(s * s - kv, 0.05 ** 2))
+        theta = np.stack([mu, np.log(s_l), np.log(A * _SQRT2PI * s), np.log(N)], axis=1)
+        gh_u, gh_w = np.polynomial.hermite_e.hermegauss(_GH_NODES)
+        gh_w = gh_w / gh_w.sum()
     theta[~np.isfinite(theta)] = 0.0
 
-    def model(th):
-        e = np.exp(-0.5 * ((kf - th[:, :1]) / np.exp(th[:, 1:2])) ** 2)
-        line = np.exp(th[:, 2:3]) * e
-        return np.exp(th[:, 3:4]) + line, line
+    def model(th, deriv=False):
+        """``S`` (floor + line) and, with ``deriv``, its Jacobian in ``th``."""
+        if kernel is None:
+            sg = np.exp(th[:, 1:2])
+            u = (kf - th[:, :1]) / sg
+            line = np.exp(th[:, 2:3]) * np.exp(-0.5 * u * u)
+            S = np.exp(th[:, 3:4]) + line
+            if not deriv:
+                return S, None
+            return S, np.stack([line * u / sg, line * u * u, line,
+                                np.broadcast_to(np.exp(th[:, 3:4]), line.shape)], axis=2)
+        sl = np.exp(th[:, 1:2])
+        arg = (kf - th[:, :1])[:, :, None] - sl[:, :, None] * gh_u
+        kv_, dk = kernel(arg)
+        pb = np.exp(th[:, 2:3])
+        line = pb * (kv_ @ gh_w)
+        S = np.exp(th[:, 3:4]) + line
+        if not deriv:
+            return S, None
+        d_mu = -pb * (dk @ gh_w)
+        d_ls = -pb * sl * (dk @ (gh_w * gh_u))
+        return S, np.stack([d_mu, d_ls, line,
+                            np.broadcast_to(np.exp(th[:, 3:4]), line.shape)], axis=2)
 
     def nll(th):
         S, _ = model(th)
         with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
             return np.where(mask, np.log(S) + P / S, 0.0).sum(axis=1)
 
-    def jac(th, line):
-        sg = np.exp(th[:, 1:2])
-        u = (kf - th[:, :1]) / sg
-        return np.stack([line * u / sg, line * u * u, line,
-                         np.broadcast_to(np.exp(th[:, 3:4]), line.shape)], axis=2)
-
     cur = nll(theta)
     it = np.zeros(nf, dtype=int)
     active = ok0 & np.isfinite(cur)
     eye = np.eye(4) * 1e-12
+    ls_min = np.log(1e-3)  # kernel model: widths under 1e-3 bins are all the kernel
     for _ in range(n_iter):
         if not active.any():
             break
-        S, line = model(theta)
-        J = jac(theta, line) * mask[:, :, None]
+        S, J = model(theta, deriv=True)
+        J = J * mask[:, :, None]
         w = 1.0 / (S * S)
         g = np.einsum("fm,fmi->fi", (S - P) * w, J)
         F = np.einsum("fm,fmi,fmj->fij", w, J, J) + eye
@@ -539,6 +712,8 @@ def _whittle(p, fl, lo, hi, kv, start, n_averages, bin_corr, n_iter, span=6.0, k
         step[~active] = 0.0
         step[:, 0] = np.clip(step[:, 0], -2.0, 2.0)
         step[:, 1:] = np.clip(step[:, 1:], -1.0, 1.0)
+        if kernel is not None:
+            step[:, 1] = np.maximum(step[:, 1], ls_min - theta[:, 1])
         lam = np.ones(nf)
         new = theta + step
         val = nll(new)
@@ -555,8 +730,8 @@ def _whittle(p, fl, lo, hi, kv, start, n_averages, bin_corr, n_iter, span=6.0, k
         cur[accept] = val[accept]
         it[active] += 1
         active &= ~small & accept
-    S, line = model(theta)
-    J = jac(theta, line) * mask[:, :, None]
+    S, J = model(theta, deriv=True)
+    J = J * mask[:, :, None]
     F = np.einsum("fm,fmi,fmj->fij", 1.0 / (S * S), J, J) + eye
     if n_averages is None:
         sigma_mu = np.full(nf, np.nan)
@@ -564,7 +739,12 @@ def _whittle(p, fl, lo, hi, kv, start, n_averages, bin_corr, n_iter, span=6.0, k
         with np.errstate(invalid="ignore"):
             cov = np.linalg.inv(F) * (bin_corr / float(n_averages))
             sigma_mu = np.sqrt(np.abs(cov[:, 0, 0]))
-    mu, s, A, N = theta[:, 0], np.exp(theta[:, 1]), np.exp(theta[:, 2]), np.exp(theta[:, 3])
+    mu, N = theta[:, 0], np.exp(theta[:, 3])
+    if kernel is None:
+        s, A = np.exp(theta[:, 1]), np.exp(theta[:, 2])
+    else:  # report the kernel-broadened width and its Gaussian peak, as the other model
+        s = np.sqrt(np.exp(2 * theta[:, 1]) + kv)
+        A = np.exp(theta[:, 2]) / (_SQRT2PI * s)
     inside = (mu >= lo) & (mu <= hi)
     ok = ok0 & inside & np.isfinite(cur) & (s < hw_max)
     return {"mu": mu, "s_obs": s, "peak": A, "floor": N, "sigma_mu": sigma_mu, "ok": ok,

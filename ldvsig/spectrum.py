@@ -325,10 +325,21 @@ class Welch:
         den = (np.abs(wf) ** 2).sum()
         return float(num / den * self.fs ** 2)
 
+    @property
+    def spectral_kernel(self):
+        """The window's spectral kernel, :class:`ldvsig.estimators.SpectralKernel` (cached)."""
+        kern = self.__dict__.get("_spectral_kernel")
+        if kern is None:
+            from .estimators import spectral_kernel
+
+            kern = spectral_kernel(self._win64, self.nfft)
+            self._spectral_kernel = kern  # a pure function of the window: a cache
+        return kern
+
     def line_kwargs(self, n):
         """Keyword arguments for :func:`ldvsig.estimators.estimate_line` for ``n`` samples."""
         return {"n_averages": self.dof(n) / 2.0, "bin_correlation": self.bin_correlation,
-                "kernel_var_hz2": self.kernel_var_hz2}
+                "kernel_var_hz2": self.kernel_var_hz2, "kernel": self.spectral_kernel}
 
     # ------------------------------------------------------------- buffers
     def __getstate__(self):
