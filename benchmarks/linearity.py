@@ -74,6 +74,19 @@ class _ExpectedWelch:
         return self.psd[: x.shape[0]].astype(np.float32)
 
 
+def _fine(config, pl, f, p, line_power, n0):
+    """``fine_welch`` of ``analyse_frames``: the expected PSD on longer segments (the
+    re-estimate of narrow lines, ``ldvsig.pipeline.refine_narrow_lines``)."""
+    from ldvsig.pipeline import _welch
+
+    def make(n):
+        w = _welch(FS, config.replace(nperseg=n), pl["frame_len"], pl["band_hz"])
+        psd = expected_psd(w, f, p, line_power=line_power, noise_density=n0)
+        return _ExpectedWelch(w, psd[None, :])
+
+    return make
+
+
 def _pmf_gaussian(f_d, rel, delta):
     sig = rel * f_d
     f = np.arange(math.floor((f_d - 9 * sig) / delta), math.ceil((f_d + 9 * sig) / delta)) * delta
@@ -136,7 +149,8 @@ def ensemble(config, models, speeds, *, heave=(0.05, 1.5), n_phase=16):
                                        noise_density=n0)
                     res = analyse_frames(_dummy(frame_len), FS, config,
                                          band_hz=pl["band_hz"], zero_hz=0.0,
-                                         welch=_ExpectedWelch(welch, psd[None, :]))
+                                         welch=_ExpectedWelch(welch, psd[None, :]),
+                                         fine_welch=_fine(config, pl, acc_f, acc_p, ps, n0))
                     ests.append(float(res.f_hz[0]))
                     trues.append(float(doppler_hz(vr.mean(), wavelength_m=WL,
                                                   beam_angle_deg=THETA)))
@@ -147,7 +161,8 @@ def ensemble(config, models, speeds, *, heave=(0.05, 1.5), n_phase=16):
                 psd = expected_psd(welch, f, p, line_power=ps, noise_density=n0)
                 res = analyse_frames(_dummy(frame_len), FS, config,
                                      band_hz=pl["band_hz"], zero_hz=0.0,
-                                     welch=_ExpectedWelch(welch, psd[None, :]))
+                                     welch=_ExpectedWelch(welch, psd[None, :]),
+                                     fine_welch=_fine(config, pl, f, p, ps, n0))
                 f_true = float(doppler_hz(v, wavelength_m=WL, beam_angle_deg=THETA))
                 rows.append((float(res.f_hz[0]) / f_true - 1, 0.0))
         out[name] = np.array(rows)

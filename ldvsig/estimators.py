@@ -58,16 +58,16 @@ ESTIMATORS = SPECKLE_ESTIMATORS + TONE_ESTIMATORS
 
 _SQRT2PI = np.sqrt(2.0 * np.pi)
 
-#: Gauss-Hermite order of the kernel-convolved line model (Gaussian line of rms width
-#: up to ``NARROW_LINE_BINS`` convolved with the window's kernel): 48 nodes hold the
-#: model to 1e-7 of its peak there (tests/test_estimators.py)
-_GH_NODES = 48
+#: Gauss-Hermite order of the kernel-convolved line model (a Gaussian line of rms width
+#: up to ``NARROW_LINE_BINS`` convolved with the window's kernel): 24 nodes hold the
+#: Hann model to 2e-8 of its peak there (5e-7 at 1.2 bins; tests/test_estimators.py)
+_GH_NODES = 24
 #: Line rms width (kernel removed), bins, below which the Whittle fit models the line
 #: as a Gaussian convolved with the window's spectral kernel (:class:`SpectralKernel`)
 #: instead of a Gaussian of the kernel-broadened variance.  Above it the two agree: the
 #: Gaussian model's bias falls with the width like the aliasing of a sampled Gaussian,
-#: measured under 0.2 ppm of f_D from 0.9 bins (``benchmarks/linearity.py``).
-NARROW_LINE_BINS = 1.5
+#: measured under 1e-4 bins from 0.9 bins (``benchmarks/linearity.py``).
+NARROW_LINE_BINS = 1.0
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -100,23 +100,27 @@ class SpectralKernel:
     values: np.ndarray
     slopes: np.ndarray
 
+    def __post_init__(self):
+        # cubic Hermite coefficients per grid interval, a zero interval padded each side
+        h = self.step_bins
+        y0, y1 = self.values[:-1], self.values[1:]
+        m0, m1 = self.slopes[:-1] * h, self.slopes[1:] * h
+        c = np.stack([y0, m0, 3 * (y1 - y0) - 2 * m0 - m1, 2 * (y0 - y1) + m0 + m1])
+        c = np.pad(c, ((0, 0), (1, 1)))
+        object.__setattr__(self, "_coef", c)
+
     def __call__(self, nu):
         """``(K(nu), dK/dnu(nu))`` by cubic Hermite interpolation (0 outside the table)."""
         h = self.step_bins
-        z = (np.asarray(nu, dtype=float) + self.radius_bins) / h
-        n = self.values.shape[0]
-        i = np.clip(np.floor(z), 0, n - 2).astype(np.intp)
+        c = self._coef
+        z = (np.asarray(nu, dtype=float) + self.radius_bins) / h + 1.0
+        z = np.clip(z, 0.0, c.shape[1] - 1e-9)
+        i = z.astype(np.intp)
         t = z - i
-        inside = (t >= 0.0) & (t <= 1.0)
-        y0, y1 = self.values[i], self.values[i + 1]
-        m0, m1 = self.slopes[i] * h, self.slopes[i + 1] * h
-        t2 = t * t
-        t3 = t2 * t
-        k = (2 * t3 - 3 * t2 + 1) * y0 + (t3 - 2 * t2 + t) * m0 + (3 * t2 - 2 * t3) * y1 \
-            + (t3 - t2) * m1
-        dk = ((6 * t2 - 6 * t) * (y0 - y1) + (3 * t2 - 4 * t + 1) * m0
-              + (3 * t2 - 2 * t) * m1) / h
-        return np.where(inside, k, 0.0), np.where(inside, dk, 0.0)
+        c0, c1, c2, c3 = c[0, i], c[1, i], c[2, i], c[3, i]
+        k = ((c3 * t + c2) * t + c1) * t + c0
+        dk = ((3 * c3 * t + 2 * c2) * t + c1) / h
+        return k, dk
 
 
 def spectral_kernel(window, nfft=None, *, oversample=32, radius_bins=64):

@@ -679,8 +679,113 @@ def _signed_floor_profile(psd, freqs_hz, *, keep, n_averages):
     return out
 
 
+#: Line rms width (window kernel removed), in bins of the frame's Welch PSD, under which
+#: the auto-sized Welch under-resolves the line: :func:`refine_narrow_lines` re-estimates
+#: such a frame on segments long enough for 1.5 times this width
+REFINE_LINE_BINS = 0.8
+
+
+def refine_narrow_lines(x, fs, config, welch, cols, ok, bands, floor, *, spurs=(),
+                        extra_hz=(), fine_welch=None, min_segments=16):
+    """Re-estimate, on longer Welch segments, the frames whose line is under-resolved.
+
+    A line narrower than :data:`REFINE_LINE_BINS` bins (rms, kernel removed) of the
+    frame's Welch PSD -- with the auto-sized segment (4096 samples at 20 MS/s) a
+    0.5 % line below about 3.5 m/s -- is mostly the window's kernel in that PSD.
+    Its centre is still unbiased with the kernel-convolved model of the Whittle fit
+    (:func:`ldvsig.estimators.estimate_line`), but less accurate than it can be: the
+    Whittle information of the centre, ``T int (dS/df0)^2 / S^2 df`` (Whittle 1953;
+    Frehlich & Yadlowsky 1994), falls as the kernel widens the observed line (measured:
+    RMS error 1.45x that of 16384-sample segments at 1 m/s, 1.13x at 3 m/s), and its
+    reported sigma is conservative (std(error / sigma) 0.8 at 1 m/s).  Such a frame's
+    PSD is recomputed with ``2^j`` times longer segments, ``j`` the least making the
+    line at least ``1.5 REFINE_LINE_BINS`` bins (up to ``frame_len / min_segments``
+    samples and 65536), and the line is estimated again in the same band (same
+    estimator, the same spurs masked).  The cost grows only for those frames (about
+    one more Welch pass over each).
+
+    ``cols`` (``f_hz``, ``width_hz``, ``sigma_f_hz``, ``power``) is updated in place
+    where the new estimate is ok; ``snr_db`` and the detection stay those of the
+    frame's PSD (the quality gates are set for it).
+
+    Parameters
+    ----------
+    x : ndarray, shape (nframes, frame_len)
+        The frames' samples.
+    fs : float
+        Sample rate, Hz.
+    config : ProcessConfig
+        Pipeline settings.
+    welch : ldvsig.spectrum.Welch
+        The frames' Welch.
+    cols : dict of ndarray
+        The frames' line estimates (updated).
+    ok : ndarray of bool
+        Frames with a usable line estimate.
+    bands : ndarray, shape (nframes, 2)
+        Search band per frame, Hz.
+    floor : ndarray
+        Local floor density per frame, V^2/Hz.
+    spurs : sequence of ldvsig.spurs.Spur
+        Spurs masked.
+    extra_hz : sequence of float
+        Further frequencies masked (the shifter's carrier).
+    fine_welch : callable, optional
+        ``fine_welch(nperseg)`` -> the Welch of that segment length (default: the
+        pipeline's own, :func:`_welch`).
+    min_segments : int
+        Fewest segments per frame of the longer Welch.
+
+    Returns
+    -------
+    ndarray of bool
+        Frames re-estimated.
+    """
+    nfr, frame_len = x.shape
+    done = np.zeros(nfr, dtype=bool)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s_bins = cols["width_hz"] / welch.df_hz
+        cand = ok & np.isfinite(s_bins) & (s_bins < REFINE_LINE_BINS)
+    if not cand.any():
+        return done
+    from .spurs import mask_bins
+
+    n_max = min(65536, 2 ** int(math.floor(math.log2(max(frame_len / min_segments, 2)))))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        j = np.ceil(np.log2(1.5 * REFINE_LINE_BINS / np.maximum(s_bins, 1e-6)))
+    n2 = np.minimum(welch.nperseg * 2.0 ** np.clip(np.where(cand, j, 0), 0, 16), n_max)
+    for n in np.unique(n2[cand]):
+        n = int(n)
+        if n <= welch.nperseg:
+            continue
+        rows = np.flatnonzero(cand & (n2 == n))
+        if fine_welch is not None:
+            fw = fine_welch(n)
+        else:
+            fw = _welch_cached(fs, config.replace(nperseg=n), frame_len, (0.0, 0.0),
+                               iq=bool(np.iscomplexobj(x)))
+        psd = fw(x[rows])
+        freqs = fw.freqs_hz
+        margin = 64 * fw.df_hz
+        i0 = max(int(np.searchsorted(freqs, bands[rows, 0].min() - margin)), 0)
+        i1 = min(int(np.searchsorted(freqs, bands[rows, 1].max() + margin)), freqs.size)
+        if i1 - i0 < 8:
+            continue
+        keep = mask_bins(freqs, list(spurs), window=fw.window, extra_hz=list(extra_hz))
+        keep = keep[i0:i1]
+        est = _line(freqs[i0:i1], psd[:, i0:i1], floor[rows], bands[rows], config,
+                    fw.line_kwargs(frame_len), mask=None if keep.all() else keep)
+        good = np.asarray(est.ok, dtype=bool).reshape(-1)
+        for key in ("f_hz", "width_hz", "sigma_f_hz", "power"):
+            v = np.asarray(getattr(est, key), dtype=np.float64).reshape(-1)
+            cols[key][rows[good]] = v[good]
+        done[rows[good]] = True
+    return done
+
+
 def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, welch=None,
-                   keep_psd=False, spectrogram_bins=0, start_index=0, spurs=None):
+                   keep_psd=False, spectrogram_bins=0, start_index=0, spurs=None,
+                   fine_welch=None):
     """Analyse a block of whole frames: Welch PSD, noise floor, full-band line candidate.
 
     A pure function of the samples (no state), so blocks can be analysed in
@@ -717,6 +822,12 @@ def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, wel
         (``config.detect_spurs``: stationary narrow lines in the whole-frame
         periodograms of two probe frames, the block's first and last clean ones,
         :mod:`ldvsig.spurs`).
+    fine_welch : callable, optional
+        ``fine_welch(nperseg)`` -> Welch for :func:`refine_narrow_lines` (default the
+        pipeline's; a stand-in lets the expected-PSD analyses of
+        ``benchmarks/linearity.py`` reach it).  Frames whose line the auto-sized Welch
+        under-resolves are re-estimated on longer segments (``config.nperseg`` None,
+        speckle estimators only).
 
     Returns
     -------
@@ -847,6 +958,9 @@ def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, wel
         cols = {k: np.asarray(getattr(est, k), dtype=np.float64).reshape(nfr)
                 for k in ("f_hz", "width_hz", "sigma_f_hz", "snr_db", "power")}
         ok = np.asarray(est.ok, dtype=bool).reshape(nfr) & ~bad
+        if config.nperseg is None:  # auto-sized segments: resolve the narrow lines
+            refine_narrow_lines(x, fs, config, welch, cols, ok, bands, floor_safe,
+                                spurs=spur_list, extra_hz=extra, fine_welch=fine_welch)
     det = _detections(cols["f_hz"], cols["width_hz"], freqs, psd, floor_safe, k_eff, bin_corr,
                       profile=(i0, prof_safe))
     det[bad] = 0.0

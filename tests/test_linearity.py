@@ -80,8 +80,13 @@ def _bias(config, speeds, line=None, rel=0.005):
             p = np.interp(2 * math.pi * f / v - k0, line.kappa_rad_m, line.density)
         psd = expected_psd(welch, f, p, line_power=0.1, noise_density=1.0 / (FS / 2))
 
-        res = analyse_frames(_dummy(pl["frame_len"]), FS, config,
-                             band_hz=pl["band_hz"], welch=_Expected(welch, psd))
+        def fine(n, f=f, p=p):  # the longer-segment Welch of a narrow line's re-estimate
+            w = _welch(FS, config.replace(nperseg=n), pl["frame_len"], pl["band_hz"])
+            return _Expected(w, expected_psd(w, f, p, line_power=0.1,
+                                             noise_density=1.0 / (FS / 2)))
+
+        res = analyse_frames(_dummy(pl["frame_len"]), FS, config, band_hz=pl["band_hz"],
+                             welch=_Expected(welch, psd), fine_welch=fine)
         out.append(float(res.f_hz[0]) / fd - 1)
     return np.array(out)
 
