@@ -672,7 +672,7 @@ def _whittle_fit(p, fl, lo, hi, kv, start, n_averages, bin_corr, n_iter, span=6.
         if kernel is None:
             sg = np.exp(th[:, 1:2])
             u = (kf - th[:, :1]) / sg
-            line = np.exp(th[:, 2:3]) * np.exp(-0.5 * u * u)
+            line = np.exp(th[:, 2:3]) * np.exp(-0.5 * (u * u))
             S = np.exp(th[:, 3:4]) + line
             if not deriv:
                 return S, None
@@ -730,6 +730,8 @@ def _whittle_fit(p, fl, lo, hi, kv, start, n_averages, bin_corr, n_iter, span=6.
             val[worse] = nll(new)[worse]
         accept = active & (val <= cur)
         small = np.abs(step[:, 0] * lam) < 1e-5
+        if kernel is not None:  # a sub-bin width is weakly coupled to the centre: both
+            small &= np.abs(step[:, 1] * lam) < 1e-4
         theta[accept] = new[accept]
         cur[accept] = val[accept]
         it[active] += 1

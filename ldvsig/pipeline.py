@@ -764,7 +764,7 @@ def refine_narrow_lines(x, fs, config, welch, cols, ok, bands, floor, *, spurs=(
         else:
             fw = _welch_cached(fs, config.replace(nperseg=n), frame_len, (0.0, 0.0),
                                iq=bool(np.iscomplexobj(x)))
-        psd = fw(x[rows])
+        psd = fw(x if rows.size == nfr else x[rows])  # (no copy of a whole block)
         freqs = fw.freqs_hz
         margin = 64 * fw.df_hz
         i0 = max(int(np.searchsorted(freqs, bands[rows, 0].min() - margin)), 0)

@@ -304,3 +304,80 @@ def test_chirp_sigma_on_simulated_ramps():
     assert rms > 1.5 * np.sqrt(np.mean(np.concatenate(stat) ** 2))  # stationary sigma: too small
     assert 0.7 * total < rms < 1.3 * total
     assert chirp_sigma_hz(1200.0, 1.0, 0.02) == pytest.approx(1200.0 / np.sqrt(12))
+
+
+# ------------------------------------------------------ narrow lines (window kernel)
+def test_spectral_kernel_is_the_windows_dtft():
+    from ldvsig.estimators import spectral_kernel
+    from ldvsig.spectrum import get_window
+
+    m = 512
+    for name in ("hann", ("tukey", 0.25)):
+        w = get_window(name, m)
+        k = spectral_kernel(w)
+        nu = np.random.default_rng(3).uniform(-6, 6, 200)
+        t = np.arange(m)
+
+        def exact(v):
+            dtft = np.exp(-2j * np.pi * np.outer(v, t) / m) @ w
+            return np.abs(dtft) ** 2 / (m * (w * w).sum())
+
+        val, slope = k(nu)
+        np.testing.assert_allclose(val, exact(nu), atol=1e-7 * exact(np.zeros(1))[0])
+        h = 1e-5
+        np.testing.assert_allclose(slope, (exact(nu + h) - exact(nu - h)) / (2 * h),
+                                   atol=5e-5)  # the interpolant's slope: O(h^3)
+        assert k.values.sum() * k.step_bins == pytest.approx(1.0, abs=1e-6)  # unit area
+        assert k(np.array([70.0, -70.0]))[0].tolist() == [0.0, 0.0]  # outside the table
+    assert spectral_kernel(get_window("hann", m))(np.zeros(1))[0][0] == pytest.approx(2 / 3)
+
+
+def _expected_line_psd(w, f0, sig, power=1.0, floor=1e-6):
+    from ldvsig.spectrum import expected_psd
+
+    delta = w.fs / (w.nfft * 32)
+    f = np.arange(np.floor((f0 - 9 * sig) / delta), np.ceil((f0 + 9 * sig) / delta)) * delta
+    return expected_psd(w, f, np.exp(-0.5 * ((f - f0) / sig) ** 2), line_power=power,
+                        noise_density=floor)
+
+
+def test_whittle_kernel_model_unbiased_on_sub_bin_lines():
+    """A line of 0.1-0.9 bins rms at any place between bins: the fit with the window's kernel
+    finds its centre to 1e-4 bins (the Gaussian of the broadened width misses by up to
+    1e-2 bins, scalloping with the place), its width to 1 %."""
+    fs, nper, n = 1.0e6, 1024, 100_000
+    w = Welch(fs, nperseg=nper)
+    kw = w.line_kwargs(n)
+    df = w.df_hz
+    for s_bins in (0.1, 0.25, 0.5, 0.9):
+        offs = np.arange(8) / 8
+        f0 = (200 + offs) * df
+        p = np.stack([_expected_line_psd(w, f, s_bins * df) for f in f0])
+        e = estimate_line(w.freqs_hz, p, floor=1e-6, method="whittle", **kw)
+        assert e.ok.all()
+        err = (e.f_hz - f0) / df
+        assert np.max(np.abs(err)) < 1e-4, (s_bins, err)
+        np.testing.assert_allclose(e.width_hz, s_bins * df, rtol=0.01)
+        np.testing.assert_allclose(e.power, 1.0, rtol=1e-3)
+        old = estimate_line(w.freqs_hz, p, floor=1e-6, method="whittle", **dict(kw, kernel=None))
+        if s_bins <= 0.5:
+            assert np.max(np.abs((old.f_hz - f0) / df)) > 1e-3  # what the kernel removes
+
+
+def test_whittle_kernel_model_on_speckle_sigma_honest():
+    """Speckle lines of 0.35 bins rms: unbiased, reported sigma within 25 % of the scatter."""
+    rng = np.random.default_rng(41)
+    fs, n, nper = 1.0e6, 100_000, 1024
+    w = Welch(fs, nperseg=nper)
+    kw = w.line_kwargs(n)
+    df = w.df_hz
+    f0 = 200.3 * df
+    x = speckle_frames(rng, 300, n, fs, f0, 0.35 * df, 0.0)
+    p = w(x)
+    fl = noise_floor(p, n_averages=kw["n_averages"])
+    e = estimate_line(w.freqs_hz, p, floor=fl, method="whittle", band=(150 * df, 250 * df), **kw)
+    assert e.ok.all()
+    err = e.f_hz - f0
+    assert abs(err.mean()) < 3 * err.std() / np.sqrt(err.size)
+    assert 0.75 < np.std(err / e.sigma_f_hz) < 1.25
+    assert np.median(e.width_hz) == pytest.approx(0.35 * df, rel=0.1)

@@ -60,8 +60,9 @@ class _Expected:
         return self._psd[None, :].astype(np.float32)
 
 
-def _bias(config, speeds, line=None, rel=0.005):
-    """f_est / f_D - 1 of analyse_frames on the expected PSD of each speed's line."""
+def _bias(config, speeds, line=None, rel=0.005, refined=None):
+    """f_est / f_D - 1 of analyse_frames on the expected PSD of each speed's line
+    (``refined``: a list to which the segment lengths of narrow-line re-estimates go)."""
     pl = plan_capture(_Info(), config)
     welch = _welch(FS, config, pl["frame_len"], pl["band_hz"])
     delta = FS / (welch.nfft * 32)
@@ -81,6 +82,8 @@ def _bias(config, speeds, line=None, rel=0.005):
         psd = expected_psd(welch, f, p, line_power=0.1, noise_density=1.0 / (FS / 2))
 
         def fine(n, f=f, p=p):  # the longer-segment Welch of a narrow line's re-estimate
+            if refined is not None:
+                refined.append((v, n))
             w = _welch(FS, config.replace(nperseg=n), pl["frame_len"], pl["band_hz"])
             return _Expected(w, expected_psd(w, f, p, line_power=0.1,
                                              noise_density=1.0 / (FS / 2)))
@@ -91,19 +94,38 @@ def _bias(config, speeds, line=None, rel=0.005):
     return np.array(out)
 
 
-def test_default_estimate_is_linear_in_speed_to_20_ppm_where_the_line_spans_bins():
-    # 5..30 m/s (line rms >= 1.1 bins of the default 4096-point Welch): after the scale
-    # fit of a bench calibration the nonlinearity stays under 20 ppm for the Gaussian line
-    # and the diffraction-limited beam's asymmetric line, whose mean sits divergence^2/4
-    # lower (1.6 ppm at 80 deg): a constant factor the calibration absorbs
-    speeds = [5.0, 7.5, 12.0, 20.0, 30.0]
+def test_default_estimate_is_linear_in_speed_to_20_ppm_from_1_to_30_mps():
+    # 1..30 m/s, Gaussian 0.5 % line and the diffraction-limited beam's asymmetric line,
+    # whose mean sits divergence^2/4 lower (1.6 ppm at 80 deg): after the scale fit of a
+    # bench calibration the nonlinearity is far under 20 ppm.  Below ~3.5 m/s the line
+    # (1.1 kHz rms at 1 m/s) is narrower than 0.8 of a 4.9 kHz bin of the auto-sized
+    # 4096-point Welch: such frames are re-estimated on 4x (8x capped) longer segments,
+    # and the Whittle fit models lines under a bin as the Gaussian convolved with the
+    # window's kernel -- the estimate no longer scallops with the line's place between bins
+    # (it did by -390..+270 ppm within 1.00-1.01 m/s)
+    speeds = [1.0, 1.0025, 1.005, 1.0075, 2.0, 3.0, 5.0, 7.5, 12.0, 20.0, 30.0]
     cfg = ProcessConfig()
     beam = beam_line_spectrum(wavelength_m=WL, beam_angle_deg=THETA, rel_width=0.005)
     for line in (None, beam):
         b = _bias(cfg, speeds, line=line)
-        assert np.max(np.abs(b - b.mean())) < 20e-6, b
-    # at 1-2 m/s the line (1.1 kHz rms at 1 m/s) is narrower than a 4.9 kHz bin and the
-    # estimate scallops with the line's position between bins (+-200 ppm, not a constant
-    # factor); 4x longer segments resolve it: the Whittle fit is then bias-free from 1 m/s
+        assert np.max(np.abs(b - b.mean())) < 2e-6, b
+        if line is None:
+            assert np.max(np.abs(b)) < 1e-6, b
+    # with the segment length given (no re-estimate) the kernel model alone keeps it linear
+    b = _bias(cfg.replace(nperseg=4096), [1.0, 1.0025, 1.005, 2.0, 3.0, 30.0])
+    assert np.max(np.abs(b)) < 1e-6, b
+    # the earlier workaround stays bias-free
     fine = _bias(cfg.replace(estimator="whittle", nperseg=16384), [1.0, 1.005, 3.0, 30.0])
     assert np.max(np.abs(fine)) < 3e-6, fine
+
+
+def test_only_narrow_lines_are_reestimated_on_longer_segments():
+    # 0.5 % lines: 0.23 bins at 1 m/s -> 16384 (32768 would leave fewer than 16 segments
+    # in a 400 000-sample frame), 0.69 bins at 3 m/s -> 8192, 1.15 bins at 5 m/s and up:
+    # the frame's own 4096-point PSD, no extra cost
+    refined = []
+    _bias(ProcessConfig(), [1.0, 3.0, 5.0, 25.0], refined=refined)
+    assert refined == [(1.0, 16384), (3.0, 8192)]
+    refined = []
+    _bias(ProcessConfig(nperseg=4096), [1.0], refined=refined)  # a given segment length
+    assert refined == []
