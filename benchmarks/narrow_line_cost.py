@@ -57,8 +57,13 @@ def main():
     ap.add_argument("--speeds", default="1,2,3,25")
     args = ap.parse_args()
     from ldvsig.ldv_params import nominal_scale_factor
-    from ldvsig.pipeline import (REFINE_LINE_BINS, ProcessConfig, _welch, analyse_frames,
-                                 doppler_band)
+    from ldvsig.pipeline import (
+        REFINE_LINE_BINS,
+        ProcessConfig,
+        _welch,
+        analyse_frames,
+        doppler_band,
+    )
     from ldvsig.simulate import simulate_capture
 
     band = doppler_band(scale_mps_per_hz=nominal_scale_factor(WL, THETA), min_speed_mps=0.5,

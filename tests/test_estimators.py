@@ -318,7 +318,7 @@ def test_spectral_kernel_is_the_windows_dtft():
         nu = np.random.default_rng(3).uniform(-6, 6, 200)
         t = np.arange(m)
 
-        def exact(v):
+        def exact(v, w=w, t=t):
             dtft = np.exp(-2j * np.pi * np.outer(v, t) / m) @ w
             return np.abs(dtft) ** 2 / (m * (w * w).sum())
 

@@ -81,7 +81,7 @@ def _bias(config, speeds, line=None, rel=0.005, refined=None):
             p = np.interp(2 * math.pi * f / v - k0, line.kappa_rad_m, line.density)
         psd = expected_psd(welch, f, p, line_power=0.1, noise_density=1.0 / (FS / 2))
 
-        def fine(n, f=f, p=p):  # the longer-segment Welch of a narrow line's re-estimate
+        def fine(n, f=f, p=p, v=v):  # the longer-segment Welch of a narrow line's re-estimate
             if refined is not None:
                 refined.append((v, n))
             w = _welch(FS, config.replace(nperseg=n), pl["frame_len"], pl["band_hz"])
