@@ -327,9 +327,11 @@ def plot(path, speeds, curves, mc_tables, mc_speeds):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from ldvsig.pipeline import ProcessConfig
+
     fig, axes = plt.subplots(1, len(curves), figsize=(4.6 * len(curves), 4.2), sharey=True,
                              squeeze=False)
-    mc_keys = {"moment, nperseg 4096": "defaults",
+    mc_keys = {f"{ProcessConfig().estimator}, nperseg 4096": "defaults",
                "whittle, nperseg 16384": "--estimator whittle --nperseg 16384"}
     for ax, (title, table) in zip(axes[0], curves.items(), strict=True):
         for name, rows in table.items():

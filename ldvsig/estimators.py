@@ -19,7 +19,10 @@ Speckle line (on an averaged periodogram, see :class:`ldvsig.spectrum.Welch`)
     periodogram is gamma distributed, Percival & Walden 1993).  Fisher scoring in
     ``(f0, ln s, ln A, ln N)``; the covariance is the inverse Fisher
     information ``K sum_k dS_k dS_k^T / S_k^2``, inflated by the window's bin
-    correlation factor.
+    correlation factor.  A line narrower than :data:`NARROW_LINE_BINS` is fitted as
+    the Gaussian convolved with the window's spectral kernel (the periodogram's
+    expectation, :class:`SpectralKernel`) when the kernel is given: the Gaussian of
+    the kernel-broadened width would misplace it with its place between bins.
 
 Tones (on the DFT of one frame)
 -------------------------------

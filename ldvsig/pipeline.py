@@ -30,7 +30,8 @@ rate_hz)`` samples:
    (iterated in a window of +-``line_sigmas`` line widths), the Whittle
    maximum-likelihood fit, or a tone peak interpolator on the frame's samples;
    the line's significance over the floor (noise sigmas) is computed within
-   +-2 line widths.
+   +-2 line widths.  A line the auto-sized Welch under-resolves (slow frames) is
+   estimated again on longer segments (:func:`refine_narrow_lines`).
 5. Tracking (:mod:`ldvsig.tracking`): a sequential pass choosing and
    validating the line per frame.
 
