@@ -1,7 +1,7 @@
 """CPU cost of the per-frame analysis with the narrow-line treatment, side by side.
 
-Run: ``python benchmarks/narrow_line_cost.py [--seconds 1] [--repeats 5]
-[--speeds 1,2,3,25]``
+Run: ``python benchmarks/narrow_line_cost.py [--seconds 2] [--repeats 5]
+[--speeds 1,1.5,2,3,25]``
 
 ``ldvsig.pipeline.analyse_frames`` (one thread: FFTW threads 1, ``NUMBA_NUM_THREADS=1``)
 on simulated frames (20 MS/s, 1550 nm, 80 deg, 0.5 % line, -10 dB, 50 Hz frames of
@@ -17,7 +17,9 @@ process, ``--repeats`` rounds interleaved (the minimum CPU time per frame is kep
   segments (:func:`ldvsig.pipeline.refine_narrow_lines`);
 * ``nperseg 16384``: ``--nperseg 16384`` for every frame (the earlier workaround).
 
-Printed: CPU ms per frame, the ratio to ``before`` and the frames re-estimated.
+Printed: CPU ms per frame, the ratio to ``before`` and the frames re-estimated; then per
+setting the RMS frequency error against the frame truth (ppm, frames passing the quality
+gates) and the sigma's honesty std(error / sigma_f).
 """
 
 from __future__ import annotations
@@ -52,9 +54,9 @@ class _NoKernel:
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seconds", type=float, default=1.0)
+    ap.add_argument("--seconds", type=float, default=2.0)
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--speeds", default="1,2,3,25")
+    ap.add_argument("--speeds", default="1,1.5,2,3,25")
     args = ap.parse_args()
     from ldvsig.ldv_params import nominal_scale_factor
     from ldvsig.pipeline import (
@@ -64,7 +66,8 @@ def main():
         analyse_frames,
         doppler_band,
     )
-    from ldvsig.simulate import simulate_capture
+    from ldvsig.simulate import frame_truth, simulate_capture
+    from ldvsig.tracking import quality_ok
 
     band = doppler_band(scale_mps_per_hz=nominal_scale_factor(WL, THETA), min_speed_mps=0.5,
                         max_speed_mps=40.0)
@@ -80,10 +83,12 @@ def main():
           f"{args.repeats} rounds")
     print(f"{'speed m/s':>9s} " + " ".join(f"{n:>22s}" for n, _, _ in settings)
           + "  re-estimated")
+    acc = {}
     for v in (float(s) for s in args.speeds.split(",")):
-        x, _ = simulate_capture(duration_s=args.seconds, sample_rate_hz=FS, speed_mps=v,
-                                rel_width=0.005, snr_db=-10.0, seed=31, wavelength_m=WL,
-                                beam_angle_deg=THETA)
+        x, truth = simulate_capture(duration_s=args.seconds, sample_rate_hz=FS, speed_mps=v,
+                                    rel_width=0.005, snr_db=-10.0, seed=31, wavelength_m=WL,
+                                    beam_angle_deg=THETA)
+        f_true = frame_truth(truth, rate_hz=50.0).f_line_hz
         x = x.reshape(-1, frame_len)
         best = {n: np.inf for n, _, _ in settings}
         for _ in range(args.repeats):
@@ -92,6 +97,15 @@ def main():
                 t0 = time.process_time()
                 analyse_frames(x, FS, cfg, band_hz=band, welch=w)
                 best[name] = min(best[name], (time.process_time() - t0) / len(x))
+        for name, cfg, w in settings:
+            r = analyse_frames(x, FS, cfg, band_hz=band, welch=w)
+            good = quality_ok(r.f_hz, r.width_hz, r.snr_db, r.detection, r.ok,
+                              min_snr_db=cfg.min_snr_db, min_detection=cfg.min_detection,
+                              max_rel_width=cfg.max_rel_width)
+            err = (r.f_hz - f_true)[good]
+            acc.setdefault(name, []).append(
+                (v, 1e6 * float(np.sqrt(np.mean((err / f_true[good]) ** 2))),
+                 float(np.std(err / r.sigma_f_hz[good])), float(good.mean())))
         # frames re-estimated: the line under REFINE_LINE_BINS in the auto-sized Welch
         res = analyse_frames(x, FS, default.replace(nperseg=base.nperseg), band_hz=band,
                              welch=base)
@@ -100,6 +114,10 @@ def main():
         cells = " ".join(f"{best[n] * 1e3:8.2f} ms ({best[n] / t_ref:4.2f}x)"
                          for n, _, _ in settings)
         print(f"{v:9g} {cells}  {n_ref}/{len(x)}", flush=True)
+    print("RMS error, ppm of f_D (std(error / sigma), valid frames):")
+    for name, rows in acc.items():
+        print(f"  {name:14s} " + "  ".join(f"{v:g} m/s {e:6.1f} ({z:.2f}, {g * 100:.0f} %)"
+                                           for v, e, z, g in rows))
     print(f"load average after: {os.getloadavg()[0]:.2f}")
 
 

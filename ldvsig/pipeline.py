@@ -696,9 +696,10 @@ def refine_narrow_lines(x, fs, config, welch, cols, ok, bands, floor, *, spurs=(
     Its centre is still unbiased with the kernel-convolved model of the Whittle fit
     (:func:`ldvsig.estimators.estimate_line`), but less accurate than it can be: the
     Whittle information of the centre, ``T int (dS/df0)^2 / S^2 df`` (Whittle 1953;
-    Frehlich & Yadlowsky 1994), falls as the kernel widens the observed line (measured:
-    RMS error 1.45x that of 16384-sample segments at 1 m/s, 1.13x at 3 m/s), and its
-    reported sigma is conservative (std(error / sigma) 0.8 at 1 m/s).  Such a frame's
+    Frehlich & Yadlowsky 1994), falls as the kernel widens the observed line (RMS error
+    1.5-1.8x that of 16384-sample segments at 1 m/s, 1.15x at 3 m/s,
+    ``benchmarks/narrow_line_cost.py``), and its reported sigma is conservative
+    (std(error / sigma) 0.8 at 1 m/s).  Such a frame's
     PSD is recomputed with ``2^j`` times longer segments, ``j`` the least making the
     line at least ``1.5 REFINE_LINE_BINS`` bins (up to ``frame_len / min_segments``
     samples and 65536), and the line is estimated again in the same band (same
