@@ -154,7 +154,6 @@ def bound_run(d, tuning, opts, *, r_scale=1.0, samples=200, rng=None, true_param
     idx = np.arange(0, len(t), n_sub)
     bounds = t[idx]
     n_ep = len(bounds) - 1
-    t0 = float(t[0])
     qc = tuning.qc(lay)
     tp = true_params or {}
     filt = types.SimpleNamespace(layout=lay, ldv_scale=tp.get("scale", 0.0),
@@ -316,9 +315,10 @@ def main():
                     help="datasheet: the navigator's own tuning (tuning_from_imu_spec) instead "
                          "of the true statistics, to compare with its reported sigmas")
     args = ap.parse_args()
+    from nav_monte_carlo import _drive
+
     from nav.navigate import NavOptions, tuning_from_imu_spec
     from nav.sim.imu import imu_preset
-    from nav_monte_carlo import _drive
 
     spec = imu_preset(args.imu)
     opts = NavOptions()
@@ -338,7 +338,6 @@ def main():
             t0 = time.perf_counter()
             d = _drive(args.imu, row, seed, args.duration)
             t1 = time.perf_counter()
-            ta = d.truth_attrs
             tp = true_parameters(d)
             b = bound_run(d, tun, opts, r_scale=args.r_scale, samples=args.samples,
                           rng=np.random.default_rng(1000 + seed), true_params=tp)
@@ -369,9 +368,11 @@ def main():
               f"at the last epoch); smoother's max at the last 1 % of the drive in "
               f"{100 * at_end:.0f} % of histories; P(max filt <= 4 m) "
               f"{np.mean(mf <= 4):.2f}, P(max smooth <= 2 m) {np.mean(msm <= 2):.2f}")
-        print(f"  bound: heading sigma at start of motion {np.median([_hdg_at(b, b['static_s']) for b in res]) / _ARCSEC:.1f}\" "
-              f"(smoothed {np.median([_hdg_at(b, b['static_s'], 's') for b in res]) / _ARCSEC:.1f}\"), "
-              f"at the end {np.median([b['hdg_f'][-1] for b in res]) / _ARCSEC:.1f}\"")
+        h0f = np.median([_hdg_at(b, b["static_s"]) for b in res]) / _ARCSEC
+        h0s = np.median([_hdg_at(b, b["static_s"], "s") for b in res]) / _ARCSEC
+        h1 = np.median([b["hdg_f"][-1] for b in res]) / _ARCSEC
+        print(f"  bound: heading sigma at start of motion {h0f:.1f}\" (smoothed {h0s:.1f}\"), "
+              f"at the end {h1:.1f}\"")
         print(f"  closed form: ARW heading after {res[0]['static_s']:.0f} s "
               f"{cf['h_static'] / _ARCSEC:.1f}\", after {res[0]['duration_s']:.0f} s "
               f"{cf['h_drive'] / _ARCSEC:.1f}\"; east-bias floor {cf['h_bias'] / _ARCSEC:.1f}\"; "
