@@ -125,17 +125,40 @@ def _truth_arrays(d):
                 speed=np.asarray(tr["speed_mps"], float))
 
 
-def bound_run(d, tuning, opts, *, r_scale=1.0, samples=200, rng=None, true_params=None):
+def bound_run(d, tuning, opts, *, r_scale=1.0, samples=200, rng=None, true_params=None,
+              filter_tuning=None):
     """Covariance (filter and RTS smoother) of the linearised problem along the truth.
+
+    Parameters
+    ----------
+    d : nav.drive.Drive
+        A simulated drive (with its truth).
+    tuning : nav.filter.FilterTuning
+        The true statistics (the model the errors are drawn from).
+    opts : nav.options.NavOptions
+        Measurement noise models (LDV, NHC, ZUPT) and the epoch interval.
+    r_scale : float
+        Multiplies every measurement variance.
+    samples : int
+        Error histories simulated.
+    true_params : dict, optional
+        Where the Jacobians are taken (:func:`true_parameters`).
+    filter_tuning : FilterTuning, optional
+        Also evaluate a filter *tuned* with these statistics (its gains and its smoother's
+        gains) on errors drawn from ``tuning``: the loss from mistuning alone, on the
+        same linearised problem.
 
     Returns
     -------
     dict
         ``t`` (s), ``sig_f``/``sig_s`` (N, 2) horizontal sigmas E, N (m), ``hdg_f``/
         ``hdg_s`` heading sigma (rad), ``max_f``/``max_s`` (samples,) simulated max
-        horizontal error (m), ``fin_f``/``fin_s`` final horizontal error (samples,), and
+        horizontal error (m), ``fin_f``/``fin_s`` final horizontal error (samples,),
+        ``hdg_err_f`` (N, samples) heading error histories of the filter (rad), and
         ``check`` the largest relative deviation of the simulated filter errors' variance
         from the covariance's (a self-check of the simulation, should be ~1/sqrt(samples)).
+        With ``filter_tuning`` also ``mis``: the same keys for the mistuned filter, with
+        ``sig_act`` its actual (not claimed) final horizontal sigma E, N (m).
     """
     from nav import earth
     from nav import measurements as ms
@@ -154,7 +177,9 @@ def bound_run(d, tuning, opts, *, r_scale=1.0, samples=200, rng=None, true_param
     idx = np.arange(0, len(t), n_sub)
     bounds = t[idx]
     n_ep = len(bounds) - 1
-    qc = tuning.qc(lay)
+    tunings = [tuning] + ([filter_tuning] if filter_tuning is not None else [])
+    nt = len(tunings)
+    qcs = [tn.qc(lay) for tn in tunings]
     tp = true_params or {}
     filt = types.SimpleNamespace(layout=lay, ldv_scale=tp.get("scale", 0.0),
                                  ldv_yaw=tp.get("yaw", 0.0), ldv_pitch=tp.get("pitch", 0.0),
@@ -173,19 +198,24 @@ def bound_run(d, tuning, opts, *, r_scale=1.0, samples=200, rng=None, true_param
     static_end = float(d.imu_t[0]) + float(d.init["static_s"])
     # prior: start position and velocity known (the simulator's /init is the truth), attitude
     # uninformative at linearisation scale, sensors and LDV from the tuning
-    sig0 = {"phi_E": 1 * _DEG, "phi_N": 1 * _DEG, "phi_U": 1 * _DEG,
-            "dv_E": 1e-3, "dv_N": 1e-3, "dv_U": 1e-3,
-            "dL": 1e-3 / 6.4e6, "dlambda": 1e-3 / 6.4e6, "dh": 1e-3}
-    sig0.update(tuning.sensor_sigmas(lay))
-    p = np.diag([sig0.get(lab, 0.0) ** 2 for lab in lay.labels])
-    p_prior = np.empty((n_ep + 1, n, n))
-    p_post = np.empty((n_ep + 1, n, n))
+    p0 = []
+    for tn in tunings:
+        sig0 = {"phi_E": 1 * _DEG, "phi_N": 1 * _DEG, "phi_U": 1 * _DEG,
+                "dv_E": 1e-3, "dv_N": 1e-3, "dv_U": 1e-3,
+                "dL": 1e-3 / 6.4e6, "dlambda": 1e-3 / 6.4e6, "dh": 1e-3}
+        sig0.update(tn.sensor_sigmas(lay))
+        p0.append(np.diag([sig0.get(lab, 0.0) ** 2 for lab in lay.labels]))
+    ps = [p.copy() for p in p0]
+    p_prior = np.empty((nt, n_ep + 1, n, n))
+    p_post = np.empty((nt, n_ep + 1, n, n))
     phis = np.empty((n_ep + 1, n, n))
-    qs = np.zeros((n_ep + 1, n, n))
-    gains = np.zeros((n_ep + 1, n, 3))
+    qs = np.zeros((nt, n_ep + 1, n, n))
+    gains = np.zeros((nt, n_ep + 1, n, 3))
     hs = np.zeros((n_ep + 1, 3, n))
     rs = np.zeros((n_ep + 1, 3))
-    p_prior[0] = p_post[0] = p
+    p_act = p0[0].copy()           # actual error covariance of the last tuning's filter
+    for j in range(nt):
+        p_prior[j, 0] = p_post[j, 0] = p0[j]
     phis[0] = np.eye(n)
     for e in range(n_ep):
         i0, i1 = idx[e], idx[e + 1]
@@ -193,15 +223,21 @@ def bound_run(d, tuning, opts, *, r_scale=1.0, samples=200, rng=None, true_param
         # sub-steps between truth samples (their F at the step end, as the filter does)
         f_mat = system_matrix(tr["lat"][sl], tr["h"][sl], tr["v"][sl], tr["c"][sl],
                               0.5 * (tr["f_n"][sl] + tr["f_n"][i0:i1]), layout=lay)
-        ph, qd = discretize(f_mat, qc, np.diff(t[i0:i1 + 1]))
-        tot = np.eye(n)
-        qacc = np.zeros((n, n))
-        for j in range(len(ph)):
-            p = ph[j] @ p @ ph[j].T + qd[j]
-            qacc = ph[j] @ qacc @ ph[j].T + qd[j]
-            tot = ph[j] @ tot
-        p = 0.5 * (p + p.T)
-        phis[e + 1], qs[e + 1], p_prior[e + 1] = tot, 0.5 * (qacc + qacc.T), p
+        tot = None
+        for j in range(nt):
+            ph, qd = discretize(f_mat, qcs[j], np.diff(t[i0:i1 + 1]))
+            tot = np.eye(n)
+            qacc = np.zeros((n, n))
+            p = ps[j]
+            for m_ in range(len(ph)):
+                p = ph[m_] @ p @ ph[m_].T + qd[m_]
+                qacc = ph[m_] @ qacc @ ph[m_].T + qd[m_]
+                tot = ph[m_] @ tot
+            ps[j] = 0.5 * (p + p.T)
+            qs[j, e + 1], p_prior[j, e + 1] = 0.5 * (qacc + qacc.T), ps[j]
+        phis[e + 1] = tot
+        if nt > 1:
+            p_act = tot @ p_act @ tot.T + qs[0, e + 1]
         filt.last_f = f_mat[-1]
         filt.nav = types.SimpleNamespace(vel_n=tr["v"][i1])
         ctx = ms.EpochContext(bounds[e], bounds[e + 1], t[i0:i1 + 1], tr["v"][i0:i1 + 1],
@@ -215,16 +251,20 @@ def bound_run(d, tuning, opts, *, r_scale=1.0, samples=200, rng=None, true_param
         if mlist:
             h = np.vstack([m.h for m in mlist])
             r = np.concatenate([np.diag(m.r) for m in mlist]) * r_scale
-            s = h @ p @ h.T + np.diag(r)
-            k = np.linalg.solve(s, h @ p).T
-            ikh = np.eye(n) - k @ h
-            p = ikh @ p @ ikh.T + (k * r) @ k.T
-            p = 0.5 * (p + p.T)
             m_ = len(r)
-            gains[e + 1, :, :m_], hs[e + 1, :m_], rs[e + 1, :m_] = k, h, r
-        p_post[e + 1] = p
-    zeros = np.zeros((n_ep + 1, n))
-    sm = rts_smooth(zeros, p_post, zeros, p_prior, phis)
+            hs[e + 1, :m_], rs[e + 1, :m_] = h, r
+            for j in range(nt):
+                p = ps[j]
+                s = h @ p @ h.T + np.diag(r)
+                k = np.linalg.solve(s, h @ p).T
+                ikh = np.eye(n) - k @ h
+                ps[j] = ikh @ p @ ikh.T + (k * r) @ k.T
+                ps[j] = 0.5 * (ps[j] + ps[j].T)
+                gains[j, e + 1, :, :m_] = k
+            if nt > 1:
+                p_act = ikh @ p_act @ ikh.T + (k * r) @ k.T
+        for j in range(nt):
+            p_post[j, e + 1] = ps[j]
     # horizontal metres per radian of dL / dlambda along the truth at the epoch ends
     te = bounds
     lat_e = np.interp(te, t, tr["lat"])
@@ -238,10 +278,21 @@ def bound_run(d, tuning, opts, *, r_scale=1.0, samples=200, rng=None, true_param
         return np.column_stack([np.sqrt(pp[:, i_lam, i_lam]) * m_e,
                                 np.sqrt(pp[:, i_l, i_l]) * m_n])
 
-    out = dict(t=te, sig_f=hsig(p_post), sig_s=hsig(sm.p),
-               hdg_f=np.sqrt(p_post[:, i_u, i_u]), hdg_s=np.sqrt(sm.p[:, i_u, i_u]))
-    out.update(_simulate_errors(p_post, p_prior, phis, qs, gains, hs, rs, m_e, m_n,
-                                i_l, i_lam, samples, rng, sig0, lay))
+    def one(j):
+        zeros = np.zeros((n_ep + 1, n))
+        sm = rts_smooth(zeros, p_post[j], zeros, p_prior[j], phis)
+        o = dict(t=te, sig_f=hsig(p_post[j]), sig_s=hsig(sm.p),
+                 hdg_f=np.sqrt(p_post[j, :, i_u, i_u]), hdg_s=np.sqrt(sm.p[:, i_u, i_u]))
+        sub = np.random.default_rng(rng.integers(2**32))
+        o.update(_simulate_errors(p_post[j], p_prior[j], phis, gains[j], hs, rs, m_e, m_n,
+                                  i_l, i_lam, i_u, samples, sub, p0_true=p0[0], q_true=qs[0]))
+        return o
+
+    out = one(0)
+    if nt > 1:
+        out["mis"] = one(1)
+        out["mis"]["sig_act"] = np.array([math.sqrt(p_act[i_lam, i_lam]) * m_e[-1],
+                                          math.sqrt(p_act[i_l, i_l]) * m_n[-1]])
     dist = float(np.trapezoid(tr["speed"], t))
     out.update(distance_m=dist, lat=float(tr["lat"][0]), static_s=float(d.init["static_s"]),
                duration_s=float(t[-1] - t[0]))
@@ -253,17 +304,19 @@ def _sqrtm_psd(a):
     return v * np.sqrt(np.maximum(w, 0.0))
 
 
-def _simulate_errors(p_post, p_prior, phis, qs, gains, hs, rs, m_e, m_n, i_l, i_lam,
-                     samples, rng, sig0, lay):
-    """Error histories of the optimal filter and RTS smoother on the linear-Gaussian model."""
+def _simulate_errors(p_post, p_prior, phis, gains, hs, rs, m_e, m_n, i_l, i_lam, i_u,
+                     samples, rng, *, p0_true, q_true):
+    """Error histories of a filter (gains ``gains``) and of its RTS smoother (gains from its
+    ``p_post``, ``p_prior``) on the linear-Gaussian model whose initial error and process
+    noise are ``p0_true`` and ``q_true`` (the optimal filter when they are its own)."""
     n_ep1, n = p_post.shape[:2]
     ns = samples
     ef = np.empty((n_ep1, n, ns), dtype=np.float32)
     ep = np.empty((n_ep1, n, ns), dtype=np.float32)
-    e = _sqrtm_psd(p_prior[0]) @ rng.standard_normal((n, ns))
+    e = _sqrtm_psd(p0_true) @ rng.standard_normal((n, ns))
     ep[0] = ef[0] = e
     for k in range(1, n_ep1):
-        e = phis[k] @ e + _sqrtm_psd(qs[k]) @ rng.standard_normal((n, ns))
+        e = phis[k] @ e + _sqrtm_psd(q_true[k]) @ rng.standard_normal((n, ns))
         ep[k] = e
         if np.any(rs[k] > 0):
             v = np.sqrt(rs[k])[:, None] * rng.standard_normal((3, ns))
@@ -284,7 +337,8 @@ def _simulate_errors(p_post, p_prior, phis, qs, gains, hs, rs, m_e, m_n, i_l, i_
     sel = dg > 1e-6 * np.diagonal(p_prior[0]).clip(1e-300)
     check = float(np.max(np.abs(var_f[sel] / dg[sel] - 1.0)))
     return dict(max_f=hor_f.max(0), max_s=hor_s.max(0), fin_f=hor_f[-1], fin_s=hor_s[-1],
-                argmax_s=np.argmax(hor_s, 0) / (n_ep1 - 1), check=check)
+                argmax_s=np.argmax(hor_s, 0) / (n_ep1 - 1), check=check,
+                hdg_err_f=ef[:, i_u, :].astype(float))
 
 
 def closed_form(spec, lat, static_s, duration_s, distance_m):
@@ -314,6 +368,8 @@ def main():
     ap.add_argument("--tuning", choices=("true", "datasheet"), default="true",
                     help="datasheet: the navigator's own tuning (tuning_from_imu_spec) instead "
                          "of the true statistics, to compare with its reported sigmas")
+    ap.add_argument("--no-mistuned", action="store_true",
+                    help="skip the datasheet-tuned filter on the true statistics")
     args = ap.parse_args()
     from nav_monte_carlo import _drive
 
@@ -322,9 +378,10 @@ def main():
 
     spec = imu_preset(args.imu)
     opts = NavOptions()
-    tun = tuning_from_imu_spec(spec)
+    tun = ds_tun = tuning_from_imu_spec(spec)
     if args.tuning == "true":
         tun = true_tuning(spec, tun)
+    mis = None if (args.no_mistuned or args.tuning != "true") else ds_tun
     t_start = time.perf_counter()
     print(f"PCRB of the linearised problem along the truth, IMU {args.imu} ({args.tuning} "
           f"statistics: "
@@ -340,7 +397,8 @@ def main():
             t1 = time.perf_counter()
             tp = true_parameters(d)
             b = bound_run(d, tun, opts, r_scale=args.r_scale, samples=args.samples,
-                          rng=np.random.default_rng(1000 + seed), true_params=tp)
+                          rng=np.random.default_rng(1000 + seed), true_params=tp,
+                          filter_tuning=mis)
             b["seed"] = seed
             res.append(b)
             print(f"  row {row} seed {seed}: {b['distance_m'] / 1e3:.1f} km, final sigma E/N "
@@ -373,6 +431,17 @@ def main():
         h1 = np.median([b["hdg_f"][-1] for b in res]) / _ARCSEC
         print(f"  bound: heading sigma at start of motion {h0f:.1f}\" (smoothed {h0s:.1f}\"), "
               f"at the end {h1:.1f}\"")
+        if mis is not None:
+            mm = [b["mis"] for b in res]
+            mf2 = np.concatenate([b["max_f"] for b in mm])
+            ms2 = np.concatenate([b["max_s"] for b in mm])
+            claim = np.median([np.hypot(*b["sig_f"][-1]) for b in mm])
+            act = np.median([np.hypot(*b["sig_act"]) for b in mm])
+            opt = np.median([np.hypot(*b["sig_f"][-1]) for b in res])
+            print(f"  datasheet-tuned filter (tuning_from_imu_spec) on the same linearised "
+                  f"problem: median max filtered {np.median(mf2):5.2f} m, smoothed "
+                  f"{np.median(ms2):5.2f} m; final horizontal sigma claimed {claim:.2f} m, "
+                  f"actual {act:.2f} m, optimal {opt:.2f} m (RSS of E, N)")
         print(f"  closed form: ARW heading after {res[0]['static_s']:.0f} s "
               f"{cf['h_static'] / _ARCSEC:.1f}\", after {res[0]['duration_s']:.0f} s "
               f"{cf['h_drive'] / _ARCSEC:.1f}\"; east-bias floor {cf['h_bias'] / _ARCSEC:.1f}\"; "
