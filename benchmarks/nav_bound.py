@@ -126,7 +126,7 @@ def _truth_arrays(d):
 
 
 def bound_run(d, tuning, opts, *, r_scale=1.0, samples=200, rng=None, true_params=None,
-              filter_tuning=None):
+              filter_tuning=None, p_override=None):
     """Covariance (filter and RTS smoother) of the linearised problem along the truth.
 
     Parameters
@@ -147,6 +147,10 @@ def bound_run(d, tuning, opts, *, r_scale=1.0, samples=200, rng=None, true_param
         Also evaluate a filter *tuned* with these statistics (its gains and its smoother's
         gains) on errors drawn from ``tuning``: the loss from mistuning alone, on the
         same linearised problem.
+    p_override : (float, ndarray (n, n)), optional
+        Replace every recursion's covariance by this one after the update of the epoch
+        ending at that time (s; a diagnostic: e.g. the navigator's own covariance at the
+        start of motion).
 
     Returns
     -------
@@ -263,6 +267,9 @@ def bound_run(d, tuning, opts, *, r_scale=1.0, samples=200, rng=None, true_param
                 gains[j, e + 1, :, :m_] = k
             if nt > 1:
                 p_act = ikh @ p_act @ ikh.T + (k * r) @ k.T
+        if p_override is not None and abs(bounds[e + 1] - p_override[0]) < 1e-6:
+            ps = [np.array(p_override[1], float) for _ in range(nt)]
+            p_act = ps[0].copy()
         for j in range(nt):
             p_post[j, e + 1] = ps[j]
     # horizontal metres per radian of dL / dlambda along the truth at the epoch ends
@@ -281,7 +288,7 @@ def bound_run(d, tuning, opts, *, r_scale=1.0, samples=200, rng=None, true_param
     def one(j):
         zeros = np.zeros((n_ep + 1, n))
         sm = rts_smooth(zeros, p_post[j], zeros, p_prior[j], phis)
-        o = dict(t=te, sig_f=hsig(p_post[j]), sig_s=hsig(sm.p),
+        o = dict(t=te, sig_f=hsig(p_post[j]), sig_s=hsig(sm.p), p_post=p_post[j],
                  hdg_f=np.sqrt(p_post[j, :, i_u, i_u]), hdg_s=np.sqrt(sm.p[:, i_u, i_u]))
         sub = np.random.default_rng(rng.integers(2**32))
         o.update(_simulate_errors(p_post[j], p_prior[j], phis, gains[j], hs, rs, m_e, m_n,
