@@ -6,7 +6,8 @@ Issue 9, early-motion heading.  The navigator's covariance at the start of motio
 stand-still of a ``paper-climb`` drive, ``benchmarks/nav_monte_carlo.py``'s ``_drive``) is
 taken for both ``--fine-alignment`` choices (``inertial``: :func:`nav.inertial_align.
 reset_filter` installs the inertial-frame fine alignment's ``cov_end``; ``zupt``: the
-filter's own ZUPT estimate), 1 s after the stand-still, from a run truncated 40 s after it.  Printed:
+filter's own ZUPT estimate), 1 s after the stand-still, from a run truncated 40 s after
+it.  Printed:
 
 * the heading 1-sigma conditional on the tilts and the horizontal accelerometer biases
   (what the first accelerations of the drive separate): a stand-still alignment knows

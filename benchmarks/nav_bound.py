@@ -37,6 +37,16 @@ median final horizontal sigma, and the closed-form floors of the brief: gyrocomp
 heading ``ARW / (Omega cos L sqrt(T))`` after the stand-still and after the whole drive,
 the east-gyro-bias heading floor ``eps / (Omega cos L)``, and these times the distance.
 
+Also printed: the filter *tuned from the datasheet* (:func:`nav.navigate.tuning_from_imu_spec`,
+as the navigator is) run on the same linearised problem, its gains and its smoother's
+gains on errors drawn from the true statistics: its median max errors and its final
+horizontal sigma as claimed, as actually achieved (the exact error covariance of a
+mistuned filter) and as the bound's.  The gap between that and a Monte Carlo of the real
+navigator is what linearisation, implementation and modelling cost.
+
+Runtime: about 12 s per drive on a quiet machine (``--runs 8 --rows a,b``: 3-4 min; 9 min
+at a load of 6); ``--runs 2 --samples 100`` for a quick look.
+
 The LDV and NHC noise are the filter's own models (``NavOptions`` defaults, the track's
 per-frame sigma); the bound hardly depends on them (``--r-scale`` multiplies all R to
 show it): the heading, which carries the position error, is limited by the gyros.
