@@ -217,14 +217,24 @@ class LdvBeam:
     lever_arm_m : array_like (3,)
         IMU to the head, body RFU, m.
     model_psd : float
-        Spectral density of unmodelled reading noise ((m/s)^2 s, e.g. coloured LDV noise and
-        unresolved vibration): adds ``model_psd / window`` to the epoch mean's variance.
+        Spectral density of unmodelled reading noise ((m/s)^2 s, e.g. unresolved vibration):
+        adds ``model_psd / window`` to the epoch mean's variance.
+    model_psd_rel : float
+        Relative spectral density (s) of reading noise proportional to the speed, coloured
+        over times longer than a frame (speckle and surface texture: a Gauss-Markov fraction
+        sigma_c of the reading with correlation time tau_c has the low-frequency density
+        ``2 sigma_c^2 tau_c``; ``ldv allan`` reads it as ``(N / v)^2`` at averaging times
+        beyond tau_c, N the slope -1/2 coefficient, minus the frames' own white part):
+        adds ``model_psd_rel * mean(s^2) / window``.  Treating such noise as white with its
+        low-frequency density is what keeps the slowly-observed scale error consistent: its
+        information comes from speed changes over minutes, where the coloured noise is
+        white with that density (per beam; the beams' speckle is independent).
     min_frames : int
         Fewest frames over an epoch to make a measurement.
     """
 
     def __init__(self, t, speed, sigma, *, beam_angle_deg, beam="forward", lever_arm_m=(0, 0, 0),
-                 model_psd=1e-6, min_frames=3):
+                 model_psd=1e-6, model_psd_rel=0.0, min_frames=3):
         self.t = np.asarray(t, dtype=float)
         self.speed = np.asarray(speed, dtype=float)
         self.sigma = np.asarray(sigma, dtype=float)
@@ -232,6 +242,7 @@ class LdvBeam:
         self.beam = beam
         self.lever = np.asarray(lever_arm_m, dtype=float).reshape(3)
         self.model_psd = float(model_psd)
+        self.model_psd_rel = float(model_psd_rel)
         self.min_frames = int(min_frames)
         self.kind = "ldv_" + beam
         self.dt = float(np.median(np.diff(self.t))) if len(self.t) > 1 else 0.02
@@ -280,7 +291,8 @@ class LdvBeam:
                                 v.mean(0))
         m = jb - ja
         window = max(te[-1] - te[0] + self.dt, self.dt)
-        r = np.array([[np.sum(self.sigma[ja:jb] ** 2) / m**2 + self.model_psd / window]])
+        psd = self.model_psd + self.model_psd_rel * float(np.mean(self.speed[ja:jb] ** 2))
+        r = np.array([[np.sum(self.sigma[ja:jb] ** 2) / m**2 + psd / window]])
         return Measurement(z, hm, r, self.kind)
 
 

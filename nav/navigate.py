@@ -532,7 +532,8 @@ def _beam_setup(drive, o, track, frames, vertical, tuning):
         lever = np.asarray(getattr(drive, "ldv_lever_arm_m", np.zeros(3)), dtype=float)
         beam_dir = getattr(drive, "ldv_beam", "forward") or "forward"
         fwd = ms.LdvBeam(frames.t, frames.speed, frames.sigma, beam_angle_deg=theta,
-                         beam=beam_dir, lever_arm_m=lever, model_psd=o.ldv_model_psd)
+                         beam=beam_dir, lever_arm_m=lever, model_psd=o.ldv_model_psd,
+                         model_psd_rel=o.ldv_model_psd_rel)
         obj = fwd
         aft_track = getattr(drive, "ldv_aft_track", None)
         if aft_track is not None:
@@ -547,7 +548,8 @@ def _beam_setup(drive, o, track, frames, vertical, tuning):
             shift = 0.0 if lat2 is None else float(lat2) - float(drive.ldv_latency_s or 0.0)
             aft = ms.LdvBeam(fr2.t - shift, fr2.speed, fr2.sigma, beam_angle_deg=theta2,
                              beam="aft" if beam_dir == "forward" else "forward",
-                             lever_arm_m=lever2, model_psd=o.ldv_model_psd)
+                             lever_arm_m=lever2, model_psd=o.ldv_model_psd,
+                             model_psd_rel=o.ldv_model_psd_rel)
             obj = ms.JanusPair(fwd, aft)
             janus = True
         out["ldv"] = obj

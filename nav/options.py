@@ -74,6 +74,12 @@ class NavOptions:
         Sideslip angle per g of lateral acceleration allowed for in turns (deg/g).
     ldv_model_psd : float
         Unmodelled LDV reading noise density of the beam model, (m/s)^2 s.
+    ldv_model_psd_rel : float
+        Relative density (s) of LDV reading noise proportional to the speed and coloured
+        beyond a frame (speckle, surface texture; beam model): ``2 sigma_c^2 tau_c`` of a
+        Gauss-Markov fraction sigma_c with correlation time tau_c, as ``ldv allan`` reads it
+        at averaging times beyond tau_c, ``(N / v)^2`` minus the frames' white part
+        (:class:`nav.measurements.LdvBeam`).  0: none (white frame noise only).
     gnss_lever_arm_m : tuple of float
         IMU to GNSS antenna, body RFU, m.
     vertical : str or None
@@ -136,6 +142,7 @@ class NavOptions:
     nhc_sigma_vertical_mps: float = 0.01
     nhc_sideslip_deg_per_g: float = 1.0
     ldv_model_psd: float = 1e-6
+    ldv_model_psd_rel: float = 0.0
     gnss_lever_arm_m: tuple = (0.0, 0.0, 0.0)
     in_motion: bool | None = None
     in_motion_hypotheses: int = 360

@@ -137,3 +137,23 @@ def test_gnss_modes_and_outlier_gating(city):
                                           tuning=tuning_from_imu_spec(imu_preset("seed-spec"))))
     # with the LDV as well: better than GNSS alone while driving
     assert _max_h(both.result, d, t_move) < min(1.0, 0.7 * e)
+
+
+def test_janus_scale_consistent_with_coloured_ldv_noise():
+    """A Janus pair on a real vehicle whose LDV has coloured (Gauss-Markov, 0.05 %, 2 s) noise
+    besides the white: told that noise's low-frequency density ``2 sigma^2 tau`` (what
+    ``ldv allan`` reads beyond tau), the scale error ends within 150 ppm of the truth and
+    within 2.5 sigma on every seed.  Without it (white frame noise only) the filter is
+    over-confident: on these seeds it ends 4.5-7.6 sigma off (sigma 20-27 ppm)."""
+    gm, tau = 5e-4, 2.0
+    for seed in (3, 4, 6, 7):
+        d = simulate_drive("city", imu="residual", vehicle="real", janus=True, seed=seed,
+                           beam_angle_deg=60.0, duration_s=300.0, ldv_gm_noise=gm,
+                           ldv_gm_tau_s=tau, ldv_scale_error=1e-3, ldv_mount_pitch_deg=0.1)
+        r = navigate(d, options=NavOptions(tuning=TUNING,
+                                           ldv_model_psd_rel=2 * gm**2 * tau)).result
+        k = r.ldv_scale_error[-1] - d.truth_attrs["ldv_scale_error"]
+        sig = r.ldv_scale_error_sigma[-1]
+        assert abs(k) < 150e-6, seed
+        assert abs(k) < 2.5 * sig, seed
+        assert sig < 100e-6, seed

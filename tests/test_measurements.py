@@ -137,3 +137,20 @@ def test_beam_reading_special_cases():
                       pitch=0.0, beam_angle_rad=th, beam="aft")
     assert fw[0] == pytest.approx(s - math.tan(th) * 0.1)
     assert 0.5 * (fw[0] + af[0]) == pytest.approx(s)
+
+
+def test_beam_noise_of_the_epoch_mean_with_speed_proportional_coloured_noise():
+    """R of the epoch mean: the frames' white variance / m^2 plus the unmodelled densities
+    over the window, the relative one times the mean square reading."""
+    t = np.arange(10.0, 11.2, 0.02) + 0.01
+    s = 12.0 + 0.5 * np.sin(t)
+    sig = np.full(len(t), 0.015)
+    b0 = LdvBeam(t, s, sig, beam_angle_deg=60.0, model_psd=1e-6)
+    b1 = LdvBeam(t, s, sig, beam_angle_deg=60.0, model_psd=1e-6, model_psd_rel=1.6e-7)
+    ctx = _ctx(_F())
+    ja, jb = b0.frames_in(ctx)
+    m = jb - ja
+    r0, r1 = b0.measure(ctx).r[0, 0], b1.measure(ctx).r[0, 0]
+    window = m * 0.02                         # frames cover the epoch end to end
+    assert r0 == pytest.approx(m * 0.015**2 / m**2 + 1e-6 / window, rel=1e-9)
+    assert r1 - r0 == pytest.approx(1.6e-7 * np.mean(s[ja:jb] ** 2) / window, rel=1e-9)
