@@ -89,6 +89,11 @@ def _register_navigate(sub):
                    f"default {DEFAULT_IMU_SPEC} = the seed's sensors)")
     p.add_argument("--ldv-cross-psd", type=float, default=D["ldv_cross_psd"],
                    help="PSD of velocity off the LDV axis, (m/s)^2 s")
+    p.add_argument("--ldv-coloured-psd", type=float, default=D["ldv_model_psd_rel"],
+                   metavar="S", help="relative low-frequency density of the LDV's coloured "
+                   "noise (beam20), s: (N / v)^2 of `ldv allan` beyond its correlation time "
+                   "minus the white part; 2 sigma^2 tau for a Gauss-Markov fraction sigma "
+                   "(default %(default)s: white frame noise only)")
     declare_output(p, suffixes=H5, h5_group="nav", what="navigation result file")
     p.set_defaults(func=_cmd_navigate)
 
@@ -119,7 +124,8 @@ def nav_options_from_args(args):
                       gate_probability=args.gate, smooth=args.smooth, in_motion=args.in_motion,
                       vertical=args.vertical, fine_alignment=args.fine_alignment,
                       position_sigma_m=args.position_sigma,
-                      ldv_cross_psd=args.ldv_cross_psd, tuning=_tuning_for(args.imu_spec), **kw)
+                      ldv_cross_psd=args.ldv_cross_psd, ldv_model_psd_rel=args.ldv_coloured_psd,
+                      tuning=_tuning_for(args.imu_spec), **kw)
 
 
 def _cmd_navigate(args):

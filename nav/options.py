@@ -185,6 +185,9 @@ class NavOptions:
         if not (math.isfinite(self.position_sigma_m) and self.position_sigma_m > 0.0):
             raise InputError("start position sigma must be > 0 m", field="--position-sigma",
                              value=self.position_sigma_m)
+        if not (math.isfinite(self.ldv_model_psd_rel) and self.ldv_model_psd_rel >= 0.0):
+            raise InputError("relative LDV noise density must be >= 0 s",
+                             field="--ldv-coloured-psd", value=self.ldv_model_psd_rel)
         if not 0.0 < self.gate_probability < 1.0:
             raise InputError("gate probability must lie in (0, 1)", field="gate",
                              value=self.gate_probability)

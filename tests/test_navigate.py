@@ -353,6 +353,8 @@ def test_start_position_sigma_in_metres(short_drive):
     assert s["dh"] == 2.0
     with pytest.raises(InputError, match="start position sigma"):
         NavOptions(position_sigma_m=0.0)
+    with pytest.raises(InputError, match="relative LDV noise density"):
+        NavOptions(ldv_model_psd_rel=-1e-7)
     r = navigate(short_drive, options=NavOptions(tuning=TUNING, position_sigma_m=3.0)).result
     ps = r.extra["pos_sigma_m"]
     assert ps[0, :2] == pytest.approx([3.0, 3.0], rel=1e-3)
