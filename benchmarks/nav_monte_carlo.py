@@ -2,6 +2,7 @@
 
     python benchmarks/nav_monte_carlo.py [--runs 20] [--imu residual,seed-spec] [--rows a,b,c]
                                          [--procs 2] [--duration S] [--filter beam20]
+                                         [--ldv-coloured-psd S]
 
 Every run simulates a ``paper-climb`` drive (:mod:`nav.sim`: 300 s stand-still, 4300 s on
 knots, about 60-70 km, 500 m of climb; seed = run number) with the IMU's turn-on biases drawn
@@ -15,6 +16,10 @@ forward filter and RTS smoother.  Rows:
     and roll vibration, lever arm about 1 m, true latency 5 ms against 0 nominal, coloured
     LDV noise;
 (c) (b) with a Janus pair (second, aft-down beam).
+
+On rows (b) and (c) the filter is told the coloured LDV noise's relative low-frequency density
+(``NavOptions.ldv_model_psd_rel``) as an ``ldv allan`` analysis of a bench record of that LDV
+reads it (``janus_scale.characterise_coloured_psd``), or ``--ldv-coloured-psd``.
 
 Printed per IMU and row: median and 95th percentile of the maximum horizontal error
 (filtered, smoothed, m, and as % of the distance), the final scale error (ppm) and how often
@@ -63,7 +68,7 @@ def _truth_errors(res, d):
 
 
 def one_run(args):
-    imu, row, seed, duration, layout = args
+    imu, row, seed, duration, layout, psd_rel = args
     from nav.navigate import NavOptions, navigate, tuning_from_imu_spec
     from nav.sim.imu import imu_preset
 
@@ -72,7 +77,8 @@ def one_run(args):
     t_sim = time.perf_counter() - t0
     tun = tuning_from_imu_spec(imu_preset(imu))
     t0 = time.perf_counter()
-    run = navigate(d, options=NavOptions(layout=layout, smooth=True, tuning=tun))
+    run = navigate(d, options=NavOptions(layout=layout, smooth=True, tuning=tun,
+                                         ldv_model_psd_rel=psd_rel))
     t_nav = time.perf_counter() - t0
     out = {"imu": imu, "row": row, "seed": seed, "t_sim": t_sim, "t_nav": t_nav}
     dist = float(np.trapezoid(d.truth["speed_mps"], d.truth["t"]))
@@ -117,6 +123,10 @@ def main():
     ap.add_argument("--duration", type=float, default=None, help="truncate drives, s")
     ap.add_argument("--filter", default="beam20")
     ap.add_argument("--seed0", type=int, default=1)
+    ap.add_argument("--ldv-coloured-psd", type=float, default=None, metavar="S",
+                    help="relative coloured LDV noise density the filter is told on rows b, c "
+                    "(default: read off the Allan analysis of a bench record of that LDV, "
+                    "janus_scale.characterise_coloured_psd; 0: white frame noise only)")
     ap.add_argument("--save", default=None, metavar="FILE.pkl",
                     help="append each run's result to this file as it finishes")
     ap.add_argument("--summarize", default=None, metavar="FILE.pkl",
@@ -136,7 +146,17 @@ def main():
                     break
         _table(res, args, wall=float("nan"))
         return
-    jobs = [(imu, row, args.seed0 + k, args.duration, args.filter)
+    psd = {"a": 0.0, "b": args.ldv_coloured_psd, "c": args.ldv_coloured_psd}
+    if args.ldv_coloured_psd is None:
+        # the LDV as a user characterises it (ldv allan of a bench record): row a's ideal LDV
+        # has white noise only, rows b and c the real vehicle's LDV
+        from janus_scale import characterise_coloured_psd
+
+        from nav.sim.drive import REAL_VEHICLE
+        psd["b"] = psd["c"] = characterise_coloured_psd(
+            gm_noise=REAL_VEHICLE["ldv_gm_noise"], gm_tau_s=REAL_VEHICLE["ldv_gm_tau_s"])
+        print(f"coloured LDV noise (Allan, bench record): {psd['b']:.3e} s", file=sys.stderr)
+    jobs = [(imu, row, args.seed0 + k, args.duration, args.filter, psd[row])
             for imu in args.imu.split(",") for k in range(args.runs)
             for row in args.rows.split(",")]
     t0 = time.perf_counter()
