@@ -308,3 +308,339 @@ def cholesky_whiten_kernel(r, b):
                 s -= lo[i, k] * out[k, c]
             out[i, c] = s / lo[i, i]
     return out, logdet
+
+
+# ------------------------------------------------------------------------------------------
+# error-state filter kernels (plain twins: nav.error_model.system_matrix / discretize and
+# the loop of nav.filter.ErrorStateFilter.propagate_reference; nav.filter.update_reference;
+# nav.filter.guard_covariance_reference)
+# ------------------------------------------------------------------------------------------
+N_FULL_STATES = 20
+
+
+@numba.njit(cache=True)
+def _mm(a, b, out):
+    """out = a @ b, skipping the zeros of the (sparse) left factor."""
+    n, kk = a.shape
+    m = b.shape[1]
+    for i in range(n):
+        for j in range(m):
+            out[i, j] = 0.0
+        for k in range(kk):
+            aik = a[i, k]
+            if aik != 0.0:
+                for j in range(m):
+                    out[i, j] += aik * b[k, j]
+
+
+@numba.njit(cache=True)
+def _mm_bt(a, b, out):
+    """out = a @ b.T, skipping the zeros of the (sparse) right factor b."""
+    n = a.shape[0]
+    m, kk = b.shape
+    for i in range(n):
+        for j in range(m):
+            out[i, j] = 0.0
+    for j in range(m):
+        for k in range(kk):
+            bjk = b[j, k]
+            if bjk != 0.0:
+                for i in range(n):
+                    out[i, j] += a[i, k] * bjk
+
+
+@numba.njit(cache=True)
+def system_matrix_full_kernel(lat, h, ve, vn, vu, c, f0, f1, f2, dg_dh, dg_dl, big):
+    """Fill ``big`` (20, 20) with the full error-state F of one epoch (see
+    :func:`nav.error_model.system_matrix`, whose formulas are transcribed term by term;
+    ``c`` is C_b^n (3, 3), ``dg_dh``/``dg_dl`` the normal-gravity gradients)."""
+    for i in range(N_FULL_STATES):
+        for j in range(N_FULL_STATES):
+            big[i, j] = 0.0
+    sl = math.sin(lat)
+    w = 1.0 - _E2 * sl * sl
+    sw = math.sqrt(w)
+    r_n = _A / sw
+    r_m = _A * (1.0 - _E2) / (w * sw)
+    rm = r_m + h
+    rn = r_n + h
+    cl = math.cos(lat)
+    tl = sl / cl
+    secl = 1.0 / cl
+    wie_n = _OMEGA * cl
+    wie_u = _OMEGA * sl
+    wen_e = -vn / rm
+    wen_n = ve / rn
+    wen_u = ve * tl / rn
+    # attitude rows: -[w_in x]
+    wx, wy, wz = wen_e, wie_n + wen_n, wie_u + wen_u
+    big[0, 1] = wz
+    big[0, 2] = -wy
+    big[1, 0] = -wz
+    big[1, 2] = wx
+    big[2, 0] = wy
+    big[2, 1] = -wx
+    big[0, 4] = -1.0 / rm
+    big[1, 3] = 1.0 / rn
+    big[2, 3] = tl / rn
+    big[1, 6] = -_OMEGA * sl
+    big[2, 6] = _OMEGA * cl + ve * (secl * secl) / rn
+    big[0, 8] = vn / (rm * rm)
+    big[1, 8] = -ve / (rn * rn)
+    big[2, 8] = -ve * tl / (rn * rn)
+    for i in range(3):
+        for j in range(3):
+            big[i, 9 + j] = -c[i, j]
+            big[3 + i, 12 + j] = c[i, j]
+    # velocity rows: [f x] phi
+    big[3, 1] = -f2
+    big[3, 2] = f1
+    big[4, 0] = f2
+    big[4, 2] = -f0
+    big[5, 0] = -f1
+    big[5, 1] = f0
+    wx, wy, wz = wen_e, 2 * wie_n + wen_n, 2 * wie_u + wen_u
+    big[3, 4] = wz
+    big[3, 5] = -wy
+    big[4, 3] = -wz
+    big[4, 5] = wx
+    big[5, 3] = wy
+    big[5, 4] = -wx
+    # [v x] d_omega_en/d(dv) and [v x] (2 d_omega_ie + d_omega_en)/d(position)
+    vx = np.zeros((3, 3))
+    vx[0, 1], vx[0, 2] = -vu, vn
+    vx[1, 0], vx[1, 2] = vu, -ve
+    vx[2, 0], vx[2, 1] = -vn, ve
+    den10 = 1.0 / rn
+    den20 = tl / rn
+    den01 = -1.0 / rm
+    dp10 = -2.0 * _OMEGA * sl
+    dp20 = 2.0 * _OMEGA * cl + ve * (secl * secl) / rn
+    dp02 = vn / (rm * rm)
+    dp12 = -ve / (rn * rn)
+    dp22 = -ve * tl / (rn * rn)
+    for i in range(3):
+        big[3 + i, 3] += vx[i, 1] * den10 + vx[i, 2] * den20
+        big[3 + i, 4] += vx[i, 0] * den01
+        big[3 + i, 6] = vx[i, 1] * dp10 + vx[i, 2] * dp20
+        big[3 + i, 8] = vx[i, 0] * dp02 + vx[i, 1] * dp12 + vx[i, 2] * dp22
+    big[5, 8] += dg_dh
+    big[5, 6] += dg_dl
+    # position rows
+    big[6, 4] = 1.0 / rm
+    big[6, 8] = -vn / (rm * rm)
+    big[7, 3] = secl / rn
+    big[7, 6] = ve * secl * tl / rn
+    big[7, 8] = -ve * secl / (rn * rn)
+    big[8, 5] = 1.0
+
+
+@numba.njit(cache=True)
+def error_state_propagate_kernel(lat, h, vel, cnb, fn, dt, qc, keep, dg_dh, dg_dl, x, p,
+                                 want_total):
+    """Build F (:func:`system_matrix_full_kernel`, states ``keep``), Phi and Qd
+    (:func:`nav.error_model.discretize`) of every sub-step and propagate ``x`` and ``p``
+    through them (``x = Phi x``, ``P = Phi P Phi^T + Qd``; P symmetrised at the end).
+
+    Returns ``(x, p, total, f_last)``: the propagated state and covariance, the product of
+    the sub-steps' Phi (identity-sized zeros unless ``want_total``) and the last F.
+    """
+    k = dt.shape[0]
+    n = keep.shape[0]
+    big = np.empty((N_FULL_STATES, N_FULL_STATES))
+    fm = np.empty((n, n))
+    fdt = np.empty((n, n))
+    phi = np.empty((n, n))
+    fq = np.empty((n, n))
+    qd = np.empty((n, n))
+    tmp = np.empty((n, n))
+    tmp2 = np.empty((n, n))
+    total = np.zeros((n, n))
+    x = x.copy()
+    p = p.copy()
+    xn = np.empty(n)
+    for s in range(k):
+        system_matrix_full_kernel(lat[s], h[s], vel[s, 0], vel[s, 1], vel[s, 2], cnb[s],
+                                  fn[s, 0], fn[s, 1], fn[s, 2], dg_dh, dg_dl, big)
+        for a in range(n):
+            for b in range(n):
+                fm[a, b] = big[keep[a], keep[b]]
+        d = dt[s]
+        for a in range(n):
+            for b in range(n):
+                fdt[a, b] = fm[a, b] * d
+                fq[a, b] = fm[a, b] * qc[b]
+        _mm(fdt, fdt, tmp)
+        for a in range(n):
+            for b in range(n):
+                phi[a, b] = fdt[a, b] + 0.5 * tmp[a, b]
+            phi[a, a] += 1.0
+        _mm_bt(fq, fm, tmp)
+        c2 = 0.5 * d * d
+        c3 = math.pow(d, 3.0) / 3.0
+        for a in range(n):
+            for b in range(n):
+                qd[a, b] = c2 * (fq[a, b] + fq[b, a]) + c3 * tmp[a, b]
+            qd[a, a] += qc[a] * d
+        for a in range(n):
+            acc = 0.0
+            for b in range(n):
+                acc += phi[a, b] * x[b]
+            xn[a] = acc
+        x[:] = xn
+        _mm(phi, p, tmp)
+        _mm_bt(tmp, phi, p)
+        for a in range(n):
+            for b in range(n):
+                p[a, b] += qd[a, b]
+        if want_total:
+            if s == 0:
+                total[:, :] = phi
+            else:
+                _mm(phi, total, tmp2)
+                total[:, :] = tmp2
+    for a in range(n):
+        for b in range(a + 1, n):
+            v = 0.5 * (p[a, b] + p[b, a])
+            p[a, b] = v
+            p[b, a] = v
+    return x, p, total, fm
+
+
+@numba.njit(cache=True)
+def _small_inverse(s):
+    """Inverse of a small matrix by Gauss-Jordan elimination with partial pivoting;
+    returns (inverse, ok) with ok False for an exactly singular (or non-finite) matrix."""
+    m = s.shape[0]
+    a = s.copy()
+    inv = np.eye(m)
+    if m == 1:
+        if a[0, 0] == 0.0 or not math.isfinite(a[0, 0]):
+            return inv, False
+        inv[0, 0] = 1.0 / a[0, 0]
+        return inv, True
+    for col in range(m):
+        piv = col
+        best = abs(a[col, col])
+        for r in range(col + 1, m):
+            if abs(a[r, col]) > best:
+                best = abs(a[r, col])
+                piv = r
+        if best == 0.0 or not math.isfinite(best):
+            return inv, False
+        if piv != col:
+            for j in range(m):
+                t = a[col, j]
+                a[col, j] = a[piv, j]
+                a[piv, j] = t
+                t = inv[col, j]
+                inv[col, j] = inv[piv, j]
+                inv[piv, j] = t
+        d = a[col, col]
+        for j in range(m):
+            a[col, j] /= d
+            inv[col, j] /= d
+        for r in range(m):
+            if r != col:
+                fr = a[r, col]
+                if fr != 0.0:
+                    for j in range(m):
+                        a[r, j] -= fr * a[col, j]
+                        inv[r, j] -= fr * inv[col, j]
+    return inv, True
+
+
+@numba.njit(cache=True)
+def joseph_update_kernel(x, p, z, h, r, gate):
+    """Gated Joseph-form update of :func:`nav.filter.update` (``gate < 0``: ungated).
+
+    Returns ``(x, p, nu, s, nis, accepted)``; on rejection x and p are the inputs.
+    """
+    n = x.shape[0]
+    m = z.shape[0]
+    nu = np.empty(m)
+    for i in range(m):
+        acc = 0.0
+        for j in range(n):
+            acc += h[i, j] * x[j]
+        nu[i] = z[i] - acc
+    ph = np.empty((n, m))
+    _mm_bt(p, h, ph)
+    s = np.empty((m, m))
+    _mm(h, ph, s)
+    for i in range(m):
+        for j in range(m):
+            s[i, j] += r[i, j]
+    for i in range(m):
+        for j in range(i + 1, m):
+            v = 0.5 * (s[i, j] + s[j, i])
+            s[i, j] = v
+            s[j, i] = v
+    s_inv, ok = _small_inverse(s)
+    if not ok:
+        return x, p, nu, s, np.inf, False
+    nis = 0.0
+    for j in range(m):
+        acc = 0.0
+        for i in range(m):
+            acc += nu[i] * s_inv[i, j]
+        nis += acc * nu[j]
+    diag_ok = True
+    for i in range(m):
+        if not s[i, i] > 0.0:
+            diag_ok = False
+    if not (math.isfinite(nis) and nis >= 0.0 and diag_ok):
+        return x, p, nu, s, np.inf, False
+    if gate >= 0.0 and nis > gate:
+        return x, p, nu, s, nis, False
+    kg = np.empty((n, m))
+    _mm(ph, s_inv, kg)
+    xo = np.empty(n)
+    for i in range(n):
+        acc = 0.0
+        for j in range(m):
+            acc += kg[i, j] * nu[j]
+        xo[i] = x[i] + acc
+    ikh = np.empty((n, n))
+    _mm(kg, h, ikh)
+    for i in range(n):
+        for j in range(n):
+            ikh[i, j] = -ikh[i, j]
+        ikh[i, i] += 1.0
+    t1 = np.empty((n, n))
+    po = np.empty((n, n))
+    _mm(ikh, p, t1)
+    _mm_bt(t1, ikh, po)
+    kr = np.empty((n, m))
+    _mm(kg, r, kr)
+    krk = np.empty((n, n))
+    _mm_bt(kr, kg, krk)
+    for i in range(n):
+        for j in range(n):
+            po[i, j] += krk[i, j]
+    for i in range(n):
+        for j in range(i + 1, n):
+            v = 0.5 * (po[i, j] + po[j, i])
+            po[i, j] = v
+            po[j, i] = v
+    return xo, po, nu, s, nis, True
+
+
+@numba.njit(cache=True)
+def guard_covariance_kernel(p, floor):
+    """Symmetrised copy of ``p`` with negative diagonal entries raised to ``floor`` and their
+    row and column zeroed (:func:`nav.filter.guard_covariance`)."""
+    n = p.shape[0]
+    out = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            out[i, j] = 0.5 * (p[i, j] + p[j, i])
+    for i in range(n):
+        if out[i, i] < floor:
+            for j in range(n):
+                out[i, j] = 0.0
+                out[j, i] = 0.0
+    for i in range(n):
+        if 0.5 * (p[i, i] + p[i, i]) < floor:
+            out[i, i] = floor
+    return out

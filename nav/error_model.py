@@ -50,7 +50,8 @@ import numpy as np
 from .earth import OMEGA_IE, gravity, radii
 
 __all__ = ["StateLayout", "PAPER14", "EXTENDED18", "BEAM20", "LAYOUTS", "layout_for",
-           "system_matrix", "discretize", "process_noise_density", "FULL_LABELS", "N_FULL"]
+           "system_matrix", "discretize", "gravity_gradients", "process_noise_density",
+           "FULL_LABELS", "N_FULL"]
 
 #: labels of the full 18-state vector (the order of :func:`system_matrix` before selection)
 FULL_LABELS = ("phi_E", "phi_N", "phi_U", "dv_E", "dv_N", "dv_U", "dL", "dlambda", "dh",
@@ -169,9 +170,7 @@ def system_matrix(lat, h, vel_n, mat_nb, f_n, *, layout=EXTENDED18):
     wen_e, wen_n, wen_u = -vn / rm, ve / rn, ve * tl / rn
     # height gradient of normal gravity (positive feedback of the vertical channel)
     # (evaluated once per call: it varies by < 1e-6 relative over a block)
-    la, ha = float(lat[0]), float(h[0])
-    dg_dh = float(gravity(la, ha - 0.5) - gravity(la, ha + 0.5))
-    dg_dl = float(gravity(la - 5e-7, ha) - gravity(la + 5e-7, ha)) / 1e-6
+    dg_dh, dg_dl = gravity_gradients(float(lat[0]), float(h[0]))
     big = np.zeros((k, N_FULL, N_FULL))
     # --- attitude rows: -[w_in x] phi + d_omega_in - C eps
     wie = (0.0, wie_n, wie_u)
@@ -225,6 +224,15 @@ def system_matrix(lat, h, vel_n, mat_nb, f_n, *, layout=EXTENDED18):
     if layout.n != N_FULL:
         big = big[:, layout.sel_rows, layout.sel_cols]
     return big[0] if scalar else big
+
+
+def gravity_gradients(lat, h):
+    """Height (1/s^2) and latitude (m/s^2/rad) gradients of normal gravity at one point, as
+    the F of :func:`system_matrix` uses them (central differences over 1 m and 1e-6 rad;
+    returns ``(-dg/dh, -dg/dL)``, the signs of F's vertical row)."""
+    g = gravity(np.array([lat, lat, lat - 5e-7, lat + 5e-7]),
+                np.array([h - 0.5, h + 0.5, h, h]))
+    return float(g[0] - g[1]), float(g[2] - g[3]) / 1e-6
 
 
 def _neg_skew_into(big, r, c, w):

@@ -17,7 +17,8 @@ import dataclasses
 import numpy as np
 import scipy.special
 
-__all__ = ["UpdateResult", "predict", "update", "guard_covariance", "chi2_threshold",
+__all__ = ["UpdateResult", "predict", "update", "update_reference", "guard_covariance",
+           "guard_covariance_reference", "chi2_threshold",
            "GateCounter", "FilterTuning", "ErrorStateFilter", "correct_nominal"]
 
 
@@ -61,8 +62,15 @@ def guard_covariance(p, *, floor=0.0):
 
     Negative diagonal entries (round-off after many updates) are raised to ``floor``
     and their row and column zeroed, so the matrix stays usable by the gate and the
-    smoother.
+    smoother.  (numba kernel; plain twin :func:`guard_covariance_reference`.)
     """
+    from ._kernels import guard_covariance_kernel
+
+    return guard_covariance_kernel(np.ascontiguousarray(p, dtype=float), float(floor))
+
+
+def guard_covariance_reference(p, *, floor=0.0):
+    """Plain NumPy twin of :func:`guard_covariance` (the kernel's test reference)."""
     p = 0.5 * (p + p.T)
     d = np.diagonal(p)
     bad = d < floor
@@ -92,7 +100,26 @@ def predict(x, p, phi, q):
 
 
 def update(x, p, z, h, r, *, gate=None):
-    """Measurement update in Joseph form, optionally chi-square gated.
+    """Measurement update in Joseph form, optionally chi-square gated (numba kernel).
+
+    Same parameters, result and algebra as :func:`update_reference` (its plain NumPy
+    twin, which documents them); computed by ``nav._kernels.joseph_update_kernel``.
+    """
+    from ._kernels import joseph_update_kernel
+
+    z = np.atleast_1d(np.asarray(z, dtype=float))
+    h = np.ascontiguousarray(np.atleast_2d(h), dtype=float)
+    r = np.ascontiguousarray(np.atleast_2d(r), dtype=float)
+    x_new, p_new, nu, s, nis, ok = joseph_update_kernel(
+        np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(p, dtype=float), z, h, r,
+        -1.0 if gate is None else float(gate))
+    if not ok:
+        return UpdateResult(x, p, nu, s, float(nis), False)
+    return UpdateResult(x_new, p_new, nu, s, float(nis), True)
+
+
+def update_reference(x, p, z, h, r, *, gate=None):
+    """Measurement update in Joseph form, optionally chi-square gated (plain NumPy).
 
     Parameters
     ----------
@@ -318,6 +345,7 @@ class ErrorStateFilter:
         lp = [float(v) for v in ldv_params] + [0.0, 0.0]
         self.ldv_scale, self.ldv_yaw, self.ldv_pitch, self.ldv_latency, self.veh_pitch = lp[:5]
         self._qc = tuning.qc(layout)
+        self._keep = np.asarray(layout.keep, dtype=np.int64)
         self.last_f = np.zeros((layout.n, layout.n))
 
     @property
@@ -351,8 +379,35 @@ class ErrorStateFilter:
         self.nav, hist = integrate(self.nav, dth, dv, dt=dt, vertical=self.vertical)
         return hist, dv
 
-    def propagate(self, lat, h, vel_n, mat_nb, f_n, dt, *, aux_h=None):
+    def propagate(self, lat, h, vel_n, mat_nb, f_n, dt, *, aux_h=None, total=True):
         """Propagate the error state and covariance over k consecutive sub-steps.
+
+        Without accumulator states this runs ``nav._kernels.error_state_propagate_kernel``
+        (F, Phi, Qd and the propagation in one compiled loop); its plain NumPy twin is
+        :meth:`propagate_reference`, which documents the parameters.  ``total=False``
+        skips the product of the sub-steps' Phi (returns None), for callers that do not
+        keep it.
+        """
+        if self.n_aux:
+            return self.propagate_reference(lat, h, vel_n, mat_nb, f_n, dt, aux_h=aux_h)
+        from ._kernels import error_state_propagate_kernel
+        from .error_model import gravity_gradients
+
+        lat = np.atleast_1d(np.asarray(lat, dtype=float))
+        k = lat.shape[0]
+        h = np.ascontiguousarray(np.broadcast_to(np.asarray(h, dtype=float), (k,)))
+        dg_dh, dg_dl = gravity_gradients(float(lat[0]), float(h[0]))
+        x, p, tot, f_last = error_state_propagate_kernel(
+            lat, h, np.ascontiguousarray(np.reshape(vel_n, (k, 3)), dtype=float),
+            np.ascontiguousarray(np.reshape(mat_nb, (k, 3, 3)), dtype=float),
+            np.ascontiguousarray(np.reshape(f_n, (k, 3)), dtype=float),
+            np.ascontiguousarray(np.broadcast_to(np.asarray(dt, dtype=float), (k,))),
+            self._qc, self._keep, dg_dh, dg_dl, self.x, self.p, bool(total))
+        self.x, self.p, self.last_f = x, p, f_last
+        return tot if total else None
+
+    def propagate_reference(self, lat, h, vel_n, mat_nb, f_n, dt, *, aux_h=None):
+        """Propagate the error state and covariance over k consecutive sub-steps (NumPy).
 
         Parameters
         ----------

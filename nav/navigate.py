@@ -765,7 +765,7 @@ class _Run:
             gb = f.gyro_bias.copy()
             hist, th, vh, qh, c_all, last, f_n, dts = self._integrate_epoch(i0, i1, t_a, t_b)
             phi = f.propagate(hist.lat[last], hist.h[last], hist.vel_n[last], c_all[last],
-                              f_n, dts)
+                              f_n, dts, total=self.store)
             if phi_ep is not None:
                 phi_ep = phi @ phi_ep
             om = d.dtheta[i0:i1] / self.imu_dt[i0:i1, None] - gb
