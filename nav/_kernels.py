@@ -644,3 +644,365 @@ def guard_covariance_kernel(p, floor):
         if 0.5 * (p[i, i] + p[i, i]) < floor:
             out[i, i] = floor
     return out
+
+
+# ------------------------------------------------------------------------------------------
+# measurement kernels (plain twins: nav.measurements.LdvBeam.predict, Nhc.window_rows,
+# refer_to_epoch_end and _motion_frame)
+# ------------------------------------------------------------------------------------------
+@numba.njit(cache=True)
+def _quat_dcm(q0, q1, q2, q3, c):
+    """c = DCM of the quaternion normalised here (nav.rotations.quat_to_mat)."""
+    nq = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+    w = q0 / nq
+    x = q1 / nq
+    y = q2 / nq
+    z = q3 / nq
+    c[0, 0] = w * w + x * x - y * y - z * z
+    c[0, 1] = 2.0 * (x * y - w * z)
+    c[0, 2] = 2.0 * (x * z + w * y)
+    c[1, 0] = 2.0 * (x * y + w * z)
+    c[1, 1] = w * w - x * x + y * y - z * z
+    c[1, 2] = 2.0 * (y * z - w * x)
+    c[2, 0] = 2.0 * (x * z - w * y)
+    c[2, 1] = 2.0 * (y * z + w * x)
+    c[2, 2] = w * w - x * x - y * y + z * z
+
+
+@numba.njit(cache=True)
+def _euler_dcm(pitch, roll, heading, m):
+    """m = C_b^n of the spec's Euler angles (nav.rotations.euler_to_mat_nb)."""
+    ct, st = math.cos(pitch), math.sin(pitch)
+    cf, sf = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(heading), math.sin(heading)
+    m[0, 0] = cp * cf + sp * st * sf
+    m[0, 1] = sp * ct
+    m[0, 2] = cp * sf - sp * st * cf
+    m[1, 0] = -sp * cf + cp * st * sf
+    m[1, 1] = cp * ct
+    m[1, 2] = -sp * sf - cp * st * cf
+    m[2, 0] = -ct * sf
+    m[2, 1] = st
+    m[2, 2] = ct * cf
+
+
+@numba.njit(cache=True)
+def motion_frame_kernel(yaw, pitch, hstep):
+    """C_v^b of the motion frame and its central-difference derivatives w.r.t. yaw and
+    pitch (step ``hstep``), as :class:`nav.measurements.Nhc` forms them."""
+    cbv = np.empty((3, 3))
+    a = np.empty((3, 3))
+    b = np.empty((3, 3))
+    d_y = np.empty((3, 3))
+    d_p = np.empty((3, 3))
+    _euler_dcm(pitch, 0.0, yaw, cbv)
+    _euler_dcm(pitch, 0.0, yaw + hstep, a)
+    _euler_dcm(pitch, 0.0, yaw - hstep, b)
+    for i in range(3):
+        for j in range(3):
+            d_y[i, j] = (a[i, j] - b[i, j]) / (2 * hstep)
+    _euler_dcm(pitch + hstep, 0.0, yaw, a)
+    _euler_dcm(pitch - hstep, 0.0, yaw, b)
+    for i in range(3):
+        for j in range(3):
+            d_p[i, j] = (a[i, j] - b[i, j]) / (2 * hstep)
+    return cbv, d_y, d_p
+
+
+@numba.njit(cache=True)
+def _vertical_from_motion_row(v, c, up_b):
+    """v[2] of motion along the motion frame's forward axis (up axis ``up_b`` in b)."""
+    u0 = c[0, 0] * up_b[0] + c[0, 1] * up_b[1] + c[0, 2] * up_b[2]
+    u1 = c[1, 0] * up_b[0] + c[1, 1] * up_b[1] + c[1, 2] * up_b[2]
+    u2 = c[2, 0] * up_b[0] + c[2, 1] * up_b[1] + c[2, 2] * up_b[2]
+    uz = u2 if abs(u2) > 1e-6 else 1e-6
+    v[2] = -(u0 * v[0] + u1 * v[1]) / uz
+
+
+@numba.njit(cache=True)
+def beam_window_kernel(th, vh, qh, omega_b, te, speed, g, g_y, g_p, lever, k1,
+                       vertical_aided, up_b):
+    """Epoch means of one LDV beam's per-frame predictions (nav.measurements.LdvBeam).
+
+    Returns ``(z, coef, a_mean, v_mean)``: the mean residual ``pred - speed``, the mean
+    Jacobian coefficients ``[dv (3), phi (3), eps (3), dK, dyaw, dpitch, dtau]`` (dtau 0
+    with fewer than 3 frames), the mean dv coefficients and the mean INS velocity.
+    """
+    m = te.shape[0]
+    nh = th.shape[0]
+    c = np.empty((3, 3))
+    v = np.empty(3)
+    pred = np.empty(m)
+    coef = np.zeros(13)
+    a_mean = np.zeros(3)
+    v_mean = np.zeros(3)
+    zsum = 0.0
+    for j in range(m):
+        t = te[j]
+        # searchsorted(th, t, side="left") clipped to [1, nh - 1]
+        lo, hi = 0, nh
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if th[mid] < t:
+                lo = mid + 1
+            else:
+                hi = mid
+        i = min(max(lo, 1), nh - 1)
+        w = (t - th[i - 1]) / max(th[i] - th[i - 1], 1e-12)
+        for k in range(3):
+            v[k] = vh[i - 1, k] * (1.0 - w) + vh[i, k] * w
+        q0 = qh[i - 1, 0] * (1.0 - w) + qh[i, 0] * w
+        q1 = qh[i - 1, 1] * (1.0 - w) + qh[i, 1] * w
+        q2 = qh[i - 1, 2] * (1.0 - w) + qh[i, 2] * w
+        q3 = qh[i - 1, 3] * (1.0 - w) + qh[i, 3] * w
+        nq = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+        _quat_dcm(q0 / nq, q1 / nq, q2 / nq, q3 / nq, c)
+        if not vertical_aided:
+            _vertical_from_motion_row(v, c, up_b)
+        ox, oy, oz = omega_b[i, 0], omega_b[i, 1], omega_b[i, 2]
+        vl = np.empty(3)
+        for k in range(3):
+            vl[k] = c[0, k] * v[0] + c[1, k] * v[1] + c[2, k] * v[2]
+        vl[0] += oy * lever[2] - oz * lever[1]
+        vl[1] += oz * lever[0] - ox * lever[2]
+        vl[2] += ox * lever[1] - oy * lever[0]
+        s = vl[0] * g[0] + vl[1] * g[1] + vl[2] * g[2]
+        pred[j] = k1 * s
+        zsum += pred[j] - speed[j]
+        a0 = k1 * (c[0, 0] * g[0] + c[0, 1] * g[1] + c[0, 2] * g[2])
+        a1 = k1 * (c[1, 0] * g[0] + c[1, 1] * g[1] + c[1, 2] * g[2])
+        a2 = k1 * (c[2, 0] * g[0] + c[2, 1] * g[1] + c[2, 2] * g[2])
+        coef[0] += a0
+        coef[1] += a1
+        coef[2] += a2
+        coef[3] += -(a1 * v[2] - a2 * v[1])
+        coef[4] += -(a2 * v[0] - a0 * v[2])
+        coef[5] += -(a0 * v[1] - a1 * v[0])
+        coef[9] += s
+        coef[10] += k1 * (vl[0] * g_y[0] + vl[1] * g_y[1] + vl[2] * g_y[2])
+        coef[11] += k1 * (vl[0] * g_p[0] + vl[1] * g_p[1] + vl[2] * g_p[2])
+        for k in range(3):
+            v_mean[k] += v[k]
+    for k in range(13):
+        coef[k] /= m
+    a_mean[0], a_mean[1], a_mean[2] = coef[0], coef[1], coef[2]
+    for k in range(3):
+        v_mean[k] /= m
+    coef[6] = -k1 * (g[1] * lever[2] - g[2] * lever[1])
+    coef[7] = -k1 * (g[2] * lever[0] - g[0] * lever[2])
+    coef[8] = -k1 * (g[0] * lever[1] - g[1] * lever[0])
+    if m >= 3:
+        coef[12] = -np.mean(gradient_kernel(pred, te))
+    return zsum / m, coef, a_mean, v_mean
+
+
+@numba.njit(cache=True)
+def gradient_kernel(f, x):
+    """``np.gradient(f, x, edge_order=2)`` for 1-D ``f`` and coordinates ``x`` (n >= 3)."""
+    n = f.shape[0]
+    out = np.empty(n)
+    dx = np.empty(n - 1)
+    uniform = True
+    for i in range(n - 1):
+        dx[i] = x[i + 1] - x[i]
+        if dx[i] != dx[0]:
+            uniform = False
+    if uniform:
+        d = dx[0]
+        for i in range(1, n - 1):
+            out[i] = (f[i + 1] - f[i - 1]) / (2.0 * d)
+        out[0] = (-1.5 / d) * f[0] + (2.0 / d) * f[1] + (-0.5 / d) * f[2]
+        out[n - 1] = (0.5 / d) * f[n - 3] + (-2.0 / d) * f[n - 2] + (1.5 / d) * f[n - 1]
+        return out
+    for i in range(1, n - 1):
+        dx1 = dx[i - 1]
+        dx2 = dx[i]
+        a = -dx2 / (dx1 * (dx1 + dx2))
+        b = (dx2 - dx1) / (dx1 * dx2)
+        c = dx1 / (dx2 * (dx1 + dx2))
+        out[i] = a * f[i - 1] + b * f[i] + c * f[i + 1]
+    dx1, dx2 = dx[0], dx[1]
+    a = -(2.0 * dx1 + dx2) / (dx1 * (dx1 + dx2))
+    b = (dx1 + dx2) / (dx1 * dx2)
+    c = -dx1 / (dx2 * (dx1 + dx2))
+    out[0] = a * f[0] + b * f[1] + c * f[2]
+    dx1, dx2 = dx[n - 3], dx[n - 2]
+    a = dx2 / (dx1 * (dx1 + dx2))
+    b = -(dx2 + dx1) / (dx1 * dx2)
+    c = (2.0 * dx2 + dx1) / (dx2 * (dx1 + dx2))
+    out[n - 1] = a * f[n - 3] + b * f[n - 2] + c * f[n - 1]
+    return out
+
+
+@numba.njit(cache=True)
+def nhc_window_kernel(vh, qh, cbv, d_y, d_p, vertical_aided):
+    """Window means of the non-holonomic rows (nav.measurements.Nhc.window_rows) over the
+    samples given (already strided).
+
+    Returns ``(z (2,), coef (2, 8), a_mean (2, 3), v_mean (3,))`` with coefficients
+    ``[dv (3), phi (3), ldv_dyaw, veh_dpitch]`` of the lateral and vertical rows.
+    """
+    m = vh.shape[0]
+    c = np.empty((3, 3))
+    v = np.empty(3)
+    vb = np.empty(3)
+    up_b = np.empty(3)
+    for k in range(3):
+        up_b[k] = cbv[k, 2]
+    z = np.zeros(2)
+    coef = np.zeros((2, 8))
+    v_mean = np.zeros(3)
+    for j in range(m):
+        q0, q1, q2, q3 = qh[j, 0], qh[j, 1], qh[j, 2], qh[j, 3]
+        nq = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+        _quat_dcm(q0 / nq, q1 / nq, q2 / nq, q3 / nq, c)
+        for k in range(3):
+            v[k] = vh[j, k]
+        if not vertical_aided:
+            _vertical_from_motion_row(v, c, up_b)
+        for k in range(3):
+            vb[k] = c[0, k] * v[0] + c[1, k] * v[1] + c[2, k] * v[2]
+            v_mean[k] += v[k]
+        for r in range(2):
+            col = 0 if r == 0 else 2
+            e0, e1, e2 = cbv[0, col], cbv[1, col], cbv[2, col]
+            a0 = c[0, 0] * e0 + c[0, 1] * e1 + c[0, 2] * e2
+            a1 = c[1, 0] * e0 + c[1, 1] * e1 + c[1, 2] * e2
+            a2 = c[2, 0] * e0 + c[2, 1] * e1 + c[2, 2] * e2
+            z[r] += vb[0] * e0 + vb[1] * e1 + vb[2] * e2
+            coef[r, 0] += a0
+            coef[r, 1] += a1
+            coef[r, 2] += a2
+            coef[r, 3] += -(a1 * v[2] - a2 * v[1])
+            coef[r, 4] += -(a2 * v[0] - a0 * v[2])
+            coef[r, 5] += -(a0 * v[1] - a1 * v[0])
+            coef[r, 6] += vb[0] * d_y[0, col] + vb[1] * d_y[1, col] + vb[2] * d_y[2, col]
+            coef[r, 7] += vb[0] * d_p[0, col] + vb[1] * d_p[1, col] + vb[2] * d_p[2, col]
+    for r in range(2):
+        z[r] /= m
+        for k in range(8):
+            coef[r, k] /= m
+    a_mean = coef[:, 0:3].copy()
+    for k in range(3):
+        v_mean[k] /= m
+    return z, coef, a_mean, v_mean
+
+
+@numba.njit(cache=True)
+def refer_kernel(h, a, dvw, lag, last_f, ia, iv):
+    """Window-mean rows ``h`` (m, n) referred to the epoch end (refer_to_epoch_end):
+    ``h[:, ia] -= (a x dvw)[:, :len(ia)]``, then ``h - lag h F~`` with F~ = ``last_f``
+    without its ``[iv, ia]`` block."""
+    m, n = h.shape
+    hh = h.copy()
+    for r in range(m):
+        cr = np.empty(3)
+        cr[0] = a[r, 1] * dvw[2] - a[r, 2] * dvw[1]
+        cr[1] = a[r, 2] * dvw[0] - a[r, 0] * dvw[2]
+        cr[2] = a[r, 0] * dvw[1] - a[r, 1] * dvw[0]
+        for k in range(ia.shape[0]):
+            hh[r, ia[k]] -= cr[k]
+    fm = last_f.copy()
+    for i in range(iv.shape[0]):
+        for j in range(ia.shape[0]):
+            fm[iv[i], ia[j]] = 0.0
+    out = np.empty((m, n))
+    for r in range(m):
+        for j in range(n):
+            acc = 0.0
+            for k in range(n):
+                acc += hh[r, k] * fm[k, j]
+            out[r, j] = hh[r, j] - lag * acc
+    return out
+
+
+# ------------------------------------------------------------------------------------------
+# per-epoch bookkeeping of the navigation run (plain twin: nav.navigate's
+# _epoch_samples_reference)
+# ------------------------------------------------------------------------------------------
+@numba.njit(cache=True)
+def epoch_samples_kernel(hist_t, hist_q, dvc, dtheta, dt, gyro_bias, w_ie, t_start, t_a,
+                         t_b, n_sub):
+    """DCMs, prediction sub-steps and body rates of one epoch's strapdown history.
+
+    Returns ``(c_all (k, 3, 3), last (s,), f_n (s, 3), dts (s,), omega_b (k + 1, 3))``:
+    C_b^n per sample, the index of the last sample of each non-empty sub-step of
+    ``linspace(t_a, t_b, n_sub + 1)``, the mean specific force in n over each sub-step,
+    the sub-step lengths, and the bias-compensated body rate over the earth per sample
+    (``dtheta / dt - gyro_bias - C^T w_ie``; row 0 repeats row 1).
+    """
+    k = hist_t.shape[0]
+    c_all = np.empty((k, 3, 3))
+    fn = np.empty((k, 3))
+    om = np.empty((k + 1, 3))
+    for i in range(k):
+        c = c_all[i]
+        _quat_dcm(hist_q[i, 0], hist_q[i, 1], hist_q[i, 2], hist_q[i, 3], c)
+        for r in range(3):
+            fn[i, r] = c[r, 0] * dvc[i, 0] + c[r, 1] * dvc[i, 1] + c[r, 2] * dvc[i, 2]
+        for r in range(3):
+            om[i + 1, r] = (dtheta[i, r] / dt[i] - gyro_bias[r]) - (
+                c[0, r] * w_ie[0] + c[1, r] * w_ie[1] + c[2, r] * w_ie[2])
+    for r in range(3):
+        om[0, r] = om[1, r]
+    # sub-step boundaries: numpy.linspace(t_a, t_b, n_sub + 1)[1:-1]
+    step = (t_b - t_a) / n_sub
+    starts = np.empty(n_sub, dtype=np.int64)
+    ends = np.empty(n_sub, dtype=np.int64)
+    prev = 0
+    ns = 0
+    for j in range(n_sub):
+        if j < n_sub - 1:
+            tb = (j + 1) * step + t_a
+            # searchsorted(hist_t, tb, side="right")
+            lo, hi = 0, k
+            while lo < hi:
+                mid = (lo + hi) // 2
+                if hist_t[mid] <= tb:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            end = lo
+        else:
+            end = k
+        if end > prev:
+            starts[ns] = prev
+            ends[ns] = end
+            ns += 1
+        prev = max(prev, end)
+    last = np.empty(ns, dtype=np.int64)
+    f_n = np.zeros((ns, 3))
+    dts = np.empty(ns)
+    for j in range(ns):
+        last[j] = ends[j] - 1
+        tp = t_start if j == 0 else hist_t[ends[j - 1] - 1]
+        dts[j] = hist_t[last[j]] - tp
+        for i in range(starts[j], ends[j]):
+            for r in range(3):
+                f_n[j, r] += fn[i, r]
+        for r in range(3):
+            f_n[j, r] /= dts[j]
+    return c_all, last, f_n, dts, om
+
+
+@numba.njit(cache=True)
+def correct_attitude_kernel(phi, q):
+    """``normalize(q(phi) * q)``: the attitude feedback of ``nav.filter.correct_nominal``
+    for one epoch (quat_from_rotvec, quat_mul, quat_normalize of ``nav.rotations``)."""
+    a2 = phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2]
+    a = math.sqrt(a2)
+    if a < 1e-4:
+        s = 0.5 - a2 / 48.0 + a2 * a2 / 3840.0
+    else:
+        s = math.sin(0.5 * a) / a
+    pw, px, py, pz = math.cos(0.5 * a), s * phi[0], s * phi[1], s * phi[2]
+    qw, qx, qy, qz = q[0], q[1], q[2], q[3]
+    out = np.empty(4)
+    out[0] = pw * qw - px * qx - py * qy - pz * qz
+    out[1] = pw * qx + px * qw + py * qz - pz * qy
+    out[2] = pw * qy - px * qz + py * qw + pz * qx
+    out[3] = pw * qz + px * qy - py * qx + pz * qw
+    nq = math.sqrt(out[0] * out[0] + out[1] * out[1] + out[2] * out[2] + out[3] * out[3])
+    for i in range(4):
+        out[i] /= nq
+    return out

@@ -17,6 +17,9 @@ import dataclasses
 import numpy as np
 import scipy.special
 
+from . import _kernels
+from .error_model import N_FULL, gravity_gradients
+
 __all__ = ["UpdateResult", "predict", "update", "update_reference", "guard_covariance",
            "guard_covariance_reference", "chi2_threshold",
            "GateCounter", "FilterTuning", "ErrorStateFilter", "correct_nominal"]
@@ -64,9 +67,7 @@ def guard_covariance(p, *, floor=0.0):
     and their row and column zeroed, so the matrix stays usable by the gate and the
     smoother.  (numba kernel; plain twin :func:`guard_covariance_reference`.)
     """
-    from ._kernels import guard_covariance_kernel
-
-    return guard_covariance_kernel(np.ascontiguousarray(p, dtype=float), float(floor))
+    return _kernels.guard_covariance_kernel(_f64(p), float(floor))
 
 
 def guard_covariance_reference(p, *, floor=0.0):
@@ -105,17 +106,24 @@ def update(x, p, z, h, r, *, gate=None):
     Same parameters, result and algebra as :func:`update_reference` (its plain NumPy
     twin, which documents them); computed by ``nav._kernels.joseph_update_kernel``.
     """
-    from ._kernels import joseph_update_kernel
-
-    z = np.atleast_1d(np.asarray(z, dtype=float))
-    h = np.ascontiguousarray(np.atleast_2d(h), dtype=float)
-    r = np.ascontiguousarray(np.atleast_2d(r), dtype=float)
-    x_new, p_new, nu, s, nis, ok = joseph_update_kernel(
-        np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(p, dtype=float), z, h, r,
+    x_new, p_new, nu, s, nis, ok = _kernels.joseph_update_kernel(
+        _f64(x, 1), _f64(p, 2), _f64(z, 1), _f64(h, 2), _f64(r, 2),
         -1.0 if gate is None else float(gate))
     if not ok:
         return UpdateResult(x, p, nu, s, float(nis), False)
     return UpdateResult(x_new, p_new, nu, s, float(nis), True)
+
+
+def _f64(a, ndim=None):
+    """``a`` as a C-contiguous float64 array (at least ``ndim``-D); no copy if it is one."""
+    if not (type(a) is np.ndarray and a.dtype == np.float64 and a.flags.c_contiguous
+            and (ndim is None or a.ndim == ndim)):
+        a = np.ascontiguousarray(a, dtype=float)
+        if ndim == 1:
+            a = np.atleast_1d(a)
+        elif ndim == 2:
+            a = np.ascontiguousarray(np.atleast_2d(a))
+    return a
 
 
 def update_reference(x, p, z, h, r, *, gate=None):
@@ -390,18 +398,13 @@ class ErrorStateFilter:
         """
         if self.n_aux:
             return self.propagate_reference(lat, h, vel_n, mat_nb, f_n, dt, aux_h=aux_h)
-        from ._kernels import error_state_propagate_kernel
-        from .error_model import gravity_gradients
-
-        lat = np.atleast_1d(np.asarray(lat, dtype=float))
+        lat = _f64(np.atleast_1d(lat), 1)
         k = lat.shape[0]
-        h = np.ascontiguousarray(np.broadcast_to(np.asarray(h, dtype=float), (k,)))
+        h = _f64(np.broadcast_to(h, (k,)), 1)
         dg_dh, dg_dl = gravity_gradients(float(lat[0]), float(h[0]))
-        x, p, tot, f_last = error_state_propagate_kernel(
-            lat, h, np.ascontiguousarray(np.reshape(vel_n, (k, 3)), dtype=float),
-            np.ascontiguousarray(np.reshape(mat_nb, (k, 3, 3)), dtype=float),
-            np.ascontiguousarray(np.reshape(f_n, (k, 3)), dtype=float),
-            np.ascontiguousarray(np.broadcast_to(np.asarray(dt, dtype=float), (k,))),
+        x, p, tot, f_last = _kernels.error_state_propagate_kernel(
+            lat, h, _f64(np.reshape(vel_n, (k, 3))), _f64(np.reshape(mat_nb, (k, 3, 3))),
+            _f64(np.reshape(f_n, (k, 3))), _f64(np.broadcast_to(dt, (k,)), 1),
             self._qc, self._keep, dg_dh, dg_dl, self.x, self.p, bool(total))
         self.x, self.p, self.last_f = x, p, f_last
         return tot if total else None
@@ -483,18 +486,20 @@ class ErrorStateFilter:
         """
         x = self.x
         nav = self.nav
-        out = correct_nominal(self.layout, x[None, :self.n], lat=np.array([nav.lat]),
-                              lon=np.array([nav.lon]), h=np.array([nav.h]),
-                              vel_n=nav.vel_n[None], quat_nb=nav.quat_nb[None],
-                              gyro_bias=self.gyro_bias[None], accel_bias=self.accel_bias[None],
-                              ldv=np.array([self.ldv_params]))
-        self.nav = nav.replace(quat_nb=out["quat_nb"][0], vel_n=out["vel_n"][0],
-                               lat=float(out["lat"][0]), lon=float(out["lon"][0]),
-                               h=float(out["h"][0]))
-        self.gyro_bias = out["gyro_bias"][0]
-        self.accel_bias = out["accel_bias"][0]
+        # correct_nominal for this one epoch (same arithmetic; the attitude in a kernel)
+        lay = self.layout
+        full = np.zeros(N_FULL)
+        have = lay.full_index >= 0
+        full[have] = x[lay.full_index[have]]
+        q = _kernels.correct_attitude_kernel(full[0:3], np.asarray(nav.quat_nb, dtype=float))
+        self.nav = nav.replace(quat_nb=q, vel_n=nav.vel_n - full[3:6],
+                               lat=float(nav.lat - full[6]), lon=float(nav.lon - full[7]),
+                               h=float(nav.h - full[8]))
+        self.gyro_bias = self.gyro_bias + full[9:12]
+        self.accel_bias = self.accel_bias + full[12:15]
+        ldv = np.array(self.ldv_params) - full[15:20]
         (self.ldv_scale, self.ldv_yaw, self.ldv_pitch, self.ldv_latency,
-         self.veh_pitch) = (float(v) for v in out["ldv"][0])
+         self.veh_pitch) = (float(v) for v in ldv)
         corr = x.copy()
         self.x = np.zeros_like(x)
         if self.n_aux:

@@ -59,11 +59,14 @@ import math
 
 import numpy as np
 
+from . import _kernels
 from . import rotations as rot
 from .earth import OMEGA_IE, radii
+from .error_model import FULL_LABELS
 
 __all__ = ["Measurement", "EpochContext", "beam_vector", "beam_reading", "LdvBeam",
-           "JanusPair", "Nhc", "Zupt", "GnssPosition", "refer_to_epoch_end"]
+           "JanusPair", "Nhc", "Zupt", "GnssPosition", "refer_to_epoch_end",
+           "refer_to_epoch_end_reference"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -171,7 +174,25 @@ def _cross(a, b):
 
 
 def refer_to_epoch_end(ctx, h_mean, a_mean, t_mean, v_mean):
-    """Refer a window-mean H (rows over the layout) to the epoch end.
+    """Refer a window-mean H (rows over the layout) to the epoch end (numba kernel
+    ``nav._kernels.refer_kernel``; the plain twin :func:`refer_to_epoch_end_reference`
+    documents the algebra)."""
+    f = ctx.filt
+    lay = f.layout
+    lag = float(ctx.t_b - t_mean)
+    dvw = np.array(ctx.vh[-1] - v_mean, dtype=float)
+    dvw[2] += ctx.g_mps2 * lag
+    ia = lay.full_index[0:3]
+    ia = ia[ia >= 0]
+    iv = lay.full_index[3:6]
+    iv = iv[iv >= 0]
+    return _kernels.refer_kernel(np.ascontiguousarray(h_mean, dtype=float),
+                        np.ascontiguousarray(a_mean, dtype=float), dvw, lag,
+                        np.ascontiguousarray(f.last_f, dtype=float), ia, iv)
+
+
+def refer_to_epoch_end_reference(ctx, h_mean, a_mean, t_mean, v_mean):
+    """Refer a window-mean H (rows over the layout) to the epoch end (plain NumPy).
 
     ``x(t) = (I - F~ (t_b - t)) x(t_b)`` with F~ the last transition's F without its
     [f x] block, and the exact attitude coupling of the velocity error
@@ -192,6 +213,28 @@ def refer_to_epoch_end(ctx, h_mean, a_mean, t_mean, v_mean):
     f_mod = f.last_f.copy()
     f_mod[np.ix_(iv, ia)] = 0.0
     return h - lag * (h @ f_mod)
+
+
+def _place_coef(lay, labels, coef):
+    """(m, n) matrix of layout ``lay`` with the columns ``labels`` (positions in
+    :data:`nav.error_model.FULL_LABELS`) set to ``coef`` (m, len) (states the layout does
+    not carry are dropped)."""
+    coef = np.atleast_2d(coef)
+    idx = lay.full_index[labels]
+    ok = idx >= 0
+    h = np.zeros((coef.shape[0], lay.n))
+    h[:, idx[ok]] = coef[:, ok]
+    return h
+
+
+#: columns (positions in FULL_LABELS) of the coefficients of
+#: ``nav._kernels.beam_window_kernel``
+_BEAM_COLS = np.array([FULL_LABELS.index(x) for x in (
+    "dv_E", "dv_N", "dv_U", "phi_E", "phi_N", "phi_U", "eps_x", "eps_y", "eps_z", "ldv_dK",
+    "ldv_dyaw", "ldv_dpitch", "ldv_dtau")])
+#: columns of the coefficients of ``nav._kernels.nhc_window_kernel``
+_NHC_COLS = np.array([FULL_LABELS.index(x) for x in (
+    "dv_E", "dv_N", "dv_U", "phi_E", "phi_N", "phi_U", "ldv_dyaw", "veh_dpitch")])
 
 
 def _place(h_row_full, lay, cols):
@@ -237,9 +280,25 @@ class LdvBeam:
         self.dt = float(np.median(np.diff(self.t))) if len(self.t) > 1 else 0.02
 
     def frames_in(self, ctx):
-        """Index range of the frames whose effective time lies in the epoch."""
+        """Index range of the frames whose effective time lies in the epoch.
+
+        The first index whose ``t - tau`` exceeds ``t_a`` (``t_b``): searched on ``t`` at
+        ``t_a + tau`` and moved to the exact predicate (``t - tau`` is monotone in ``t``),
+        which equals ``searchsorted(t - tau, ..., side="right")`` without forming
+        ``t - tau`` for the whole track every epoch.
+        """
         tau = ctx.filt.ldv_latency
-        return np.searchsorted(self.t - tau, [ctx.t_a, ctx.t_b], side="right")
+        t = self.t
+        n = len(t)
+        out = []
+        for tq in (ctx.t_a, ctx.t_b):
+            j = int(np.searchsorted(t, tq + tau, side="right"))
+            while j > 0 and t[j - 1] - tau > tq:
+                j -= 1
+            while j < n and not t[j] - tau > tq:
+                j += 1
+            out.append(j)
+        return np.array(out)
 
     def predict(self, ctx, ja, jb):
         """Per-frame predicted readings and Jacobian rows (m, n) at effective times."""
@@ -270,14 +329,28 @@ class LdvBeam:
         return te, v, pred, a, h
 
     def measure(self, ctx):
-        """Epoch-mean beam residual (1 row), or None with too few frames."""
+        """Epoch-mean beam residual (1 row), or None with too few frames.
+
+        The epoch means of :meth:`predict`'s rows are formed by the numba kernel
+        ``nav._kernels.beam_window_kernel`` (tests compare it with :meth:`predict`).
+        """
         ja, jb = self.frames_in(ctx)
         if jb - ja < self.min_frames:
             return None
-        te, v, pred, a, h = self.predict(ctx, ja, jb)
-        z = np.array([np.mean(pred - self.speed[ja:jb])])
-        hm = refer_to_epoch_end(ctx, h.mean(0)[None, :], a.mean(0)[None, :], te.mean(),
-                                v.mean(0))
+        f = ctx.filt
+        lay = f.layout
+        te = self.t[ja:jb] - f.ldv_latency
+        g, g_y, g_p = beam_vector(f.ldv_yaw, f.ldv_pitch, self.theta, self.beam)
+        up_b = np.ascontiguousarray(_motion_frame(f.ldv_yaw, f.veh_pitch)[:, 2]) \
+            if not ctx.vertical_aided else np.zeros(3)
+        zm, coef, a_mean, v_mean = _kernels.beam_window_kernel(
+            ctx.th, ctx.vh, ctx.qh, ctx.omega_b, te, self.speed[ja:jb], g, g_y, g_p,
+            self.lever, 1.0 + f.ldv_scale, bool(ctx.vertical_aided), up_b)
+        h = _place_coef(lay, _BEAM_COLS, coef)
+        if not ctx.vertical_aided:
+            h[:, lay.indices("dv_U", "dh", "nabla_z")] = 0.0
+        z = np.array([zm])
+        hm = refer_to_epoch_end(ctx, h, a_mean[None, :], te.mean(), v_mean)
         m = jb - ja
         window = max(te[-1] - te[0] + self.dt, self.dt)
         r = np.array([[np.sum(self.sigma[ja:jb] ** 2) / m**2 + self.model_psd / window]])
@@ -365,7 +438,29 @@ class Nhc:
 
     def window_rows(self, ctx):
         """Window-mean residuals (2,), their H (2, n) about the window's own states, the dv
-        coefficients (2, 3), the mean time and the mean velocity; None if too few samples."""
+        coefficients (2, 3), the mean time and the mean velocity; None if too few samples.
+
+        Computed by the numba kernels ``nav._kernels.motion_frame_kernel`` and
+        ``nhc_window_kernel``; :meth:`window_rows_reference` is their plain twin.
+        """
+        f = ctx.filt
+        lay = f.layout
+        sel = slice(1 + (len(ctx.th) - 2) % self.stride, None, self.stride)
+        te = ctx.th[sel]
+        if len(te) < 2:
+            return None
+        cbv, d_y, d_p = _kernels.motion_frame_kernel(float(f.ldv_yaw), float(f.veh_pitch),
+                                                     1e-6)
+        z, coef, a, v_mean = _kernels.nhc_window_kernel(
+            np.ascontiguousarray(ctx.vh[sel]), np.ascontiguousarray(ctx.qh[sel]), cbv, d_y,
+            d_p, bool(ctx.vertical_aided))
+        h = _place_coef(lay, _NHC_COLS, coef)
+        if not ctx.vertical_aided:
+            h[:, lay.indices("dv_U", "dh", "nabla_z")] = 0.0
+        return z, h, a, te.mean(), v_mean
+
+    def window_rows_reference(self, ctx):
+        """Plain NumPy twin of :meth:`window_rows`."""
         f = ctx.filt
         lay = f.layout
         # every ``stride``-th sample of the epoch (the mean over 1 s needs no more)

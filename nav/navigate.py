@@ -178,7 +178,7 @@ import numpy as np
 from ldvsig.errors import InputError
 from ldvsig.progress import progress_bar
 
-from . import aiding
+from . import _kernels, aiding
 from . import rotations as rot
 from .align import coarse_align, predicted_alignment_errors
 from .earth import OMEGA_IE, gravity, radii
@@ -520,6 +520,7 @@ def _beam_setup(drive, o, track, frames, vertical, tuning):
     from . import measurements as ms
 
     out = {"ldv": None, "aiding": [], "zupt": ms.Zupt(sigma_mps=o.zupt_sigma_mps),
+           "context": ms.EpochContext,
            "vertical_aided": vertical == "free", "slave": vertical == "vehicle"}
     janus = False
     if _uses_ldv(o.mode) and frames is not None:
@@ -679,7 +680,8 @@ class _Run:
         ja, jb = (np.searchsorted(fr.t, [t_a, t_b], side="right") if use_ldv else (0, 0))
         th = vh = qh = None
         if i1 > i0:
-            hist, th, vh, qh, c_all, last, f_n, dts = self._integrate_epoch(i0, i1, t_a, t_b)
+            hist, th, vh, qh, c_all, last, f_n, dts, _ = self._integrate_epoch(i0, i1, t_a,
+                                                                               t_b)
             aux_h = None
             if disp and jb > ja:
                 aux_h = self._disp_accumulate(fr, ja, jb, th, vh, qh, hist.t[last])
@@ -727,51 +729,44 @@ class _Run:
         hist : strapdown history; th, vh, qh : times (s), ENU velocity (m/s) and attitude
         quaternions from the epoch start on; c_all : C_b^n per sample; last : index of the
         last sample of each prediction sub-step; f_n : mean specific force per sub-step
-        (ENU, m/s^2); dts : sub-step lengths (s).
+        (ENU, m/s^2); dts : sub-step lengths (s); omega_b : see below.
+
+        ``omega_b``: the bias-compensated body rate over the earth per sample (rad/s, row
+        0 repeating row 1; the beam measurements' ``EpochContext.omega_b``).  Computed by
+        ``nav._kernels.epoch_samples_kernel`` (plain twin: :func:`_epoch_samples_reference`).
         """
         d, f = self.drive, self.f
         t_start = f.nav.t
         v_start, q_start = f.nav.vel_n.copy(), f.nav.quat_nb.copy()
-        hist, dvc = f.integrate(d.imu_t[i0:i1], d.dtheta[i0:i1], d.dvel[i0:i1],
-                                self.imu_dt[i0:i1])
-        k = len(hist.t)
+        gb = f.gyro_bias.copy()
+        dt = self.imu_dt[i0:i1]
+        hist, dvc = f.integrate(d.imu_t[i0:i1], d.dtheta[i0:i1], d.dvel[i0:i1], dt)
         th = np.concatenate([[t_start], hist.t])
         vh = np.vstack([v_start, hist.vel_n])
         qh = np.vstack([q_start, hist.quat_nb])
-        c_all = rot.quat_to_mat(hist.quat_nb)
-        fn = np.einsum("kij,kj->ki", c_all, dvc)
-        sub_b = np.linspace(t_a, t_b, self.n_sub + 1)
-        cut = np.searchsorted(hist.t, sub_b[1:-1], side="right")
-        starts = np.concatenate([[0], cut])
-        ends = np.concatenate([cut, [k]])
-        keep = ends > starts
-        starts, ends = starts[keep], ends[keep]
-        last = ends - 1
-        t_prev = np.concatenate([[t_start], hist.t[last[:-1]]])
-        dts = hist.t[last] - t_prev
-        f_n = np.add.reduceat(fn, starts, axis=0) / dts[:, None]
-        return hist, th, vh, qh, c_all, last, f_n, dts
+        lat = f.nav.lat
+        w_ie = np.array([0.0, OMEGA_IE * math.cos(lat), OMEGA_IE * math.sin(lat)])
+        c_all, last, f_n, dts, om = _kernels.epoch_samples_kernel(
+            np.ascontiguousarray(hist.t), np.ascontiguousarray(hist.quat_nb), dvc,
+            np.ascontiguousarray(d.dtheta[i0:i1]), np.ascontiguousarray(dt), gb, w_ie,
+            float(t_start), float(t_a), float(t_b), int(self.n_sub))
+        return hist, th, vh, qh, c_all, last, f_n, dts, om
 
     def _epoch_beam(self, e):
         """One epoch of the beam20 filter: predict, then every measurement object in turn."""
-        from .measurements import EpochContext
-
-        d, f, bm = self.drive, self.f, self.beam
+        EpochContext = self.beam["context"]
+        f, bm = self.f, self.beam
         t_a, t_b = self.bounds[e], self.bounds[e + 1]
         i0, i1 = self.idx[e], self.idx[e + 1]
         phi_ep = np.eye(len(f.x)) if self.store else None
         ctx = None
         if i1 > i0:
-            gb = f.gyro_bias.copy()
-            hist, th, vh, qh, c_all, last, f_n, dts = self._integrate_epoch(i0, i1, t_a, t_b)
+            hist, th, vh, qh, c_all, last, f_n, dts, om = self._integrate_epoch(i0, i1, t_a,
+                                                                                t_b)
             phi = f.propagate(hist.lat[last], hist.h[last], hist.vel_n[last], c_all[last],
                               f_n, dts, total=self.store)
             if phi_ep is not None:
                 phi_ep = phi @ phi_ep
-            om = d.dtheta[i0:i1] / self.imu_dt[i0:i1, None] - gb
-            w_ie = np.array([0.0, OMEGA_IE * math.cos(f.nav.lat), OMEGA_IE * math.sin(f.nav.lat)])
-            om = om - np.einsum("kji,j->ki", c_all, w_ie)
-            om = np.vstack([om[:1], om])
             ctx = EpochContext(t_a, t_b, th, vh, qh, om, f, self._g_mps2,
                                vertical_aided=bm["vertical_aided"])
         p_prior = f.p.copy() if self.store else None
@@ -990,6 +985,28 @@ class _Run:
                 "accel_bias": np.array(o["accel"]), "ldv": np.array(o["ldv"]),
                 "sig": np.array(o["sig"]), "nis": np.array(o["nis"]),
                 "kind": np.array(o["kind"], dtype=np.int8)}
+
+
+def _epoch_samples_reference(hist_t, hist_q, dvc, dtheta, dt, gyro_bias, w_ie, t_start, t_a,
+                             t_b, n_sub):
+    """Plain NumPy twin of ``nav._kernels.epoch_samples_kernel`` (the code it replaced)."""
+    k = len(hist_t)
+    c_all = rot.quat_to_mat(hist_q)
+    fn = np.einsum("kij,kj->ki", c_all, dvc)
+    sub_b = np.linspace(t_a, t_b, n_sub + 1)
+    cut = np.searchsorted(hist_t, sub_b[1:-1], side="right")
+    starts = np.concatenate([[0], cut])
+    ends = np.concatenate([cut, [k]])
+    keep = ends > starts
+    starts, ends = starts[keep], ends[keep]
+    last = ends - 1
+    t_prev = np.concatenate([[t_start], hist_t[last[:-1]]])
+    dts = hist_t[last] - t_prev
+    f_n = np.add.reduceat(fn, starts, axis=0) / dts[:, None]
+    om = dtheta / dt[:, None] - gyro_bias
+    om = om - np.einsum("kji,j->ki", c_all, w_ie)
+    om = np.vstack([om[:1], om])
+    return c_all, last, f_n, dts, om
 
 
 def _to_result(arr, layout, nominal_mount, options, *, sig=None, description="", attrs=None,
