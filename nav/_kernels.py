@@ -724,9 +724,10 @@ def beam_window_kernel(th, vh, qh, omega_b, te, speed, g, g_y, g_p, lever, k1,
                        vertical_aided, up_b):
     """Epoch means of one LDV beam's per-frame predictions (nav.measurements.LdvBeam).
 
-    Returns ``(z, coef, a_mean, v_mean)``: the mean residual ``pred - speed``, the mean
-    Jacobian coefficients ``[dv (3), phi (3), eps (3), dK, dyaw, dpitch, dtau]`` (dtau 0
-    with fewer than 3 frames), the mean dv coefficients and the mean INS velocity.
+    Returns ``(z, coef, a_mean, v_mean, t_mean)``: the mean residual ``pred - speed``, the
+    mean Jacobian coefficients ``[dv (3), phi (3), eps (3), dK, dyaw, dpitch, dtau]`` (dtau
+    0 with fewer than 3 frames), the mean dv coefficients, the mean INS velocity and the
+    mean effective time.
     """
     m = te.shape[0]
     nh = th.shape[0]
@@ -793,7 +794,7 @@ def beam_window_kernel(th, vh, qh, omega_b, te, speed, g, g_y, g_p, lever, k1,
     coef[8] = -k1 * (g[0] * lever[1] - g[1] * lever[0])
     if m >= 3:
         coef[12] = -np.mean(gradient_kernel(pred, te))
-    return zsum / m, coef, a_mean, v_mean
+    return zsum / m, coef, a_mean, v_mean, np.mean(te)
 
 
 @numba.njit(cache=True)
@@ -886,6 +887,17 @@ def nhc_window_kernel(vh, qh, cbv, d_y, d_p, vertical_aided):
     for k in range(3):
         v_mean[k] /= m
     return z, coef, a_mean, v_mean
+
+
+@numba.njit(cache=True)
+def nhc_slip_speeds(q_end, v_mean, omega_b):
+    """Forward speed ``|(C^T v_mean)_y|`` at the epoch-end attitude ``q_end`` and the mean
+    ``|omega_z|`` over ``omega_b[1:]`` (the sideslip allowance of nav.measurements.Nhc)."""
+    c = np.empty((3, 3))
+    nq = math.sqrt(q_end[0] ** 2 + q_end[1] ** 2 + q_end[2] ** 2 + q_end[3] ** 2)
+    _quat_dcm(q_end[0] / nq, q_end[1] / nq, q_end[2] / nq, q_end[3] / nq, c)
+    s_fwd = abs(c[0, 1] * v_mean[0] + c[1, 1] * v_mean[1] + c[2, 1] * v_mean[2])
+    return s_fwd, abs(np.mean(omega_b[1:, 2]))
 
 
 @numba.njit(cache=True)
@@ -1006,3 +1018,72 @@ def correct_attitude_kernel(phi, q):
     for i in range(4):
         out[i] /= nq
     return out
+
+
+@numba.njit(cache=True)
+def beam_vector_kernel(yaw, pitch, beam_angle_rad, aft):
+    """g, dg/dyaw, dg/dpitch of a beam (nav.measurements.beam_vector; ``aft`` True for the
+    aft beam), as a (3, 3) array of rows."""
+    sy, cy, sp, cp = math.sin(yaw), math.cos(yaw), math.sin(pitch), math.cos(pitch)
+    k = math.tan(beam_angle_rad) * (1.0 if aft else -1.0)
+    out = np.empty((3, 3))
+    out[0, 0] = sy * cp + k * (-sy * sp)
+    out[0, 1] = cy * cp + k * (-cy * sp)
+    out[0, 2] = sp + k * cp
+    out[1, 0] = cy * cp + k * (-cy * sp)
+    out[1, 1] = -sy * cp + k * (sy * sp)
+    out[1, 2] = 0.0 + k * 0.0
+    out[2, 0] = -sy * sp + k * (-sy * cp)
+    out[2, 1] = -cy * sp + k * (-cy * cp)
+    out[2, 2] = cp + k * (-sp)
+    return out
+
+
+@numba.njit(cache=True)
+def finish_rows_kernel(coef, cols, full_index, zero_full, a_mean, v_mean, t_mean, v_end,
+                       t_b, g_mps2, last_f):
+    """Window-mean coefficient rows placed into the layout and referred to the epoch end.
+
+    ``coef`` (m, c) are the coefficients of the full states ``cols`` (c,), placed at
+    ``full_index[cols]`` (dropped where -1); the full states ``zero_full`` get zero columns
+    (held vertical channel); then :func:`refer_kernel` with ``dvw = v_end - v_mean`` plus
+    gravity's part over ``lag = t_b - t_mean``.  The work of ``_place_coef`` and
+    ``refer_to_epoch_end`` of :mod:`nav.measurements`.
+    """
+    m = coef.shape[0]
+    n = last_f.shape[0]
+    h = np.zeros((m, n))
+    for r in range(m):
+        for j in range(cols.shape[0]):
+            i = full_index[cols[j]]
+            if i >= 0:
+                h[r, i] = coef[r, j]
+        for j in range(zero_full.shape[0]):
+            i = full_index[zero_full[j]]
+            if i >= 0:
+                h[r, i] = 0.0
+    lag = t_b - t_mean
+    dvw = np.empty(3)
+    for k in range(3):
+        dvw[k] = v_end[k] - v_mean[k]
+    dvw[2] += g_mps2 * lag
+    # layout positions of the attitude (full 0..2) and velocity (full 3..5) states carried
+    na = 0
+    nv = 0
+    for k in range(3):
+        if full_index[k] >= 0:
+            na += 1
+        if full_index[3 + k] >= 0:
+            nv += 1
+    ia = np.empty(na, dtype=np.int64)
+    iv = np.empty(nv, dtype=np.int64)
+    na = 0
+    nv = 0
+    for k in range(3):
+        if full_index[k] >= 0:
+            ia[na] = full_index[k]
+            na += 1
+        if full_index[3 + k] >= 0:
+            iv[nv] = full_index[3 + k]
+            nv += 1
+    return refer_kernel(h, a_mean, dvw, lag, last_f, ia, iv)

@@ -398,14 +398,15 @@ class ErrorStateFilter:
         """
         if self.n_aux:
             return self.propagate_reference(lat, h, vel_n, mat_nb, f_n, dt, aux_h=aux_h)
-        lat = _f64(np.atleast_1d(lat), 1)
+        lat = _f64(lat, 1)
         k = lat.shape[0]
-        h = _f64(np.broadcast_to(h, (k,)), 1)
+        h = _f64(h if np.ndim(h) else np.full(k, float(h)), 1)
+        dt = _f64(dt if np.ndim(dt) else np.full(k, float(dt)), 1)
         dg_dh, dg_dl = gravity_gradients(float(lat[0]), float(h[0]))
         x, p, tot, f_last = _kernels.error_state_propagate_kernel(
             lat, h, _f64(np.reshape(vel_n, (k, 3))), _f64(np.reshape(mat_nb, (k, 3, 3))),
-            _f64(np.reshape(f_n, (k, 3))), _f64(np.broadcast_to(dt, (k,)), 1),
-            self._qc, self._keep, dg_dh, dg_dl, self.x, self.p, bool(total))
+            _f64(np.reshape(f_n, (k, 3))), dt, self._qc, self._keep, dg_dh, dg_dl, self.x,
+            self.p, bool(total))
         self.x, self.p, self.last_f = x, p, f_last
         return tot if total else None
 
@@ -473,7 +474,7 @@ class ErrorStateFilter:
         """Gated Joseph-form update (see :func:`update`); H over all states incl. aux."""
         res = update(self.x, self.p, z, h, r, gate=gate)
         if res.accepted:
-            self.x, self.p = res.x, guard_covariance(res.p)
+            self.x, self.p = res.x, _kernels.guard_covariance_kernel(res.p, 0.0)
         return res
 
     def feedback(self):

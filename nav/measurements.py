@@ -215,18 +215,6 @@ def refer_to_epoch_end_reference(ctx, h_mean, a_mean, t_mean, v_mean):
     return h - lag * (h @ f_mod)
 
 
-def _place_coef(lay, labels, coef):
-    """(m, n) matrix of layout ``lay`` with the columns ``labels`` (positions in
-    :data:`nav.error_model.FULL_LABELS`) set to ``coef`` (m, len) (states the layout does
-    not carry are dropped)."""
-    coef = np.atleast_2d(coef)
-    idx = lay.full_index[labels]
-    ok = idx >= 0
-    h = np.zeros((coef.shape[0], lay.n))
-    h[:, idx[ok]] = coef[:, ok]
-    return h
-
-
 #: columns (positions in FULL_LABELS) of the coefficients of
 #: ``nav._kernels.beam_window_kernel``
 _BEAM_COLS = np.array([FULL_LABELS.index(x) for x in (
@@ -235,6 +223,9 @@ _BEAM_COLS = np.array([FULL_LABELS.index(x) for x in (
 #: columns of the coefficients of ``nav._kernels.nhc_window_kernel``
 _NHC_COLS = np.array([FULL_LABELS.index(x) for x in (
     "dv_E", "dv_N", "dv_U", "phi_E", "phi_N", "phi_U", "ldv_dyaw", "veh_dpitch")])
+#: full states without measurement columns when the vertical channel is held or damped
+_HELD_VERTICAL = np.array([FULL_LABELS.index(x) for x in ("dv_U", "dh", "nabla_z")])
+_NONE = np.zeros(0, dtype=np.int64)
 
 
 def _place(h_row_full, lay, cols):
@@ -338,19 +329,20 @@ class LdvBeam:
         if jb - ja < self.min_frames:
             return None
         f = ctx.filt
-        lay = f.layout
         te = self.t[ja:jb] - f.ldv_latency
-        g, g_y, g_p = beam_vector(f.ldv_yaw, f.ldv_pitch, self.theta, self.beam)
-        up_b = np.ascontiguousarray(_motion_frame(f.ldv_yaw, f.veh_pitch)[:, 2]) \
-            if not ctx.vertical_aided else np.zeros(3)
-        zm, coef, a_mean, v_mean = _kernels.beam_window_kernel(
-            ctx.th, ctx.vh, ctx.qh, ctx.omega_b, te, self.speed[ja:jb], g, g_y, g_p,
-            self.lever, 1.0 + f.ldv_scale, bool(ctx.vertical_aided), up_b)
-        h = _place_coef(lay, _BEAM_COLS, coef)
-        if not ctx.vertical_aided:
-            h[:, lay.indices("dv_U", "dh", "nabla_z")] = 0.0
+        gv = _kernels.beam_vector_kernel(float(f.ldv_yaw), float(f.ldv_pitch), self.theta,
+                                         self.beam != "forward")
+        aided = bool(ctx.vertical_aided)
+        up_b = np.zeros(3) if aided else \
+            np.ascontiguousarray(_motion_frame(f.ldv_yaw, f.veh_pitch)[:, 2])
+        zm, coef, a_mean, v_mean, t_mean = _kernels.beam_window_kernel(
+            ctx.th, ctx.vh, ctx.qh, ctx.omega_b, te, self.speed[ja:jb], gv[0], gv[1], gv[2],
+            self.lever, 1.0 + f.ldv_scale, aided, up_b)
+        hm = _kernels.finish_rows_kernel(coef[None, :], _BEAM_COLS, f.layout.full_index,
+                                         _NONE if aided else _HELD_VERTICAL, a_mean[None, :],
+                                         v_mean, t_mean, ctx.vh[-1], ctx.t_b, ctx.g_mps2,
+                                         f.last_f)
         z = np.array([zm])
-        hm = refer_to_epoch_end(ctx, h, a_mean[None, :], te.mean(), v_mean)
         m = jb - ja
         window = max(te[-1] - te[0] + self.dt, self.dt)
         r = np.array([[np.sum(self.sigma[ja:jb] ** 2) / m**2 + self.model_psd / window]])
@@ -423,16 +415,19 @@ class Nhc:
 
     def measure(self, ctx):
         """Epoch-mean lateral and vertical velocity of the motion frame (2 rows), or None."""
-        out = self.window_rows(ctx)
+        out = self._window(ctx)
         if out is None:
             return None
-        z, h, a, t_mean, v_mean = out
-        hm = refer_to_epoch_end(ctx, h, a, t_mean, v_mean)
+        z, coef, a, t_mean, v_mean = out
+        f = ctx.filt
+        hm = _kernels.finish_rows_kernel(coef, _NHC_COLS, f.layout.full_index,
+                                         _NONE if ctx.vertical_aided else _HELD_VERTICAL, a,
+                                         v_mean, t_mean, ctx.vh[-1], ctx.t_b, ctx.g_mps2,
+                                         f.last_f)
         sig = self.sig.copy()
         # sideslip in turns: lateral acceleration ~ forward speed x yaw rate
-        c = rot.quat_to_mat(ctx.qh[-1] / np.linalg.norm(ctx.qh[-1]))
-        s_fwd = float(abs((c.T @ v_mean)[1]))
-        a_lat = s_fwd * float(abs(np.mean(ctx.omega_b[1:, 2])))
+        s_fwd, w_z = _kernels.nhc_slip_speeds(ctx.qh[-1], v_mean, ctx.omega_b)
+        a_lat = s_fwd * w_z
         sig[0] = math.hypot(sig[0], self.beta * a_lat * s_fwd)
         return Measurement(z, hm, np.diag(sig**2), self.kind)
 
@@ -443,8 +438,22 @@ class Nhc:
         Computed by the numba kernels ``nav._kernels.motion_frame_kernel`` and
         ``nhc_window_kernel``; :meth:`window_rows_reference` is their plain twin.
         """
+        out = self._window(ctx)
+        if out is None:
+            return None
+        z, coef, a, t_mean, v_mean = out
+        lay = ctx.filt.layout
+        h = np.zeros((2, lay.n))
+        idx = lay.full_index[_NHC_COLS]
+        h[:, idx[idx >= 0]] = coef[:, idx >= 0]
+        if not ctx.vertical_aided:
+            h[:, lay.indices("dv_U", "dh", "nabla_z")] = 0.0
+        return z, h, a, t_mean, v_mean
+
+    def _window(self, ctx):
+        """The kernels' window means: z (2,), coefficients (2, 8) of ``_NHC_COLS``, the dv
+        coefficients (2, 3), the mean time and the mean velocity; None if too few samples."""
         f = ctx.filt
-        lay = f.layout
         sel = slice(1 + (len(ctx.th) - 2) % self.stride, None, self.stride)
         te = ctx.th[sel]
         if len(te) < 2:
@@ -454,10 +463,7 @@ class Nhc:
         z, coef, a, v_mean = _kernels.nhc_window_kernel(
             np.ascontiguousarray(ctx.vh[sel]), np.ascontiguousarray(ctx.qh[sel]), cbv, d_y,
             d_p, bool(ctx.vertical_aided))
-        h = _place_coef(lay, _NHC_COLS, coef)
-        if not ctx.vertical_aided:
-            h[:, lay.indices("dv_U", "dh", "nabla_z")] = 0.0
-        return z, h, a, te.mean(), v_mean
+        return z, coef, a, te.mean(), v_mean
 
     def window_rows_reference(self, ctx):
         """Plain NumPy twin of :meth:`window_rows`."""

@@ -207,6 +207,24 @@ def test_nhc_window_kernel_equals_numpy(layout, aided):
 
 
 @pytest.mark.parametrize("layout", _LAYOUTS, ids=lambda lay: lay.name)
+@pytest.mark.parametrize("aided", [True, False])
+def test_nhc_measure_equals_numpy(layout, aided):
+    ctx = _ctx(layout, aided, seed=4)
+    n = Nhc(sideslip_deg_per_g=2.0)
+    m = n.measure(ctx)
+    z, h, a, t_mean, v_mean = n.window_rows_reference(ctx)
+    hm = refer_to_epoch_end_reference(ctx, h, a, t_mean, v_mean)
+    c = rot.quat_to_mat(ctx.qh[-1] / np.linalg.norm(ctx.qh[-1]))
+    s_fwd = float(abs((c.T @ v_mean)[1]))
+    a_lat = s_fwd * float(abs(np.mean(ctx.omega_b[1:, 2])))
+    sig = [math.hypot(n.sig[0], n.beta * a_lat * s_fwd), n.sig[1]]
+    np.testing.assert_allclose(m.z, z, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(m.h, hm, rtol=1e-11, atol=1e-12 * np.abs(hm).max())
+    np.testing.assert_allclose(m.r, np.diag(np.square(sig)), rtol=1e-12)
+    assert m.r[0, 0] > n.sig[0] ** 2           # the turn's sideslip allowance is there
+
+
+@pytest.mark.parametrize("layout", _LAYOUTS, ids=lambda lay: lay.name)
 def test_refer_kernel_equals_numpy(layout):
     ctx = _ctx(layout, seed=3)
     rng = np.random.default_rng(6)
