@@ -335,18 +335,22 @@ def _mm(a, b, out):
 
 @numba.njit(cache=True)
 def _mm_bt(a, b, out):
-    """out = a @ b.T, skipping the zeros of the (sparse) right factor b."""
+    """out = a @ b.T, summing only over the nonzeros of each row of the (sparse) b."""
     n = a.shape[0]
     m, kk = b.shape
-    for i in range(n):
-        for j in range(m):
-            out[i, j] = 0.0
+    idx = np.empty(kk, dtype=np.int64)
     for j in range(m):
+        cnt = 0
         for k in range(kk):
-            bjk = b[j, k]
-            if bjk != 0.0:
-                for i in range(n):
-                    out[i, j] += a[i, k] * bjk
+            if b[j, k] != 0.0:
+                idx[cnt] = k
+                cnt += 1
+        for i in range(n):
+            acc = 0.0
+            for t in range(cnt):
+                k = idx[t]
+                acc += a[i, k] * b[j, k]
+            out[i, j] = acc
 
 
 @numba.njit(cache=True)
@@ -601,23 +605,33 @@ def joseph_update_kernel(x, p, z, h, r, gate):
         for j in range(m):
             acc += kg[i, j] * nu[j]
         xo[i] = x[i] + acc
-    ikh = np.empty((n, n))
-    _mm(kg, h, ikh)
+    # Joseph form (I - K H) P (I - K H)^T + K R K^T, associated as M - (M H^T) K^T with
+    # M = P - K (H P): the same product, at O(n^2 m) instead of O(n^3)
+    hp = np.empty((m, n))
+    _mm(h, p, hp)
+    po = p.copy()
     for i in range(n):
-        for j in range(n):
-            ikh[i, j] = -ikh[i, j]
-        ikh[i, i] += 1.0
-    t1 = np.empty((n, n))
-    po = np.empty((n, n))
-    _mm(ikh, p, t1)
-    _mm_bt(t1, ikh, po)
+        for r_ in range(m):
+            kir = kg[i, r_]
+            if kir != 0.0:
+                for j in range(n):
+                    po[i, j] -= kir * hp[r_, j]
+    mh = np.empty((n, m))
+    _mm_bt(po, h, mh)
+    for i in range(n):
+        for r_ in range(m):
+            v = mh[i, r_]
+            if v != 0.0:
+                for j in range(n):
+                    po[i, j] -= v * kg[j, r_]
     kr = np.empty((n, m))
     _mm(kg, r, kr)
-    krk = np.empty((n, n))
-    _mm_bt(kr, kg, krk)
     for i in range(n):
         for j in range(n):
-            po[i, j] += krk[i, j]
+            acc = 0.0
+            for r_ in range(m):
+                acc += kr[i, r_] * kg[j, r_]
+            po[i, j] += acc
     for i in range(n):
         for j in range(i + 1, n):
             v = 0.5 * (po[i, j] + po[j, i])

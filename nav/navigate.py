@@ -645,7 +645,7 @@ class _Run:
         o["gyro"].append(f.gyro_bias.copy())
         o["accel"].append(f.accel_bias.copy())
         o["ldv"].append(f.ldv_params)
-        o["sig"].append(np.sqrt(np.maximum(np.diag(f.p)[:f.n], 0.0)))
+        o["sig"].append(np.sqrt(np.maximum(f.p.diagonal()[:f.n], 0.0)))
         o["nis"].append(nis)
         o["kind"].append(kind)
         if self.store:
@@ -741,9 +741,13 @@ class _Run:
         gb = f.gyro_bias.copy()
         dt = self.imu_dt[i0:i1]
         hist, dvc = f.integrate(d.imu_t[i0:i1], d.dtheta[i0:i1], d.dvel[i0:i1], dt)
-        th = np.concatenate([[t_start], hist.t])
-        vh = np.vstack([v_start, hist.vel_n])
-        qh = np.vstack([q_start, hist.quat_nb])
+        k = len(hist.t)
+        th = np.empty(k + 1)
+        th[0], th[1:] = t_start, hist.t
+        vh = np.empty((k + 1, 3))
+        vh[0], vh[1:] = v_start, hist.vel_n
+        qh = np.empty((k + 1, 4))
+        qh[0], qh[1:] = q_start, hist.quat_nb
         lat = f.nav.lat
         w_ie = np.array([0.0, OMEGA_IE * math.cos(lat), OMEGA_IE * math.sin(lat)])
         c_all, last, f_n, dts, om = _kernels.epoch_samples_kernel(
@@ -794,8 +798,8 @@ class _Run:
                 elif is_ldv:
                     kind, nis = (2 if res.accepted else 4), res.nis
                     if np.isfinite(res.nis):
-                        self.loglik -= 0.5 * (res.nis + math.log(max(np.linalg.det(res.s),
-                                                                     1e-300)))
+                        det = res.s[0, 0] if res.s.shape == (1, 1) else np.linalg.det(res.s)
+                        self.loglik -= 0.5 * (res.nis + math.log(max(det, 1e-300)))
                 elif m.kind == "gnss" and kind == 0:
                     kind, nis = (3 if res.accepted else 4), res.nis
         corr = None
