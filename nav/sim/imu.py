@@ -65,7 +65,6 @@ import dataclasses
 import math
 
 import numpy as np
-from scipy.signal import lfilter
 
 from .. import earth
 from ..rotations import euler_to_mat_nb
@@ -432,6 +431,10 @@ def _gauss_markov(rng, n, dt, sigma, tau):
     """First-order Gauss-Markov samples, (n, 3), stationary start (exact discretisation)."""
     if sigma == 0.0 or n == 0:
         return np.zeros((n, 3))
+    # (imported here: scipy.signal costs ~0.9 s, and ``ldv navigate`` imports this module
+    # for the default tuning's datasheet only)
+    from scipy.signal import lfilter
+
     phi = math.exp(-dt / tau)
     w = rng.standard_normal((n, 3)) * (sigma * math.sqrt(1.0 - phi * phi))
     w[0] = sigma * rng.standard_normal(3)
