@@ -440,9 +440,17 @@ def system_matrix_full_kernel(lat, h, ve, vn, vu, c, f0, f1, f2, dg_dh, dg_dl, b
 
 
 @numba.njit(cache=True)
-def error_state_propagate_kernel(lat, h, vel, cnb, fn, dt, qc, keep, dg_dh, dg_dl, x, p,
-                                 want_total):
-    """Build F (:func:`system_matrix_full_kernel`, states ``keep``), Phi and Qd
+def gravity_gradients_kernel(lat, h):
+    """``nav.error_model.gravity_gradients`` (the same differences of the same gravity)."""
+    dg_dh = _gravity(lat, h - 0.5) - _gravity(lat, h + 0.5)
+    dg_dl = (_gravity(lat - 5e-7, h) - _gravity(lat + 5e-7, h)) / 1e-6
+    return dg_dh, dg_dl
+
+
+@numba.njit(cache=True)
+def error_state_propagate_kernel(lat, h, vel, cnb, fn, dt, qc, keep, x, p, want_total):
+    """Build F (:func:`system_matrix_full_kernel`, states ``keep``; gravity gradients at the
+    first sub-step as :func:`nav.error_model.system_matrix` takes them), Phi and Qd
     (:func:`nav.error_model.discretize`) of every sub-step and propagate ``x`` and ``p``
     through them (``x = Phi x``, ``P = Phi P Phi^T + Qd``; P symmetrised at the end).
 
@@ -451,8 +459,13 @@ def error_state_propagate_kernel(lat, h, vel, cnb, fn, dt, qc, keep, dg_dh, dg_d
     """
     k = dt.shape[0]
     n = keep.shape[0]
+    dg_dh, dg_dl = gravity_gradients_kernel(lat[0], h[0])
+    full = n == N_FULL_STATES
+    for a in range(n):
+        if keep[a] != a:
+            full = False
     big = np.empty((N_FULL_STATES, N_FULL_STATES))
-    fm = np.empty((n, n))
+    fm = big if full else np.empty((n, n))
     fdt = np.empty((n, n))
     phi = np.empty((n, n))
     fq = np.empty((n, n))
@@ -466,9 +479,10 @@ def error_state_propagate_kernel(lat, h, vel, cnb, fn, dt, qc, keep, dg_dh, dg_d
     for s in range(k):
         system_matrix_full_kernel(lat[s], h[s], vel[s, 0], vel[s, 1], vel[s, 2], cnb[s],
                                   fn[s, 0], fn[s, 1], fn[s, 2], dg_dh, dg_dl, big)
-        for a in range(n):
-            for b in range(n):
-                fm[a, b] = big[keep[a], keep[b]]
+        if not full:
+            for a in range(n):
+                for b in range(n):
+                    fm[a, b] = big[keep[a], keep[b]]
         d = dt[s]
         for a in range(n):
             for b in range(n):
@@ -508,7 +522,7 @@ def error_state_propagate_kernel(lat, h, vel, cnb, fn, dt, qc, keep, dg_dh, dg_d
             v = 0.5 * (p[a, b] + p[b, a])
             p[a, b] = v
             p[b, a] = v
-    return x, p, total, fm
+    return x, p, total, fm.copy()
 
 
 @numba.njit(cache=True)

@@ -18,7 +18,7 @@ import numpy as np
 import scipy.special
 
 from . import _kernels
-from .error_model import N_FULL, gravity_gradients
+from .error_model import N_FULL
 
 __all__ = ["UpdateResult", "predict", "update", "update_reference", "guard_covariance",
            "guard_covariance_reference", "chi2_threshold",
@@ -402,11 +402,10 @@ class ErrorStateFilter:
         k = lat.shape[0]
         h = _f64(h if np.ndim(h) else np.full(k, float(h)), 1)
         dt = _f64(dt if np.ndim(dt) else np.full(k, float(dt)), 1)
-        dg_dh, dg_dl = gravity_gradients(float(lat[0]), float(h[0]))
         x, p, tot, f_last = _kernels.error_state_propagate_kernel(
             lat, h, _f64(np.reshape(vel_n, (k, 3))), _f64(np.reshape(mat_nb, (k, 3, 3))),
-            _f64(np.reshape(f_n, (k, 3))), dt, self._qc, self._keep, dg_dh, dg_dl, self.x,
-            self.p, bool(total))
+            _f64(np.reshape(f_n, (k, 3))), dt, self._qc, self._keep, self.x, self.p,
+            bool(total))
         self.x, self.p, self.last_f = x, p, f_last
         return tot if total else None
 

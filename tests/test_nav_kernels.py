@@ -48,6 +48,11 @@ def test_system_matrix_kernel_equals_numpy():
         np.testing.assert_array_equal(big != 0.0, ref[i] != 0.0)
 
 
+def test_gravity_gradients_kernel_equals_numpy():
+    for lat, h in ((0.0, 0.0), (0.5236, 412.7), (-1.2, 3100.0), (1.55, -80.0)):
+        assert _kernels.gravity_gradients_kernel(lat, h) == gravity_gradients(lat, h)
+
+
 def _filter(layout, rng):
     nav0 = initial_state(lat=np.radians(30.0), lon=np.radians(110.0), h=400.0, t=0.0,
                          mat_nb=rot.euler_to_mat_nb(0.01, -0.02, 0.7))
