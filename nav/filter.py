@@ -17,7 +17,11 @@ import dataclasses
 import numpy as np
 import scipy.special
 
-__all__ = ["UpdateResult", "predict", "update", "guard_covariance", "chi2_threshold",
+from . import _kernels
+from .error_model import N_FULL
+
+__all__ = ["UpdateResult", "predict", "update", "update_reference", "guard_covariance",
+           "guard_covariance_reference", "chi2_threshold",
            "GateCounter", "FilterTuning", "ErrorStateFilter", "correct_nominal"]
 
 
@@ -61,8 +65,13 @@ def guard_covariance(p, *, floor=0.0):
 
     Negative diagonal entries (round-off after many updates) are raised to ``floor``
     and their row and column zeroed, so the matrix stays usable by the gate and the
-    smoother.
+    smoother.  (numba kernel; plain twin :func:`guard_covariance_reference`.)
     """
+    return _kernels.guard_covariance_kernel(_f64(p), float(floor))
+
+
+def guard_covariance_reference(p, *, floor=0.0):
+    """Plain NumPy twin of :func:`guard_covariance` (the kernel's test reference)."""
     p = 0.5 * (p + p.T)
     d = np.diagonal(p)
     bad = d < floor
@@ -92,7 +101,33 @@ def predict(x, p, phi, q):
 
 
 def update(x, p, z, h, r, *, gate=None):
-    """Measurement update in Joseph form, optionally chi-square gated.
+    """Measurement update in Joseph form, optionally chi-square gated (numba kernel).
+
+    Same parameters, result and algebra as :func:`update_reference` (its plain NumPy
+    twin, which documents them); computed by ``nav._kernels.joseph_update_kernel``.
+    """
+    x_new, p_new, nu, s, nis, ok = _kernels.joseph_update_kernel(
+        _f64(x, 1), _f64(p, 2), _f64(z, 1), _f64(h, 2), _f64(r, 2),
+        -1.0 if gate is None else float(gate))
+    if not ok:
+        return UpdateResult(x, p, nu, s, float(nis), False)
+    return UpdateResult(x_new, p_new, nu, s, float(nis), True)
+
+
+def _f64(a, ndim=None):
+    """``a`` as a C-contiguous float64 array (at least ``ndim``-D); no copy if it is one."""
+    if not (type(a) is np.ndarray and a.dtype == np.float64 and a.flags.c_contiguous
+            and (ndim is None or a.ndim == ndim)):
+        a = np.ascontiguousarray(a, dtype=float)
+        if ndim == 1:
+            a = np.atleast_1d(a)
+        elif ndim == 2:
+            a = np.ascontiguousarray(np.atleast_2d(a))
+    return a
+
+
+def update_reference(x, p, z, h, r, *, gate=None):
+    """Measurement update in Joseph form, optionally chi-square gated (plain NumPy).
 
     Parameters
     ----------
@@ -318,6 +353,7 @@ class ErrorStateFilter:
         lp = [float(v) for v in ldv_params] + [0.0, 0.0]
         self.ldv_scale, self.ldv_yaw, self.ldv_pitch, self.ldv_latency, self.veh_pitch = lp[:5]
         self._qc = tuning.qc(layout)
+        self._keep = np.asarray(layout.keep, dtype=np.int64)
         self.last_f = np.zeros((layout.n, layout.n))
 
     @property
@@ -351,8 +387,30 @@ class ErrorStateFilter:
         self.nav, hist = integrate(self.nav, dth, dv, dt=dt, vertical=self.vertical)
         return hist, dv
 
-    def propagate(self, lat, h, vel_n, mat_nb, f_n, dt, *, aux_h=None):
+    def propagate(self, lat, h, vel_n, mat_nb, f_n, dt, *, aux_h=None, total=True):
         """Propagate the error state and covariance over k consecutive sub-steps.
+
+        Without accumulator states this runs ``nav._kernels.error_state_propagate_kernel``
+        (F, Phi, Qd and the propagation in one compiled loop); its plain NumPy twin is
+        :meth:`propagate_reference`, which documents the parameters.  ``total=False``
+        skips the product of the sub-steps' Phi (returns None), for callers that do not
+        keep it.
+        """
+        if self.n_aux:
+            return self.propagate_reference(lat, h, vel_n, mat_nb, f_n, dt, aux_h=aux_h)
+        lat = _f64(lat, 1)
+        k = lat.shape[0]
+        h = _f64(h if np.ndim(h) else np.full(k, float(h)), 1)
+        dt = _f64(dt if np.ndim(dt) else np.full(k, float(dt)), 1)
+        x, p, tot, f_last = _kernels.error_state_propagate_kernel(
+            lat, h, _f64(np.reshape(vel_n, (k, 3))), _f64(np.reshape(mat_nb, (k, 3, 3))),
+            _f64(np.reshape(f_n, (k, 3))), dt, self._qc, self._keep, self.x, self.p,
+            bool(total))
+        self.x, self.p, self.last_f = x, p, f_last
+        return tot if total else None
+
+    def propagate_reference(self, lat, h, vel_n, mat_nb, f_n, dt, *, aux_h=None):
+        """Propagate the error state and covariance over k consecutive sub-steps (NumPy).
 
         Parameters
         ----------
@@ -415,7 +473,7 @@ class ErrorStateFilter:
         """Gated Joseph-form update (see :func:`update`); H over all states incl. aux."""
         res = update(self.x, self.p, z, h, r, gate=gate)
         if res.accepted:
-            self.x, self.p = res.x, guard_covariance(res.p)
+            self.x, self.p = res.x, _kernels.guard_covariance_kernel(res.p, 0.0)
         return res
 
     def feedback(self):
@@ -428,18 +486,20 @@ class ErrorStateFilter:
         """
         x = self.x
         nav = self.nav
-        out = correct_nominal(self.layout, x[None, :self.n], lat=np.array([nav.lat]),
-                              lon=np.array([nav.lon]), h=np.array([nav.h]),
-                              vel_n=nav.vel_n[None], quat_nb=nav.quat_nb[None],
-                              gyro_bias=self.gyro_bias[None], accel_bias=self.accel_bias[None],
-                              ldv=np.array([self.ldv_params]))
-        self.nav = nav.replace(quat_nb=out["quat_nb"][0], vel_n=out["vel_n"][0],
-                               lat=float(out["lat"][0]), lon=float(out["lon"][0]),
-                               h=float(out["h"][0]))
-        self.gyro_bias = out["gyro_bias"][0]
-        self.accel_bias = out["accel_bias"][0]
+        # correct_nominal for this one epoch (same arithmetic; the attitude in a kernel)
+        lay = self.layout
+        full = np.zeros(N_FULL)
+        have = lay.full_index >= 0
+        full[have] = x[lay.full_index[have]]
+        q = _kernels.correct_attitude_kernel(full[0:3], np.asarray(nav.quat_nb, dtype=float))
+        self.nav = nav.replace(quat_nb=q, vel_n=nav.vel_n - full[3:6],
+                               lat=float(nav.lat - full[6]), lon=float(nav.lon - full[7]),
+                               h=float(nav.h - full[8]))
+        self.gyro_bias = self.gyro_bias + full[9:12]
+        self.accel_bias = self.accel_bias + full[12:15]
+        ldv = np.array(self.ldv_params) - full[15:20]
         (self.ldv_scale, self.ldv_yaw, self.ldv_pitch, self.ldv_latency,
-         self.veh_pitch) = (float(v) for v in out["ldv"][0])
+         self.veh_pitch) = (float(v) for v in ldv)
         corr = x.copy()
         self.x = np.zeros_like(x)
         if self.n_aux:

@@ -59,11 +59,14 @@ import math
 
 import numpy as np
 
+from . import _kernels
 from . import rotations as rot
 from .earth import OMEGA_IE, radii
+from .error_model import FULL_LABELS
 
 __all__ = ["Measurement", "EpochContext", "beam_vector", "beam_reading", "LdvBeam",
-           "JanusPair", "Nhc", "Zupt", "GnssPosition", "refer_to_epoch_end"]
+           "JanusPair", "Nhc", "Zupt", "GnssPosition", "refer_to_epoch_end",
+           "refer_to_epoch_end_reference"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -171,7 +174,25 @@ def _cross(a, b):
 
 
 def refer_to_epoch_end(ctx, h_mean, a_mean, t_mean, v_mean):
-    """Refer a window-mean H (rows over the layout) to the epoch end.
+    """Refer a window-mean H (rows over the layout) to the epoch end (numba kernel
+    ``nav._kernels.refer_kernel``; the plain twin :func:`refer_to_epoch_end_reference`
+    documents the algebra)."""
+    f = ctx.filt
+    lay = f.layout
+    lag = float(ctx.t_b - t_mean)
+    dvw = np.array(ctx.vh[-1] - v_mean, dtype=float)
+    dvw[2] += ctx.g_mps2 * lag
+    ia = lay.full_index[0:3]
+    ia = ia[ia >= 0]
+    iv = lay.full_index[3:6]
+    iv = iv[iv >= 0]
+    return _kernels.refer_kernel(np.ascontiguousarray(h_mean, dtype=float),
+                        np.ascontiguousarray(a_mean, dtype=float), dvw, lag,
+                        np.ascontiguousarray(f.last_f, dtype=float), ia, iv)
+
+
+def refer_to_epoch_end_reference(ctx, h_mean, a_mean, t_mean, v_mean):
+    """Refer a window-mean H (rows over the layout) to the epoch end (plain NumPy).
 
     ``x(t) = (I - F~ (t_b - t)) x(t_b)`` with F~ the last transition's F without its
     [f x] block, and the exact attitude coupling of the velocity error
@@ -192,6 +213,19 @@ def refer_to_epoch_end(ctx, h_mean, a_mean, t_mean, v_mean):
     f_mod = f.last_f.copy()
     f_mod[np.ix_(iv, ia)] = 0.0
     return h - lag * (h @ f_mod)
+
+
+#: columns (positions in FULL_LABELS) of the coefficients of
+#: ``nav._kernels.beam_window_kernel``
+_BEAM_COLS = np.array([FULL_LABELS.index(x) for x in (
+    "dv_E", "dv_N", "dv_U", "phi_E", "phi_N", "phi_U", "eps_x", "eps_y", "eps_z", "ldv_dK",
+    "ldv_dyaw", "ldv_dpitch", "ldv_dtau")])
+#: columns of the coefficients of ``nav._kernels.nhc_window_kernel``
+_NHC_COLS = np.array([FULL_LABELS.index(x) for x in (
+    "dv_E", "dv_N", "dv_U", "phi_E", "phi_N", "phi_U", "ldv_dyaw", "veh_dpitch")])
+#: full states without measurement columns when the vertical channel is held or damped
+_HELD_VERTICAL = np.array([FULL_LABELS.index(x) for x in ("dv_U", "dh", "nabla_z")])
+_NONE = np.zeros(0, dtype=np.int64)
 
 
 def _place(h_row_full, lay, cols):
@@ -248,9 +282,25 @@ class LdvBeam:
         self.dt = float(np.median(np.diff(self.t))) if len(self.t) > 1 else 0.02
 
     def frames_in(self, ctx):
-        """Index range of the frames whose effective time lies in the epoch."""
+        """Index range of the frames whose effective time lies in the epoch.
+
+        The first index whose ``t - tau`` exceeds ``t_a`` (``t_b``): searched on ``t`` at
+        ``t_a + tau`` and moved to the exact predicate (``t - tau`` is monotone in ``t``),
+        which equals ``searchsorted(t - tau, ..., side="right")`` without forming
+        ``t - tau`` for the whole track every epoch.
+        """
         tau = ctx.filt.ldv_latency
-        return np.searchsorted(self.t - tau, [ctx.t_a, ctx.t_b], side="right")
+        t = self.t
+        n = len(t)
+        out = []
+        for tq in (ctx.t_a, ctx.t_b):
+            j = int(np.searchsorted(t, tq + tau, side="right"))
+            while j > 0 and t[j - 1] - tau > tq:
+                j -= 1
+            while j < n and not t[j] - tau > tq:
+                j += 1
+            out.append(j)
+        return np.array(out)
 
     def predict(self, ctx, ja, jb):
         """Per-frame predicted readings and Jacobian rows (m, n) at effective times."""
@@ -281,14 +331,29 @@ class LdvBeam:
         return te, v, pred, a, h
 
     def measure(self, ctx):
-        """Epoch-mean beam residual (1 row), or None with too few frames."""
+        """Epoch-mean beam residual (1 row), or None with too few frames.
+
+        The epoch means of :meth:`predict`'s rows are formed by the numba kernel
+        ``nav._kernels.beam_window_kernel`` (tests compare it with :meth:`predict`).
+        """
         ja, jb = self.frames_in(ctx)
         if jb - ja < self.min_frames:
             return None
-        te, v, pred, a, h = self.predict(ctx, ja, jb)
-        z = np.array([np.mean(pred - self.speed[ja:jb])])
-        hm = refer_to_epoch_end(ctx, h.mean(0)[None, :], a.mean(0)[None, :], te.mean(),
-                                v.mean(0))
+        f = ctx.filt
+        te = self.t[ja:jb] - f.ldv_latency
+        gv = _kernels.beam_vector_kernel(float(f.ldv_yaw), float(f.ldv_pitch), self.theta,
+                                         self.beam != "forward")
+        aided = bool(ctx.vertical_aided)
+        up_b = np.zeros(3) if aided else \
+            np.ascontiguousarray(_motion_frame(f.ldv_yaw, f.veh_pitch)[:, 2])
+        zm, coef, a_mean, v_mean, t_mean = _kernels.beam_window_kernel(
+            ctx.th, ctx.vh, ctx.qh, ctx.omega_b, te, self.speed[ja:jb], gv[0], gv[1], gv[2],
+            self.lever, 1.0 + f.ldv_scale, aided, up_b)
+        hm = _kernels.finish_rows_kernel(coef[None, :], _BEAM_COLS, f.layout.full_index,
+                                         _NONE if aided else _HELD_VERTICAL, a_mean[None, :],
+                                         v_mean, t_mean, ctx.vh[-1], ctx.t_b, ctx.g_mps2,
+                                         f.last_f)
+        z = np.array([zm])
         m = jb - ja
         window = max(te[-1] - te[0] + self.dt, self.dt)
         psd = self.model_psd + self.model_psd_rel * float(np.mean(self.speed[ja:jb] ** 2))
@@ -362,22 +427,58 @@ class Nhc:
 
     def measure(self, ctx):
         """Epoch-mean lateral and vertical velocity of the motion frame (2 rows), or None."""
-        out = self.window_rows(ctx)
+        out = self._window(ctx)
         if out is None:
             return None
-        z, h, a, t_mean, v_mean = out
-        hm = refer_to_epoch_end(ctx, h, a, t_mean, v_mean)
+        z, coef, a, t_mean, v_mean = out
+        f = ctx.filt
+        hm = _kernels.finish_rows_kernel(coef, _NHC_COLS, f.layout.full_index,
+                                         _NONE if ctx.vertical_aided else _HELD_VERTICAL, a,
+                                         v_mean, t_mean, ctx.vh[-1], ctx.t_b, ctx.g_mps2,
+                                         f.last_f)
         sig = self.sig.copy()
         # sideslip in turns: lateral acceleration ~ forward speed x yaw rate
-        c = rot.quat_to_mat(ctx.qh[-1] / np.linalg.norm(ctx.qh[-1]))
-        s_fwd = float(abs((c.T @ v_mean)[1]))
-        a_lat = s_fwd * float(abs(np.mean(ctx.omega_b[1:, 2])))
+        s_fwd, w_z = _kernels.nhc_slip_speeds(ctx.qh[-1], v_mean, ctx.omega_b)
+        a_lat = s_fwd * w_z
         sig[0] = math.hypot(sig[0], self.beta * a_lat * s_fwd)
         return Measurement(z, hm, np.diag(sig**2), self.kind)
 
     def window_rows(self, ctx):
         """Window-mean residuals (2,), their H (2, n) about the window's own states, the dv
+        coefficients (2, 3), the mean time and the mean velocity; None if too few samples.
+
+        Computed by the numba kernels ``nav._kernels.motion_frame_kernel`` and
+        ``nhc_window_kernel``; :meth:`window_rows_reference` is their plain twin.
+        """
+        out = self._window(ctx)
+        if out is None:
+            return None
+        z, coef, a, t_mean, v_mean = out
+        lay = ctx.filt.layout
+        h = np.zeros((2, lay.n))
+        idx = lay.full_index[_NHC_COLS]
+        h[:, idx[idx >= 0]] = coef[:, idx >= 0]
+        if not ctx.vertical_aided:
+            h[:, lay.indices("dv_U", "dh", "nabla_z")] = 0.0
+        return z, h, a, t_mean, v_mean
+
+    def _window(self, ctx):
+        """The kernels' window means: z (2,), coefficients (2, 8) of ``_NHC_COLS``, the dv
         coefficients (2, 3), the mean time and the mean velocity; None if too few samples."""
+        f = ctx.filt
+        sel = slice(1 + (len(ctx.th) - 2) % self.stride, None, self.stride)
+        te = ctx.th[sel]
+        if len(te) < 2:
+            return None
+        cbv, d_y, d_p = _kernels.motion_frame_kernel(float(f.ldv_yaw), float(f.veh_pitch),
+                                                     1e-6)
+        z, coef, a, v_mean = _kernels.nhc_window_kernel(
+            np.ascontiguousarray(ctx.vh[sel]), np.ascontiguousarray(ctx.qh[sel]), cbv, d_y,
+            d_p, bool(ctx.vertical_aided))
+        return z, coef, a, te.mean(), v_mean
+
+    def window_rows_reference(self, ctx):
+        """Plain NumPy twin of :meth:`window_rows`."""
         f = ctx.filt
         lay = f.layout
         # every ``stride``-th sample of the epoch (the mean over 1 s needs no more)
