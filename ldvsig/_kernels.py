@@ -18,10 +18,44 @@ dtft_at            DFT of each frame at a few fractional bins (phasor recurrence
 
 from __future__ import annotations
 
+import sys
+
 import numba
 import numpy as np
 
 __all__ = ["segment_fill", "accumulate_power", "dtft_at"]
+
+_BLAS = "scipy.linalg.cython_blas"
+
+
+def _start_numba():
+    """Set up numba's CPU target now, without importing ``scipy.linalg``.
+
+    The first call of any jitted function (even one loaded from the cache) sets up
+    numba's typing and target contexts, which imports ``numba.np.arraymath``; that
+    module probes for a BLAS by importing ``scipy.linalg.cython_blas``, i.e. all of
+    ``scipy.linalg`` and SciPy's array-API layer: 0.3-0.5 s of a 1.3 s ``ldv
+    process`` start-up, for kernels that use no BLAS.  The probe is made to fail
+    (the module hidden for the set-up, as in :func:`ldvsig.spectrum.import_pyfftw`),
+    so numba's ``np.correlate`` / ``np.convolve`` use its own inner-product loop
+    instead of BLAS in this process; every other linear-algebra function of numba
+    imports ``scipy.linalg`` itself when compiled, unaffected.  Nothing is hidden if
+    ``scipy.linalg`` is already imported.
+    """
+    if _BLAS in sys.modules or "scipy.linalg" in sys.modules:
+        return
+    from numba.core.registry import cpu_target
+
+    sys.modules[_BLAS] = None  # import of it raises ImportError
+    try:
+        cpu_target.typing_context.refresh()
+        cpu_target.target_context.refresh()
+    finally:
+        if sys.modules.get(_BLAS, 0) is None:
+            del sys.modules[_BLAS]
+
+
+_start_numba()
 
 
 @numba.njit(cache=True, nogil=True, fastmath=True)

@@ -39,9 +39,8 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-import scipy.special
 
-from . import _kernels
+from . import _special  # not scipy.special: 0.2-0.4 s to import
 from .errors import InputError
 
 __all__ = ["LineEstimate", "estimate_line", "estimate_tone", "tone_crb_hz", "tone_sigma_hz",
@@ -240,7 +239,7 @@ def _trunc_var_factor(a):
     """Variance of a N(0,1) truncated to [-a, a]: ``1 - 2 a phi(a) / (2 Phi(a) - 1)``."""
     a = np.maximum(a, 1e-3)
     phi = np.exp(-a * a / 2) / _SQRT2PI
-    mass = scipy.special.erf(a / np.sqrt(2.0))
+    mass = _special.erf(a / np.sqrt(2.0))
     return 1.0 - 2.0 * a * phi / mass
 
 
@@ -453,8 +452,8 @@ def _moment(p, fl, lo, hi, kv, halfwidth, smooth_bins, n_averages, bin_corr, n_i
         h = np.maximum(halfwidth * s_obs, 2.0)
     kl, kh, wl, wh, A, B = _frac_window(lo, hi, mu, h)
     s0 = _window_sums(q, (c0,), kl, kh, wl, wh)[0]
-    mass = 0.5 * (scipy.special.erf((B - mu) / np.maximum(s_obs, 1e-6) / np.sqrt(2.0))
-                  + scipy.special.erf((mu - A) / np.maximum(s_obs, 1e-6) / np.sqrt(2.0)))
+    mass = 0.5 * (_special.erf((B - mu) / np.maximum(s_obs, 1e-6) / np.sqrt(2.0))
+                  + _special.erf((mu - A) / np.maximum(s_obs, 1e-6) / np.sqrt(2.0)))
     power_bins = s0 / np.maximum(mass, 1e-12)  # line power / df
     peak = power_bins / (_SQRT2PI * s_obs)
     # per-bin weights of the final window (1 inside, fractions at the edges)
@@ -598,6 +597,8 @@ def _am_iterate(x, kap, n_iter):
     image ``conj(a) D(-kap - (kap +- 1/2))`` of the negative-frequency component, ``a``
     solved from ``X(kap) = a n + conj(a) D(-2 kap)`` (D the Dirichlet kernel).
     """
+    from . import _kernels  # numba: imported by the tone estimators only
+
     n = x.shape[-1]
     out = np.empty((x.shape[0], 3), complex)
     for _ in range(n_iter):
@@ -615,6 +616,8 @@ def _am_iterate(x, kap, n_iter):
 
 def _tone_fit(x, kap):
     """Least squares ``d + c cos + s sin`` at fractional bins kap: power, noise variance."""
+    from . import _kernels  # numba: imported by the tone estimators only
+
     n = x.shape[-1]
     xk = np.empty((x.shape[0], 1), complex)
     _kernels.dtft_at(x, kap[:, None], xk)

@@ -33,13 +33,15 @@ import importlib.util
 import threading
 
 import numpy as np
-import scipy.special
 
-from . import _kernels
+from . import _special
 from .errors import InputError
 
-# scipy.fft (~0.15 s to import) and pyfftw are imported where first used: the
-# pyfftw plans in Welch._machine, scipy.fft in the fallback and bandpass_fd.
+# scipy.fft (~0.15 s to import), pyfftw and the numba kernels (:mod:`ldvsig._kernels`,
+# numba's import and start-up ~0.5 s) are imported where first used: the pyfftw plans
+# in Welch._machine, the kernels in Welch.__call__, scipy.fft in the fallback and
+# bandpass_fd.  The gamma functions come from :mod:`ldvsig._special` (importing
+# scipy.special costs 0.2-0.4 s).
 __all__ = ["Welch", "noise_floor", "band_mask", "bandpass_fd", "median_bias", "get_window",
            "HAVE_PYFFTW", "import_pyfftw", "expected_psd", "trimmed_floor_blocks"]
 
@@ -407,6 +409,8 @@ class Welch:
         nseg = self.n_averages(n)
         acc = np.zeros((nframes, self.nbins))
         inbuf, outbuf, plan = self._machine()
+        from . import _kernels
+
         rows = self._block_rows
         total = nframes * nseg
         for r0 in range(0, total, rows):
@@ -588,7 +592,8 @@ def median_bias(n_averages):
     finite = np.isfinite(k)
     kk = np.where(finite, k, 1.0)
     with np.errstate(invalid="ignore"):
-        out = np.where(finite, scipy.special.gammaincinv(kk, 0.5) / kk, 1.0)
+        inv = np.vectorize(_special.gammaincinv, otypes=[float])(kk, 0.5)
+        out = np.where(finite, inv / kk, 1.0)
     return float(out) if out.ndim == 0 else out
 
 
@@ -597,8 +602,8 @@ def _trim_constants(k, clip, no_k):
     """Clip level, truncated-gamma mean ratio and median bias of :func:`_trimmed_floor`
     (cached: the special functions cost more than the floor of one small block)."""
     if clip is None:
-        clip = scipy.special.gammaincinv(k, 0.999) / k
-    frac = scipy.special.gammainc(k + 1, clip * k) / scipy.special.gammainc(k, clip * k)
+        clip = _special.gammaincinv(k, 0.999) / k
+    frac = _special.gammainc(k + 1, clip * k) / _special.gammainc(k, clip * k)
     return float(clip), float(frac), median_bias(None if no_k else k)
 
 
@@ -735,13 +740,13 @@ def trimmed_floor_blocks(psd, blocks, *, n_averages=None):
         idx[i, :counts[i]] = b
     padded = np.concatenate([p, np.full((nfr, 1), np.inf, dtype=p.dtype)], axis=1)
     g = np.sort(padded[:, idx], axis=-1)                   # (nframes, nblocks, width)
-    k = 1e6 if n_averages is None or not np.isfinite(n_averages) else float(n_averages)
-    clip = scipy.special.gammaincinv(k, 0.999) / k
-    frac = scipy.special.gammainc(k + 1, clip * k) / scipy.special.gammainc(k, clip * k)
+    no_k = n_averages is None or not np.isfinite(n_averages)
+    k = 1e6 if no_k else float(n_averages)
+    clip, frac, bias = _trim_constants(k, None, no_k)   # (cached per K)
     rows = np.arange(counts.size)
     # np.median's middle: the mean of the two middle values (one, for an odd count)
     med = (g[:, rows, (counts - 1) // 2] + g[:, rows, counts // 2]) / 2
-    med = med / median_bias(n_averages)
+    med = med / bias
     est = med
     for _ in range(2):  # re-clip about the improved level
         keep = g <= clip * est[..., None]

@@ -207,3 +207,69 @@ def test_bad_input():
         noise_floor(np.ones(10), method="mode")
     with pytest.raises(InputError, match="freqs_hz"):
         noise_floor(np.ones(10), band=(1, 2))
+
+
+# --- ldvsig._special: the gamma and error functions that replace scipy.special -----------
+@pytest.mark.parametrize("a", [0.5, 1.0, 2.5, 9.99, 10.0, 37.3, 97.1, 183.8393487109905,
+                               367.2, 1e3, 1e4, 1e6])
+def test_special_gamma_equals_scipy(a):
+    import scipy.special
+
+    from ldvsig import _special
+
+    # (scipy's own error reaches 2e-10 in P and 1.4e-9 in x at a = 1e6, p = 1e-6:
+    # mpmath gives our values there)
+    tol = 2e-9 if a >= 1e6 else 2e-14
+    for p in (1e-6, 0.01, 0.3, 0.5, 0.9, 0.999):
+        x = _special.gammaincinv(a, p)
+        assert x == pytest.approx(scipy.special.gammaincinv(a, p), rel=tol, abs=0)
+        assert _special.gammainc(a, x) == pytest.approx(p, rel=1e-13)
+    for r in (0.05, 0.5, 0.9, 0.99, 1.0, 1.01, 1.1, 1.5, 3.0):
+        want = scipy.special.gammainc(a, r * a)
+        if want > 1e-250:
+            rel = tol if a >= 1e6 else 2e-13
+            assert _special.gammainc(a, r * a) == pytest.approx(want, rel=rel)
+    assert _special.gammaincinv(a, 0.0) == 0.0
+    assert _special.gammaincinv(a, 1.0) == np.inf
+    assert _special.gammainc(a, 0.0) == 0.0
+
+
+def test_special_gamma_known_values():
+    from ldvsig import _special
+
+    assert _special.gammaincinv(1.0, 0.5) == pytest.approx(np.log(2.0), rel=1e-15)
+    for x in (0.1, 1.0, 7.5, 40.0):  # P(1, x) = 1 - exp(-x)
+        assert _special.gammainc(1.0, x) == pytest.approx(-np.expm1(-x), rel=1e-14)
+    assert np.isnan(_special.gammainc(-1.0, 1.0))
+    assert np.isnan(_special.gammaincinv(2.0, 1.5))
+
+
+def test_special_erf_equals_scipy():
+    import scipy.special
+
+    from ldvsig import _special
+
+    x = np.linspace(-6, 6, 1203)
+    assert np.allclose(_special.erf(x), scipy.special.erf(x), rtol=0, atol=5e-16)
+    assert _special.erf(x.reshape(3, -1)).shape == (3, 401)
+    assert isinstance(_special.erf(0.5), float)
+
+
+def test_pipeline_imports_without_scipy_special_or_linalg():
+    """The start-up of ``ldv process``: no scipy.special, no scipy.linalg (numba's BLAS
+    probe, ldvsig._kernels._start_numba), kernels still loaded and working."""
+    import subprocess
+    import sys
+
+    code = ("import sys, numpy as np\n"
+            "import ldvsig.pipeline, ldvsig.spectrum, ldvsig.estimators, ldvsig.spurs\n"
+            "from ldvsig import _kernels\n"
+            "from ldvsig.spectrum import Welch\n"
+            "p = Welch(1e6, nperseg=256)(np.ones((2, 4096), np.int16))\n"
+            "assert p.shape == (2, 129)\n"
+            "bad = [m for m in ('scipy.special', 'scipy.linalg', 'scipy.stats') "
+            "if m in sys.modules]\n"
+            "print(bad)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == "[]"
