@@ -488,7 +488,7 @@ class CaptureReader:
             return f"{i.group.rstrip('/')}/adc"
         return getattr(self._src, "field", "samples")
 
-    def read_raw(self, start, count, *, check_finite=True):
+    def read_raw(self, start, count, *, check_finite=True, out=None):
         """Samples ``start .. start+count-1`` in their stored type.
 
         Real samples come as stored (int16, float32, ...); I/Q pairs of ``ci8``,
@@ -502,6 +502,12 @@ class CaptureReader:
         check_finite : bool
             Raise on NaN or infinite float samples (False: return them; the signal
             pipeline marks such frames invalid instead).
+        out : ndarray, shape (count,), optional
+            A buffer the samples may be read into (C-contiguous, of the type
+            returned, see :meth:`raw_dtype`), so a stream of chunks needs no fresh
+            memory (and page faults) per chunk.  Used where the source can fill it
+            directly (HDF5 datasets, raw and ``.npy`` files of real samples); the
+            result is then ``out`` itself, else a new array as without it.
 
         Returns
         -------
@@ -513,6 +519,10 @@ class CaptureReader:
             raise ValueError(f"read({start}, {count}) outside the capture's {n} samples")
         if self._src is None:
             raise ValueError("capture is closed")
+        if out is not None and not self._pairs and self._read_into(start, count, out):
+            if self._is_float and check_finite:
+                self._check_finite(out, start)
+            return out
         try:
             raw = np.asarray(self._src[start:start + count])
         except InputError:
@@ -536,6 +546,37 @@ class CaptureReader:
         if self._is_float and check_finite:
             self._check_finite(raw, start)
         return raw
+
+    def raw_dtype(self):
+        """NumPy dtype of :meth:`read_raw`'s samples (native byte order)."""
+        if self._pairs:
+            return np.dtype(np.complex128 if self.info.dtype in ("cf64", "ci32")
+                            else np.complex64)
+        return np.dtype(self.info.dtype)
+
+    def _read_into(self, start, count, out):
+        """Fill ``out`` with samples ``start:start+count`` straight from the source, if it
+        can (an HDF5 dataset or a raw-file map of the same native type); True if done."""
+        src = self._src
+        if (out.shape != (count,) or not out.flags.c_contiguous or not out.flags.writeable
+                or count == 0):
+            return False
+        try:
+            if isinstance(src, h5py.Dataset):
+                if src.dtype != out.dtype or not src.dtype.isnative or src.ndim != 1:
+                    return False
+                src.read_direct(out, np.s_[start:start + count])
+                return True
+            if isinstance(src, _ChunkMap):
+                return src.read_into(start, out)
+        except InputError:
+            raise
+        except (OSError, ValueError, LookupError, ArithmeticError, EOFError, TypeError,
+                RuntimeError, struct.error) as e:
+            raise InputError(f"cannot read samples {start}..{start + count} (truncated or "
+                             f"corrupt file: {e})", path=self.info.path,
+                             field=self._field()) from None
+        return False
 
     def _check_finite(self, raw, start):
         if not np.isfinite(raw).all():
@@ -795,6 +836,20 @@ class _ChunkMap:
         out = np.array(mm)
         del mm
         return out
+
+    def read_into(self, start, out):
+        """Copy samples ``start:start + len(out)`` into ``out`` (1-D, same native dtype);
+        False (nothing read) for another type."""
+        if self.dtype.shape or out.dtype != self.dtype or not self.dtype.isnative:
+            return False
+        count = out.shape[0]
+        if start < 0 or start + count > self.n:
+            return False
+        mm = np.memmap(self.path, dtype=self.dtype, mode="r",
+                       offset=self.offset + start * self.dtype.itemsize, shape=(count,))
+        np.copyto(out, mm)
+        del mm
+        return True
 
 
 def _read_json(path, *, what):

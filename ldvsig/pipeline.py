@@ -53,6 +53,7 @@ import dataclasses
 import functools
 import math
 import os
+import threading
 from collections import deque
 from pathlib import Path
 
@@ -1275,6 +1276,24 @@ def _save_fftw_wisdom(previous):
     return save_wisdom(previous)
 
 
+_READ = threading.local()
+
+
+def _read_buffer(count, reader):
+    """This thread's buffer for :func:`analyse_block`'s samples (reused chunk after chunk:
+    no fresh memory, and no page faults, per chunk; the analysis keeps no reference
+    to the samples).  None where the reader cannot fill one (it then allocates)."""
+    raw_dtype = getattr(reader, "raw_dtype", None)
+    if raw_dtype is None:
+        return None
+    dt = raw_dtype()
+    buf = getattr(_READ, "buf", None)
+    if buf is None or buf.dtype != dt or buf.size < count:
+        buf = _READ.buf = None  # (the old one freed before the new one is made)
+        buf = _READ.buf = np.empty(count, dt)
+    return buf[:count]
+
+
 def analyse_block(reader, first_frame, n_frames, *, fs, config, band_hz, hole_hz, zero_hz,
                   frame_len, welch=None):
     """Read frames ``first_frame .. first_frame + n_frames - 1`` of a capture and analyse them.
@@ -1308,8 +1327,9 @@ def analyse_block(reader, first_frame, n_frames, *, fs, config, band_hz, hole_hz
     if welch is None:
         welch = _welch_cached(fs, config, frame_len, band_hz, bool(reader.info.iq))
     start = first_frame * frame_len
-    frames = reader.read_raw(start, n_frames * frame_len,
-                             check_finite=False).reshape(n_frames, frame_len)
+    count = n_frames * frame_len
+    frames = reader.read_raw(start, count, check_finite=False,
+                             out=_read_buffer(count, reader)).reshape(n_frames, frame_len)
     return analyse_frames(frames, fs, config, band_hz=band_hz, hole_hz=hole_hz, zero_hz=zero_hz,
                           welch=welch, keep_psd=True, start_index=start)
 

@@ -221,6 +221,70 @@ def quality_ok(f_hz, width_hz, snr_db, detection, ok, *, min_snr_db, min_detecti
     return good
 
 
+def _wls_rows(pts, t, deg):
+    """Rows ``a_i = (1, tt_i, tt_i^2)[:deg + 1] / s_i`` and ``b_i = f_i / s_i`` of the
+    predictor's weighted least squares (``tt = t_i - t``; sigmas floored)."""
+    floor = 1e-9 * max(abs(p[1]) for p in pts) + 1e-12
+    rows, rhs = [], []
+    for ti, fi, si in pts:
+        s = max(si, floor)
+        tt = ti - t
+        rows.append((1.0 / s, tt / s, tt * tt / s)[:deg + 1])
+        rhs.append(fi / s)
+    return rows, rhs
+
+
+def _wls_poly(pts, t, deg):
+    """Weighted LSQ polynomial of degree ``deg`` (<= 2) through ``pts`` = (t, f, sigma),
+    evaluated at ``t``: ``(f_pred, var_f_pred, rss)`` -- the value, its variance (the
+    [0, 0] element of the inverse normal matrix) and the weighted residual sum of
+    squares; None if the normal matrix is singular (a pivot of its Cholesky factor at
+    rounding level).
+
+    Plain floats, Cholesky factor of the (at most 3 x 3) normal matrix: a tenth of the
+    time of NumPy's ``pinv`` on arrays this small, equal to rounding where the matrix is
+    regular (the frames' times differ, so it is whenever ``len(pts) > deg``).
+    """
+    rows, rhs = _wls_rows(pts, t, deg)
+    m = deg + 1
+    mat = [[math.fsum(r[i] * r[j] for r in rows) for j in range(m)] for i in range(m)]
+    vec = [math.fsum(r[i] * b for r, b in zip(rows, rhs, strict=True)) for i in range(m)]
+    low = [[0.0] * m for _ in range(m)]
+    for i in range(m):
+        for j in range(i + 1):
+            acc = mat[i][j] - sum(low[i][k] * low[j][k] for k in range(j))
+            if i == j:
+                if not acc > 1e-12 * mat[i][i]:  # (rounding left of a singular matrix)
+                    return None
+                low[i][i] = math.sqrt(acc)
+            else:
+                low[i][j] = acc / low[j][j]
+    # var = e0' M^-1 e0 = |L^-1 e0|^2; coef = L'^-1 L^-1 vec
+    y = [0.0] * m
+    z = [0.0] * m
+    for i in range(m):
+        y[i] = ((1.0 if i == 0 else 0.0) - sum(low[i][k] * y[k] for k in range(i))) / low[i][i]
+        z[i] = (vec[i] - sum(low[i][k] * z[k] for k in range(i))) / low[i][i]
+    coef = [0.0] * m
+    for i in reversed(range(m)):
+        coef[i] = (z[i] - sum(low[k][i] * coef[k] for k in range(i + 1, m))) / low[i][i]
+    var = sum(v * v for v in y)
+    rss = math.fsum((b - sum(r[i] * coef[i] for i in range(m))) ** 2
+                    for r, b in zip(rows, rhs, strict=True))
+    return coef[0], var, rss
+
+
+def _wls_poly_pinv(pts, t, deg):
+    """:func:`_wls_poly` by NumPy's pseudo-inverse (least-norm fit of singular systems)."""
+    rows, rhs = _wls_rows(pts, t, deg)
+    a = np.asarray(rows, dtype=float)
+    b = np.asarray(rhs, dtype=float)
+    cov = np.linalg.pinv(a.T @ a)
+    coef = cov @ (a.T @ b)
+    resid = b - a @ coef
+    return float(coef[0]), float(cov[0, 0]), float(resid @ resid)
+
+
 class _Predictor:
     """Constant-acceleration predictor: weighted LSQ quadratic over recent valid frames."""
 
@@ -249,26 +313,19 @@ class _Predictor:
         pts = [p for p in self.points if t - p[0] <= self.window_s]
         if not pts:
             return None
-        arr = np.asarray(pts)
-        tt = arr[:, 0] - t
-        f = arr[:, 1]
-        s = np.maximum(arr[:, 2], 1e-9 * np.abs(f).max() + 1e-12)
         n = len(pts)
         deg = 0 if n == 1 else (1 if n < 4 else 2)
-        a = np.vander(tt, deg + 1, increasing=True) / s[:, None]
-        b = f / s
-        cov = np.linalg.pinv(a.T @ a)
-        coef = cov @ (a.T @ b)
-        f_pred = float(coef[0])
-        var = float(cov[0, 0])
+        fit = _wls_poly(pts, t, deg)
+        if fit is None:  # (singular normal equations: the pseudo-inverse's least norm)
+            fit = _wls_poly_pinv(pts, t, deg)
+        f_pred, var, rss = fit
         if n > deg + 1:
             # inflate by the fit's reduced chi-square when the model does not explain the data
-            resid = b - a @ coef
-            chi2 = float(resid @ resid) / (n - deg - 1)
+            chi2 = rss / (n - deg - 1)
             var *= max(1.0, chi2)
         # unmodelled dynamics while the history is too short for the quadratic: a
         # constant predictor misses up to max_rate * dt, a linear one part of that
-        dt = t - arr[-1, 0]
+        dt = t - pts[-1][0]
         extra = {0: 1.0, 1: 0.25}.get(deg, 0.0) * self.max_rate * dt
         return f_pred, math.sqrt(max(var, 0.0)), extra
 
@@ -382,12 +439,19 @@ class FrequencyTracker:
         return REASON_BAD_LINE
 
     def _quality(self, f, w, snr, det, ok):
-        ref = self.zero_hz
-        return bool(quality_ok(f, w, snr, det, ok, min_snr_db=self.min_snr_db,
-                               min_detection=self.min_detection,
-                               max_rel_width=self.max_rel_width, band_hz=self.band_hz,
-                               hole_hz=self.hole_hz, ref_hz=ref,
-                               width_allowance_hz=self.width_allowance_hz))
+        """:func:`quality_ok` of one candidate (floats), in plain Python: the same tests
+        in the same float64 arithmetic, without NumPy's per-call cost on scalars."""
+        f, w, snr, det = float(f), float(w), float(snr), float(det)
+        band, hole = self.band_hz, self.hole_hz
+        signed = band is not None and band[0] < 0
+        good = (bool(ok) and math.isfinite(f) and math.isfinite(w) and (f > 0 or signed)
+                and w >= 0 and snr >= self.min_snr_db and det >= self.min_detection
+                and w <= self.max_rel_width * abs(f - self.zero_hz) + self.width_allowance_hz)
+        if good and band is not None:
+            good = band[0] <= f <= band[1]
+        if good and hole is not None:
+            good = f < hole[0] or f > hole[1]
+        return good
 
     def update(self, cand, reestimate=None):
         """Track one chunk of frames, in time order.

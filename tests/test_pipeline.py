@@ -402,3 +402,30 @@ def test_interfering_tone_burst_tracked_through_predicted_band(tmp_path):
     assert track.valid.all()
     assert (diag["source"][in_burst] == 2).all()  # SOURCE_PREDICTED_BAND
     np.testing.assert_allclose(diag["f_line_hz"][in_burst], ft.f_line_hz[in_burst], rtol=1e-3)
+
+
+@pytest.mark.parametrize(("fmt", "suffix", "dtype"), [
+    ("hdf5", ".h5", np.int16), ("hdf5", ".h5", np.float32), ("npy", ".npy", np.int16),
+    ("hdf5", ".h5", "ci16")])
+def test_read_raw_into_a_buffer_equals_a_fresh_read(tmp_path, fmt, suffix, dtype):
+    """read_raw(out=buf): the same samples, read into ``buf`` where the source can."""
+    rng = np.random.default_rng(3)
+    if dtype == "ci16":
+        adc = rng.integers(-3000, 3000, (5000, 2)).astype(np.int16)
+    else:
+        adc = (rng.standard_normal(5000) * 1000).astype(dtype)
+    path = tmp_path / f"cap{suffix}"
+    write_capture(path, adc, sample_rate_hz=1e6, start_time_s=0.0, wavelength_m=1.55e-6,
+                  beam_angle_deg=80.0, format=fmt)
+    with open_capture(path) as rd:
+        want = rd.read_raw(1234, 2000)
+        buf = np.full(2000, 7, dtype=rd.raw_dtype())
+        got = rd.read_raw(1234, 2000, out=buf)
+        assert got.dtype == want.dtype and np.array_equal(got, want)
+        if dtype != "ci16":  # pairs are converted: a new array
+            assert got is buf
+        # a buffer of the wrong size or type is not used
+        other = rd.read_raw(1234, 2000, out=np.zeros(1999, rd.raw_dtype()))
+        assert np.array_equal(other, want)
+        with pytest.raises(ValueError):
+            rd.read_raw(4000, 2000, out=buf)

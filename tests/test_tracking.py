@@ -110,3 +110,31 @@ def test_state_carries_across_chunks_and_gap_resets():
 def test_bad_option():
     with pytest.raises(ValueError, match="reacquire_after"):
         FrequencyTracker(reacquire_after=0)
+
+
+@pytest.mark.parametrize("deg", [0, 1, 2])
+def test_predictor_fit_equals_pseudo_inverse(deg):
+    """The predictor's plain-float Cholesky fit = NumPy's pinv of the normal equations."""
+    from ldvsig.tracking import _wls_poly, _wls_poly_pinv
+
+    rng = np.random.default_rng(deg)
+    for _ in range(50):
+        n = int(rng.integers(deg + 1, 9))
+        t = np.sort(rng.uniform(0, 0.16, n))
+        f = 5e6 + 2e5 * t - 3e5 * t ** 2 + rng.normal(0, 50, n)
+        s = rng.uniform(5, 200, n)
+        pts = list(zip(t.tolist(), f.tolist(), s.tolist(), strict=True))
+        t_now = float(t[-1] + 0.02)
+        got = _wls_poly(pts, t_now, deg)
+        want = _wls_poly_pinv(pts, t_now, deg)
+        assert got[0] == pytest.approx(want[0], rel=1e-10)
+        assert got[1] == pytest.approx(want[1], rel=1e-6)
+        assert got[2] == pytest.approx(want[2], rel=1e-6, abs=1e-9 * n)
+    # a quadratic through three exact points: predicted exactly, no residual
+    pts = [(0.0, 1.0, 1.0), (0.02, 2.0, 1.0), (0.04, 5.0, 1.0)]
+    fp, var, rss = _wls_poly(pts, 0.06, 2)
+    assert fp == pytest.approx(1.0 + (0.06 / 0.02) ** 2 * 1.0, rel=1e-9)  # f = 1 + (t/0.02)^2
+    assert rss == pytest.approx(0.0, abs=1e-18)
+    assert var > 0
+    # repeated times: singular for a line, left to the pseudo-inverse
+    assert _wls_poly([(0.0, 1.0, 1.0), (0.0, 1.0, 1.0)], 0.02, 1) is None
