@@ -227,6 +227,15 @@ def _version():
         return __version__
 
 
+class _VersionAction(argparse._VersionAction):
+    """``--version``: argparse's own action, the number looked up only when asked for
+    (``importlib.metadata`` costs 15-25 ms of every command's start-up)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        self.version = f"%(prog)s {_version()}"
+        super().__call__(parser, namespace, values, option_string)
+
+
 @contextlib.contextmanager
 def _sigterm_as_interrupt():
     """SIGTERM (kill, job schedulers) -> :class:`~ldvsig.atomic.Terminated`, like Ctrl-C.
@@ -331,7 +340,7 @@ def build_parser(registrars, *, prog="ldv"):
     """
     parser = _Parser(prog=prog, description="LDV workbench: raw LDV captures "
                      "-> velocity -> calibration -> SINS/LDV navigation.")
-    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    parser.add_argument("--version", action=_VersionAction)
     parser.add_argument("-q", "--quiet", action="store_true",
                         help="no progress and no summary on stdout")
     parser.add_argument("--progress", action="store_true",

@@ -1394,6 +1394,16 @@ def _reopen_options(options, info):
     return dataclasses.replace(base, format=info.format)
 
 
+class _NoBar:
+    """The progress bar of :func:`process_capture` when none is shown."""
+
+    def update(self, n=1):
+        pass
+
+    def close(self):
+        pass
+
+
 def process_capture(path_or_paths, config=None, *, group=None, progress=False,
                     diagnostics=False, options=None, executor=None, in_flight=None,
                     task_s=4.0):
@@ -1460,7 +1470,7 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
         invalid frames with a reason code, not an error).
     """
     from .capture import open_capture
-    from .progress import progress_bar
+    from .progress import progress_bar, progress_enabled
 
     config = ProcessConfig() if config is None else config
     paths = _as_paths(path_or_paths)
@@ -1475,7 +1485,9 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
                             "reason")}
     total = sum(int(inf.n_samples) // pl["frame_len"] for inf, pl in zip(infos, plans,
                                                                           strict=True))
-    bar = progress_bar(total=total, desc="ldv process", unit="frame", enabled=progress)
+    # (no bar wanted: no tqdm import either, ~10 ms of the start-up)
+    bar = (progress_bar(total=total, desc="ldv process", unit="frame", enabled=progress)
+           if progress_enabled(progress) else _NoBar())
     workers = int(config.workers)
     in_flight = max(1, int(in_flight or 4 * workers))
     pool = (concurrent.futures.ThreadPoolExecutor(max_workers=workers)
