@@ -112,16 +112,30 @@ def _hann32(n):
 
 
 def _rfft(x):
-    """Real FFT of a float32 frame: pyfftw (plan kept per thread and size), else scipy."""
-    n = x.shape[-1]
+    """Real FFT of a float32 frame: pyfftw (plan kept per thread and size), else scipy.
+
+    ``x`` may be the plan's own input array (:func:`_rfft_input`): then nothing is
+    copied.  The result may be the plan's output array (valid until the next call).
+    """
+    return _rfft_plan(x.shape[-1])(x)
+
+
+def _rfft_input(n):
+    """The input array of this thread's pyfftw plan for ``n`` samples (fill it and pass it
+    to :func:`_rfft`: no copy of the frame), or None without pyfftw."""
+    return getattr(_rfft_plan(n), "input_array", None)
+
+
+def _rfft_plan(n):
     plans = getattr(_FFT, "plans", None)
     if plans is None:
         plans = _FFT.plans = {}
     plan = plans.get(n)
     if plan is None:
         try:
-            import pyfftw
+            from .spectrum import import_pyfftw  # (without its dask/scipy wrappers: 0.5 s)
 
+            pyfftw = import_pyfftw()
             a = pyfftw.empty_aligned(n, dtype=np.float32)
             plan = pyfftw.builders.rfft(a, threads=1, planner_effort="FFTW_ESTIMATE",
                                         avoid_copy=False)
@@ -132,7 +146,7 @@ def _rfft(x):
         if len(plans) > 4:
             plans.clear()
         plans[n] = plan
-    return plan(x)
+    return plan
 
 
 def narrow_lines(frames, fs, *, band_hz, threshold=25.0, ring_bins=(4, 20), ring_tol=1.0,
@@ -172,7 +186,11 @@ def narrow_lines(frames, fs, *, band_hz, threshold=25.0, ring_bins=(4, 20), ring
     k1 = min(int(math.ceil(band_hz[1] / df)) + b + 3, n // 2)
     out = []
     for j in range(m):
-        xj = x[j].astype(np.float32)
+        xj = _rfft_input(n)  # (the plan's input: no new array, no copy in the FFT)
+        if xj is None:
+            xj = x[j].astype(np.float32)
+        else:
+            np.copyto(xj, x[j], casting="unsafe")  # (the conversion of astype(float32))
         xj -= np.float32(xj.mean(dtype=np.float64))
         xj *= w
         X = _rfft(xj)[k0:k1]
