@@ -49,6 +49,7 @@ import json
 import math
 import os
 import struct
+import threading
 import types
 import warnings
 from pathlib import Path
@@ -465,6 +466,7 @@ class CaptureReader:
         self._scale = None if info.volts_per_count is None else np.float32(info.volts_per_count)
         self._pairs = info.dtype in _PAIR_BASE
         self._is_float = info.dtype.startswith(("float", "complex", "cf"))
+        self._h5_direct = None      # _H5Direct of an HDF5 source (False: not possible)
 
     def __enter__(self):
         return self
@@ -474,6 +476,9 @@ class CaptureReader:
 
     def close(self):
         """Release the file (idempotent)."""
+        if self._h5_direct:
+            self._h5_direct.close()
+        self._h5_direct = None
         if self._closer is not None:
             self._closer()
             self._closer = None
@@ -565,7 +570,14 @@ class CaptureReader:
             if isinstance(src, h5py.Dataset):
                 if src.dtype != out.dtype or not src.dtype.isnative or src.ndim != 1:
                     return False
-                src.read_direct(out, np.s_[start:start + count])
+                direct = self._h5_direct
+                if direct is None:
+                    with _H5_DIRECT_LOCK:  # (threads share a reader: one file descriptor)
+                        if self._h5_direct is None:
+                            self._h5_direct = _H5Direct.of(src)
+                        direct = self._h5_direct
+                if not (direct and direct.read_into(start, out)):
+                    src.read_direct(out, np.s_[start:start + count])
                 return True
             if isinstance(src, _ChunkMap):
                 return src.read_into(start, out)
@@ -806,6 +818,100 @@ def _not_hdf5_hint(path):
     if head and head != b"\x89HDF\r\n\x1a\n" and not p.name.lower().endswith(FORMATS["hdf5"]):
         raise InputError(f"not an HDF5 file, and the suffix does not say what it is: give "
                          f"--format ({', '.join(FORMATS)})", path=p, field="--format")
+
+
+_H5_DIRECT_LOCK = threading.Lock()
+
+
+class _H5Direct:
+    """Samples of an unfiltered 1-D HDF5 dataset read straight from the file's bytes.
+
+    A contiguous dataset, or a chunked one without filters (no compression,
+    shuffle, checksum), holds its samples as stored at known file offsets
+    (``H5Dget_offset``, ``H5Dget_chunk_info``); ``os.preadv`` copies them into the
+    caller's buffer once, where HDF5 copies them through its chunk cache, and
+    releases the GIL while it reads (the other analysis threads go on).  Used for
+    native-order samples in a plain file (sec2 driver, no user block); anything
+    else, or a chunk not written, falls back to h5py.
+    """
+
+    def __init__(self, path, itemsize, offset, chunk, dsid):
+        self._fd = os.open(path, os.O_RDONLY)
+        self._itemsize = int(itemsize)
+        self._offset = offset           # contiguous: file offset of sample 0
+        self._chunk = chunk             # chunked: samples per chunk
+        self._dsid = dsid
+        self._where = {}                # chunk index -> file offset (None: not written)
+
+    @classmethod
+    def of(cls, ds):
+        """The reader of dataset ``ds``, or False if its bytes are not plain in the file."""
+        if not hasattr(os, "preadv"):
+            return False
+        try:
+            f = ds.file
+            if f.driver != "sec2" or f.userblock_size != 0 or ds.ndim != 1 \
+                    or not ds.dtype.isnative or ds.dtype.shape:
+                return False
+            dcpl = ds.id.get_create_plist()
+            if dcpl.get_nfilters() != 0 or dcpl.get_external_count() != 0:
+                return False
+            layout = dcpl.get_layout()
+            if layout == h5py.h5d.CONTIGUOUS:
+                off = ds.id.get_offset()
+                if off is None:
+                    return False
+                return cls(f.filename, ds.dtype.itemsize, int(off), None, ds.id)
+            if layout == h5py.h5d.CHUNKED:
+                return cls(f.filename, ds.dtype.itemsize, None, int(dcpl.get_chunk()[0]),
+                           ds.id)
+        except (AttributeError, OSError, ValueError, TypeError, RuntimeError):
+            pass
+        return False
+
+    def close(self):
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+    def _pread(self, pos, dst):
+        while len(dst):
+            k = os.preadv(self._fd, [dst], pos)
+            if k <= 0:
+                raise EOFError(f"file ends at byte {pos}")
+            pos += k
+            dst = dst[k:]
+
+    def read_into(self, start, out):
+        """Fill ``out`` with samples ``start:start + len(out)``; False (h5py reads) if a
+        chunk of them is not in the file."""
+        mv = memoryview(out).cast("B")
+        isz, count = self._itemsize, out.shape[0]
+        if self._chunk is None:
+            self._pread(self._offset + start * isz, mv)
+            return True
+        L = self._chunk
+        spans = []
+        where = self._where
+        for c in range(start // L, (start + count - 1) // L + 1):
+            off = where.get(c, -1)
+            if off == -1:
+                try:
+                    info = self._dsid.get_chunk_info_by_coord((c * L,))
+                    off = info.byte_offset
+                    off = None if off is None or info.size != L * isz else int(off)
+                except (OSError, ValueError, TypeError, RuntimeError):
+                    off = None
+                if len(where) > 65536:
+                    where = self._where = {}
+                where[c] = off
+            if off is None:
+                return False
+            a, b = max(start, c * L), min(start + count, (c + 1) * L)
+            spans.append((off + (a - c * L) * isz, (a - start) * isz, (b - start) * isz))
+        for pos, i0, i1 in spans:
+            self._pread(pos, mv[i0:i1])
+        return True
 
 
 class _ChunkMap:

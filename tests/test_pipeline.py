@@ -429,3 +429,37 @@ def test_read_raw_into_a_buffer_equals_a_fresh_read(tmp_path, fmt, suffix, dtype
         assert np.array_equal(other, want)
         with pytest.raises(ValueError):
             rd.read_raw(4000, 2000, out=buf)
+
+
+@pytest.mark.parametrize("layout", ["contiguous", "chunked", "gzip", "sparse"])
+def test_hdf5_samples_read_from_the_file_bytes_equal_h5py(tmp_path, layout):
+    """read_raw(out=) of HDF5 captures: straight from the file's bytes (contiguous or
+    unfiltered chunks, any start and length) or through h5py (compressed, unwritten
+    chunks) -- always the samples h5py reads."""
+    rng = np.random.default_rng(11)
+    n = 10_000
+    adc = rng.integers(-2000, 2000, n).astype(np.int16)
+    path = tmp_path / "cap.h5"
+    write_capture(path, adc, sample_rate_hz=1e6, start_time_s=0.0, wavelength_m=1.55e-6,
+                  beam_angle_deg=80.0)
+    with h5py.File(path, "a") as f:  # the layout under test, written here
+        del f["capture/adc"]
+        kw = {"contiguous": {}, "chunked": {"chunks": (768,)},
+              "gzip": {"chunks": (768,), "compression": "gzip"},
+              "sparse": {"chunks": (768,)}}[layout]
+        d = f["capture"].create_dataset("adc", shape=(n,), dtype=np.int16, **kw)
+        if layout == "sparse":  # chunks 2.. never written: h5py gives the fill value
+            d[:1536] = adc[:1536]
+            adc = np.concatenate([adc[:1536], np.zeros(n - 1536, np.int16)])
+        else:
+            d[:] = adc
+    with open_capture(path) as rd:
+        for start, count in ((0, n), (5, 700), (767, 2), (1000, 3333), (n - 100, 100)):
+            buf = np.empty(count, np.int16)
+            assert np.array_equal(rd.read_raw(start, count, out=buf), adc[start:start + count])
+        direct = rd._h5_direct
+        assert bool(direct) == (layout in ("contiguous", "chunked", "sparse"))
+        if layout == "sparse":  # the written chunks straight, the rest through h5py
+            assert direct.read_into(0, np.empty(1536, np.int16))
+            assert not direct.read_into(0, np.empty(2000, np.int16))
+    assert rd._h5_direct is None  # closed with the reader
