@@ -54,6 +54,7 @@ import dataclasses
 import functools
 import math
 import os
+import threading
 from collections import deque
 from pathlib import Path
 
@@ -1391,6 +1392,24 @@ def _save_fftw_wisdom(previous):
     return save_wisdom(previous)
 
 
+_READ = threading.local()
+
+
+def _read_buffer(count, reader):
+    """This thread's buffer for :func:`analyse_block`'s samples (reused chunk after chunk:
+    no fresh memory, and no page faults, per chunk; the analysis keeps no reference
+    to the samples).  None where the reader cannot fill one (it then allocates)."""
+    raw_dtype = getattr(reader, "raw_dtype", None)
+    if raw_dtype is None:
+        return None
+    dt = raw_dtype()
+    buf = getattr(_READ, "buf", None)
+    if buf is None or buf.dtype != dt or buf.size < count:
+        buf = _READ.buf = None  # (the old one freed before the new one is made)
+        buf = _READ.buf = np.empty(count, dt)
+    return buf[:count]
+
+
 def analyse_block(reader, first_frame, n_frames, *, fs, config, band_hz, hole_hz, zero_hz,
                   frame_len, welch=None):
     """Read frames ``first_frame .. first_frame + n_frames - 1`` of a capture and analyse them.
@@ -1424,8 +1443,9 @@ def analyse_block(reader, first_frame, n_frames, *, fs, config, band_hz, hole_hz
     if welch is None:
         welch = _welch_cached(fs, config, frame_len, band_hz, bool(reader.info.iq))
     start = first_frame * frame_len
-    frames = reader.read_raw(start, n_frames * frame_len,
-                             check_finite=False).reshape(n_frames, frame_len)
+    count = n_frames * frame_len
+    frames = reader.read_raw(start, count, check_finite=False,
+                             out=_read_buffer(count, reader)).reshape(n_frames, frame_len)
     return analyse_frames(frames, fs, config, band_hz=band_hz, hole_hz=hole_hz, zero_hz=zero_hz,
                           welch=welch, keep_psd=True, start_index=start)
 
@@ -1488,6 +1508,16 @@ def _reopen_options(options, info):
 
     base = CaptureOptions() if options is None else options
     return dataclasses.replace(base, format=info.format)
+
+
+class _NoBar:
+    """The progress bar of :func:`process_capture` when none is shown."""
+
+    def update(self, n=1):
+        pass
+
+    def close(self):
+        pass
 
 
 def process_capture(path_or_paths, config=None, *, group=None, progress=False,
@@ -1556,7 +1586,7 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
         invalid frames with a reason code, not an error).
     """
     from .capture import open_capture
-    from .progress import progress_bar
+    from .progress import progress_bar, progress_enabled
 
     config = ProcessConfig() if config is None else config
     paths = _as_paths(path_or_paths)
@@ -1571,7 +1601,9 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
                             "reason")}
     total = sum(int(inf.n_samples) // pl["frame_len"] for inf, pl in zip(infos, plans,
                                                                           strict=True))
-    bar = progress_bar(total=total, desc="ldv process", unit="frame", enabled=progress)
+    # (no bar wanted: no tqdm import either, ~10 ms of the start-up)
+    bar = (progress_bar(total=total, desc="ldv process", unit="frame", enabled=progress)
+           if progress_enabled(progress) else _NoBar())
     workers = int(config.workers)
     in_flight = max(1, int(in_flight or 4 * workers))
     pool = (concurrent.futures.ThreadPoolExecutor(max_workers=workers)
