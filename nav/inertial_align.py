@@ -443,10 +443,11 @@ def fine_align_inertial(dtheta, dvel, *, t, lat, h=0.0, gyro_bias_sigma_radps,
             models = [noise]
         best = None
         for mdl in models:
-            sol = _gls(tau, z, hm, p0_inv, prior_mean, mdl, g=g, arw=arw, vrw=vrw)
+            sol = _gls(tau, z, hm, p0_inv, prior_mean, mdl, g=g, arw=arw, vrw=vrw,
+                       t_walk=float(t[-1]) - t_start)
             if best is None or sol[2] < best[2]:
                 best = sol + (mdl,)
-        x, cov, _, noise = best
+        x, cov, _, walk, noise = best
         c_hat = rot.rotvec_to_mat(x[0:3]) @ c_hat           # C = (I + [phi x]) C^
         eps = eps + x[3:6]
         nab = nab + x[6:9]
@@ -461,11 +462,17 @@ def fine_align_inertial(dtheta, dvel, *, t, lat, h=0.0, gyro_bias_sigma_radps,
     c_end = c_ni_end.T @ c_hat @ c_b_end
     # misalignment at the end: phi_n = C_i0^n (phi - C^ B(T) d eps) (psi = -B eps)
     b_end = np.cumsum(0.5 * (r["c"][:-1] + r["c"][1:]) * dts[:, None, None], axis=0)[-1]
+    # ... plus the gyro noise's own walk of the attitude over the window, psi(T) (i0
+    # frame), estimated from the fit's residuals with which it is correlated (_gls)
+    j_i0 = np.zeros((3, 9))
+    j_i0[:, 0:3] = np.eye(3)
+    j_i0[:, 3:6] = -c_hat @ b_end
     jac = np.zeros((9, 9))
-    jac[0:3, 0:3] = c_ni_end.T
-    jac[0:3, 3:6] = -c_ni_end.T @ c_hat @ b_end
+    jac[0:3] = c_ni_end.T @ (j_i0 - walk["gain"])
     jac[3:9, 3:9] = np.eye(6)
     cov_end = jac @ cov @ jac.T
+    cov_end[0:3, 0:3] += c_ni_end.T @ walk["cov"] @ c_ni_end
+    c_end = rot.rotvec_to_mat(c_ni_end.T @ walk["mean"]) @ c_end
     phi_sig_end = np.sqrt(np.diag(cov_end)[:3])
     from .align import _euler_sigma
 
@@ -496,7 +503,7 @@ def _noise_grid(tau):
     return out
 
 
-def _gls(tau, z, hm, p0_inv, prior_mean, model, g=9.8, arw=0.0, vrw=0.0):
+def _gls(tau, z, hm, p0_inv, prior_mean, model, g=9.8, arw=0.0, vrw=0.0, t_walk=None):
     """Generalised least squares with sway noise ``model`` (white sigma, first-order
     Gauss-Markov sigma and correlation time; the same, independent, on each i0 axis) plus
     the sensors' own noise: the velocity random walk ``vrw`` (m/s/sqrt(s)) on every axis,
@@ -504,10 +511,28 @@ def _gls(tau, z, hm, p0_inv, prior_mean, model, g=9.8, arw=0.0, vrw=0.0):
     integrated gravity on the two horizontal axes, ``dV = g int psi``, ``cov = g^2 arw^2
     (t1^2 t2 / 2 - t1^3 / 6)`` for ``t1 <= t2``.
 
-    Returns the solution, its covariance and ``-2 log`` of the marginal likelihood of the
+    Returns the solution, its covariance, ``-2 log`` of the marginal likelihood of the
     data (priors on the biases, flat on the attitude: D. A. Harville, "Maximum likelihood
     approaches to variance component estimation", JASA 72(358), 1977), by which the sway
-    model is chosen.
+    model is chosen, and the attitude walk at the end (dict, below).
+
+    The attitude walk.  The same gyro noise that tilts the integrated gravity walks the
+    attitude itself: at the end of the window ``T`` the integrated attitude is off by
+    ``psi(T)`` (i0 frame, ``arw^2 T`` per axis), which the solution's attitude does not
+    contain.  With ``f^i0 ~ [0, 0, g]`` the noise on the east and north axes is ``-g int
+    psi_N`` and ``+g int psi_E``, so ``cov(n_E(t), psi_N(T)) = -g arw^2 t^2 / 2`` and
+    ``cov(n_N(t), psi_E(T)) = +g arw^2 t^2 / 2`` (``t <= T``): the walk is correlated with
+    the data.  Writing ``psi = S' R^-1 n + e`` (``S = cov(n, psi)``, ``e`` independent of
+    the data), its estimate is ``S' R^-1 (z - H x^)`` and the end attitude error
+    ``(J - G) (x - x^) + e`` with ``G = S' R^-1 H``, ``cov(e) = arw^2 T I - S' R^-1 S``
+    (best linear estimate of a quantity correlated with the noise: e.g. A. H. Jazwinski,
+    "Stochastic Processes and Filtering Theory", Academic Press 1970, sec. 7.2; the same
+    walk is the process noise of the attitude in a sequential, Kalman form of this fit).
+    Leaving it out makes the end covariance claim that the end tilt, once known (e.g.
+    separated from the accelerometer biases by the first accelerations of a drive), fixes
+    heading: the earth rate's heading signature over the window is a tilt of the size of
+    this walk.  ``t_walk``: ``T`` since the start, s (default: the last node).  Keys:
+    ``mean`` (3,) rad, ``gain`` G (3, 9), ``cov`` (3, 3) rad^2.
     """
     from scipy.linalg import cho_factor, cho_solve
 
@@ -525,12 +550,18 @@ def _gls(tau, z, hm, p0_inv, prior_mean, model, g=9.8, arw=0.0, vrw=0.0):
     zw = np.empty_like(z)
     hw = np.empty_like(hm)
     logdet_r = 0.0
+    s_walk = g * arw**2 * tau**2 / 2.0          # |cov(n_h(t), psi_h(T))|, t <= T
+    sw = np.zeros(m)
     for axes, ra in (((0, 1), r_h), ((2,), r_v)):
         ax = list(axes)
         rhs = np.concatenate([z[:, ax], hm[:, ax, :].reshape(m, -1)], axis=1)
+        if len(ax) == 2:
+            rhs = np.concatenate([rhs, s_walk[:, None]], axis=1)
         out, ld = cholesky_whiten_kernel(np.ascontiguousarray(ra), np.ascontiguousarray(rhs))
         zw[:, ax] = out[:, :len(ax)]
-        hw[:, ax, :] = out[:, len(ax):].reshape(m, len(ax), 9)
+        hw[:, ax, :] = out[:, len(ax):len(ax) + 9 * len(ax)].reshape(m, len(ax), 9)
+        if len(ax) == 2:
+            sw = out[:, -1]
         logdet_r += len(axes) * ld
     hh = hw.reshape(3 * m, 9)
     zz = zw.reshape(3 * m)
@@ -542,7 +573,17 @@ def _gls(tau, z, hm, p0_inv, prior_mean, model, g=9.8, arw=0.0, vrw=0.0):
     dx = x - prior_mean
     logdet_info = 2.0 * float(np.sum(np.log(np.diag(cf[0]))))
     n2ll = float(res @ res + dx @ p0_inv @ dx) + logdet_r + logdet_info
-    return x, cho_solve(cf, np.eye(9)), n2ll
+    # the end attitude walk psi(T) (docstring): psi_E from the north axis, psi_N from the
+    # east axis (sign -)
+    res3 = res.reshape(m, 3)
+    gain = np.zeros((3, 9))
+    gain[0] = sw @ hw[:, 1, :]
+    gain[1] = -(sw @ hw[:, 0, :])
+    mean = np.array([sw @ res3[:, 1], -(sw @ res3[:, 0]), 0.0])
+    span = float(tau[-1]) if t_walk is None else float(t_walk)
+    walk_cov = np.diag([arw**2 * span - sw @ sw, arw**2 * span - sw @ sw, arw**2 * span])
+    walk = {"mean": mean, "gain": gain, "cov": np.maximum(walk_cov, 0.0)}
+    return x, cho_solve(cf, np.eye(9)), n2ll, walk
 
 
 def whiten_reference(r, b):
