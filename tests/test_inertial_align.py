@@ -160,3 +160,73 @@ def test_excerpt_alignment_figures(excerpt):
     # ... pitch within the issue's 0.03 deg; roll is 0.040 deg off, since the data (the
     # base's tilt steps turn the body-fixed x bias) put -0.69 +- 0.51 mg into nabla_x
     assert abs(fa.euler_end_deg[0] - lv[0]) < 0.03
+
+
+# ------------------------------------------------------------------------------------------
+# issue 9: the end covariance on a still base with a residual-class IMU
+RES_ARW = 0.001 * math.pi / 180 / 60        # rad/sqrt(s), 0.001 deg/sqrt(h)
+RES_VRW = 0.0005 / 60                       # m/s/sqrt(s), the residual tuning's VRW
+RES_SG = 0.0015 * DPH                       # prior 1-sigma (the tuning: 1.5 x the class)
+RES_SA = 0.075 * MG
+
+
+def _still_residual(seed, *, duration=300.0, rate=10.0, lat_deg=28.0):
+    """A still base (attitude constant in n, random heading), gyro and accelerometer
+    biases drawn at the residual class (0.001 deg/h, 0.05 mg), ARW 0.001 deg/sqrt(h) and
+    VRW 0.0005 m/s/sqrt(h) white noise."""
+    rng = np.random.default_rng(seed)
+    lat = math.radians(lat_deg)
+    g = float(gravity(lat, 0.0))
+    n = int(duration * rate)
+    dt = 1.0 / rate
+    c_nb = rot.euler_to_mat_nb(math.radians(0.4), math.radians(-0.3),
+                               rng.uniform(0, 2 * math.pi))
+    eps = rng.normal(0, 0.001 * DPH, 3)
+    nab = rng.normal(0, 0.05 * MG, 3)
+    dth = np.tile(c_nb.T @ omega_ie_n(lat) * dt, (n, 1)) + eps * dt \
+        + rng.normal(0, RES_ARW * math.sqrt(dt), (n, 3))
+    dv = np.tile(c_nb.T @ np.array([0.0, 0.0, g]) * dt, (n, 1)) + nab * dt \
+        + rng.normal(0, RES_VRW * math.sqrt(dt), (n, 3))
+    t = np.arange(1, n + 1) * dt
+    fa = fine_align_inertial(dth, dv, t=t, lat=lat, gyro_bias_sigma_radps=RES_SG,
+                             accel_bias_sigma_mps2=RES_SA, arw_radps_rthz=RES_ARW,
+                             vrw_mps2_rthz=RES_VRW)
+    err = np.concatenate([misalignment(fa.mat_nb_end, c_nb), eps - fa.gyro_bias_radps,
+                          nab - fa.accel_bias_mps2])       # [phi, eps, nabla] as cov_end
+    return fa, err, lat, duration
+
+
+def _heading_given_level(p, err):
+    """Heading error and its variance given phi_E, phi_N, nabla_x, nabla_y (what the first
+    accelerations of a drive separate)."""
+    k = [0, 1, 6, 7]
+    gain = np.linalg.solve(p[np.ix_(k, k)], p[k, 2])
+    return err[2] - gain @ err[k], p[2, 2] - p[2, k] @ gain
+
+
+def test_end_heading_sigma_given_level_is_the_gyrocompass_limit():
+    """Knowing the end tilts and horizontal accelerometer biases buys a stand-still
+    alignment almost nothing in heading: the earth rate's heading signature is a tilt of
+    the size of the gyro noise's own attitude walk.  The end covariance must say
+    ``sqrt((ARW / (Omega cos L sqrt(T)))^2 + (sigma_eps / (Omega cos L))^2)`` (53.9" and
+    23.3" here), not the 25" it said without the walk."""
+    fa, _, lat, dur = _still_residual(11)
+    ocl = OMEGA_IE * math.cos(lat)
+    limit = math.hypot(RES_ARW / (ocl * math.sqrt(dur)), RES_SG / ocl)
+    _, var = _heading_given_level(fa.cov_end, np.zeros(9))
+    assert math.sqrt(var) == pytest.approx(limit, rel=0.1)
+    assert fa.phi_sigma_end[2] == pytest.approx(limit, rel=0.1)
+
+
+def test_end_heading_nees_given_level_monte_carlo():
+    """12 stand-stills: the heading NEES given the end level (tilts and horizontal biases)
+    and the unconditional one stay within the 99 % chi-square(12) bounds of their mean
+    (0.26-2.36); without the attitude walk in ``cov_end`` the conditional one is ~3-6."""
+    n_c, n_u = [], []
+    for seed in range(100, 112):
+        fa, err, _, _ = _still_residual(seed)
+        e, var = _heading_given_level(fa.cov_end, err)
+        n_c.append(e**2 / var)
+        n_u.append(err[2] ** 2 / fa.cov_end[2, 2])
+    assert 0.26 < np.mean(n_c) < 2.36
+    assert 0.26 < np.mean(n_u) < 2.36
