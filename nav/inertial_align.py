@@ -63,6 +63,16 @@ integrated gravity, ``g^2 arw^2 (t1^2 t2 / 2 - t1^3 / 6)`` (``t1 <= t2``; ARW an
 the datasheet tuning).  The sway parameters are chosen on a small grid by the marginal
 likelihood of the data (:func:`_gls`), so the weights and the covariance follow the record.
 
+The same angle random walk also walks the integrated attitude itself: at the end of the
+window the gyro-tracked attitude is off by ``psi(T)`` (``arw^2 T`` per axis), correlated with
+the data through the tilted gravity above.  The end attitude and its covariance ``cov_end``
+take it in as an extra unknown estimated from the fit's residuals (:func:`_gls`).  Its size
+is small (1" in 300 s at 0.001 deg/sqrt(h)), but it is exactly the tilt by which the earth
+rate signs heading over the window: without it the end covariance claims that heading is
+known to 25" once the tilts and horizontal biases are (the first accelerations of a drive
+separate them), instead of the gyrocompass limit ``ARW / (Omega cos L sqrt(T))`` with the
+east-bias floor, 59" on a residual-class IMU (issue 9).
+
 What is observable.  Level and the horizontal accelerometer biases are separated in two
 weak ways: through the direction of the earth rate the gyros see (a north accelerometer
 bias tilts the apparent vertical, changing its angle to the rotation axis from
@@ -157,7 +167,8 @@ class FineAlignment:
         1-sigma of the misalignment ``[phi_E, phi_N, phi_U]`` (rad) at start and end.
     cov_start, cov_end : ndarray (9, 9)
         Covariance of ``[phi, eps, nabla]`` (phi of C_b^n at the start) and of
-        ``[phi_n(t_end), eps, nabla]``.
+        ``[phi_n(t_end), eps, nabla]`` (the latter with the gyro noise's attitude walk over
+        the window, :func:`_gls`).
     euler_sigma_end : ndarray (3,)
         1-sigma of pitch, roll, heading at the end (rad).
     sway_sigma_mps : float
