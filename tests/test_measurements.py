@@ -5,24 +5,11 @@ import math
 
 import numpy as np
 import pytest
+from fakes import FakeFilter
 
 from nav import rotations as rot
 from nav.error_model import BEAM20
 from nav.measurements import EpochContext, LdvBeam, Nhc, beam_reading
-
-
-@dataclasses.dataclass
-class _F:
-    """The parts of ErrorStateFilter a measurement object reads."""
-
-    ldv_scale: float = 1e-3
-    ldv_yaw: float = 0.01
-    ldv_pitch: float = 0.02
-    ldv_latency: float = 0.004
-    veh_pitch: float = -0.01
-    layout: object = BEAM20
-    last_f: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((20, 20)))
-
 
 _Z3 = (0.0, 0.0, 0.0)
 
@@ -59,7 +46,7 @@ def test_beam_jacobian_matches_finite_differences(beam_dir):
     lever = np.array([0.4, 1.2, -0.6])
     b = _beam(lever)
     b.beam = beam_dir
-    f0 = _F()
+    f0 = FakeFilter()
     lay = BEAM20
     ja, jb = b.frames_in(_ctx(f0))
     _, _, pred0, _, h = b.predict(_ctx(f0), ja, jb)
@@ -100,7 +87,7 @@ class _Rows:
 
 def test_nhc_jacobian_matches_finite_differences():
     n = Nhc()
-    f0 = _F()
+    f0 = FakeFilter()
     lay = BEAM20
     m0 = _Rows(*n.window_rows(_ctx(f0)))
     for lab, what, i, step in (("dv_N", "dv", 1, 1e-3), ("phi_N", "phi", 1, 1e-5),
@@ -147,7 +134,7 @@ def test_beam_noise_of_the_epoch_mean_with_speed_proportional_coloured_noise():
     sig = np.full(len(t), 0.015)
     b0 = LdvBeam(t, s, sig, beam_angle_deg=60.0, model_psd=1e-6)
     b1 = LdvBeam(t, s, sig, beam_angle_deg=60.0, model_psd=1e-6, model_psd_rel=1.6e-7)
-    ctx = _ctx(_F())
+    ctx = _ctx(FakeFilter())
     ja, jb = b0.frames_in(ctx)
     m = jb - ja
     r0, r1 = b0.measure(ctx).r[0, 0], b1.measure(ctx).r[0, 0]

@@ -1,10 +1,10 @@
 """The numba kernels of the navigation filter against the plain NumPy code they replace."""
 
-import dataclasses
 import math
 
 import numpy as np
 import pytest
+from fakes import FakeFilter
 
 from nav import _kernels
 from nav import filter as kf
@@ -145,19 +145,6 @@ def test_guard_covariance_kernel_equals_numpy():
 
 
 # -- measurements ----------------------------------------------------------------------------
-@dataclasses.dataclass
-class _F:
-    """The parts of ErrorStateFilter a measurement object reads."""
-
-    ldv_scale: float = 1e-3
-    ldv_yaw: float = 0.01
-    ldv_pitch: float = 0.02
-    ldv_latency: float = 0.004
-    veh_pitch: float = -0.01
-    layout: object = BEAM20
-    last_f: np.ndarray = None
-
-
 def _ctx(layout=BEAM20, vertical_aided=True, seed=0):
     rng = np.random.default_rng(seed)
     th = np.concatenate([[10.0], 10.0 + np.cumsum(np.full(200, 0.005)
@@ -168,7 +155,7 @@ def _ctx(layout=BEAM20, vertical_aided=True, seed=0):
     v_n = np.einsum("kij,kj->ki", c, v_b)
     om = np.stack([0.03 * np.cos(3 * tt), 0.02 + 0 * tt, -0.05 + 0 * tt], -1)
     lat, h, vel, cc, f_n = _states(rng, 1)
-    f = _F(layout=layout, last_f=system_matrix(lat[0], h[0], vel[0], cc[0], f_n[0],
+    f = FakeFilter(layout=layout, last_f=system_matrix(lat[0], h[0], vel[0], cc[0], f_n[0],
                                                layout=layout))
     return EpochContext(10.0, th[-1], th, v_n, rot.mat_to_quat(c), om, f, 9.79,
                         vertical_aided=vertical_aided)
@@ -246,7 +233,7 @@ def test_frames_in_equals_searchsorted_of_effective_times():
     t = np.round(np.cumsum(np.full(3000, 0.02)), 6)          # exact ties with epoch bounds
     b = LdvBeam(t, np.ones(len(t)), np.ones(len(t)), beam_angle_deg=60.0)
     for tau in (0.0, 0.005, -0.003, 0.02, 1e-17, 0.0400000001):
-        ctx = EpochContext(10.0, 11.0, None, None, None, None, _F(ldv_latency=tau), 9.8)
+        ctx = EpochContext(10.0, 11.0, None, None, None, None, FakeFilter(ldv_latency=tau), 9.8)
         for ta in list(np.arange(0.0, 60.0, 1.0)) + list(rng.uniform(0, 60, 50)):
             ctx.t_a, ctx.t_b = ta, ta + 1.0
             np.testing.assert_array_equal(
