@@ -107,6 +107,11 @@ FORMATS = types.MappingProxyType({
 })
 _FORMAT_ALIASES = {"h5": "hdf5", "tsv": "csv", "raw": "bin"}
 
+# what a read that fails inside a damaged file raises (InputError, a ValueError, is caught
+# before these, so a reader's own one-line errors pass through unchanged)
+_READ_ERRORS = (OSError, ValueError, LookupError, ArithmeticError, EOFError, TypeError,
+                RuntimeError, struct.error)
+
 #: Metadata fields and the command-line flag (with unit) that supplies or overrides each.
 METADATA_FLAGS = types.MappingProxyType({
     "sample_rate_hz": "--sample-rate (Hz)", "start_time_s": "--start-time (s)",
@@ -532,11 +537,8 @@ class CaptureReader:
             raw = np.asarray(self._src[start:start + count])
         except InputError:
             raise
-        except (OSError, ValueError, LookupError, ArithmeticError, EOFError, TypeError,
-                RuntimeError, struct.error) as e:
-            raise InputError(f"cannot read samples {start}..{start + count} (truncated or "
-                             f"corrupt file: {e})", path=self.info.path,
-                             field=self._field()) from None
+        except _READ_ERRORS as e:
+            raise self._corrupt(start, count, e) from None
         if raw.dtype.byteorder not in "=|":
             raw = raw.astype(raw.dtype.newbyteorder("="))
         if self._pairs:
@@ -583,12 +585,14 @@ class CaptureReader:
                 return src.read_into(start, out)
         except InputError:
             raise
-        except (OSError, ValueError, LookupError, ArithmeticError, EOFError, TypeError,
-                RuntimeError, struct.error) as e:
-            raise InputError(f"cannot read samples {start}..{start + count} (truncated or "
-                             f"corrupt file: {e})", path=self.info.path,
-                             field=self._field()) from None
+        except _READ_ERRORS as e:
+            raise self._corrupt(start, count, e) from None
         return False
+
+    def _corrupt(self, start, count, e):
+        """The one-line error of a read that failed inside the file."""
+        return InputError(f"cannot read samples {start}..{start + count} (truncated or "
+                          f"corrupt file: {e})", path=self.info.path, field=self._field())
 
     def _check_finite(self, raw, start):
         if not np.isfinite(raw).all():
