@@ -73,15 +73,8 @@ def _gls(s, hm, pinv, model):
     from nav._kernels import cholesky_whiten_kernel
 
     tau, z, g = s["tau"], s["z"], s["g"]
-    w, sg, tc = model
     m, nx = len(tau), hm.shape[2]
-    r = np.eye(m) * w**2
-    if sg > 0:
-        r = r + sg**2 * np.exp(-np.abs(tau[:, None] - tau[None, :]) / tc)
-    t1 = np.minimum(tau[:, None], tau[None, :])
-    t2 = np.maximum(tau[:, None], tau[None, :])
-    r_v = r + VRW**2 * t1
-    r_h = r_v + (g * ARW) ** 2 * (t1**2 * t2 / 2 - t1**3 / 6)
+    r_v, r_h = ia.noise_covariance(tau, model, g=g, arw=ARW, vrw=VRW)
     zw, hw, ld = np.empty_like(z), np.empty_like(hm), 0.0
     for ax in range(3):
         rhs = np.concatenate([z[:, [ax]], hm[:, ax, :]], axis=1)

@@ -514,6 +514,24 @@ def _noise_grid(tau):
     return out
 
 
+def noise_covariance(tau, model, *, g=9.8, arw=0.0, vrw=0.0):
+    """Covariance of the integrated-velocity data at the nodes ``tau`` (s) of :func:`_gls`.
+
+    ``model`` = (white sigma m/s, Gauss-Markov sigma m/s, correlation time s) of the sway,
+    plus the velocity random walk ``vrw`` (m/s/sqrt(s)) and, on the horizontal axes, the
+    gravity tilted by the angle random walk ``arw`` (rad/sqrt(s)).  Returns ``(r_v, r_h)``,
+    (m, m) each, (m/s)^2: vertical and horizontal axes.
+    """
+    w, s, tc = model
+    r = np.eye(len(tau)) * w**2
+    if s > 0:
+        r = r + s**2 * np.exp(-np.abs(tau[:, None] - tau[None, :]) / tc)
+    t1 = np.minimum(tau[:, None], tau[None, :])
+    t2 = np.maximum(tau[:, None], tau[None, :])
+    r_v = r + vrw**2 * t1
+    return r_v, r_v + (g * arw) ** 2 * (t1**2 * t2 / 2.0 - t1**3 / 6.0)
+
+
 def _gls(tau, z, hm, p0_inv, prior_mean, model, g=9.8, arw=0.0, vrw=0.0, t_walk=None):
     """Generalised least squares with sway noise ``model`` (white sigma, first-order
     Gauss-Markov sigma and correlation time; the same, independent, on each i0 axis) plus
@@ -547,15 +565,8 @@ def _gls(tau, z, hm, p0_inv, prior_mean, model, g=9.8, arw=0.0, vrw=0.0, t_walk=
     """
     from scipy.linalg import cho_factor, cho_solve
 
-    w, s, tc = model
     m = len(tau)
-    r = np.eye(m) * w**2
-    if s > 0:
-        r = r + s**2 * np.exp(-np.abs(tau[:, None] - tau[None, :]) / tc)
-    t1 = np.minimum(tau[:, None], tau[None, :])
-    t2 = np.maximum(tau[:, None], tau[None, :])
-    r_v = r + vrw**2 * t1
-    r_h = r_v + (g * arw) ** 2 * (t1**2 * t2 / 2.0 - t1**3 / 6.0)
+    r_v, r_h = noise_covariance(tau, model, g=g, arw=arw, vrw=vrw)
     from ._kernels import cholesky_whiten_kernel
 
     zw = np.empty_like(z)
