@@ -2,13 +2,16 @@
 
     python benchmarks/nav_monte_carlo.py [--runs 20] [--imu residual,seed-spec] [--rows a,b,c]
                                          [--procs 2] [--duration S] [--filter beam20]
-                                         [--ldv-coloured-psd S]
+                                         [--ldv-coloured-psd S] [--init-position-sigma M]
 
 Every run simulates a ``paper-climb`` drive (:mod:`nav.sim`: 300 s stand-still, 4300 s on
 knots, about 60-70 km, 500 m of climb; seed = run number) with the IMU's turn-on biases drawn
 from the datasheet preset (so the realisation never equals the tuning), and navigates it
 with the filter tuned from the datasheet alone (:func:`nav.navigate.tuning_from_imu_spec`),
-forward filter and RTS smoother.  Rows:
+forward filter and RTS smoother.  The start position in /init carries the error of the
+start-point survey the navigator assumes (``NavOptions.position_sigma_m``, 1 m per axis,
+drawn per seed: ``simulate_drive(init_position_sigma_m=...)``; ``--init-position-sigma 0``
+writes the true start, as before issue 9's NEES check).  Rows:
 
 (a) clean: the ideal vehicle (it moves along the LDV axis; no lever arm, latency, slip or
     heave);
@@ -41,11 +44,12 @@ import numpy as np
 ROWS = {"a": "clean", "b": "real vehicle", "c": "real vehicle, Janus pair"}
 
 
-def _drive(imu, row, seed, duration):
+def _drive(imu, row, seed, duration, init_sigma=0.0):
     from nav.sim.drive import simulate_drive
 
     kw = dict(imu=imu, seed=seed, duration_s=duration, ldv_scale_error=1e-3,
-              ldv_mount_yaw_deg=0.05, ldv_mount_pitch_deg=0.1, beam_angle_deg=60.0)
+              ldv_mount_yaw_deg=0.05, ldv_mount_pitch_deg=0.1, beam_angle_deg=60.0,
+              init_position_sigma_m=init_sigma)
     if row == "a":
         return simulate_drive("paper-climb", vehicle="ideal", **kw)
     return simulate_drive("paper-climb", vehicle="real", janus=(row == "c"), **kw)
@@ -68,19 +72,20 @@ def _truth_errors(res, d):
 
 
 def one_run(args):
-    imu, row, seed, duration, layout, psd_rel = args
+    imu, row, seed, duration, layout, psd_rel, init_sigma = args
     from nav.navigate import NavOptions, navigate, tuning_from_imu_spec
     from nav.sim.imu import imu_preset
 
     t0 = time.perf_counter()
-    d = _drive(imu, row, seed, duration)
+    d = _drive(imu, row, seed, duration, init_sigma)
     t_sim = time.perf_counter() - t0
     tun = tuning_from_imu_spec(imu_preset(imu))
     t0 = time.perf_counter()
     run = navigate(d, options=NavOptions(layout=layout, smooth=True, tuning=tun,
                                          ldv_model_psd_rel=psd_rel))
     t_nav = time.perf_counter() - t0
-    out = {"imu": imu, "row": row, "seed": seed, "t_sim": t_sim, "t_nav": t_nav}
+    out = {"imu": imu, "row": row, "seed": seed, "t_sim": t_sim, "t_nav": t_nav,
+           "init_sigma": init_sigma}
     dist = float(np.trapezoid(d.truth["speed_mps"], d.truth["t"]))
     out["distance_m"] = dist
     ta = d.truth_attrs
@@ -127,6 +132,10 @@ def main():
                     help="relative coloured LDV noise density the filter is told on rows b, c "
                     "(default: read off the Allan analysis of a bench record of that LDV, "
                     "janus_scale.characterise_coloured_psd; 0: white frame noise only)")
+    ap.add_argument("--init-position-sigma", type=float, default=None, metavar="M",
+                    help="1-sigma error of the simulated /init start position per axis, m "
+                    "(default: the navigator's NavOptions.position_sigma_m, 1 m; 0: the true "
+                    "start)")
     ap.add_argument("--save", default=None, metavar="FILE.pkl",
                     help="append each run's result to this file as it finishes")
     ap.add_argument("--summarize", default=None, metavar="FILE.pkl",
@@ -156,7 +165,11 @@ def main():
         psd["b"] = psd["c"] = characterise_coloured_psd(
             gm_noise=REAL_VEHICLE["ldv_gm_noise"], gm_tau_s=REAL_VEHICLE["ldv_gm_tau_s"])
         print(f"coloured LDV noise (Allan, bench record): {psd['b']:.3e} s", file=sys.stderr)
-    jobs = [(imu, row, args.seed0 + k, args.duration, args.filter, psd[row])
+    if args.init_position_sigma is None:
+        from nav.options import NavOptions
+        args.init_position_sigma = NavOptions().position_sigma_m
+    jobs = [(imu, row, args.seed0 + k, args.duration, args.filter, psd[row],
+             args.init_position_sigma)
             for imu in args.imu.split(",") for k in range(args.runs)
             for row in args.rows.split(",")]
     t0 = time.perf_counter()
@@ -173,8 +186,10 @@ def main():
 
 
 def _table(res, args, *, wall):
+    init = ", ".join(f"{x:g}" for x in sorted({r.get("init_sigma", 0.0) for r in res}))
     print(f"{len(res)} runs in {wall:.0f} s on {args.procs} processes "
-          f"(load {os.getloadavg()[0]:.1f}); filter {args.filter}, datasheet tuning")
+          f"(load {os.getloadavg()[0]:.1f}); filter {args.filter}, datasheet tuning; "
+          f"start position error (1-sigma per axis) {init} m")
     hdr = (f"{'IMU':10s} {'row':26s} {'km':>5s} | {'max filt med/95%':>17s} "
            f"{'max smooth med/95%':>19s} {'% dist (med f/s)':>17s} | "
            f"{'dK med|95% ppm':>15s} {'<20ppm':>6s} {'<2sig':>6s} | "

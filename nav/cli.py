@@ -290,6 +290,11 @@ def _register_simulate_drive(simulate):
                    help="truncate the drive at S seconds")
     p.add_argument("--start", type=float, nargs=3, default=None,
                    metavar=("LAT_DEG", "LON_DEG", "H_M"), help="start position")
+    p.add_argument("--init-position-sigma", type=float, default=0.0, metavar="M",
+                   help="1-sigma error of the start position written to /init, m, on each of "
+                   "east, north and up, drawn from --seed (a surveyed or GNSS start point; the "
+                   "truth is unchanged and the drawn error is in /truth attrs; default 0: "
+                   "/init is the true start; ldv navigate assumes --position-sigma 1)")
     # E2E hook: raw ADC captures instead of the LDV track (nav.sim.raw)
     p.add_argument("--raw", nargs="?", const="auto", default=None, metavar="FS_HZ",
                    help="record the LDV as raw photodetector captures (int16, 30 s files in "
@@ -415,7 +420,8 @@ def _simulate_drive(args):
               ("--wavelength-nm", args.wavelength_nm, 100.0, 20_000.0),
               ("--beam-angle-deg", args.beam_angle_deg, 0.0, 89.9),
               ("--gnss-sigma", args.gnss_sigma, 0.0, 1e4),
-              ("--gnss-walk", args.gnss_walk, 0.0, 1e4))
+              ("--gnss-walk", args.gnss_walk, 0.0, 1e4),
+              ("--init-position-sigma", args.init_position_sigma, 0.0, 1e4))
     for name, val, lo, hi in checks:
         if not (math.isfinite(val) and lo <= val <= hi):
             raise InputError(f"must be in [{lo:g}, {hi:g}]", field=name, value=val)
@@ -454,7 +460,8 @@ def _simulate_drive(args):
             latency_nominal_s=args.latency_nominal, janus=args.janus,
             wavelength_m=args.wavelength_nm * 1e-9, beam_angle_deg=args.beam_angle_deg,
             gnss_sigma_m=args.gnss_sigma, gnss_rate_hz=args.gnss_rate,
-            gnss_walk_sigma_m=args.gnss_walk, start=tuple(args.start) if args.start else None)
+            gnss_walk_sigma_m=args.gnss_walk, start=tuple(args.start) if args.start else None,
+            init_position_sigma_m=args.init_position_sigma)
     except ValueError as e:  # a bad combination of options (e.g. an ImuSpec value)
         if isinstance(e, InputError):
             raise

@@ -63,6 +63,8 @@ def test_cli_writes_a_valid_drive(short_file):
     (["--imu-set", "gyro_arw_dpsh=abc"], "--imu-set"),
     (["--beam-angle-deg", "95"], "--beam-angle-deg"),
     (["--duration", "-3"], "--duration"),
+    (["--init-position-sigma", "-1"], "--init-position-sigma"),
+    (["--init-position-sigma", "nan"], "--init-position-sigma"),
 ])
 def test_cli_bad_options_exit_2_and_write_nothing(tmp_path, capsys, argv, match):
     out = tmp_path / "x.h5"
@@ -139,6 +141,90 @@ def test_trajectory_rebuilt_from_file_matches_truth(short_file):
     d = load_drive(short_file, parts="all")
     traj = trajectory_of(d)
     err = enu_offset_m(traj.lla_deg(d.truth["t"]), d.truth["lla"])
+    assert np.abs(err).max() < 1e-6
+
+
+def _drive_arrays(d):
+    """The datasets of a simulated drive (IMU, LDV track, GNSS, /truth) by name."""
+    out = {"imu_t": d.imu_t, "dtheta": d.dtheta, "dvel": d.dvel, "gnss_t": d.gnss_t,
+           "gnss_lla": d.gnss_lla, "gnss_sigma_m": d.gnss_sigma_m, "ldv_t": d.ldv_track.t,
+           "ldv_v": d.ldv_track.velocity_mps, "ldv_valid": d.ldv_track.valid}
+    out.update({f"truth/{k}": v for k, v in d.truth.items()})
+    return out
+
+
+def test_init_position_error_is_drawn_per_seed_with_the_stated_sigma():
+    """/init displaced by N(0, S^2) per ENU axis: recorded exactly, zero mean, sigma S,
+    independent axes, over seeds; the truth and every other stream unchanged."""
+    sig, n = 2.5, 300
+    errs, recovered = [], []
+    for seed in range(1, n + 1):
+        d = simulate_drive("short", seed=seed, duration_s=1.0, init_position_sigma_m=sig)
+        ta = d.truth_attrs
+        assert ta["init_position_sigma_m"] == sig
+        e = np.asarray(ta["init_position_error_enu_m"])
+        init = [d.init["lat_deg"], d.init["lon_deg"], d.init["height_m"]]
+        # the recorded error is /init minus the true start (the truth's first row), in ENU
+        recovered.append(enu_offset_m(d.truth["lla"][0], init) - e)
+        np.testing.assert_array_equal(ta["init_true_lla_deg"], d.truth["lla"][0])
+        errs.append(e)
+    errs = np.array(errs)
+    assert np.abs(np.array(recovered)).max() < 1e-6
+    assert np.all(np.abs(errs.mean(axis=0)) < 3.5 * sig / math.sqrt(n))
+    # sample sigma per axis: standard error sig / sqrt(2 n) = 4 %; 3.5 of them
+    np.testing.assert_allclose(errs.std(axis=0, ddof=1), sig, rtol=3.5 / math.sqrt(2 * n))
+    r = np.corrcoef(errs.T)[np.triu_indices(3, 1)]
+    assert np.all(np.abs(r) < 3.5 / math.sqrt(n))
+    # a different seed draws a different error; the same seed the same one
+    d1 = simulate_drive("short", seed=7, duration_s=1.0, init_position_sigma_m=sig)
+    np.testing.assert_array_equal(d1.truth_attrs["init_position_error_enu_m"], errs[6])
+
+
+def test_init_position_sigma_leaves_truth_and_sensors_and_default_unchanged():
+    kw = dict(seed=4, duration_s=80.0, vehicle="real", imu="seed-spec")
+    d0 = simulate_drive("short", **kw)
+    dz = simulate_drive("short", init_position_sigma_m=0.0, **kw)
+    d1 = simulate_drive("short", init_position_sigma_m=1.0, **kw)
+    traj = trajectory_of(d0)
+    lat0, lon0, h0 = traj.position(0.0)
+    # default (and 0): /init is the true start exactly, no new /truth attrs
+    assert d0.init == dz.init == {"lat_deg": math.degrees(lat0), "lon_deg": math.degrees(lon0),
+                                  "height_m": h0, "static_s": d0.init["static_s"]}
+    assert not any(k.startswith("init_") for k in d0.truth_attrs)
+    assert d0.truth_attrs.keys() == dz.truth_attrs.keys()
+    # with a start error: every dataset bit-identical, only /init and its /truth attrs differ
+    a0, a1 = _drive_arrays(d0), _drive_arrays(d1)
+    assert a0.keys() == a1.keys()
+    for k in a0:
+        np.testing.assert_array_equal(a0[k], a1[k], err_msg=k)
+    extra = set(d1.truth_attrs) - set(d0.truth_attrs)
+    assert extra == {"init_position_sigma_m", "init_position_error_enu_m", "init_true_lla_deg"}
+    for k, v in d0.truth_attrs.items():
+        np.testing.assert_array_equal(v, d1.truth_attrs[k], err_msg=k)
+    assert d1.init["static_s"] == d0.init["static_s"]
+    assert d1.init["lat_deg"] != d0.init["lat_deg"]
+    # the rebuilt trajectory starts at the true start, not at /init
+    err = enu_offset_m(trajectory_of(d1).lla_deg(d1.truth["t"]), d1.truth["lla"])
+    assert np.abs(err).max() < 1e-6
+    with pytest.raises(ValueError, match="init_position_sigma_m"):
+        simulate_drive("short", init_position_sigma_m=-1.0, duration_s=1.0)
+
+
+def test_cli_init_position_sigma_round_trips_through_the_file(tmp_path):
+    p = tmp_path / "d.h5"
+    assert _ldv(["simulate", "drive", "-o", str(p), "--seed", "2", "--duration", "61",
+                 "--init-position-sigma", "3"]) == 0
+    d = load_drive(p, parts="all")
+    ta = d.truth_attrs
+    assert ta["init_position_sigma_m"] == 3.0
+    ref = simulate_drive("short", seed=2, duration_s=61.0, init_position_sigma_m=3.0)
+    np.testing.assert_array_equal(ta["init_position_error_enu_m"],
+                                  ref.truth_attrs["init_position_error_enu_m"])
+    assert d.init == ref.init
+    err = enu_offset_m(ta["init_true_lla_deg"], [d.init["lat_deg"], d.init["lon_deg"],
+                                                 d.init["height_m"]])
+    np.testing.assert_allclose(err, ta["init_position_error_enu_m"], atol=1e-6)
+    err = enu_offset_m(trajectory_of(d).lla_deg(d.truth["t"]), d.truth["lla"])
     assert np.abs(err).max() < 1e-6
 
 

@@ -58,7 +58,16 @@ estimates), ``ldv_mount_yaw_true_deg``, ``ldv_mount_pitch_true_deg``,
 ``accel_misalign_rad``), the IMU datasheet (``imu_*``), ``ldv_noise``,
 ``ldv_gm_noise``, ``gnss_sigma_m``, ``vehicle`` and the body motion (``body_*``).
 
-Random streams (IMU, LDV, GNSS, coloured LDV noise, aft beam) are independent
+Start position (/init): the true start exactly by default.  A real start position comes
+from a survey or a GNSS fix with an error; ``init_position_sigma_m=S > 0`` writes /init
+displaced from the true start by a per-seed draw of N(0, S^2) on each of east, north and
+up (the convention of ``NavOptions.position_sigma_m``), the truth unchanged, and records
+it in the /truth attrs ``init_position_sigma_m`` (S), ``init_position_error_enu_m``
+(/init minus the true start, ENU at the true start, m) and ``init_true_lla_deg`` (the
+true start, deg, deg, m).
+
+Random streams (IMU, LDV, GNSS, coloured LDV noise, aft beam, start position) are
+independent
 children of ``numpy.random.SeedSequence(seed)``; the scenario's own random choices
 and the body motion's tones use ``seed`` too.
 
@@ -222,7 +231,8 @@ def simulate_drive(scenario="short", *, imu="paper", imu_overrides=None, imu_rat
                    ldv_dropout_mean_s=DEFAULTS["ldv_dropout_mean_s"],
                    wavelength_m=DEFAULTS["wavelength_m"], beam_angle_deg=DEFAULTS["beam_angle_deg"],
                    gnss_sigma_m=DEFAULTS["gnss_sigma_m"], gnss_rate_hz=DEFAULTS["gnss_rate_hz"],
-                   gnss_walk_sigma_m=0.0, gnss_walk_tau_s=300.0, start=None, progress=False):
+                   gnss_walk_sigma_m=0.0, gnss_walk_tau_s=300.0, start=None,
+                   init_position_sigma_m=0.0, progress=False):
     """Simulate a drive: exact IMU increments with errors, LDV track(s), GNSS and truth.
 
     Parameters
@@ -279,6 +289,11 @@ def simulate_drive(scenario="short", *, imu="paper", imu_overrides=None, imu_rat
         GNSS model (m, Hz, m, s).
     start : (lat_deg, lon_deg, height_m), optional
         Start position of a built-in scenario.
+    init_position_sigma_m : float
+        1-sigma error of the start position written to /init, m, on each of east, north and
+        up (module docstring): 0 (default) writes the true start; S > 0 draws the error
+        from N(0, S^2) per axis (its own random stream of ``seed``; the other streams and
+        the truth do not change) and records it in the /truth attrs.
     progress : bool
         Progress bars on stderr.
 
@@ -291,6 +306,10 @@ def simulate_drive(scenario="short", *, imu="paper", imu_overrides=None, imu_rat
     """
     from .trajectory import DEFAULT_START, Trajectory
 
+    init_sigma = float(init_position_sigma_m)
+    if not (math.isfinite(init_sigma) and init_sigma >= 0.0):
+        raise ValueError(f"init_position_sigma_m must be finite and >= 0, got "
+                         f"{init_position_sigma_m!r}")
     if isinstance(scenario, Trajectory):
         traj = scenario
         if duration_s is not None and duration_s < traj.duration_s:
@@ -388,6 +407,14 @@ def simulate_drive(scenario="short", *, imu="paper", imu_overrides=None, imu_rat
     lat0, lon0, h0 = traj.position(0.0)
     init = {"lat_deg": math.degrees(float(lat0)), "lon_deg": math.degrees(float(lon0)),
             "height_m": float(h0), "static_s": float(traj.static_s)}
+    if init_sigma > 0.0:   # a surveyed / GNSS start point with its error (the truth unchanged)
+        (s_init,) = ss.spawn(1)
+        err = init_sigma * np.random.default_rng(s_init).standard_normal(3)
+        lat_i, lon_i, h_i = _displaced(float(lat0), float(lon0), float(h0), err)
+        truth_attrs.update(init_position_sigma_m=init_sigma, init_position_error_enu_m=err,
+                           init_true_lla_deg=np.array([init["lat_deg"], init["lon_deg"],
+                                                       init["height_m"]]))
+        init.update(lat_deg=math.degrees(lat_i), lon_deg=math.degrees(lon_i), height_m=h_i)
     nominal = {"wavelength_m": float(wavelength_m), "beam_angle_deg": float(beam_angle_deg),
                "mount_pitch_deg": float(ldv_nominal_pitch_deg),
                "mount_yaw_deg": float(ldv_nominal_yaw_deg)}
@@ -403,6 +430,14 @@ def simulate_drive(scenario="short", *, imu="paper", imu_overrides=None, imu_rat
                  ldv_aft_latency_s=tau_nom if janus else None,
                  gnss_t=g_t, gnss_lla=g_lla, gnss_sigma_m=g_sig, truth=truth,
                  truth_attrs=truth_attrs, attrs=attrs)
+
+
+def _displaced(lat, lon, h, enu_m):
+    """Geodetic position (rad, rad, m) of the point ``enu_m`` (east, north, up, m) from
+    ``(lat, lon, h)`` in its local ENU frame (exact, via ECEF)."""
+    xyz = earth.lla_to_ecef(lat, lon, h) + earth.mat_en(lat, lon).T @ np.asarray(enu_m, float)
+    lat_i, lon_i, h_i = earth.ecef_to_lla(xyz)
+    return float(lat_i), float(lon_i), float(h_i)
 
 
 def write_simulated_drive(path, *, progress=False, **kwargs):
@@ -436,8 +471,8 @@ def trajectory_of(drive):
     ----------
     drive : nav.drive.Drive
         A drive written by :func:`write_simulated_drive` (attrs ``scenario``, ``seed``,
-        ``duration_s``, and ``body_*`` for a real vehicle); its /init gives the start
-        position.
+        ``duration_s``, and ``body_*`` for a real vehicle); the start position is the
+        /truth attr ``init_true_lla_deg`` where /init was drawn with an error, else /init.
 
     Returns
     -------
@@ -449,6 +484,8 @@ def trajectory_of(drive):
                          f"simulator/scenario): {sorted(a)}")
     init = drive.init
     start = (init["lat_deg"], init["lon_deg"], init["height_m"])
+    if "init_true_lla_deg" in drive.truth_attrs:   # /init drawn with a start-point error
+        start = tuple(float(x) for x in np.asarray(drive.truth_attrs["init_true_lla_deg"]))
     traj = make_scenario(str(a["scenario"]), seed=int(a["seed"]), start=start,
                          duration_s=float(a["duration_s"]))
     body = _body_of(a)
