@@ -3,6 +3,7 @@
     python benchmarks/nav_monte_carlo.py [--runs 20] [--imu residual,seed-spec] [--rows a,b,c]
                                          [--procs 2] [--duration S] [--filter beam20]
                                          [--ldv-coloured-psd S] [--init-position-sigma M]
+                                         [--bias-sigma-factor F]
 
 Every run simulates a ``paper-climb`` drive (:mod:`nav.sim`: 300 s stand-still, 4300 s on
 knots, about 60-70 km, 500 m of climb; seed = run number) with the IMU's turn-on biases drawn
@@ -35,6 +36,7 @@ Runs in ``--procs`` processes (multiprocessing).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import time
@@ -72,7 +74,7 @@ def _truth_errors(res, d):
 
 
 def one_run(args):
-    imu, row, seed, duration, layout, psd_rel, init_sigma = args
+    imu, row, seed, duration, layout, psd_rel, init_sigma, bias_factor = args
     from nav.navigate import NavOptions, navigate, tuning_from_imu_spec
     from nav.sim.imu import imu_preset
 
@@ -80,12 +82,15 @@ def one_run(args):
     d = _drive(imu, row, seed, duration, init_sigma)
     t_sim = time.perf_counter() - t0
     tun = tuning_from_imu_spec(imu_preset(imu))
+    if bias_factor != 1.5:   # tuning_from_imu_spec's 1.5x on the turn-on bias sigmas
+        tun = dataclasses.replace(tun, gyro_bias_deg_h=tun.gyro_bias_deg_h * bias_factor / 1.5,
+                                  accel_bias_mg=tun.accel_bias_mg * bias_factor / 1.5)
     t0 = time.perf_counter()
     run = navigate(d, options=NavOptions(layout=layout, smooth=True, tuning=tun,
                                          ldv_model_psd_rel=psd_rel))
     t_nav = time.perf_counter() - t0
     out = {"imu": imu, "row": row, "seed": seed, "t_sim": t_sim, "t_nav": t_nav,
-           "init_sigma": init_sigma}
+           "init_sigma": init_sigma, "bias_factor": bias_factor}
     dist = float(np.trapezoid(d.truth["speed_mps"], d.truth["t"]))
     out["distance_m"] = dist
     ta = d.truth_attrs
@@ -136,6 +141,9 @@ def main():
                     help="1-sigma error of the simulated /init start position per axis, m "
                     "(default: the navigator's NavOptions.position_sigma_m, 1 m; 0: the true "
                     "start)")
+    ap.add_argument("--bias-sigma-factor", type=float, default=1.5, metavar="F",
+                    help="a diagnostic: initial gyro and accelerometer bias sigmas of the "
+                    "filter = F x the datasheet's (default 1.5, as tuning_from_imu_spec)")
     ap.add_argument("--save", default=None, metavar="FILE.pkl",
                     help="append each run's result to this file as it finishes")
     ap.add_argument("--summarize", default=None, metavar="FILE.pkl",
@@ -169,7 +177,7 @@ def main():
         from nav.options import NavOptions
         args.init_position_sigma = NavOptions().position_sigma_m
     jobs = [(imu, row, args.seed0 + k, args.duration, args.filter, psd[row],
-             args.init_position_sigma)
+             args.init_position_sigma, args.bias_sigma_factor)
             for imu in args.imu.split(",") for k in range(args.runs)
             for row in args.rows.split(",")]
     t0 = time.perf_counter()
@@ -187,9 +195,10 @@ def main():
 
 def _table(res, args, *, wall):
     init = ", ".join(f"{x:g}" for x in sorted({r.get("init_sigma", 0.0) for r in res}))
+    bf = ", ".join(f"{x:g}" for x in sorted({r.get("bias_factor", 1.5) for r in res}))
     print(f"{len(res)} runs in {wall:.0f} s on {args.procs} processes "
           f"(load {os.getloadavg()[0]:.1f}); filter {args.filter}, datasheet tuning; "
-          f"start position error (1-sigma per axis) {init} m")
+          f"start position error (1-sigma per axis) {init} m; bias sigmas {bf}x the datasheet")
     hdr = (f"{'IMU':10s} {'row':26s} {'km':>5s} | {'max filt med/95%':>17s} "
            f"{'max smooth med/95%':>19s} {'% dist (med f/s)':>17s} | "
            f"{'dK med|95% ppm':>15s} {'<20ppm':>6s} {'<2sig':>6s} | "
