@@ -23,7 +23,20 @@ at the start of motion, and ``|final error| / actual RSS sigma`` (median and mea
 
 ``--no-gm`` simulates the IMU without its Gauss-Markov bias instability (the twin keeps
 the datasheet's bias random walk): shows how much of a drive's error the realised bias
-wander carries.  About 25 s per drive on a quiet machine.
+wander carries.  About 15-25 s per drive (load 1.5-3).
+
+Measured (2026-12-23, load 1.6-3.3; seeds 1-36 with the same computation in a scratch
+script, 37-50 with this one): on all 50 seed-spec row-a drives the navigator's final
+smoothed sigma equals the twin's claimed one to 0.1 m and its heading sigma at the start
+of motion to 1" smoothed (206" vs 212" filtered): the covariance recursion is its twin's.
+Quantile of the navigator's smoothed max in its twin's distribution: mean 0.54 (uniform
+0.50 +- 0.04), median 0.57; filtered mean 0.47; smoothed heading NEES at the start of
+motion 1.24 (50 drives).  Seeds 1-20 alone: smoothed quantile mean 0.57, median 0.70 (the
+navigator's median max 27.5 m); seeds 21-36: 0.51 / 0.54 (22.2 m); 37-50: 0.53 / 0.47
+(16.3 m).  residual IMU, seeds 1-12: 0.59 / 0.67, heading NEES 1.03.  ``--no-gm`` on the
+worst seed-spec drives: seed 7 smoothed max 66.3 -> 14.9 m (its y-gyro instability
+wanders from -0.0015 to +0.0052 deg/h, 2.8 sigma of the Gauss-Markov change), 49: 62.3 ->
+32.4, 1: 30.2 -> 7.6, 2: 34.0 -> 41.1.
 """
 
 from __future__ import annotations
