@@ -468,7 +468,8 @@ def process_config(args, *, workers=None):
                          window=window, reverse=False if args.forward_only else None,
                          min_snr_db=args.min_snr, min_detection=args.min_detection,
                          workers=args.workers if workers is None else workers,
-                         detect_spurs=not args.no_spur_search, **extra)
+                         detect_spurs=not args.no_spur_search,
+                         fft_plan=getattr(args, "fft_plan", "tuned"), **extra)
 
 
 def _register_process(sub):
@@ -512,6 +513,9 @@ def _register_process(sub):
                    help="do not look for stationary narrow lines (spurs) to mask (saves "
                    "two whole-frame FFTs per 25 frames)")
     p.add_argument("--workers", type=int, default=D["workers"], help="analysis threads")
+    p.add_argument("--fft-plan", choices=("tuned", "estimate"), default=D["fft_plan"],
+                   help="FFT plans: tuned (timed once per machine and cached as FFTW wisdom, "
+                   "20-35 %% faster; default) or estimate (untimed, no cache)")
     p.add_argument("--group", default=None, help="HDF5 group of the capture (default "
                    "/capture, or every /ldv/captures/* of a drive file)")
     declare_output(p, suffixes=H5, h5_group="track", what="track file")

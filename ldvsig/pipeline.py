@@ -165,6 +165,10 @@ class ProcessConfig:
     confirm_m, confirm_n : int
         A new track is valid once ``confirm_m`` of its first ``confirm_n`` frames hold
         the line inside the gate (M-of-N confirmation).
+    fft_plan : {"tuned", "estimate"}
+        FFT plans of the Welch PSD (:func:`fft_plan_options`): ``"tuned"`` (timed once
+        per machine, cached as FFTW wisdom; every process on the machine then uses the
+        same plan and agrees to the bit) or ``"estimate"`` (untimed, no cache).
     """
 
     rate_hz: float = 50.0
@@ -195,6 +199,7 @@ class ProcessConfig:
     burst_ratio: float = 5.0
     confirm_m: int = 3
     confirm_n: int = 4
+    fft_plan: str = "tuned"
 
     def __post_init__(self):
         def bad(field, msg):
@@ -236,6 +241,8 @@ class ProcessConfig:
             bad("confirm_m", "must be at least 1")
         if int(self.confirm_n) < int(self.confirm_m):
             bad("confirm_n", f"must be at least confirm_m={self.confirm_m}")
+        if self.fft_plan not in ("tuned", "estimate"):
+            bad("fft_plan", "must be 'tuned' or 'estimate'")
 
     def welch_window(self):
         """The Welch window and overlap fraction used: ``(window, overlap)``.
@@ -402,7 +409,23 @@ def _welch(fs, config, frame_len, band_hz, *, iq=False):
     noverlap = min(noverlap, nperseg - 1)
     return Welch(fs, nperseg=nperseg, noverlap=noverlap,
                  window=window_samples(window, nperseg), threads=config.threads,
-                 return_onesided=not iq)
+                 return_onesided=not iq, **fft_plan_options(config.fft_plan, nperseg))
+
+
+def fft_plan_options(fft_plan, nfft):
+    """:class:`ldvsig.spectrum.Welch` planner options of ``ProcessConfig.fft_plan``.
+
+    ``"tuned"``: the plan FFTW picks by timing (``FFTW_PATIENT`` up to 16384 points,
+    1.4 s at 4096 on this project's 2-core machine; ``FFTW_MEASURE`` above, where a
+    patient search takes 8 s at 65536), timed once per machine and shape and rebuilt
+    from the wisdom cache by every later run (:func:`ldvsig.wisdom.cached_plan`).
+    ``"estimate"``: FFTW's untimed choice (``FFTW_ESTIMATE``), 20-35 % slower on the
+    pipeline's float32 blocks, but no planning and no cache.
+    """
+    if fft_plan == "estimate":
+        return {"planner_effort": "FFTW_ESTIMATE"}
+    effort = "FFTW_PATIENT" if int(nfft) <= 16384 else "FFTW_MEASURE"
+    return {"planner_effort": effort, "cached_plan": True}
 
 
 def _estimate_band(band_hz, fs, config):

@@ -177,10 +177,14 @@ class Welch:
         V^2/Hz or V^2 (see the module docstring).
     planner_effort : str, optional
         FFTW planner flag (default ``"FFTW_ESTIMATE"``: the plan is chosen without
-        timing, so every process -- ``ldv process``, ``ldv live``, the workers of
-        ``ldv batch`` -- computes the same numbers to the last bit; ``"FFTW_MEASURE"``
-        picks among algorithms by timing them, whose rounding differs at 1e-7, and
-        measured no faster on the pipeline's block sizes).
+        timing, the same in every process; ``"FFTW_MEASURE"`` / ``"FFTW_PATIENT"``
+        time candidate algorithms, whose rounding differs at 1e-7, so two processes
+        may differ in the last bits unless ``cached_plan`` is set).
+    cached_plan : bool, optional
+        Make the plan with :func:`ldvsig.wisdom.cached_plan`: timed with
+        ``planner_effort`` once per machine and shape, recorded in the wisdom
+        cache, and rebuilt from it by every later process (so they agree to the
+        bit).  The pipeline's setting (``ProcessConfig.fft_plan="tuned"``).
     use_pyfftw : bool, optional
         False forces the scipy.fft path.
     return_onesided : bool, optional
@@ -198,7 +202,7 @@ class Welch:
 
     def __init__(self, fs, *, nperseg, noverlap=None, window="hann", nfft=None, threads=1,
                  dtype=np.float32, scaling="density", planner_effort="FFTW_ESTIMATE",
-                 use_pyfftw=True, return_onesided=True):
+                 use_pyfftw=True, return_onesided=True, cached_plan=False):
         fs = float(fs)
         if not np.isfinite(fs) or fs <= 0:
             raise InputError("sample rate must be a positive number of Hz", field="fs",
@@ -237,6 +241,7 @@ class Welch:
         self.dtype = dtype
         self.scaling = scaling
         self.planner_effort = planner_effort
+        self.cached_plan = bool(cached_plan)
         self.use_pyfftw = bool(use_pyfftw) and HAVE_PYFFTW
         self.window_name = window if isinstance(window, (str, tuple)) else "custom"
         self.window = win.astype(dtype)
@@ -363,9 +368,17 @@ class Welch:
                 pyfftw = import_pyfftw()
                 inbuf = pyfftw.empty_aligned((rows, nfft), dtype=self.dtype)
                 outbuf = pyfftw.empty_aligned((rows, self.nbins), dtype=cdtype)
-                plan = pyfftw.FFTW(inbuf, outbuf, axes=(-1,), direction="FFTW_FORWARD",
-                                   flags=(self.planner_effort, "FFTW_DESTROY_INPUT"),
-                                   threads=self.threads)
+                def build(flags):
+                    return pyfftw.FFTW(inbuf, outbuf, axes=(-1,), direction="FFTW_FORWARD",
+                                       flags=tuple(flags) + ("FFTW_DESTROY_INPUT",),
+                                       threads=self.threads)
+
+                if self.cached_plan and self.planner_effort != "FFTW_ESTIMATE":
+                    from .wisdom import cached_plan
+
+                    plan = cached_plan(build, effort=self.planner_effort)
+                else:
+                    plan = build((self.planner_effort,))
                 inbuf[...] = 0
             else:
                 inbuf = np.zeros((rows, nfft), dtype=self.dtype)

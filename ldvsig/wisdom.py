@@ -7,6 +7,13 @@ itself).  The cache is a JSON file in the user's cache folder holding those
 strings.  Nothing in it is executed: a tampered or foreign file is at worst
 rejected by FFTW's parser (and ignored here), never run.  The file is used only
 if it belongs to the user and nobody else may write it.
+
+:func:`cached_plan` makes the pipeline's FFT plans from that cache: a plan FFTW
+chose by timing (``FFTW_PATIENT``, 20-35 % faster than ``FFTW_ESTIMATE`` on the
+pipeline's 4096-point float32 transforms) is timed once per machine and shape,
+under a file lock, and recorded; every later process -- ``ldv process``, ``ldv
+live``, ``ldv batch`` workers on this machine -- then builds exactly that plan
+from the wisdom (``FFTW_WISDOM_ONLY``), so their numbers agree to the last bit.
 """
 
 from __future__ import annotations
@@ -16,7 +23,7 @@ import os
 import stat
 from pathlib import Path
 
-__all__ = ["wisdom_path", "load_wisdom", "save_wisdom"]
+__all__ = ["wisdom_path", "load_wisdom", "save_wisdom", "cached_plan"]
 
 FORMAT = "ldv-workbench fftw-wisdom/1"
 MAX_BYTES = 4 << 20
@@ -86,3 +93,75 @@ def save_wisdom(previous=None, path=None):
     except Exception:  # noqa: BLE001 - caching is optional
         return False
     return True
+
+
+def _lock(path):
+    """An exclusive lock on ``PATH.lock`` (a context manager; no-op where impossible)."""
+    import contextlib
+
+    @contextlib.contextmanager
+    def held():
+        f = None
+        try:
+            import fcntl
+
+            lock = Path(str(path) + ".lock")
+            lock.parent.mkdir(parents=True, exist_ok=True)
+            f = open(lock, "a")  # noqa: SIM115 - held for the block
+            fcntl.flock(f.fileno(), fcntl.LOCK_EX)
+        except Exception:  # noqa: BLE001 - no lock (no fcntl, read-only cache): plan anyway
+            if f is not None:
+                f.close()
+            f = None
+        try:
+            yield
+        finally:
+            if f is not None:
+                f.close()  # closing releases the flock
+
+    return held()
+
+
+def cached_plan(build, *, effort="FFTW_PATIENT", path=None):
+    """An FFTW plan from the wisdom cache, timed and recorded once per machine and shape.
+
+    Parameters
+    ----------
+    build : callable
+        ``build(flags)`` -> ``pyfftw.FFTW``: the plan for the caller's buffers with
+        these planner flags (a tuple of FFTW flag names).
+    effort : str
+        FFTW planner effort of the timing (``"FFTW_MEASURE"``, ``"FFTW_PATIENT"``,
+        ``"FFTW_EXHAUSTIVE"``).  No time limit: a plan cut short by one is not
+        recorded as wisdom FFTW will reuse.
+    path : path-like, optional
+        The cache (default :func:`wisdom_path`).
+
+    Returns
+    -------
+    pyfftw.FFTW
+        Built from wisdom when this machine has timed the shape before (in this
+        process or recorded in the cache); otherwise planned now, with the cache
+        locked so that processes starting together time it once, and recorded.
+
+    Notes
+    -----
+    Where the cache cannot be read or written the plan is still timed (every run
+    then pays the planning, and runs may pick different plans: results then agree
+    to float32 rounding, about 1e-7, rather than to the bit).
+    """
+    wisdom_only = ("FFTW_WISDOM_ONLY", effort)
+    try:
+        return build(wisdom_only)
+    except RuntimeError:  # pyfftw: no wisdom for this plan
+        pass
+    path = path or wisdom_path()
+    with _lock(path):
+        load_wisdom(path)  # another process may have timed it meanwhile
+        try:
+            return build(wisdom_only)
+        except RuntimeError:
+            pass
+        plan = build((effort,))
+        save_wisdom(None, path)
+    return plan
