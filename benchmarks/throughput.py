@@ -15,7 +15,7 @@ Each is processed by the installed ``ldv process`` command (a child process, its
 defaults), timing the wall clock and reading the child's CPU time and peak resident
 memory (``os.wait4`` rusage).  In the same run, over the same samples read from the
 same file (int16, in chunks as the pipeline reads them), bare FFT passes with pyfftw
-(float32 rfft, ``FFTW_MEASURE``): no overlap on one thread; the pipeline's window
+(float32 rfft, the pipeline's own tuned plan and block of rows): no overlap on one thread; the pipeline's window
 and overlap (the FFT work Welch must do) on one thread; and that on two threads (two
 workers, one plan each: what two cores of float32 FFTs allow).
 
@@ -114,11 +114,19 @@ def _bare_fft_range(capture, nperseg, step, window, frame_len, start, stop):
     from ldvsig.capture import open_capture
     from ldvsig.spectrum import import_pyfftw
 
+    from ldvsig.pipeline import fft_plan_options
+    from ldvsig.spectrum import _BLOCK_BYTES
+    from ldvsig.wisdom import cached_plan
+
     pyfftw = import_pyfftw()
-    rows = 64
+    rows = max(1, _BLOCK_BYTES // (4 * nperseg))   # the pipeline's block of rows
     a = pyfftw.empty_aligned((rows, nperseg), dtype=np.float32)
     b = pyfftw.empty_aligned((rows, nperseg // 2 + 1), dtype=np.complex64)
-    plan = pyfftw.FFTW(a, b, axes=(-1,), flags=("FFTW_MEASURE",), threads=1)
+    # the pipeline's own (tuned, cached) plan for this shape
+    effort = fft_plan_options("tuned", nperseg)["planner_effort"]
+    plan = cached_plan(lambda flags: pyfftw.FFTW(a, b, axes=(-1,), threads=1,
+                                                 flags=tuple(flags) + ("FFTW_DESTROY_INPUT",)),
+                       effort=effort)
     win = None if window is None else window.astype(np.float32)
     chunk = 25 * frame_len  # the pipeline's 0.5 s chunks of whole frames
     with open_capture(capture) as rd:

@@ -26,7 +26,9 @@ with the same options (``OUTDIR/.ldv-batch.json``) is skipped.
 The cluster: a :class:`distributed.LocalCluster` with one single-threaded worker process
 per core by default (so the same command works on a laptop), or a running scheduler
 (``scheduler="tcp://host:8786"``).  FFTW plans, FFTW wisdom and numba's compiled kernels are
-made once per worker process and reused by its later tasks.
+made once per worker process and reused by its later tasks; the FFT plans are timed once per
+machine and read from its wisdom cache by every worker there
+(:func:`ldvsig.wisdom.cached_plan`), so workers on one machine agree to the bit.
 
 Reference: M. Rocklin, "Dask: Parallel Computation with Blocked algorithms and Task
 Scheduling", Proc. 14th Python in Science Conf., 2015 (the scheduler's resilience to lost
