@@ -15,9 +15,10 @@ Each is processed by the installed ``ldv process`` command (a child process, its
 defaults), timing the wall clock and reading the child's CPU time and peak resident
 memory (``os.wait4`` rusage).  In the same run, over the same samples read from the
 same file (int16, in chunks as the pipeline reads them), bare FFT passes with pyfftw
-(float32 rfft, the pipeline's own tuned plan and block of rows): no overlap on one thread; the pipeline's window
-and overlap (the FFT work Welch must do) on one thread; and that on two threads (two
-workers, one plan each: what two cores of float32 FFTs allow).
+(float32 rfft, the pipeline's own tuned plan and block of rows): no overlap on one
+thread; the pipeline's window and overlap (the FFT work Welch must do) on one thread;
+and that on two threads (two workers, one plan each: what two cores of float32 FFTs
+allow).
 
 Timings are the best of ``--repeat`` runs; the machine is shared, so the load average
 is printed beside them, and CPU time as well as wall time: x real time on two free
@@ -112,10 +113,8 @@ def _bare_fft(capture, nperseg, step, window, frame_len, threads=1):
 
 def _bare_fft_range(capture, nperseg, step, window, frame_len, start, stop):
     from ldvsig.capture import open_capture
-    from ldvsig.spectrum import import_pyfftw
-
     from ldvsig.pipeline import fft_plan_options
-    from ldvsig.spectrum import _BLOCK_BYTES
+    from ldvsig.spectrum import _BLOCK_BYTES, import_pyfftw
     from ldvsig.wisdom import cached_plan
 
     pyfftw = import_pyfftw()

@@ -239,6 +239,9 @@ def _summary(terms):
     return out
 
 
+TEXT_SUFFIXES = (".txt", ".csv", ".tsv", ".dat", ".asc", ".log")
+
+
 def allan_file(path, out_dir, *, imu_format=None, csv_options=None, progress=False):
     """``ldv allan``: read a drive, track or IMU log; write ``allan.json`` and
     ``allan.png`` into ``out_dir`` (created if missing; other files there are left alone).
@@ -253,6 +256,13 @@ def allan_file(path, out_dir, *, imu_format=None, csv_options=None, progress=Fal
     path = Path(path)
     res = {"curves": {}, "terms": {}}
     meta = {"source": str(path)}
+    if imu_format is None:
+        suffix = path.suffix.lower()
+        if suffix == ".imu":            # PSINS's own suffix
+            imu_format = "psins"
+        elif suffix in TEXT_SUFFIXES:
+            raise InputError("a text IMU log needs --imu-format psins, kf-gins or csv",
+                             path=path, field="--imu-format", value=None)
     if imu_format is not None:
         from .imu_formats import read_csv_imu, read_kfgins_imu, read_psins_imu
 

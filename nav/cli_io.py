@@ -195,9 +195,9 @@ def _register_allan(sub):
         "/ldv); writes allan.json (ARW deg/sqrt(h), VRW m/s/sqrt(h), bias instability deg/h "
         "and mg, velocity noise) and allan.png.")
     p.add_argument("input", help="drive (/imu), track (/track) or an IMU log with "
-                   "--imu-format")
+                   "--imu-format (a .imu file is read as PSINS)")
     p.add_argument("--imu-format", choices=("psins", "kf-gins", "csv"), default=None,
-                   help="read an IMU text log instead of HDF5")
+                   help="read an IMU text log instead of HDF5 (default: psins for .imu)")
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder")
     declare_output(p, kind="folder", what="Allan folder")
     _csv_imu_options(p)

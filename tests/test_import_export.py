@@ -490,3 +490,25 @@ def test_full_rate_from_true_rows_of_an_ideal_imu_is_the_truth(tmp_path):
                                atol=1e-9)           # every IMU epoch, and the rows' own
     dp, dvv, da = _errors(t, lla, vel, att, truth)
     assert dp.max() < 1e-4 and dvv.max() < 1e-4 and da.max() < 2e-4     # m, m/s, deg
+
+
+def test_allan_reads_a_psins_file_by_its_suffix_and_refuses_unknown_text(tmp_path):
+    from pathlib import Path
+
+    """``ldv allan rec.imu`` reads PSINS without --imu-format (it said "not a readable HDF5
+    file"); another text log gets one line asking for --imu-format."""
+    from nav.allan import allan_file
+
+    src = Path(__file__).parent / "data" / "lasergyro-psins-excerpt.imu"
+    lines = src.read_text().splitlines()
+    short = tmp_path / "rec.imu"
+    short.write_text("\n".join(lines[:3000]) + "\n")        # ~30 s of the record
+    rep = allan_file(short, tmp_path / "out")
+    assert rep["terms"]["gyro_z"]["arw_deg_rt_h"] > 0
+    assert json.loads((tmp_path / "out" / "allan.json").read_text())["imu_rate_hz"] == \
+        pytest.approx(100.0)
+    txt = tmp_path / "rec.txt"
+    txt.write_text(short.read_text())
+    with pytest.raises(InputError, match=r"rec\.txt.*--imu-format"):
+        allan_file(txt, tmp_path / "out2")
+    assert not (tmp_path / "out2").exists()
