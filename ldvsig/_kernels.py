@@ -11,6 +11,11 @@ segment_fill       overlapping segments -> mean-removed, windowed rows of a
                    step and the window multiply fused in one pass)
 accumulate_power   sum of |X|^2 over the segments of each frame
 
+Noise-floor kernels (EST)
+-------------------------
+trimmed_sorted_floors  trimmed-mean floor of sorted bin blocks of every frame
+                   (the vectorised NumPy estimator's arithmetic, bit for bit)
+
 Tone kernels (EST)
 ------------------
 dtft_at            DFT of each frame at a few fractional bins (phasor recurrence)
@@ -23,7 +28,7 @@ import sys
 import numba
 import numpy as np
 
-__all__ = ["segment_fill", "accumulate_power", "dtft_at"]
+__all__ = ["segment_fill", "accumulate_power", "dtft_at", "trimmed_sorted_floors"]
 
 _BLAS = "scipy.linalg.cython_blas"
 
@@ -316,3 +321,54 @@ def interp_add(grid, dec, out):
         base = i * dec
         for r in range(min(dec, n - base)):
             out[base + r] += g0 + dg * r
+
+
+# ------------------------------------------------------------- noise-floor kernels (EST)
+@numba.njit(cache=True, nogil=True)
+def trimmed_sorted_floors(g, counts, consts, clip, frac, out):
+    """Trimmed noise floor of sorted bin blocks of every row (``trimmed_floor_blocks``).
+
+    Row ``g[f, b]`` holds block ``b``'s ``counts[b]`` values of frame ``f`` sorted
+    ascending, padded with +inf (NaN sorted last).  The level: the median (middle
+    pair mean) over the gamma median bias, then twice the mean of the values at
+    most ``clip`` times the level (a prefix of the row), over the truncated-gamma
+    mean ratio ``frac``.  The precisions and the order of the additions (sequential,
+    ascending) are those of the vectorised NumPy estimator on frames-innermost
+    fancy-indexed blocks, which this equals bit for bit.
+
+    Parameters
+    ----------
+    g : ndarray, shape (nframes, nblocks, width), float32 or float64
+        Sorted, +inf padded block values, V^2/Hz.
+    counts : ndarray of int64, shape (nblocks,)
+        Values per block (1 <= counts <= width).
+    consts : ndarray, shape (4,), ``g.dtype``
+        2, the median bias, the clip level and 0, in ``g``'s precision (the first
+        pass runs in it, the second in float64).
+    clip, frac : float
+        Clip level and truncated-gamma mean ratio.
+    out : ndarray, shape (nframes, nblocks), float64
+        Floor levels, V^2/Hz, written in place.
+    """
+    nfr, nblk, width = g.shape
+    two, bias, clip_p, zero = consts[0], consts[1], consts[2], consts[3]
+    for f in range(nfr):
+        for b in range(nblk):
+            c = counts[b]
+            row = g[f, b]
+            med = (row[(c - 1) // 2] + row[c // 2]) / two
+            med = med / bias
+            thr = clip_p * med  # (in g's precision)
+            s = zero
+            cnt = 0
+            while cnt < width and row[cnt] <= thr:
+                s += row[cnt]
+                cnt += 1
+            est = np.float64(s) / cnt / frac if cnt > 0 else np.float64(med)
+            thr64 = clip * est
+            s = zero
+            cnt = 0
+            while cnt < width and row[cnt] <= thr64:
+                s += row[cnt]
+                cnt += 1
+            out[f, b] = np.float64(s) / cnt / frac if cnt > 0 else np.float64(med)

@@ -719,11 +719,14 @@ def trimmed_floor_blocks(psd, blocks, *, n_averages=None):
 
     Same estimator as ``noise_floor(psd[:, idx], method="trimmed")`` for every
     block's bin indices ``idx`` (gamma-median start, then twice the clipped mean
-    over the truncated-gamma mean ratio), for all blocks and frames in a few array
-    operations instead of a dozen per block: the blocks are gathered into one
-    array padded with +inf and sorted, so a block's median is read at its own
-    middle positions and the padding never passes the clip.  Equal to the
-    per-block estimator to rounding (its sums run over the padded length).
+    over the truncated-gamma mean ratio), for all blocks and frames in one pass of
+    the kernel :func:`ldvsig._kernels.trimmed_block_floors`: each block is sorted
+    and padded with +inf to the widest block's length (so a block's median is read
+    at its own middle positions and the padding never passes the clip), as the
+    vectorised NumPy formulation of the estimator (:func:`_trimmed_floor_padded`)
+    would, and equals it bit for bit; blocks of similar length are sorted together,
+    padded to their own longest.  Equal to the per-block estimator to rounding (its
+    sums run over the padded length).
 
     Parameters
     ----------
@@ -746,14 +749,46 @@ def trimmed_floor_blocks(psd, blocks, *, n_averages=None):
     if counts.size == 0 or counts.min() < 1:
         raise InputError("every block needs at least one bin", field="blocks",
                          value=counts.tolist())
+    no_k = n_averages is None or not np.isfinite(n_averages)
+    k = 1e6 if no_k else float(n_averages)
+    clip, frac, bias = _trim_constants(k, None, no_k)   # (cached per K)
+    if nfr == 1 or p.dtype not in (np.float32, np.float64):
+        return _trimmed_floor_padded(p, blocks, counts, clip, frac, bias)
+    from . import _kernels
+
+    # blocks of similar length sorted together (padding to each group's longest,
+    # not the band's); the sums run over a sorted prefix, so the padding never
+    # enters them
+    order = np.argsort(counts, kind="stable")
+    consts = np.array([2.0, bias, clip, 0.0], dtype=p.dtype)
+    out = np.empty((nfr, counts.size))
+    p_inf = np.concatenate([p, np.full((nfr, 1), np.inf, dtype=p.dtype)], axis=1)
+    g0 = 0
+    while g0 < order.size:
+        g1 = g0 + 1
+        while g1 < order.size and counts[order[g1]] <= 1.25 * counts[order[g0]] + 4:
+            g1 += 1
+        grp = order[g0:g1]
+        width = int(counts[grp].max())
+        idx = np.full((grp.size, width), nb, dtype=np.int64)  # nb: the inf pad
+        for i, j in enumerate(grp):
+            idx[i, :counts[j]] = blocks[j]
+        g = np.sort(p_inf[:, idx], axis=-1)             # (nframes, ngroup, width)
+        res = np.empty((nfr, grp.size))
+        _kernels.trimmed_sorted_floors(g, counts[grp], consts, clip, frac, res)
+        out[:, grp] = res
+        g0 = g1
+    return out
+
+
+def _trimmed_floor_padded(p, blocks, counts, clip, frac, bias):
+    """:func:`trimmed_floor_blocks` in NumPy: all blocks padded to the longest, sorted."""
+    nfr, nb = p.shape
     idx = np.full((counts.size, int(counts.max())), nb, dtype=np.int64)  # nb: the inf pad
     for i, b in enumerate(blocks):
         idx[i, :counts[i]] = b
     padded = np.concatenate([p, np.full((nfr, 1), np.inf, dtype=p.dtype)], axis=1)
     g = np.sort(padded[:, idx], axis=-1)                   # (nframes, nblocks, width)
-    no_k = n_averages is None or not np.isfinite(n_averages)
-    k = 1e6 if no_k else float(n_averages)
-    clip, frac, bias = _trim_constants(k, None, no_k)   # (cached per K)
     rows = np.arange(counts.size)
     # np.median's middle: the mean of the two middle values (one, for an odd count)
     med = (g[:, rows, (counts - 1) // 2] + g[:, rows, counts // 2]) / 2

@@ -273,3 +273,59 @@ def test_pipeline_imports_without_scipy_special_or_linalg():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout
     assert out.strip() == "[]"
+
+
+def _trimmed_floor_blocks_numpy(p, blocks, k):
+    """The vectorised NumPy twin of ``_kernels.trimmed_block_floors`` (padded sort)."""
+    from ldvsig.spectrum import _trim_constants
+
+    nfr, nb = p.shape
+    counts = np.array([len(b) for b in blocks])
+    idx = np.full((counts.size, int(counts.max())), nb)
+    for i, b in enumerate(blocks):
+        idx[i, :counts[i]] = b
+    padded = np.concatenate([p, np.full((nfr, 1), np.inf, dtype=p.dtype)], axis=1)
+    g = np.sort(padded[:, idx], axis=-1)
+    clip, frac, bias = _trim_constants(float(k), None, False)
+    rows = np.arange(counts.size)
+    med = (g[:, rows, (counts - 1) // 2] + g[:, rows, counts // 2]) / 2
+    med = med / bias
+    est = med
+    for _ in range(2):
+        keep = g <= clip * est[..., None]
+        cnt = keep.sum(axis=-1)
+        mean_kept = np.where(keep, g, 0.0).sum(axis=-1) / np.maximum(cnt, 1)
+        est = np.where(cnt > 0, mean_kept / frac, med)
+    return est
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_trimmed_block_floors_kernel_equals_numpy_bit_for_bit(dtype):
+    from ldvsig.spectrum import trimmed_floor_blocks
+
+    rng = np.random.default_rng(11)
+    k, nb = 47.5, 3000
+    p = (rng.gamma(k, 1.0 / k, size=(9, nb)) * np.geomspace(1.0, 1e-3, nb)).astype(dtype)
+    p[:, 1500:1504] *= 300.0  # a line: clipped out of its block
+    p[3, 40:60] = 0.0  # a dead stretch (median 0 -> the fallback)
+    p[4, 700] = np.nan
+    # widths around NumPy's pairwise-sum blocks (8, 128) and a block of one bin
+    widths = [1, 3, 7, 8, 9, 12, 17, 64, 127, 128, 129, 130, 200, 255, 256, 257, 700]
+    edges = np.cumsum([0] + widths)
+    blocks = [np.arange(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True)]
+    blocks.append(np.arange(2500, 2900)[rng.random(400) < 0.7])  # gaps (masked bins)
+    got = trimmed_floor_blocks(p, blocks, n_averages=k)
+    ref = _trimmed_floor_blocks_numpy(p, blocks, k)
+    assert got.dtype == np.float64 and got.shape == (9, len(blocks))
+    np.testing.assert_array_equal(got, ref)
+    for f in (0, 3, 4):  # one frame (NumPy's sums are pairwise there: the NumPy path)
+        np.testing.assert_array_equal(trimmed_floor_blocks(p[f:f + 1], blocks, n_averages=k),
+                                      _trimmed_floor_blocks_numpy(p[f:f + 1], blocks, k))
+    # and the per-block estimator to rounding; white gamma(K) noise of level 1
+    one = trimmed_floor_blocks(p[:1], blocks[-2:-1], n_averages=k)[0, 0]
+    assert one == pytest.approx(float(noise_floor(p[:1, blocks[-2]], method="trimmed",
+                                                  band=slice(None), n_averages=k)[0]),
+                                rel=1e-6)
+    flat = rng.gamma(k, 1.0 / k, size=(200, 400)).astype(dtype)
+    lev = trimmed_floor_blocks(flat, [np.arange(400)], n_averages=k)
+    assert lev.mean() == pytest.approx(1.0, abs=3 * 0.0025)
