@@ -16,6 +16,10 @@ Noise-floor kernels (EST)
 trimmed_sorted_floors  trimmed-mean floor of sorted bin blocks of every frame
                    (the vectorised NumPy estimator's arithmetic, bit for bit)
 
+Sample checks (EST)
+-------------------
+block_extrema      minimum and maximum of every sub-block of every frame, one pass
+
 Tone kernels (EST)
 ------------------
 dtft_at            DFT of each frame at a few fractional bins (phasor recurrence)
@@ -28,7 +32,8 @@ import sys
 import numba
 import numpy as np
 
-__all__ = ["segment_fill", "accumulate_power", "dtft_at", "trimmed_sorted_floors"]
+__all__ = ["segment_fill", "accumulate_power", "dtft_at", "trimmed_sorted_floors",
+           "block_extrema"]
 
 _BLAS = "scipy.linalg.cython_blas"
 
@@ -372,3 +377,34 @@ def trimmed_sorted_floors(g, counts, consts, clip, frac, out):
                 s += row[cnt]
                 cnt += 1
             out[f, b] = np.float64(s) / cnt / frac if cnt > 0 else np.float64(med)
+
+
+# ------------------------------------------------------------- sample checks (EST)
+@numba.njit(cache=True, nogil=True)
+def block_extrema(x, n_sub, L, mn, mx):
+    """Minimum and maximum of each of the ``n_sub`` blocks of ``L`` samples of every row.
+
+    One pass over the samples for both (NumPy's ``min`` and ``max`` make one each);
+    exact (no arithmetic).
+
+    Parameters
+    ----------
+    x : ndarray, shape (nframes, n), integer or float (finite), ``n >= n_sub L``
+        Samples.
+    n_sub, L : int
+        Blocks per row and samples per block (``L >= 1``).
+    mn, mx : ndarray, shape (nframes, n_sub), ``x.dtype``
+        Block minima and maxima, written in place.
+    """
+    nfr = x.shape[0]
+    for f in range(nfr):
+        for s in range(n_sub):
+            seg = x[f, s * L:(s + 1) * L]
+            lo = seg[0]
+            hi = seg[0]
+            for j in range(seg.shape[0]):  # (selects, not min/max: SIMD lanes)
+                v = seg[j]
+                lo = v if v < lo else lo
+                hi = v if v > hi else hi
+            mn[f, s] = lo
+            mx[f, s] = hi

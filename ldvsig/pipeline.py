@@ -474,8 +474,15 @@ def frame_checks(frames, *, n_sub=64, clip_fraction=1e-3, burst_ratio=5.0):
     n_sub = max(1, min(int(n_sub), n // 16))
     L = n // n_sub
     r = x[:, : n_sub * L].reshape(nfr, n_sub, L)
-    mn = r.min(axis=2)
-    mx = r.max(axis=2)
+    if x.dtype.kind in "iuf" and x.flags.c_contiguous and x.dtype.itemsize <= 8:
+        from . import _kernels
+
+        mn = np.empty((nfr, n_sub), dtype=x.dtype)
+        mx = np.empty((nfr, n_sub), dtype=x.dtype)
+        _kernels.block_extrema(x, n_sub, L, mn, mx)  # (one pass for both)
+    else:
+        mn = r.min(axis=2)
+        mx = r.max(axis=2)
     fmn = mn.min(axis=1)
     fmx = mx.max(axis=1)
     const = fmx == fmn

@@ -329,3 +329,23 @@ def test_trimmed_block_floors_kernel_equals_numpy_bit_for_bit(dtype):
     flat = rng.gamma(k, 1.0 / k, size=(200, 400)).astype(dtype)
     lev = trimmed_floor_blocks(flat, [np.arange(400)], n_averages=k)
     assert lev.mean() == pytest.approx(1.0, abs=3 * 0.0025)
+
+
+@pytest.mark.parametrize("dtype", [np.int16, np.int32, np.float32, np.float64])
+def test_block_extrema_kernel_equals_numpy(dtype):
+    rng = np.random.default_rng(12)
+    x = (rng.standard_normal((5, 1000)) * 3000).astype(dtype)
+    x[1, 100:200] = 7  # a constant sub-block
+    x[2, 999] = 32000  # past the last whole sub-block: not seen
+    n_sub, L = 9, 111  # 999 samples in whole sub-blocks
+    mn = np.empty((5, n_sub), dtype)
+    mx = np.empty((5, n_sub), dtype)
+    _kernels.block_extrema(x, n_sub, L, mn, mx)
+    r = x[:, : n_sub * L].reshape(5, n_sub, L)
+    np.testing.assert_array_equal(mn, r.min(axis=2))
+    np.testing.assert_array_equal(mx, r.max(axis=2))
+    mn = np.empty((5, 1000), dtype)
+    mx = np.empty((5, 1000), dtype)
+    _kernels.block_extrema(x, 1000, 1, mn, mx)  # blocks of one sample
+    np.testing.assert_array_equal(mn, x)
+    np.testing.assert_array_equal(mx, x)
