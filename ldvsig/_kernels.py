@@ -15,6 +15,8 @@ Noise-floor kernels (EST)
 -------------------------
 trimmed_sorted_floors  trimmed-mean floor of sorted bin blocks of every frame
                    (the vectorised NumPy estimator's arithmetic, bit for bit)
+loglog_segments    piecewise-linear (log-log) interpolation of the block floors
+                   to every bin, per frame
 
 Sample checks (EST)
 -------------------
@@ -33,7 +35,7 @@ import numba
 import numpy as np
 
 __all__ = ["segment_fill", "accumulate_power", "dtft_at", "trimmed_sorted_floors",
-           "block_extrema"]
+           "loglog_segments", "block_extrema"]
 
 _BLAS = "scipy.linalg.cython_blas"
 
@@ -408,3 +410,41 @@ def block_extrema(x, n_sub, L, mn, mx):
                 hi = v if v > hi else hi
             mn[f, s] = lo
             mx[f, s] = hi
+
+
+@numba.njit(cache=True, nogil=True)
+def loglog_segments(ll, lc, lf, j, v):
+    """Piecewise-linear interpolation of ``ll[f]`` (at knots ``lc``) to ``lf``, per row.
+
+    Bin ``i`` uses segment ``j[i]`` (``lc[j] <= lf[i] < lc[j + 1]``, clipped to the
+    end segments): ``v = s (lf - lc[j]) + ll[j]``, ``s`` the segment's slope;
+    beyond the last knot along the last slope from it, and at it exactly its value
+    (``np.interp``'s formula, the arithmetic of the NumPy expression it replaces).
+
+    Parameters
+    ----------
+    ll : ndarray, shape (nframes, nknots), float64
+        Values at the knots (log floor levels), ``nknots >= 2``.
+    lc : ndarray, shape (nknots,), float64
+        Knots, ascending (log frequencies).
+    lf : ndarray, shape (nbins,), float64
+        Abscissae (log frequencies).
+    j : ndarray of int, shape (nbins,)
+        Segment of each abscissa, ``0 <= j <= nknots - 2``.
+    v : ndarray, shape (nframes, nbins), float64
+        Interpolated values, written in place.
+    """
+    nfr = ll.shape[0]
+    nb = lf.shape[0]
+    last = lc.shape[0] - 1
+    for f in range(nfr):
+        for i in range(nb):
+            jj = j[i]
+            slope = (ll[f, jj + 1] - ll[f, jj]) / (lc[jj + 1] - lc[jj])
+            x = lf[i]
+            if x > lc[last]:
+                v[f, i] = ll[f, last] + slope * (x - lc[last])
+            elif x == lc[last]:
+                v[f, i] = ll[f, last]
+            else:
+                v[f, i] = slope * (x - lc[jj]) + ll[f, jj]

@@ -575,9 +575,38 @@ def floor_profile(psd, freqs_hz, *, keep=None, n_averages=None, rel=0.1, min_bin
     ndarray, shape (nframes, nbins)
         Floor density per bin, V^2/Hz.
     """
-    f = np.asarray(freqs_hz, dtype=float)
+    f = np.ascontiguousarray(freqs_hz, dtype=float)
     nb = len(f)
     keep = np.ones(nb, dtype=bool) if keep is None else np.asarray(keep, dtype=bool)
+    blocks, lc, lf, j = _floor_layout(f.tobytes(), keep.tobytes(), float(rel), int(min_bins))
+    from .spectrum import trimmed_floor_blocks
+
+    # every block's trimmed floor for all frames at once: equal to a loop over the blocks
+    # to rounding (1e-11 in the track), 12 % less CPU for the whole pipeline
+    lev = np.asarray(trimmed_floor_blocks(psd, blocks, n_averages=n_averages), dtype=float)
+    lev = lev.reshape(psd.shape[0], len(blocks))
+    if len(blocks) == 1:
+        return np.repeat(lev, nb, axis=1)
+    from . import _kernels
+
+    # linear interpolation in log-log between block centres (np.interp's formula, one
+    # segment index per bin for all frames); the half blocks beyond the outer centres
+    # follow the end slopes (a 1/f floor keeps rising towards the band's low edge)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ll = np.log(lev)
+        v = np.empty((psd.shape[0], nb))
+        _kernels.loglog_segments(ll, lc, lf, j, v)
+        return np.exp(v)
+
+
+@functools.lru_cache(maxsize=16)
+def _floor_layout(f_bytes, keep_bytes, rel, min_bins):
+    """The blocks of :func:`floor_profile` for bins ``f`` (Hz) and ``keep``: their bin
+    indices, the log of their centres, the log of the bins' frequencies and each bin's
+    interpolation segment (cached: the same for every block of a capture)."""
+    f = np.frombuffer(f_bytes, dtype=float)
+    keep = np.frombuffer(keep_bytes, dtype=bool)
+    nb = len(f)
     edges = [0]
     while edges[-1] < nb:
         a = edges[-1]
@@ -586,8 +615,6 @@ def floor_profile(psd, freqs_hz, *, keep=None, n_averages=None, rel=0.1, min_bin
         if nb - b < min_bins:
             b = nb
         edges.append(min(b, nb))
-    from .spectrum import trimmed_floor_blocks
-
     centres, blocks = [], []
     for a, b in zip(edges[:-1], edges[1:], strict=True):
         m = keep[a:b]
@@ -598,26 +625,12 @@ def floor_profile(psd, freqs_hz, *, keep=None, n_averages=None, rel=0.1, min_bin
     if not blocks:
         raise InputError("no noise-floor bins in the band", field="band_hz",
                          value=(float(f[0]), float(f[-1])))
-    # every block's trimmed floor for all frames at once: equal to a loop over the blocks
-    # to rounding (1e-11 in the track), 12 % less CPU for the whole pipeline
-    lev = np.asarray(trimmed_floor_blocks(psd, blocks, n_averages=n_averages), dtype=float)
-    lev = lev.reshape(psd.shape[0], len(centres))
-    if len(centres) == 1:
-        return np.repeat(lev, nb, axis=1)
     lc = np.log(np.maximum(np.asarray(centres), 1e-9))
     lf = np.log(np.maximum(f, 1e-9))
-    # linear interpolation in log-log between block centres (np.interp's formula, one
-    # segment index per bin for all frames); the half blocks beyond the outer centres
-    # follow the end slopes (a 1/f floor keeps rising towards the band's low edge)
-    j = np.clip(np.searchsorted(lc, lf, side="right") - 1, 0, len(lc) - 2)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ll = np.log(lev)
-        slope = (ll[:, j + 1] - ll[:, j]) / (lc[j + 1] - lc[j])
-        v = slope * (lf - lc[j]) + ll[:, j]
-        hi_x = lf > lc[-1]
-        v[:, hi_x] = ll[:, -1:] + slope[:, hi_x] * (lf[hi_x] - lc[-1])
-        v[:, lf == lc[-1]] = ll[:, -1:]  # np.interp returns the end value exactly there
-    return np.exp(v)
+    j = np.clip(np.searchsorted(lc, lf, side="right") - 1, 0, max(len(lc) - 2, 0))
+    for arr in (lc, lf, j, *blocks):
+        arr.flags.writeable = False
+    return tuple(blocks), lc, lf, j
 
 
 def block_spurs(frames, reason, fs, *, band_hz):

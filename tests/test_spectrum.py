@@ -349,3 +349,26 @@ def test_block_extrema_kernel_equals_numpy(dtype):
     _kernels.block_extrema(x, 1000, 1, mn, mx)  # blocks of one sample
     np.testing.assert_array_equal(mn, x)
     np.testing.assert_array_equal(mx, x)
+
+
+def test_loglog_segments_kernel_equals_numpy():
+    rng = np.random.default_rng(13)
+    lc = np.log(np.geomspace(1e5, 9e6, 23))
+    lf = np.log(np.linspace(0.9e5, 9.5e6, 3001))
+    lf[1500] = lc[7]  # on a knot
+    lf[-1] = lc[-1]  # on the last knot: its value exactly
+    ll = np.log(rng.random((6, 23)) + 0.1)
+    ll[2, 5] = -np.inf  # a zero level (log -inf): NaN/inf as NumPy gives them
+    j = np.clip(np.searchsorted(lc, lf, side="right") - 1, 0, len(lc) - 2)
+    v = np.empty((6, lf.size))
+    with np.errstate(invalid="ignore"):
+        _kernels.loglog_segments(ll, lc, lf, j, v)
+        slope = (ll[:, j + 1] - ll[:, j]) / (lc[j + 1] - lc[j])
+        ref = slope * (lf - lc[j]) + ll[:, j]
+        hi_x = lf > lc[-1]
+        ref[:, hi_x] = ll[:, -1:] + slope[:, hi_x] * (lf[hi_x] - lc[-1])
+        ref[:, lf == lc[-1]] = ll[:, -1:]
+    np.testing.assert_array_equal(v, ref)
+    inner = (lf >= lc[0]) & (lf <= lc[-1])
+    for f in (0, 3):  # and np.interp inside the knots, to rounding
+        np.testing.assert_allclose(v[f, inner], np.interp(lf[inner], lc, ll[f]), rtol=1e-13)
