@@ -18,6 +18,10 @@ trimmed_sorted_floors  trimmed-mean floor of sorted bin blocks of every frame
 loglog_segments    piecewise-linear (log-log) interpolation of the block floors
                    to every bin, per frame
 
+Line estimation (EST)
+---------------------
+moment_sums        floor-removed PSD, its running moment sums and boxcar peak
+
 Sample checks (EST)
 -------------------
 block_extrema      minimum and maximum of every sub-block of every frame, one pass
@@ -35,7 +39,8 @@ import numba
 import numpy as np
 
 __all__ = ["segment_fill", "accumulate_power", "dtft_at", "trimmed_sorted_floors",
-           "loglog_segments", "block_extrema"]
+           "loglog_segments", "block_extrema",
+           "moment_sums"]
 
 _BLAS = "scipy.linalg.cython_blas"
 
@@ -448,3 +453,76 @@ def loglog_segments(ll, lc, lf, j, v):
                 v[f, i] = ll[f, last]
             else:
                 v[f, i] = slope * (x - lc[jj]) + ll[f, jj]
+
+
+# ------------------------------------------------------------- line estimation (EST)
+@numba.njit(cache=True, nogil=True)
+def moment_sums(p, fl, lo, hi, L, q, c0, c1, c2, kpk):
+    """Floor-removed PSD, its running moment sums and the boxcar peak in the band, per row.
+
+    ``q = p - fl``; ``c_m[f, i] = sum_{k < i} k^m q[f, k]`` (m = 0, 1, 2; a leading
+    zero column); ``kpk[f]`` the first maximum (NumPy's ``argmax``: the first NaN if
+    any) of the ``L``-bin boxcar mean of ``q`` (window ``i - L // 2 .. i - L // 2 + L``,
+    clipped to the row) over bins ``lo[f] .. hi[f]`` (-inf outside).  One pass per
+    row instead of a dozen whole-array NumPy passes; the additions run in NumPy's
+    order (sequential cumulative sums), so every value equals NumPy's bit for bit.
+
+    Parameters
+    ----------
+    p : ndarray, shape (nframes, nbins), float64
+        PSD rows, V^2/Hz.
+    fl : ndarray, shape (nframes,), float64
+        Floor per row, V^2/Hz.
+    lo, hi : ndarray of int, shape (nframes,)
+        Band edges per row (inclusive bins).
+    L : int
+        Boxcar length, bins (>= 1).
+    q : ndarray, shape (nframes, nbins), float64
+        ``p - fl``, written in place.
+    c0, c1, c2 : ndarray, shape (nframes, nbins + 1), float64
+        Running sums, written in place.
+    kpk : ndarray of int64, shape (nframes,)
+        Peak bin per row, written in place.
+    """
+    nf, nb = p.shape
+    half = L // 2
+    for f in range(nf):
+        c0[f, 0] = 0.0
+        c1[f, 0] = 0.0
+        c2[f, 0] = 0.0
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        for i in range(nb):
+            v = p[f, i] - fl[f]
+            q[f, i] = v
+            k = float(i)
+            vk = v * k
+            if i == 0:  # (NumPy's cumsum starts from the first element)
+                a0, a1, a2 = v, vk, vk * k
+            else:
+                a0 += v
+                a1 += vk
+                a2 += vk * k
+            c0[f, i + 1] = a0
+            c1[f, i + 1] = a1
+            c2[f, i + 1] = a2
+        best = -np.inf
+        ib = 0
+        for i in range(nb):
+            if lo[f] <= i <= hi[f]:
+                a = min(max(i - half, 0), nb)
+                b = min(max(i - half + L, 0), nb)
+                s = (c0[f, b] - c0[f, a]) / float(b - a)
+            else:
+                s = -np.inf
+            if i == 0:
+                best = s
+                if np.isnan(s):
+                    break
+            elif not s <= best:  # (NumPy's argmax: a NaN wins and stops)
+                best = s
+                ib = i
+                if np.isnan(s):
+                    break
+        kpk[f] = ib

@@ -522,22 +522,19 @@ def estimate_line(freqs_hz, psd, *, floor, method="moment", band=None, n_average
 
 
 def _moment(p, fl, lo, hi, kv, halfwidth, smooth_bins, n_averages, bin_corr, n_iter, zmin):
+    from . import _kernels
+
     nf, nb = p.shape
-    q = p - fl[:, None]
-    k = np.arange(nb, dtype=float)
-    # peak search on a boxcar-smoothed q within the band
+    # q = p - floor, its running sums of k^m q (m = 0, 1, 2) and the peak of a
+    # boxcar-smoothed q within the band, in one pass (NumPy's arithmetic, bit for bit)
     L = max(1, int(smooth_bins))
-    cs = np.concatenate([np.zeros((nf, 1)), np.cumsum(q, axis=1)], axis=1)
-    half = L // 2
-    a = np.clip(np.arange(nb) - half, 0, nb)
-    b = np.clip(np.arange(nb) - half + L, 0, nb)
-    sm = (cs[:, b] - cs[:, a]) / (b - a)
-    inband = (k[None, :] >= lo[:, None]) & (k[None, :] <= hi[:, None])
-    sm = np.where(inband, sm, -np.inf)
-    kpk = np.argmax(sm, axis=1)
-    c0 = cs
-    c1 = np.concatenate([np.zeros((nf, 1)), np.cumsum(q * k, axis=1)], axis=1)
-    c2 = np.concatenate([np.zeros((nf, 1)), np.cumsum(q * k * k, axis=1)], axis=1)
+    q = np.empty((nf, nb))
+    c0, c1, c2 = np.empty((3, nf, nb + 1))
+    kpk = np.empty(nf, dtype=np.int64)
+    _kernels.moment_sums(np.ascontiguousarray(p, dtype=np.float64),
+                         np.ascontiguousarray(fl, dtype=np.float64),
+                         np.ascontiguousarray(lo, dtype=np.int64),
+                         np.ascontiguousarray(hi, dtype=np.int64), L, q, c0, c1, c2, kpk)
     mu = kpk.astype(float)
     h = np.full(nf, max(3.0, 2.0 * L))
     s_obs = np.full(nf, h[0] / halfwidth)

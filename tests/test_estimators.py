@@ -381,3 +381,39 @@ def test_whittle_kernel_model_on_speckle_sigma_honest():
     assert abs(err.mean()) < 3 * err.std() / np.sqrt(err.size)
     assert 0.75 < np.std(err / e.sigma_f_hz) < 1.25
     assert np.median(e.width_hz) == pytest.approx(0.35 * df, rel=0.1)
+
+
+def test_moment_sums_kernel_equals_numpy():
+    rng = np.random.default_rng(14)
+    nf, nb, L = 7, 300, 5
+    p = rng.gamma(30, 1 / 30, size=(nf, nb)) * 1e-9
+    p[:, 120:130] += 5e-9  # a line
+    p[3, 200:] = 0.0
+    p[5, 42] = np.nan  # a NaN in the band: NumPy's argmax picks it
+    p[6, :] = 1e-9  # a flat row: ties (the first maximum)
+    fl = np.full(nf, 1e-9)
+    lo = np.array([1, 1, 100, 150, 1, 10, 20])
+    hi = np.array([298, 110, 140, 298, 2, 290, 280])
+    q = np.empty((nf, nb))
+    c0, c1, c2 = np.empty((3, nf, nb + 1))
+    kpk = np.empty(nf, dtype=np.int64)
+    _kernels.moment_sums(p, fl, lo, hi, L, q, c0, c1, c2, kpk)
+    # the NumPy twin
+    qr = p - fl[:, None]
+    k = np.arange(nb, dtype=float)
+    cs = np.concatenate([np.zeros((nf, 1)), np.cumsum(qr, axis=1)], axis=1)
+    half = L // 2
+    a = np.clip(np.arange(nb) - half, 0, nb)
+    b = np.clip(np.arange(nb) - half + L, 0, nb)
+    sm = (cs[:, b] - cs[:, a]) / (b - a)
+    inband = (k[None, :] >= lo[:, None]) & (k[None, :] <= hi[:, None])
+    sm = np.where(inband, sm, -np.inf)
+    np.testing.assert_array_equal(q, qr)
+    np.testing.assert_array_equal(c0, cs)
+    np.testing.assert_array_equal(
+        c1, np.concatenate([np.zeros((nf, 1)), np.cumsum(qr * k, axis=1)], axis=1))
+    np.testing.assert_array_equal(
+        c2, np.concatenate([np.zeros((nf, 1)), np.cumsum(qr * k * k, axis=1)], axis=1))
+    np.testing.assert_array_equal(kpk, np.argmax(sm, axis=1))
+    # the first window reaching the NaN bin 42 (i - L // 2 + L > 42); the line's centre
+    assert kpk[5] == 42 + half - L + 1 and 120 <= kpk[0] <= 130
