@@ -21,6 +21,7 @@ loglog_segments    piecewise-linear (log-log) interpolation of the block floors
 Line estimation (EST)
 ---------------------
 moment_sums        floor-removed PSD, its running moment sums and boxcar peak
+matched_peak       box matched filter over the floor profile and its peak, per frame
 
 Sample checks (EST)
 -------------------
@@ -40,7 +41,7 @@ import numpy as np
 
 __all__ = ["segment_fill", "accumulate_power", "dtft_at", "trimmed_sorted_floors",
            "loglog_segments", "block_extrema",
-           "moment_sums"]
+           "moment_sums", "matched_peak"]
 
 _BLAS = "scipy.linalg.cython_blas"
 
@@ -336,7 +337,7 @@ def interp_add(grid, dec, out):
 
 
 # ------------------------------------------------------------- noise-floor kernels (EST)
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def trimmed_sorted_floors(g, counts, consts, clip, frac, out):
     """Trimmed noise floor of sorted bin blocks of every row (``trimmed_floor_blocks``).
 
@@ -417,7 +418,7 @@ def block_extrema(x, n_sub, L, mn, mx):
             mx[f, s] = hi
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def loglog_segments(ll, lc, lf, j, v):
     """Piecewise-linear interpolation of ``ll[f]`` (at knots ``lc``) to ``lf``, per row.
 
@@ -456,7 +457,7 @@ def loglog_segments(ll, lc, lf, j, v):
 
 
 # ------------------------------------------------------------- line estimation (EST)
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def moment_sums(p, fl, lo, hi, L, q, c0, c1, c2, kpk):
     """Floor-removed PSD, its running moment sums and the boxcar peak in the band, per row.
 
@@ -526,3 +527,52 @@ def moment_sums(p, fl, lo, hi, L, q, c0, c1, c2, kpk):
                 if np.isnan(s):
                     break
         kpk[f] = ib
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def matched_peak(psd, prof, a, b, m, sq, keep, ipk, peak):
+    """Box matched filter of each PSD row over its floor profile, and its first maximum.
+
+    ``r = psd / prof - 1`` (float64), ``z_i = (R[b_i] - R[a_i]) / m_i * sq_i`` with
+    ``R`` the running sum of ``r`` (a leading zero), ``m_i = b_i - a_i`` bins and
+    ``sq_i = sqrt(m_i K / C)``; ``z`` is -inf where not finite or not ``keep``.
+    ``ipk[f]``, ``peak[f]``: the first maximum of ``z`` (index 0 if all -inf) and
+    its value.  The NumPy expression's arithmetic, in one pass per row.
+
+    Parameters
+    ----------
+    psd : ndarray, shape (nframes, nbins), float32 or float64
+        PSD rows of the band, V^2/Hz.
+    prof : ndarray, shape (nframes, nbins), float64
+        Floor profile, V^2/Hz.
+    a, b : ndarray of int64, shape (nbins,)
+        Box edges per bin (``0 <= a < b <= nbins``).
+    m, sq : ndarray, shape (nbins,), float64
+        Box lengths (``b - a``) and significance scales.
+    keep : ndarray of bool, shape (nbins,)
+        Bins searched.
+    ipk : ndarray of int64, shape (nframes,)
+        Peak bin, written in place.
+    peak : ndarray, shape (nframes,), float64
+        Peak significance (noise sigmas), written in place.
+    """
+    nfr, nb = psd.shape
+    cs = np.empty(nb + 1)
+    for f in range(nfr):
+        cs[0] = 0.0
+        acc = 0.0
+        for i in range(nb):
+            r = np.float64(psd[f, i]) / prof[f, i] - 1.0
+            acc = r if i == 0 else acc + r  # (NumPy's cumsum starts from the first element)
+            cs[i + 1] = acc
+        best = -np.inf
+        ib = 0
+        for i in range(nb):
+            z = (cs[b[i]] - cs[a[i]]) / m[i] * sq[i]
+            if not keep[i] or not np.isfinite(z):
+                z = -np.inf
+            if z > best:
+                best = z
+                ib = i
+        ipk[f] = ib
+        peak[f] = best

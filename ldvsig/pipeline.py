@@ -924,17 +924,18 @@ def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, wel
     idx = np.arange(i1 - i0)
     a = np.clip(idx - h, 0, i1 - i0)
     b = np.clip(idx + h + 1, 0, i1 - i0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        r = sub / prof_safe - 1.0
-        cs = np.zeros((nfr, i1 - i0 + 1))
-        np.cumsum(r, axis=1, out=cs[:, 1:])
-        m = (b - a).astype(np.float64)
-        z = (cs[:, b] - cs[:, a]) / m * np.sqrt(m * k_eff / bin_corr)
-    z[~np.isfinite(z)] = -np.inf
-    z[:, ~keep] = -np.inf
-    ipk = np.argmax(z, axis=1)
+    m = (b - a).astype(np.float64)
+    ipk = np.empty(nfr, dtype=np.int64)
+    peak_det = np.empty(nfr)
+    from . import _kernels
+
+    # z = (cumsum(sub / prof - 1) over [a, b)) / m * sqrt(m K / C), -inf where not finite
+    # or not kept, and its first maximum per frame: one pass (NumPy's arithmetic)
+    _kernels.matched_peak(np.ascontiguousarray(sub), np.ascontiguousarray(prof_safe, float),
+                          a.astype(np.int64), b.astype(np.int64), m,
+                          np.sqrt(m * k_eff / bin_corr), np.ascontiguousarray(keep), ipk,
+                          peak_det)
     peak_hz = fsub[ipk]
-    peak_det = z[np.arange(nfr), ipk]
     floor = prof_safe[np.arange(nfr), ipk]  # the local floor at the candidate
     floor[bad] = np.nan
 

@@ -463,3 +463,36 @@ def test_hdf5_samples_read_from_the_file_bytes_equal_h5py(tmp_path, layout):
             assert direct.read_into(0, np.empty(1536, np.int16))
             assert not direct.read_into(0, np.empty(2000, np.int16))
     assert rd._h5_direct is None  # closed with the reader
+
+
+def test_matched_peak_kernel_equals_numpy():
+    from ldvsig import _kernels
+
+    rng = np.random.default_rng(15)
+    nfr, nb, k_eff, bin_corr = 6, 500, 40.0, 35 / 18
+    prof = np.geomspace(2.0, 1.0, nb)[None, :] * np.ones((nfr, 1))
+    psd = (prof * rng.gamma(k_eff, 1 / k_eff, (nfr, nb))).astype(np.float32)
+    psd[:, 300:306] *= 4  # a line
+    psd[2, 10] = np.nan  # a NaN bin: -inf around it
+    prof[3] = 0.0  # no floor: all -inf, peak at bin 0
+    h = np.maximum(1, np.rint(0.01 * np.arange(nb))).astype(np.int64)
+    idx = np.arange(nb)
+    a, b = np.clip(idx - h, 0, nb), np.clip(idx + h + 1, 0, nb)
+    keep = np.ones(nb, dtype=bool)
+    keep[302] = False
+    m = (b - a).astype(np.float64)
+    sq = np.sqrt(m * k_eff / bin_corr)
+    ipk, peak = np.empty(nfr, dtype=np.int64), np.empty(nfr)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        _kernels.matched_peak(psd, prof, a, b, m, sq, keep, ipk, peak)
+        # the NumPy twin (analyse_frames before the kernel)
+        cs = np.zeros((nfr, nb + 1))
+        np.cumsum(psd / prof - 1.0, axis=1, out=cs[:, 1:])
+        z = (cs[:, b] - cs[:, a]) / m * sq
+    z[~np.isfinite(z)] = -np.inf
+    z[:, ~keep] = -np.inf
+    ref = np.argmax(z, axis=1)
+    np.testing.assert_array_equal(ipk, ref)
+    np.testing.assert_array_equal(peak, z[np.arange(nfr), ref])
+    assert ipk[3] == 0 and peak[3] == -np.inf
+    assert all(297 <= k <= 308 for k in ipk[[0, 1, 4, 5]]) and np.all(peak[[0, 1, 4, 5]] > 5)
