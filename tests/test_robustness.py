@@ -358,3 +358,22 @@ def test_tone_estimators_ignore_dc_and_report_efficiency_scaled_sigma():
         # not the bare bound: scaled by the interpolator's efficiency
         crb = tone_crb_hz(eta, n, fs)
         assert np.median(est.sigma_f_hz) > 0.9 * TONE_EFFICIENCY[name][0] * crb, name
+
+
+@pytest.mark.parametrize("nb", [1000, 177_000, 177_003, 200])
+def test_block_floor_is_block_median_over_ln2(nb):
+    from ldvsig.spurs import _block_floor
+
+    rng = np.random.default_rng(16)
+    p = (rng.exponential(1.0, nb) * np.geomspace(1.0, 0.1, nb)).astype(np.float32)
+    p[::97] = 0.0
+    nblk = max(1, nb // 256)
+    L = nb // nblk
+    med = np.median(p[: nblk * L].reshape(nblk, L)[:, ::4], axis=1) / math.log(2.0)
+    ref = np.repeat(med, L)
+    ref = np.maximum(np.concatenate([ref, np.full(nb - ref.size, med[-1])]), 1e-30)
+    out = _block_floor(p)
+    assert out.dtype == np.float32
+    np.testing.assert_array_equal(out, ref)  # np.median's value, bit for bit
+    p[8] = np.nan  # (a bin of the median's every 4th)
+    assert np.isnan(_block_floor(p)[0])  # as np.median

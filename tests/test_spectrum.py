@@ -276,7 +276,7 @@ def test_pipeline_imports_without_scipy_special_or_linalg():
 
 
 def _trimmed_floor_blocks_numpy(p, blocks, k):
-    """The vectorised NumPy twin of ``_kernels.trimmed_block_floors`` (padded sort)."""
+    """The vectorised NumPy twin of ``trimmed_floor_blocks`` (all blocks padded, sorted)."""
     from ldvsig.spectrum import _trim_constants
 
     nfr, nb = p.shape
@@ -300,7 +300,7 @@ def _trimmed_floor_blocks_numpy(p, blocks, k):
 
 
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
-def test_trimmed_block_floors_kernel_equals_numpy_bit_for_bit(dtype):
+def test_trimmed_floor_blocks_equal_numpy_bit_for_bit(dtype):
     from ldvsig.spectrum import trimmed_floor_blocks
 
     rng = np.random.default_rng(11)
