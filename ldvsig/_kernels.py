@@ -25,7 +25,8 @@ matched_peak       box matched filter over the floor profile and its peak, per f
 
 Sample checks (EST)
 -------------------
-block_extrema      minimum and maximum of every sub-block of every frame, one pass
+block_extrema      minimum and maximum of every sub-block of every frame, one pass,
+                   and the samples at the frame's extremes
 
 Tone kernels (EST)
 ------------------
@@ -389,11 +390,14 @@ def trimmed_sorted_floors(g, counts, consts, clip, frac, out):
 
 # ------------------------------------------------------------- sample checks (EST)
 @numba.njit(cache=True, nogil=True)
-def block_extrema(x, n_sub, L, mn, mx):
-    """Minimum and maximum of each of the ``n_sub`` blocks of ``L`` samples of every row.
+def block_extrema(x, n_sub, L, mn, mx, nrail):
+    """Minimum and maximum of each of the ``n_sub`` blocks of ``L`` samples of every row,
+    and how many samples sit at the row's extremes.
 
-    One pass over the samples for both (NumPy's ``min`` and ``max`` make one each);
-    exact (no arithmetic).
+    One pass over the samples for the block extrema (NumPy's ``min`` and ``max`` make
+    one each), then a count of the samples equal to the row's maximum (minimum) in
+    the blocks that reach it -- one or two blocks, unless the row is clipped; exact
+    (no arithmetic).
 
     Parameters
     ----------
@@ -403,6 +407,9 @@ def block_extrema(x, n_sub, L, mn, mx):
         Blocks per row and samples per block (``L >= 1``).
     mn, mx : ndarray, shape (nframes, n_sub), ``x.dtype``
         Block minima and maxima, written in place.
+    nrail : ndarray of int64, shape (nframes, 2)
+        Samples (of the first ``n_sub L``) equal to the row's maximum, and to its
+        minimum, written in place.
     """
     nfr = x.shape[0]
     for f in range(nfr):
@@ -416,6 +423,24 @@ def block_extrema(x, n_sub, L, mn, mx):
                 hi = v if v > hi else hi
             mn[f, s] = lo
             mx[f, s] = hi
+        fmx = mx[f, 0]
+        fmn = mn[f, 0]
+        for s in range(1, n_sub):
+            fmx = mx[f, s] if mx[f, s] > fmx else fmx
+            fmn = mn[f, s] if mn[f, s] < fmn else fmn
+        c_hi = 0
+        c_lo = 0
+        for s in range(n_sub):
+            if mx[f, s] == fmx:
+                seg = x[f, s * L:(s + 1) * L]
+                for j in range(seg.shape[0]):
+                    c_hi += seg[j] == fmx
+            if mn[f, s] == fmn:
+                seg = x[f, s * L:(s + 1) * L]
+                for j in range(seg.shape[0]):
+                    c_lo += seg[j] == fmn
+        nrail[f, 0] = c_hi
+        nrail[f, 1] = c_lo
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")

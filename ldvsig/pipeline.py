@@ -474,12 +474,14 @@ def frame_checks(frames, *, n_sub=64, clip_fraction=1e-3, burst_ratio=5.0):
     n_sub = max(1, min(int(n_sub), n // 16))
     L = n // n_sub
     r = x[:, : n_sub * L].reshape(nfr, n_sub, L)
+    nrail = None
     if x.dtype.kind in "iuf" and x.flags.c_contiguous and x.dtype.itemsize <= 8:
         from . import _kernels
 
         mn = np.empty((nfr, n_sub), dtype=x.dtype)
         mx = np.empty((nfr, n_sub), dtype=x.dtype)
-        _kernels.block_extrema(x, n_sub, L, mn, mx)  # (one pass for both)
+        nrail = np.empty((nfr, 2), dtype=np.int64)
+        _kernels.block_extrema(x, n_sub, L, mn, mx, nrail)  # (one pass for both)
     else:
         mn = r.min(axis=2)
         mx = r.max(axis=2)
@@ -492,7 +494,12 @@ def frame_checks(frames, *, n_sub=64, clip_fraction=1e-3, burst_ratio=5.0):
     dropout = (ptp == 0).any(axis=1) & ~const
     need = max(8, int(clip_fraction * n))
     clipped = np.zeros(nfr, dtype=bool)
-    for k in np.flatnonzero(~const & (reason == 0)):
+    check = ~const & (reason == 0)
+    if nrail is not None:  # only frames with enough samples at a rail need the full test
+        at_hi = (mx == fmx[:, None]).sum(axis=1) * L >= need
+        at_lo = (mn == fmn[:, None]).sum(axis=1) * L >= need
+        check &= (at_hi & (nrail[:, 0] >= need)) | (at_lo & (nrail[:, 1] >= need))
+    for k in np.flatnonzero(check):
         row = x[k]
         for rail, inward, ext in ((fmx[k], np.less, mx[k]), (fmn[k], np.greater, mn[k])):
             # count only in the sub-blocks that reach the rail (one or two, unless clipped)

@@ -337,16 +337,24 @@ def test_block_extrema_kernel_equals_numpy(dtype):
     x = (rng.standard_normal((5, 1000)) * 3000).astype(dtype)
     x[1, 100:200] = 7  # a constant sub-block
     x[2, 999] = 32000  # past the last whole sub-block: not seen
+    x[3, ::50] = x[3].max()  # a rail in many sub-blocks
+    x[4, :] = -5  # a constant row
     n_sub, L = 9, 111  # 999 samples in whole sub-blocks
     mn = np.empty((5, n_sub), dtype)
     mx = np.empty((5, n_sub), dtype)
-    _kernels.block_extrema(x, n_sub, L, mn, mx)
+    nrail = np.empty((5, 2), dtype=np.int64)
+    _kernels.block_extrema(x, n_sub, L, mn, mx, nrail)
     r = x[:, : n_sub * L].reshape(5, n_sub, L)
     np.testing.assert_array_equal(mn, r.min(axis=2))
     np.testing.assert_array_equal(mx, r.max(axis=2))
+    seen = x[:, : n_sub * L]
+    np.testing.assert_array_equal(
+        nrail, np.stack([(seen == seen.max(1, keepdims=True)).sum(1),
+                         (seen == seen.min(1, keepdims=True)).sum(1)], axis=1))
+    assert nrail[3, 0] >= 20 and nrail[4, 0] == nrail[4, 1] == n_sub * L
     mn = np.empty((5, 1000), dtype)
     mx = np.empty((5, 1000), dtype)
-    _kernels.block_extrema(x, 1000, 1, mn, mx)  # blocks of one sample
+    _kernels.block_extrema(x, 1000, 1, mn, mx, nrail)  # blocks of one sample
     np.testing.assert_array_equal(mn, x)
     np.testing.assert_array_equal(mx, x)
 
