@@ -377,3 +377,24 @@ def test_block_floor_is_block_median_over_ln2(nb):
     np.testing.assert_array_equal(out, ref)  # np.median's value, bit for bit
     p[8] = np.nan  # (a bin of the median's every 4th)
     assert np.isnan(_block_floor(p)[0])  # as np.median
+
+
+def test_frame_checks_kernel_path_equals_numpy_path():
+    """The numba sub-block pass (C-contiguous frames) and the NumPy one decide alike."""
+    from ldvsig.pipeline import frame_checks
+
+    rng = np.random.default_rng(17)
+    x = np.rint(rng.normal(0, 800, (12, 8192))).astype(np.int16)
+    x[1] = np.clip(x[1], -1200, 1200)  # clipped both ways
+    x[2] = np.clip(x[2], None, 900)  # clipped at the top only
+    x[3, 10:15] = x[3].max()  # a few samples (< 8) at the top: not clipped
+    x[4] = 5  # constant
+    x[5, 4000:4200] = 0  # lost samples
+    x[6, 100:200] *= 40  # a burst
+    x[7] = np.clip(x[7], -2500, 2500)  # a rail the tail barely reaches: not clipped
+    x[8, ::2] = 1200  # half the samples on one value
+    fast = frame_checks(x)
+    slow = frame_checks(np.asfortranarray(x))  # (not C-contiguous: the NumPy path)
+    np.testing.assert_array_equal(fast, slow)
+    assert fast[1] == fast[2] == REASON_CLIPPED and fast[3] != REASON_CLIPPED
+    assert fast[4] == REASON_CONSTANT and fast[0] == 0
