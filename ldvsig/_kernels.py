@@ -11,6 +11,23 @@ segment_fill       overlapping segments -> mean-removed, windowed rows of a
                    step and the window multiply fused in one pass)
 accumulate_power   sum of |X|^2 over the segments of each frame
 
+Noise-floor kernels (EST)
+-------------------------
+trimmed_sorted_floors  trimmed-mean floor of sorted bin blocks of every frame
+                   (the vectorised NumPy estimator's arithmetic, bit for bit)
+loglog_segments    piecewise-linear (log-log) interpolation of the block floors
+                   to every bin, per frame
+
+Line estimation (EST)
+---------------------
+moment_sums        floor-removed PSD, its running moment sums and boxcar peak
+matched_peak       box matched filter over the floor profile and its peak, per frame
+
+Sample checks (EST)
+-------------------
+block_extrema      minimum and maximum of every sub-block of every frame, one pass,
+                   and the samples at the frame's extremes
+
 Tone kernels (EST)
 ------------------
 dtft_at            DFT of each frame at a few fractional bins (phasor recurrence)
@@ -23,7 +40,9 @@ import sys
 import numba
 import numpy as np
 
-__all__ = ["segment_fill", "accumulate_power", "dtft_at"]
+__all__ = ["segment_fill", "accumulate_power", "dtft_at", "trimmed_sorted_floors",
+           "loglog_segments", "block_extrema",
+           "moment_sums", "matched_peak"]
 
 _BLAS = "scipy.linalg.cython_blas"
 
@@ -316,3 +335,269 @@ def interp_add(grid, dec, out):
         base = i * dec
         for r in range(min(dec, n - base)):
             out[base + r] += g0 + dg * r
+
+
+# ------------------------------------------------------------- noise-floor kernels (EST)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def trimmed_sorted_floors(g, counts, consts, clip, frac, out):
+    """Trimmed noise floor of sorted bin blocks of every row (``trimmed_floor_blocks``).
+
+    Row ``g[f, b]`` holds block ``b``'s ``counts[b]`` values of frame ``f`` sorted
+    ascending, padded with +inf (NaN sorted last).  The level: the median (middle
+    pair mean) over the gamma median bias, then twice the mean of the values at
+    most ``clip`` times the level (a prefix of the row), over the truncated-gamma
+    mean ratio ``frac``.  The precisions and the order of the additions (sequential,
+    ascending) are those of the vectorised NumPy estimator on frames-innermost
+    fancy-indexed blocks, which this equals bit for bit.
+
+    Parameters
+    ----------
+    g : ndarray, shape (nframes, nblocks, width), float32 or float64
+        Sorted, +inf padded block values, V^2/Hz.
+    counts : ndarray of int64, shape (nblocks,)
+        Values per block (1 <= counts <= width).
+    consts : ndarray, shape (4,), ``g.dtype``
+        2, the median bias, the clip level and 0, in ``g``'s precision (the first
+        pass runs in it, the second in float64).
+    clip, frac : float
+        Clip level and truncated-gamma mean ratio.
+    out : ndarray, shape (nframes, nblocks), float64
+        Floor levels, V^2/Hz, written in place.
+    """
+    nfr, nblk, width = g.shape
+    two, bias, clip_p, zero = consts[0], consts[1], consts[2], consts[3]
+    for f in range(nfr):
+        for b in range(nblk):
+            c = counts[b]
+            row = g[f, b]
+            med = (row[(c - 1) // 2] + row[c // 2]) / two
+            med = med / bias
+            thr = clip_p * med  # (in g's precision)
+            s = zero
+            cnt = 0
+            while cnt < width and row[cnt] <= thr:
+                s += row[cnt]
+                cnt += 1
+            est = np.float64(s) / cnt / frac if cnt > 0 else np.float64(med)
+            thr64 = clip * est
+            s = zero
+            cnt = 0
+            while cnt < width and row[cnt] <= thr64:
+                s += row[cnt]
+                cnt += 1
+            out[f, b] = np.float64(s) / cnt / frac if cnt > 0 else np.float64(med)
+
+
+# ------------------------------------------------------------- sample checks (EST)
+@numba.njit(cache=True, nogil=True)
+def block_extrema(x, n_sub, L, mn, mx, nrail):
+    """Minimum and maximum of each of the ``n_sub`` blocks of ``L`` samples of every row,
+    and how many samples sit at the row's extremes.
+
+    One pass over the samples for the block extrema (NumPy's ``min`` and ``max`` make
+    one each), then a count of the samples equal to the row's maximum (minimum) in
+    the blocks that reach it -- one or two blocks, unless the row is clipped; exact
+    (no arithmetic).
+
+    Parameters
+    ----------
+    x : ndarray, shape (nframes, n), integer or float (finite), ``n >= n_sub L``
+        Samples.
+    n_sub, L : int
+        Blocks per row and samples per block (``L >= 1``).
+    mn, mx : ndarray, shape (nframes, n_sub), ``x.dtype``
+        Block minima and maxima, written in place.
+    nrail : ndarray of int64, shape (nframes, 2)
+        Samples (of the first ``n_sub L``) equal to the row's maximum, and to its
+        minimum, written in place.
+    """
+    nfr = x.shape[0]
+    for f in range(nfr):
+        for s in range(n_sub):
+            seg = x[f, s * L:(s + 1) * L]
+            lo = seg[0]
+            hi = seg[0]
+            for j in range(seg.shape[0]):  # (selects, not min/max: SIMD lanes)
+                v = seg[j]
+                lo = v if v < lo else lo
+                hi = v if v > hi else hi
+            mn[f, s] = lo
+            mx[f, s] = hi
+        fmx = mx[f, 0]
+        fmn = mn[f, 0]
+        for s in range(1, n_sub):
+            fmx = mx[f, s] if mx[f, s] > fmx else fmx
+            fmn = mn[f, s] if mn[f, s] < fmn else fmn
+        c_hi = 0
+        c_lo = 0
+        for s in range(n_sub):
+            if mx[f, s] == fmx:
+                seg = x[f, s * L:(s + 1) * L]
+                for j in range(seg.shape[0]):
+                    c_hi += seg[j] == fmx
+            if mn[f, s] == fmn:
+                seg = x[f, s * L:(s + 1) * L]
+                for j in range(seg.shape[0]):
+                    c_lo += seg[j] == fmn
+        nrail[f, 0] = c_hi
+        nrail[f, 1] = c_lo
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def loglog_segments(ll, lc, lf, j, v):
+    """Piecewise-linear interpolation of ``ll[f]`` (at knots ``lc``) to ``lf``, per row.
+
+    Bin ``i`` uses segment ``j[i]`` (``lc[j] <= lf[i] < lc[j + 1]``, clipped to the
+    end segments): ``v = s (lf - lc[j]) + ll[j]``, ``s`` the segment's slope;
+    beyond the last knot along the last slope from it, and at it exactly its value
+    (``np.interp``'s formula, the arithmetic of the NumPy expression it replaces).
+
+    Parameters
+    ----------
+    ll : ndarray, shape (nframes, nknots), float64
+        Values at the knots (log floor levels), ``nknots >= 2``.
+    lc : ndarray, shape (nknots,), float64
+        Knots, ascending (log frequencies).
+    lf : ndarray, shape (nbins,), float64
+        Abscissae (log frequencies).
+    j : ndarray of int, shape (nbins,)
+        Segment of each abscissa, ``0 <= j <= nknots - 2``.
+    v : ndarray, shape (nframes, nbins), float64
+        Interpolated values, written in place.
+    """
+    nfr = ll.shape[0]
+    nb = lf.shape[0]
+    last = lc.shape[0] - 1
+    for f in range(nfr):
+        for i in range(nb):
+            jj = j[i]
+            slope = (ll[f, jj + 1] - ll[f, jj]) / (lc[jj + 1] - lc[jj])
+            x = lf[i]
+            if x > lc[last]:
+                v[f, i] = ll[f, last] + slope * (x - lc[last])
+            elif x == lc[last]:
+                v[f, i] = ll[f, last]
+            else:
+                v[f, i] = slope * (x - lc[jj]) + ll[f, jj]
+
+
+# ------------------------------------------------------------- line estimation (EST)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def moment_sums(p, fl, lo, hi, L, q, c0, c1, c2, kpk):
+    """Floor-removed PSD, its running moment sums and the boxcar peak in the band, per row.
+
+    ``q = p - fl``; ``c_m[f, i] = sum_{k < i} k^m q[f, k]`` (m = 0, 1, 2; a leading
+    zero column); ``kpk[f]`` the first maximum (NumPy's ``argmax``: the first NaN if
+    any) of the ``L``-bin boxcar mean of ``q`` (window ``i - L // 2 .. i - L // 2 + L``,
+    clipped to the row) over bins ``lo[f] .. hi[f]`` (-inf outside).  One pass per
+    row instead of a dozen whole-array NumPy passes; the additions run in NumPy's
+    order (sequential cumulative sums), so every value equals NumPy's bit for bit.
+
+    Parameters
+    ----------
+    p : ndarray, shape (nframes, nbins), float64
+        PSD rows, V^2/Hz.
+    fl : ndarray, shape (nframes,), float64
+        Floor per row, V^2/Hz.
+    lo, hi : ndarray of int, shape (nframes,)
+        Band edges per row (inclusive bins).
+    L : int
+        Boxcar length, bins (>= 1).
+    q : ndarray, shape (nframes, nbins), float64
+        ``p - fl``, written in place.
+    c0, c1, c2 : ndarray, shape (nframes, nbins + 1), float64
+        Running sums, written in place.
+    kpk : ndarray of int64, shape (nframes,)
+        Peak bin per row, written in place.
+    """
+    nf, nb = p.shape
+    half = L // 2
+    for f in range(nf):
+        c0[f, 0] = 0.0
+        c1[f, 0] = 0.0
+        c2[f, 0] = 0.0
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        for i in range(nb):
+            v = p[f, i] - fl[f]
+            q[f, i] = v
+            k = float(i)
+            vk = v * k
+            if i == 0:  # (NumPy's cumsum starts from the first element)
+                a0, a1, a2 = v, vk, vk * k
+            else:
+                a0 += v
+                a1 += vk
+                a2 += vk * k
+            c0[f, i + 1] = a0
+            c1[f, i + 1] = a1
+            c2[f, i + 1] = a2
+        best = -np.inf
+        ib = 0
+        for i in range(nb):
+            if lo[f] <= i <= hi[f]:
+                a = min(max(i - half, 0), nb)
+                b = min(max(i - half + L, 0), nb)
+                s = (c0[f, b] - c0[f, a]) / float(b - a)
+            else:
+                s = -np.inf
+            if i == 0:
+                best = s
+                if np.isnan(s):
+                    break
+            elif not s <= best:  # (NumPy's argmax: a NaN wins and stops)
+                best = s
+                ib = i
+                if np.isnan(s):
+                    break
+        kpk[f] = ib
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def matched_peak(psd, prof, a, b, m, sq, keep, ipk, peak):
+    """Box matched filter of each PSD row over its floor profile, and its first maximum.
+
+    ``r = psd / prof - 1`` (float64), ``z_i = (R[b_i] - R[a_i]) / m_i * sq_i`` with
+    ``R`` the running sum of ``r`` (a leading zero), ``m_i = b_i - a_i`` bins and
+    ``sq_i = sqrt(m_i K / C)``; ``z`` is -inf where not finite or not ``keep``.
+    ``ipk[f]``, ``peak[f]``: the first maximum of ``z`` (index 0 if all -inf) and
+    its value.  The NumPy expression's arithmetic, in one pass per row.
+
+    Parameters
+    ----------
+    psd : ndarray, shape (nframes, nbins), float32 or float64
+        PSD rows of the band, V^2/Hz.
+    prof : ndarray, shape (nframes, nbins), float64
+        Floor profile, V^2/Hz.
+    a, b : ndarray of int64, shape (nbins,)
+        Box edges per bin (``0 <= a < b <= nbins``).
+    m, sq : ndarray, shape (nbins,), float64
+        Box lengths (``b - a``) and significance scales.
+    keep : ndarray of bool, shape (nbins,)
+        Bins searched.
+    ipk : ndarray of int64, shape (nframes,)
+        Peak bin, written in place.
+    peak : ndarray, shape (nframes,), float64
+        Peak significance (noise sigmas), written in place.
+    """
+    nfr, nb = psd.shape
+    cs = np.empty(nb + 1)
+    for f in range(nfr):
+        cs[0] = 0.0
+        acc = 0.0
+        for i in range(nb):
+            r = np.float64(psd[f, i]) / prof[f, i] - 1.0
+            acc = r if i == 0 else acc + r  # (NumPy's cumsum starts from the first element)
+            cs[i + 1] = acc
+        best = -np.inf
+        ib = 0
+        for i in range(nb):
+            z = (cs[b[i]] - cs[a[i]]) / m[i] * sq[i]
+            if not keep[i] or not np.isfinite(z):
+                z = -np.inf
+            if z > best:
+                best = z
+                ib = i
+        ipk[f] = ib
+        peak[f] = best

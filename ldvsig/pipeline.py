@@ -497,8 +497,17 @@ def frame_checks(frames, *, n_sub=64, clip_fraction=1e-3, burst_ratio=5.0):
     n_sub = max(1, min(int(n_sub), n // 16))
     L = n // n_sub
     r = x[:, : n_sub * L].reshape(nfr, n_sub, L)
-    mn = r.min(axis=2)
-    mx = r.max(axis=2)
+    nrail = None
+    if x.dtype.kind in "iuf" and x.flags.c_contiguous and x.dtype.itemsize <= 8:
+        from . import _kernels
+
+        mn = np.empty((nfr, n_sub), dtype=x.dtype)
+        mx = np.empty((nfr, n_sub), dtype=x.dtype)
+        nrail = np.empty((nfr, 2), dtype=np.int64)
+        _kernels.block_extrema(x, n_sub, L, mn, mx, nrail)  # (one pass for both)
+    else:
+        mn = r.min(axis=2)
+        mx = r.max(axis=2)
     fmn = mn.min(axis=1)
     fmx = mx.max(axis=1)
     const = fmx == fmn
@@ -508,7 +517,12 @@ def frame_checks(frames, *, n_sub=64, clip_fraction=1e-3, burst_ratio=5.0):
     dropout = (ptp == 0).any(axis=1) & ~const
     need = max(8, int(clip_fraction * n))
     clipped = np.zeros(nfr, dtype=bool)
-    for k in np.flatnonzero(~const & (reason == 0)):
+    check = ~const & (reason == 0)
+    if nrail is not None:  # only frames with enough samples at a rail need the full test
+        at_hi = (mx == fmx[:, None]).sum(axis=1) * L >= need
+        at_lo = (mn == fmn[:, None]).sum(axis=1) * L >= need
+        check &= (at_hi & (nrail[:, 0] >= need)) | (at_lo & (nrail[:, 1] >= need))
+    for k in np.flatnonzero(check):
         row = x[k]
         for rail, inward, ext in ((fmx[k], np.less, mx[k]), (fmn[k], np.greater, mn[k])):
             # count only in the sub-blocks that reach the rail (one or two, unless clipped)
@@ -591,9 +605,38 @@ def floor_profile(psd, freqs_hz, *, keep=None, n_averages=None, rel=0.1, min_bin
     ndarray, shape (nframes, nbins)
         Floor density per bin, V^2/Hz.
     """
-    f = np.asarray(freqs_hz, dtype=float)
+    f = np.ascontiguousarray(freqs_hz, dtype=float)
     nb = len(f)
     keep = np.ones(nb, dtype=bool) if keep is None else np.asarray(keep, dtype=bool)
+    blocks, lc, lf, j = _floor_layout(f.tobytes(), keep.tobytes(), float(rel), int(min_bins))
+    from .spectrum import trimmed_floor_blocks
+
+    # every block's trimmed floor for all frames at once: equal to a loop over the blocks
+    # to rounding (1e-11 in the track), 12 % less CPU for the whole pipeline
+    lev = np.asarray(trimmed_floor_blocks(psd, blocks, n_averages=n_averages), dtype=float)
+    lev = lev.reshape(psd.shape[0], len(blocks))
+    if len(blocks) == 1:
+        return np.repeat(lev, nb, axis=1)
+    from . import _kernels
+
+    # linear interpolation in log-log between block centres (np.interp's formula, one
+    # segment index per bin for all frames); the half blocks beyond the outer centres
+    # follow the end slopes (a 1/f floor keeps rising towards the band's low edge)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ll = np.log(lev)
+        v = np.empty((psd.shape[0], nb))
+        _kernels.loglog_segments(ll, lc, lf, j, v)
+        return np.exp(v)
+
+
+@functools.lru_cache(maxsize=16)
+def _floor_layout(f_bytes, keep_bytes, rel, min_bins):
+    """The blocks of :func:`floor_profile` for bins ``f`` (Hz) and ``keep``: their bin
+    indices, the log of their centres, the log of the bins' frequencies and each bin's
+    interpolation segment (cached: the same for every block of a capture)."""
+    f = np.frombuffer(f_bytes, dtype=float)
+    keep = np.frombuffer(keep_bytes, dtype=bool)
+    nb = len(f)
     edges = [0]
     while edges[-1] < nb:
         a = edges[-1]
@@ -602,8 +645,6 @@ def floor_profile(psd, freqs_hz, *, keep=None, n_averages=None, rel=0.1, min_bin
         if nb - b < min_bins:
             b = nb
         edges.append(min(b, nb))
-    from .spectrum import trimmed_floor_blocks
-
     centres, blocks = [], []
     for a, b in zip(edges[:-1], edges[1:], strict=True):
         m = keep[a:b]
@@ -614,26 +655,12 @@ def floor_profile(psd, freqs_hz, *, keep=None, n_averages=None, rel=0.1, min_bin
     if not blocks:
         raise InputError("no noise-floor bins in the band", field="band_hz",
                          value=(float(f[0]), float(f[-1])))
-    # every block's trimmed floor for all frames at once: equal to a loop over the blocks
-    # to rounding (1e-11 in the track), 12 % less CPU for the whole pipeline
-    lev = np.asarray(trimmed_floor_blocks(psd, blocks, n_averages=n_averages), dtype=float)
-    lev = lev.reshape(psd.shape[0], len(centres))
-    if len(centres) == 1:
-        return np.repeat(lev, nb, axis=1)
     lc = np.log(np.maximum(np.asarray(centres), 1e-9))
     lf = np.log(np.maximum(f, 1e-9))
-    # linear interpolation in log-log between block centres (np.interp's formula, one
-    # segment index per bin for all frames); the half blocks beyond the outer centres
-    # follow the end slopes (a 1/f floor keeps rising towards the band's low edge)
-    j = np.clip(np.searchsorted(lc, lf, side="right") - 1, 0, len(lc) - 2)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ll = np.log(lev)
-        slope = (ll[:, j + 1] - ll[:, j]) / (lc[j + 1] - lc[j])
-        v = slope * (lf - lc[j]) + ll[:, j]
-        hi_x = lf > lc[-1]
-        v[:, hi_x] = ll[:, -1:] + slope[:, hi_x] * (lf[hi_x] - lc[-1])
-        v[:, lf == lc[-1]] = ll[:, -1:]  # np.interp returns the end value exactly there
-    return np.exp(v)
+    j = np.clip(np.searchsorted(lc, lf, side="right") - 1, 0, max(len(lc) - 2, 0))
+    for arr in (lc, lf, j, *blocks):
+        arr.flags.writeable = False
+    return tuple(blocks), lc, lf, j
 
 
 def block_spurs(frames, reason, fs, *, band_hz):
@@ -927,17 +954,18 @@ def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, wel
     idx = np.arange(i1 - i0)
     a = np.clip(idx - h, 0, i1 - i0)
     b = np.clip(idx + h + 1, 0, i1 - i0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        r = sub / prof_safe - 1.0
-        cs = np.zeros((nfr, i1 - i0 + 1))
-        np.cumsum(r, axis=1, out=cs[:, 1:])
-        m = (b - a).astype(np.float64)
-        z = (cs[:, b] - cs[:, a]) / m * np.sqrt(m * k_eff / bin_corr)
-    z[~np.isfinite(z)] = -np.inf
-    z[:, ~keep] = -np.inf
-    ipk = np.argmax(z, axis=1)
+    m = (b - a).astype(np.float64)
+    ipk = np.empty(nfr, dtype=np.int64)
+    peak_det = np.empty(nfr)
+    from . import _kernels
+
+    # z = (cumsum(sub / prof - 1) over [a, b)) / m * sqrt(m K / C), -inf where not finite
+    # or not kept, and its first maximum per frame: one pass (NumPy's arithmetic)
+    _kernels.matched_peak(np.ascontiguousarray(sub), np.ascontiguousarray(prof_safe, float),
+                          a.astype(np.int64), b.astype(np.int64), m,
+                          np.sqrt(m * k_eff / bin_corr), np.ascontiguousarray(keep), ipk,
+                          peak_det)
     peak_hz = fsub[ipk]
-    peak_det = z[np.arange(nfr), ipk]
     floor = prof_safe[np.arange(nfr), ipk]  # the local floor at the candidate
     floor[bad] = np.nan
 

@@ -273,3 +273,110 @@ def test_pipeline_imports_without_scipy_special_or_linalg():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout
     assert out.strip() == "[]"
+
+
+def _trimmed_floor_blocks_numpy(p, blocks, k):
+    """The vectorised NumPy twin of ``trimmed_floor_blocks`` (all blocks padded, sorted)."""
+    from ldvsig.spectrum import _trim_constants
+
+    nfr, nb = p.shape
+    counts = np.array([len(b) for b in blocks])
+    idx = np.full((counts.size, int(counts.max())), nb)
+    for i, b in enumerate(blocks):
+        idx[i, :counts[i]] = b
+    padded = np.concatenate([p, np.full((nfr, 1), np.inf, dtype=p.dtype)], axis=1)
+    g = np.sort(padded[:, idx], axis=-1)
+    clip, frac, bias = _trim_constants(float(k), None, False)
+    rows = np.arange(counts.size)
+    med = (g[:, rows, (counts - 1) // 2] + g[:, rows, counts // 2]) / 2
+    med = med / bias
+    est = med
+    for _ in range(2):
+        keep = g <= clip * est[..., None]
+        cnt = keep.sum(axis=-1)
+        mean_kept = np.where(keep, g, 0.0).sum(axis=-1) / np.maximum(cnt, 1)
+        est = np.where(cnt > 0, mean_kept / frac, med)
+    return est
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_trimmed_floor_blocks_equal_numpy_bit_for_bit(dtype):
+    from ldvsig.spectrum import trimmed_floor_blocks
+
+    rng = np.random.default_rng(11)
+    k, nb = 47.5, 3000
+    p = (rng.gamma(k, 1.0 / k, size=(9, nb)) * np.geomspace(1.0, 1e-3, nb)).astype(dtype)
+    p[:, 1500:1504] *= 300.0  # a line: clipped out of its block
+    p[3, 40:60] = 0.0  # a dead stretch (median 0 -> the fallback)
+    p[4, 700] = np.nan
+    # widths around NumPy's pairwise-sum blocks (8, 128) and a block of one bin
+    widths = [1, 3, 7, 8, 9, 12, 17, 64, 127, 128, 129, 130, 200, 255, 256, 257, 700]
+    edges = np.cumsum([0] + widths)
+    blocks = [np.arange(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True)]
+    blocks.append(np.arange(2500, 2900)[rng.random(400) < 0.7])  # gaps (masked bins)
+    got = trimmed_floor_blocks(p, blocks, n_averages=k)
+    ref = _trimmed_floor_blocks_numpy(p, blocks, k)
+    assert got.dtype == np.float64 and got.shape == (9, len(blocks))
+    np.testing.assert_array_equal(got, ref)
+    for f in (0, 3, 4):  # one frame (NumPy's sums are pairwise there: the NumPy path)
+        np.testing.assert_array_equal(trimmed_floor_blocks(p[f:f + 1], blocks, n_averages=k),
+                                      _trimmed_floor_blocks_numpy(p[f:f + 1], blocks, k))
+    # and the per-block estimator to rounding; white gamma(K) noise of level 1
+    one = trimmed_floor_blocks(p[:1], blocks[-2:-1], n_averages=k)[0, 0]
+    assert one == pytest.approx(float(noise_floor(p[:1, blocks[-2]], method="trimmed",
+                                                  band=slice(None), n_averages=k)[0]),
+                                rel=1e-6)
+    flat = rng.gamma(k, 1.0 / k, size=(200, 400)).astype(dtype)
+    lev = trimmed_floor_blocks(flat, [np.arange(400)], n_averages=k)
+    assert lev.mean() == pytest.approx(1.0, abs=3 * 0.0025)
+
+
+@pytest.mark.parametrize("dtype", [np.int16, np.int32, np.float32, np.float64])
+def test_block_extrema_kernel_equals_numpy(dtype):
+    rng = np.random.default_rng(12)
+    x = (rng.standard_normal((5, 1000)) * 3000).astype(dtype)
+    x[1, 100:200] = 7  # a constant sub-block
+    x[2, 999] = 32000  # past the last whole sub-block: not seen
+    x[3, ::50] = x[3].max()  # a rail in many sub-blocks
+    x[4, :] = -5  # a constant row
+    n_sub, L = 9, 111  # 999 samples in whole sub-blocks
+    mn = np.empty((5, n_sub), dtype)
+    mx = np.empty((5, n_sub), dtype)
+    nrail = np.empty((5, 2), dtype=np.int64)
+    _kernels.block_extrema(x, n_sub, L, mn, mx, nrail)
+    r = x[:, : n_sub * L].reshape(5, n_sub, L)
+    np.testing.assert_array_equal(mn, r.min(axis=2))
+    np.testing.assert_array_equal(mx, r.max(axis=2))
+    seen = x[:, : n_sub * L]
+    np.testing.assert_array_equal(
+        nrail, np.stack([(seen == seen.max(1, keepdims=True)).sum(1),
+                         (seen == seen.min(1, keepdims=True)).sum(1)], axis=1))
+    assert nrail[3, 0] >= 20 and nrail[4, 0] == nrail[4, 1] == n_sub * L
+    mn = np.empty((5, 1000), dtype)
+    mx = np.empty((5, 1000), dtype)
+    _kernels.block_extrema(x, 1000, 1, mn, mx, nrail)  # blocks of one sample
+    np.testing.assert_array_equal(mn, x)
+    np.testing.assert_array_equal(mx, x)
+
+
+def test_loglog_segments_kernel_equals_numpy():
+    rng = np.random.default_rng(13)
+    lc = np.log(np.geomspace(1e5, 9e6, 23))
+    lf = np.log(np.linspace(0.9e5, 9.5e6, 3001))
+    lf[1500] = lc[7]  # on a knot
+    lf[-1] = lc[-1]  # on the last knot: its value exactly
+    ll = np.log(rng.random((6, 23)) + 0.1)
+    ll[2, 5] = -np.inf  # a zero level (log -inf): NaN/inf as NumPy gives them
+    j = np.clip(np.searchsorted(lc, lf, side="right") - 1, 0, len(lc) - 2)
+    v = np.empty((6, lf.size))
+    with np.errstate(invalid="ignore"):
+        _kernels.loglog_segments(ll, lc, lf, j, v)
+        slope = (ll[:, j + 1] - ll[:, j]) / (lc[j + 1] - lc[j])
+        ref = slope * (lf - lc[j]) + ll[:, j]
+        hi_x = lf > lc[-1]
+        ref[:, hi_x] = ll[:, -1:] + slope[:, hi_x] * (lf[hi_x] - lc[-1])
+        ref[:, lf == lc[-1]] = ll[:, -1:]
+    np.testing.assert_array_equal(v, ref)
+    inner = (lf >= lc[0]) & (lf <= lc[-1])
+    for f in (0, 3):  # and np.interp inside the knots, to rounding
+        np.testing.assert_allclose(v[f, inner], np.interp(lf[inner], lc, ll[f]), rtol=1e-13)
