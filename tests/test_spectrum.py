@@ -317,10 +317,13 @@ def test_trimmed_floor_blocks_equal_numpy_bit_for_bit(dtype):
     got = trimmed_floor_blocks(p, blocks, n_averages=k)
     ref = _trimmed_floor_blocks_numpy(p, blocks, k)
     assert got.dtype == np.float64 and got.shape == (9, len(blocks))
-    np.testing.assert_array_equal(got, ref)
+    # equal to the last bit with this NumPy (the kernel adds in NumPy's order); to 1e-12
+    # here, so that another NumPy's summation order does not fail the test
+    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=0)
     for f in (0, 3, 4):  # one frame (NumPy's sums are pairwise there: the NumPy path)
-        np.testing.assert_array_equal(trimmed_floor_blocks(p[f:f + 1], blocks, n_averages=k),
-                                      _trimmed_floor_blocks_numpy(p[f:f + 1], blocks, k))
+        np.testing.assert_allclose(trimmed_floor_blocks(p[f:f + 1], blocks, n_averages=k),
+                                   _trimmed_floor_blocks_numpy(p[f:f + 1], blocks, k),
+                                   rtol=1e-12, atol=0)
     # and the per-block estimator to rounding; white gamma(K) noise of level 1
     one = trimmed_floor_blocks(p[:1], blocks[-2:-1], n_averages=k)[0, 0]
     assert one == pytest.approx(float(noise_floor(p[:1, blocks[-2]], method="trimmed",
