@@ -440,12 +440,27 @@ def _estimate_band(band_hz, fs, config):
             min(hi + m * abs(hi), 0.999 * fs / 2))
 
 
-def _line(freqs, psd, floor, bands, config, lkw, mask=None, method=None):
-    """Line estimates of PSD rows ``psd`` (n, nbins) in per-row ``bands`` (n, 2), Hz."""
+def _line(freqs, psd, floor, bands, config, lkw, mask=None, method=None, smear=None):
+    """Line estimates of PSD rows ``psd`` (n, nbins) in per-row ``bands`` (n, 2), Hz.
+
+    With ``smear = (zero_hz, df_hz)`` (the line frequency of zero speed, the bin width of
+    the frame's Welch), Whittle estimates of slow frames whose line a sweep within the
+    frame smears are moved to the frame-mean Doppler
+    (:func:`ldvsig.sweep.correct_line_estimate`).
+    """
     from .estimators import estimate_line
 
-    return estimate_line(freqs, psd, floor=floor, method=method or config.estimator,
-                         band=bands, halfwidth=config.line_sigmas, mask=mask, **lkw)
+    method = method or config.estimator
+    est = estimate_line(freqs, psd, floor=floor, method=method, band=bands,
+                        halfwidth=config.line_sigmas, mask=mask, **lkw)
+    if smear is not None and method == "whittle":
+        from .sweep import correct_line_estimate
+
+        est = correct_line_estimate(est, freqs, psd, bands=bands, zero_hz=smear[0],
+                                    slow_df_hz=smear[1],
+                                    expected_rel_width=config.expected_rel_width,
+                                    line_kwargs=lkw, mask=mask)
+    return est
 
 
 def frame_checks(frames, *, n_sub=64, clip_fraction=1e-3, burst_ratio=5.0):
@@ -711,7 +726,7 @@ REFINE_LINE_BINS = 0.8
 
 
 def refine_narrow_lines(x, fs, config, welch, cols, ok, bands, floor, *, spurs=(),
-                        extra_hz=(), fine_welch=None, min_segments=16):
+                        extra_hz=(), fine_welch=None, min_segments=16, zero_hz=None):
     """Re-estimate, on longer Welch segments, the frames whose line is under-resolved.
 
     A line narrower than :data:`REFINE_LINE_BINS` bins (rms, kernel removed) of the
@@ -761,6 +776,9 @@ def refine_narrow_lines(x, fs, config, welch, cols, ok, bands, floor, *, spurs=(
         pipeline's own, :func:`_welch`).
     min_segments : int
         Fewest segments per frame of the longer Welch.
+    zero_hz : float, optional
+        Line frequency of zero speed, Hz: given, smeared lines of slow frames are moved to
+        their frame-mean Doppler as in the frame's PSD (:mod:`ldvsig.sweep`).
 
     Returns
     -------
@@ -800,7 +818,8 @@ def refine_narrow_lines(x, fs, config, welch, cols, ok, bands, floor, *, spurs=(
         keep = mask_bins(freqs, list(spurs), window=fw.window, extra_hz=list(extra_hz))
         keep = keep[i0:i1]
         est = _line(freqs[i0:i1], psd[:, i0:i1], floor[rows], bands[rows], config,
-                    fw.line_kwargs(frame_len), mask=None if keep.all() else keep)
+                    fw.line_kwargs(frame_len), mask=None if keep.all() else keep,
+                    smear=None if zero_hz is None else (zero_hz, welch.df_hz))
         good = np.asarray(est.ok, dtype=bool).reshape(-1)
         for key in ("f_hz", "width_hz", "sigma_f_hz", "power"):
             v = np.asarray(getattr(est, key), dtype=np.float64).reshape(-1)
@@ -980,13 +999,14 @@ def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, wel
     else:
         psd_safe = np.where(bad[:, None], floor_safe[:, None], psd) if bad.any() else psd
         est = _line(freqs, psd_safe, floor_safe, bands, config, lkw,
-                    mask=None if keep_all.all() else keep_all)
+                    mask=None if keep_all.all() else keep_all, smear=(zero_hz, df))
         cols = {k: np.asarray(getattr(est, k), dtype=np.float64).reshape(nfr)
                 for k in ("f_hz", "width_hz", "sigma_f_hz", "snr_db", "power")}
         ok = np.asarray(est.ok, dtype=bool).reshape(nfr) & ~bad
         if config.nperseg is None:  # auto-sized segments: resolve the narrow lines
             refine_narrow_lines(x, fs, config, welch, cols, ok, bands, floor_safe,
-                                spurs=spur_list, extra_hz=extra, fine_welch=fine_welch)
+                                spurs=spur_list, extra_hz=extra, fine_welch=fine_welch,
+                                zero_hz=zero_hz)
     det = _detections(cols["f_hz"], cols["width_hz"], freqs, psd, floor_safe, k_eff, bin_corr,
                       profile=(i0, prof_safe))
     det[bad] = 0.0
