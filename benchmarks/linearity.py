@@ -24,7 +24,17 @@ Two measurements, with ``ldv process``'s defaults (``ProcessConfig()``, 20 MS/s,
 2. *Monte Carlo through ``ldv process``.*  Captures simulated at each speed
    (``--duration`` s each, fixed seeds, -10 dB), processed by the installed
    ``ldv process`` command with its defaults; mean relative error of the valid
-   frames against the frame truth, with its standard error (speckle scatter).
+   frames against the frame truth, with its standard error (speckle scatter), and per
+   speed the RMS error and the sigma's honesty std(error / sigma).
+
+With heave, below a few m/s the line-of-sight Doppler sweeps by several line widths
+within a frame and the frame's line is the sweep's time average, whose centroid is the
+frame-mean Doppler; the Gaussian (Whittle) fit alone follows the sweep's densest part
+(+105 ppm at 1 m/s on average over the heave phase, +36 at 2 m/s, +12 at 3 m/s,
+nonlinearity 90 ppm after the scale fit).  Such smeared lines of slow frames are now
+moved to their centroid (:mod:`ldvsig.sweep`): +0.5 / -1.0 / -0.7 ppm, nonlinearity
+4.3 ppm; the defocused beam's 1.5 % line, wider than the expected 0.5 %, takes its
+centroid below about 4.4 m/s too (nonlinearity 6.4 -> 2.2 ppm).
 
 For each, the scale fit of a bench calibration (``f_est = s f_true``, least
 squares in relative terms) and the residual nonlinearity in ppm (max |residual|),
@@ -226,8 +236,10 @@ def monte_carlo(models, speeds, duration, flags=()):
             ft = frame_truth(read_truth(cap), rate_hz=tr.rate_hz)
             ok = tr.valid
             rel = tr.f_doppler_hz[ok] / ft.f_doppler_hz[ok] - 1
+            z = rel / (tr.velocity_sigma_mps[ok] / np.abs(tr.velocity_mps[ok]))
             rows.append((float(rel.mean()), float(rel.std() / math.sqrt(rel.size)),
-                         float(ok.mean())))
+                         float(ok.mean()), float(np.sqrt(np.mean(rel ** 2))),
+                         float(np.std(z))))
         out[name] = np.array(rows)
     return out
 
@@ -315,7 +327,9 @@ def main():
                      f"[{time.perf_counter() - t0:.0f} s; load {os.getloadavg()[0]:.2f}]",
                      mc_speeds, tab, with_sigma=True)
         for k, v in table.items():
-            print(f"  valid frames {k}: " + ", ".join(f"{x * 100:.1f} %" for x in v[:, 2]))
+            print(f"  {k}: valid frames " + ", ".join(f"{x * 100:.1f} %" for x in v[:, 2])
+                  + "; RMS error " + ", ".join(f"{x * 1e6:.0f}" for x in v[:, 3])
+                  + " ppm; std(error / sigma) " + ", ".join(f"{x:.2f}" for x in v[:, 4]))
     if args.plot:
         plot(args.plot, speeds, curves, mc_tables, mc_speeds)
 

@@ -726,7 +726,7 @@ REFINE_LINE_BINS = 0.8
 
 
 def refine_narrow_lines(x, fs, config, welch, cols, ok, bands, floor, *, spurs=(),
-                        extra_hz=(), fine_welch=None, min_segments=16, zero_hz=None):
+                        extra_hz=(), fine_welch=None, min_segments=16, smear=None):
     """Re-estimate, on longer Welch segments, the frames whose line is under-resolved.
 
     A line narrower than :data:`REFINE_LINE_BINS` bins (rms, kernel removed) of the
@@ -776,9 +776,9 @@ def refine_narrow_lines(x, fs, config, welch, cols, ok, bands, floor, *, spurs=(
         pipeline's own, :func:`_welch`).
     min_segments : int
         Fewest segments per frame of the longer Welch.
-    zero_hz : float, optional
-        Line frequency of zero speed, Hz: given, smeared lines of slow frames are moved to
-        their frame-mean Doppler as in the frame's PSD (:mod:`ldvsig.sweep`).
+    smear : (float, float), optional
+        ``(zero_hz, df_hz)``: given, smeared lines of slow frames are moved to their
+        frame-mean Doppler as in the frame's PSD (:func:`_line`, :mod:`ldvsig.sweep`).
 
     Returns
     -------
@@ -819,7 +819,7 @@ def refine_narrow_lines(x, fs, config, welch, cols, ok, bands, floor, *, spurs=(
         keep = keep[i0:i1]
         est = _line(freqs[i0:i1], psd[:, i0:i1], floor[rows], bands[rows], config,
                     fw.line_kwargs(frame_len), mask=None if keep.all() else keep,
-                    smear=None if zero_hz is None else (zero_hz, welch.df_hz))
+                    smear=smear)
         good = np.asarray(est.ok, dtype=bool).reshape(-1)
         for key in ("f_hz", "width_hz", "sigma_f_hz", "power"):
             v = np.asarray(getattr(est, key), dtype=np.float64).reshape(-1)
@@ -998,15 +998,18 @@ def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, wel
         ok &= ~onspur
     else:
         psd_safe = np.where(bad[:, None], floor_safe[:, None], psd) if bad.any() else psd
+        # slow frames (ldvsig.sweep): the expected line under a bin of the auto-sized Welch
+        smear = (zero_hz, fs / auto_nperseg(fs, frame_len, band_hz,
+                                            expected_rel_width=config.expected_rel_width))
         est = _line(freqs, psd_safe, floor_safe, bands, config, lkw,
-                    mask=None if keep_all.all() else keep_all, smear=(zero_hz, df))
+                    mask=None if keep_all.all() else keep_all, smear=smear)
         cols = {k: np.asarray(getattr(est, k), dtype=np.float64).reshape(nfr)
                 for k in ("f_hz", "width_hz", "sigma_f_hz", "snr_db", "power")}
         ok = np.asarray(est.ok, dtype=bool).reshape(nfr) & ~bad
         if config.nperseg is None:  # auto-sized segments: resolve the narrow lines
             refine_narrow_lines(x, fs, config, welch, cols, ok, bands, floor_safe,
                                 spurs=spur_list, extra_hz=extra, fine_welch=fine_welch,
-                                zero_hz=zero_hz)
+                                smear=smear)
     det = _detections(cols["f_hz"], cols["width_hz"], freqs, psd, floor_safe, k_eff, bin_corr,
                       profile=(i0, prof_safe))
     det[bad] = 0.0

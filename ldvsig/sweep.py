@@ -18,8 +18,9 @@ Whittle score statistic of a skew/kurtosis term, Gram-Charlier ``He3``/``He4``, 
 under 35 at 1 m/s and under 12 at 2 m/s with the frame's averages), so the test used
 here is physical: the fitted width against the expected speckle width
 (``ProcessConfig.expected_rel_width`` times ``|f - zero|``), in *slow* frames only,
-those whose expected line is under :data:`SLOW_LINE_BINS` bins of the frame's Welch
-(with the auto-sized segments below about 4.4 m/s at 20 MS/s, 1550 nm, 80 deg; the
+those whose expected line is under :data:`SLOW_LINE_BINS` bins of the auto-sized Welch
+(:func:`ldvsig.pipeline.auto_nperseg`, whatever ``nperseg`` is used: below about
+4.4 m/s at 20 MS/s, 1550 nm, 80 deg; the
 sweep of a given acceleration shrinks relative to the line as the speed grows, and
 the bias with it: +4 ppm at 5 m/s).  There the estimate is moved from the Whittle
 centre ``m`` towards the noise-corrected centroid ``c`` of the line,
@@ -57,7 +58,7 @@ __all__ = ["SMEAR_RATIO", "SLOW_LINE_BINS", "CENTROID_HALFWIDTH", "smear_weight"
 
 #: Fitted width over the expected speckle width: from ``SMEAR_RATIO[0]`` on the estimate
 #: moves from the Whittle centre towards the centroid, reaching it at ``SMEAR_RATIO[1]``
-SMEAR_RATIO = (1.03, 1.15)
+SMEAR_RATIO = (1.05, 1.25)
 #: A frame is slow (a sweep within it may smear its line) when its expected speckle line
 #: is narrower than this many bins of the frame's Welch PSD
 SLOW_LINE_BINS = 1.0

@@ -99,14 +99,14 @@ def test_heave_frame_estimate_is_the_frame_mean_doppler(v, phases):
 
 def test_heave_bias_averages_out_over_the_phase():
     # 16 heave phases at 1 m/s: mean bias +105 ppm before (whittle), now a few ppm (frames
-    # whose width is only 3-15 % over the expected one are moved part of the way)
+    # whose width is only 5-25 % over the expected one are moved part of the way)
     delta = _delta()
     rel = []
     for ph in np.arange(16) / 16:
         f, p, f_mean = _heave_line(1.0, ph, delta)
         rel.append(_analyse(f, p).f_hz[0] / f_mean - 1)
     assert abs(np.mean(rel)) < 5e-6, rel
-    assert np.max(np.abs(rel)) < 6e-5, rel
+    assert np.max(np.abs(rel)) < 1e-4, rel  # (+425 ppm before, at phase 1/8)
 
 
 def _gaussian(v, rel, delta):
@@ -145,7 +145,7 @@ def test_noisy_ordinary_frames_at_25_mps_are_unchanged(monkeypatch):
 
 def test_smear_weight_ramps_with_the_width_ratio_in_slow_frames_only():
     e = np.full(6, 1000.0)
-    w = sweep.smear_weight(e * [0.9, 1.03, 1.09, 1.15, 2.0, np.nan], e, df_hz=2000.0)
+    w = sweep.smear_weight(e * [0.9, 1.05, 1.15, 1.25, 2.0, np.nan], e, df_hz=2000.0)
     np.testing.assert_allclose(w, [0, 0, 0.5, 1, 1, 0], atol=1e-12)
     # an expected width of a bin or more: not a slow frame
     assert not np.any(sweep.smear_weight(e * 3, e, df_hz=1000.0))
