@@ -45,6 +45,15 @@ estimator's, :func:`ldvsig.estimators.estimate_line`, with the observed ``P_k`` 
 the line model, ``K`` the Welch averages, ``C`` the bin correlation); the ML centre
 being efficient, ``cov(m, c) = var(m)`` (Hausman, Econometrica 46(6) 1251-1271, 1978,
 lemma 2.1), so the blend's variance is ``(1 - w^2) var(m) + w^2 var(c)``.
+
+Cost, on the simulator's heave captures through ``ldv process`` (8 s, -10 dB,
+``benchmarks/linearity.py``): the centroid is unbiased but less efficient on a smeared
+line than the (biased) Gaussian fit, RMS error 919 -> 1336 ppm at 1 m/s and 269 -> 316
+ppm at 3 m/s, with an honest sigma (std(error / sigma) 0.78 -> 0.95, 0.90 -> 0.92);
+most of it is the speckle's intensity weighting of the sweep, which every estimator of
+the frame-mean Doppler meets (:func:`ldvsig.estimators.chirp_sigma_hz`).  Ordinary lines
+are not touched at 25 m/s (no slow frame) and hardly at low speed (2 of 100 frames of a
+0.5 % line at 2 m/s, RMS unchanged to 0.1 ppm, ``benchmarks/narrow_line_cost.py``).
 """
 
 from __future__ import annotations
