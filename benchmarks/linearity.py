@@ -32,8 +32,8 @@ within a frame and the frame's line is the sweep's time average, whose centroid 
 frame-mean Doppler; the Gaussian (Whittle) fit alone follows the sweep's densest part
 (+105 ppm at 1 m/s on average over the heave phase, +36 at 2 m/s, +12 at 3 m/s,
 nonlinearity 90 ppm after the scale fit).  Such smeared lines of slow frames are now
-moved to their centroid (:mod:`ldvsig.sweep`): +0.5 / -1.0 / -0.7 ppm, nonlinearity
-4.3 ppm; the defocused beam's 1.5 % line, wider than the expected 0.5 %, takes its
+moved to their centroid (:mod:`ldvsig.sweep`): +0.8 / -0.2 / +0.7 ppm, nonlinearity
+4.1 ppm; the defocused beam's 1.5 % line, wider than the expected 0.5 %, takes its
 centroid below about 4.4 m/s too (nonlinearity 6.4 -> 2.2 ppm).
 
 For each, the scale fit of a bench calibration (``f_est = s f_true``, least
