@@ -29,12 +29,16 @@ Two measurements, with ``ldv process``'s defaults (``ProcessConfig()``, 20 MS/s,
 
 With heave, below a few m/s the line-of-sight Doppler sweeps by several line widths
 within a frame and the frame's line is the sweep's time average, whose centroid is the
-frame-mean Doppler; the Gaussian (Whittle) fit alone follows the sweep's densest part
-(+105 ppm at 1 m/s on average over the heave phase, +36 at 2 m/s, +12 at 3 m/s,
-nonlinearity 90 ppm after the scale fit).  Such smeared lines of slow frames are now
-moved to their centroid (:mod:`ldvsig.sweep`): +0.8 / -0.2 / +0.7 ppm, nonlinearity
-4.1 ppm; the defocused beam's 1.5 % line, wider than the expected 0.5 %, takes its
-centroid below about 4.4 m/s too (nonlinearity 6.4 -> 2.2 ppm).
+frame-mean Doppler; the Gaussian (Whittle) fit alone follows the sweep's densest part.
+Each instant's line has the shape of the forward speed (its width is the spot's
+transit, set by the forward speed; the heave moves only the carrier, as in
+``ldvsig.simulate``).  The fit alone: +33 ppm at 1 m/s on average over the heave phase
+(sd 163 ppm), +2 at 2 m/s (sd 40), nonlinearity 31 ppm after the scale fit.  Smeared
+lines of slow frames are moved to their centroid (:mod:`ldvsig.sweep`): -12.5 (sd 43),
+-7.3 (sd 17), -3.8 (sd 8) ppm at 1 / 2 / 3 m/s, nonlinearity 8.8 ppm; the defocused
+beam's 1.5 % line, wider than the expected 0.5 %, takes its centroid below about 4.4
+m/s too (nonlinearity 6.4 -> 2.2 ppm).  (With a line width that followed the reading
+instead, the fit alone gave +105 / +36 / +12 ppm, the centroid +0.8 / -0.2 / +0.7.)
 
 For each, the scale fit of a bench calibration (``f_est = s f_true``, least
 squares in relative terms) and the residual nonlinearity in ppm (max |residual|),
@@ -144,10 +148,20 @@ def ensemble(config, models, speeds, *, heave=(0.05, 1.5), n_phase=16):
                 amp, fh = heave
                 tan = math.tan(math.radians(THETA))
                 ests, trues = [], []
+                # the line's shape is that of the forward speed (the spot's transit: the
+                # beam's angular spread times v sin(theta); the heave's share, w cos(theta),
+                # is 0.9 % of it at 1 m/s), its carrier follows the reading, as in
+                # ldvsig.simulate: the forward line shifted by f_D(reading) - f_D(v)
+                f_v, p_v = _line_pmf(model, v, delta)
+                f_dv = float(doppler_hz(v, wavelength_m=WL, beam_angle_deg=THETA))
                 for ph in np.arange(n_phase) / n_phase:
                     t = (np.arange(64) + 0.5) / 64 * t_frame
                     vr = v - tan * amp * np.sin(2 * np.pi * (fh * t + ph))
-                    parts = [_line_pmf(model, float(vi), delta) for vi in vr]
+                    parts = []
+                    for vi in vr:
+                        shift = float(doppler_hz(float(vi), wavelength_m=WL,
+                                                 beam_angle_deg=THETA)) - f_dv
+                        parts.append((f_v + round(shift / delta) * delta, p_v))
                     j_lo = min(int(round(f[0] / delta)) for f, _ in parts)
                     j_hi = max(int(round(f[-1] / delta)) for f, _ in parts)
                     acc_f = np.arange(j_lo, j_hi + 1) * delta

@@ -9,9 +9,10 @@ a flat top for a linear sweep, piled up at the slow end where the sweep turns.  
 frame-mean Doppler that navigation wants, ``1/T int f_D(t) dt``, is the power-weighted
 centroid of that averaged line (each instant's line is centred on its own ``f_D(t)``
 and carries the same expected power).  A Gaussian fit (the Whittle fit of
-:func:`ldvsig.estimators.estimate_line`) follows the densest part instead: +105 ppm at
-1 m/s on average over the heave phase (up to +440 ppm in a frame), +36 ppm at 2 m/s,
-+12 ppm at 3 m/s (``benchmarks/linearity.py``), a bias that is not a scale factor.
+:func:`ldvsig.estimators.estimate_line`) follows the densest part instead: +33 ppm at
+1 m/s on average over the heave phase (sd 163 ppm, up to +440 ppm in a frame), +2 ppm
+at 2 m/s (sd 40), nonlinearity 31 ppm after a scale fit (``benchmarks/linearity.py``,
+each instant's line of the forward speed's width), a bias that is not a scale factor.
 
 The misfit cannot be told from speckle noise frame by frame (on the expected PSD the
 Whittle score statistic of a skew/kurtosis term, Gram-Charlier ``He3``/``He4``, stays
@@ -45,6 +46,12 @@ estimator's, :func:`ldvsig.estimators.estimate_line`, with the observed ``P_k`` 
 the line model, ``K`` the Welch averages, ``C`` the bin correlation); the ML centre
 being efficient, ``cov(m, c) = var(m)`` (Hausman, Econometrica 46(6) 1251-1271, 1978,
 lemma 2.1), so the blend's variance is ``(1 - w^2) var(m) + w^2 var(c)``.
+
+Limitation: the expected width is reckoned from the frame's own reading, but the
+line's width is set by the forward speed (the spot's transit).  A frame whose reading
+heave lifts above the forward speed expects a wider line than it has, and its smear is
+then seen late or not at all: on the expected PSD, 1 of 16 heave phases at 1 m/s keeps
+-136 ppm (the phase mean is -12.5 ppm against +33 for the fit alone).
 
 Cost, on the simulator's heave captures through ``ldv process`` (8 s, -10 dB,
 ``benchmarks/linearity.py``): the centroid is unbiased but less efficient on a smeared

@@ -109,6 +109,39 @@ def test_heave_bias_averages_out_over_the_phase():
     assert np.max(np.abs(rel)) < 1e-4, rel  # (+425 ppm before, at phase 1/8)
 
 
+def _heave_line_physical(v, phase, delta, *, rel=0.005, amp=0.05, fh=1.5, t_frame=0.02,
+                         n_t=64):
+    """As :func:`_heave_line`, but each instant's line has the width of the forward speed
+    (the spot's transit, as in ldvsig.simulate) while its carrier follows the reading."""
+    t = (np.arange(n_t) + 0.5) / n_t * t_frame
+    vr = v - math.tan(math.radians(THETA)) * amp * np.sin(2 * np.pi * (fh * t + phase))
+    fd = np.asarray(doppler_hz(vr, wavelength_m=WL, beam_angle_deg=THETA), float)
+    s = rel * float(doppler_hz(v, wavelength_m=WL, beam_angle_deg=THETA))
+    f = np.arange(math.floor((fd.min() - 9 * s) / delta),
+                  math.ceil((fd.max() + 9 * s) / delta)) * delta
+    p = np.zeros(f.size)
+    for fi in fd:
+        g = np.exp(-0.5 * ((f - fi) / s) ** 2)
+        p += g / g.sum() / n_t
+    return f, p, float(np.sum(f * p))
+
+
+@pytest.mark.parametrize("v, bound", [(1.0, 20e-6), (2.0, 12e-6)])
+def test_heave_bias_with_the_forward_speeds_line_width(v, bound, monkeypatch):
+    # the physical line (its width set by the forward speed): over 16 heave phases the
+    # Whittle fit alone is +33 ppm at 1 m/s (sd 163) and +2 ppm at 2 m/s (sd 40); with the
+    # centroid -12.5 (sd 43) and -7.3 (sd 17).  Frames whose reading exceeds the forward
+    # speed expect a wider line than they have and keep (part of) the fit's bias.
+    delta = _delta()
+    lines = [_heave_line_physical(v, ph, delta) for ph in np.arange(16) / 16]
+    rel = np.array([_analyse(f, p).f_hz[0] / m - 1 for f, p, m in lines])
+    assert abs(rel.mean()) < bound, rel
+    assert rel.std() < 50e-6 if v == 1.0 else rel.std() < 20e-6
+    monkeypatch.setattr(sweep, "correct_line_estimate", lambda est, *a, **k: est)
+    rel0 = np.array([_analyse(f, p).f_hz[0] / m - 1 for f, p, m in lines])
+    assert rel0.std() > 2.5 * rel.std()            # the fit alone scatters over the phase
+
+
 def _gaussian(v, rel, delta):
     fd = float(doppler_hz(v, wavelength_m=WL, beam_angle_deg=THETA))
     f = np.arange(round(fd * (1 - 9 * rel) / delta), round(fd * (1 + 9 * rel) / delta)) * delta
