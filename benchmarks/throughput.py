@@ -283,7 +283,15 @@ def _section(label, big, small, fs, duration, args):
           f"peak memory {rss_big:.0f} MiB ({duration:g} s), {rss_small:.0f} MiB (0.2 s)")
     print(f"quality: RMS velocity error {rms:.4f} % of speed, {valid_pct:.1f} % of clear "
           f"frames valid")
-    return duration / w_big, rss_big
+    return duration / w_big, rss_big, 1.0 / steady, w_small - 0.2 * steady
+
+
+def _crossing(sustained, startup_s, target=10.0):
+    """Capture length from which end to end reaches ``target`` x real time, s (inf if never):
+    ``T / (startup + T / sustained) >= target``."""
+    if sustained <= target:
+        return float("inf")
+    return startup_s / (1.0 / target - 1.0 / sustained)
 
 
 def main():
@@ -318,8 +326,11 @@ def main():
             _profile(_capture(args.duration_100, 100e6), args.estimator)
     print(f"\nload average after: {os.getloadavg()}")
     print("targets: >= 10x real time at 20 MS/s, >= 2x at 100 MS/s, memory flat:")
-    for label, (rt, rss) in results:
-        print(f"  {label:18s} {rt:6.2f}x real time, peak {rss:.0f} MiB")
+    for label, (rt, rss, sustained, startup) in results:
+        target = 10.0 if label.startswith("20 MS/s") else 2.0
+        print(f"  {label:18s} {rt:6.2f}x real time end to end, {sustained:.2f}x with the "
+              f"start-up ({startup:.2f} s) removed; end to end >= {target:g}x from "
+              f"{_crossing(sustained, startup, target):.0f} s of capture; peak {rss:.0f} MiB")
 
 
 if __name__ == "__main__":
