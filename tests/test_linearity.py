@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 import pytest
+from fakes import ExpectedWelch, ensemble_info
 
 from ldvsig.pipeline import ProcessConfig, _welch, analyse_frames, plan_capture
 from ldvsig.simulate import beam_line_spectrum, doppler_hz
@@ -42,28 +43,10 @@ def _dummy(n):
     return (rng.standard_normal((1, n)) * 1000).astype(np.int16)
 
 
-class _Info:
-    path, sample_rate_hz, wavelength_m, beam_angle_deg = "<ensemble>", FS, WL, THETA
-    frequency_shift_hz, n_samples, start_time_s, group = 0.0, int(FS), 0.0, None
-
-
-class _Expected:
-    """The pipeline's Welch, returning a given expected PSD."""
-
-    def __init__(self, welch, psd):
-        self._welch, self._psd = welch, psd
-
-    def __getattr__(self, name):
-        return getattr(self._welch, name)
-
-    def __call__(self, x):
-        return self._psd[None, :].astype(np.float32)
-
-
 def _bias(config, speeds, line=None, rel=0.005, refined=None):
     """f_est / f_D - 1 of analyse_frames on the expected PSD of each speed's line
     (``refined``: a list to which the segment lengths of narrow-line re-estimates go)."""
-    pl = plan_capture(_Info(), config)
+    pl = plan_capture(ensemble_info(), config)
     welch = _welch(FS, config, pl["frame_len"], pl["band_hz"])
     delta = FS / (welch.nfft * 32)
     k0 = 4 * math.pi * math.cos(math.radians(THETA)) / WL
@@ -85,11 +68,11 @@ def _bias(config, speeds, line=None, rel=0.005, refined=None):
             if refined is not None:
                 refined.append((v, n))
             w = _welch(FS, config.replace(nperseg=n), pl["frame_len"], pl["band_hz"])
-            return _Expected(w, expected_psd(w, f, p, line_power=0.1,
+            return ExpectedWelch(w, expected_psd(w, f, p, line_power=0.1,
                                              noise_density=1.0 / (FS / 2)))
 
         res = analyse_frames(_dummy(pl["frame_len"]), FS, config, band_hz=pl["band_hz"],
-                             welch=_Expected(welch, psd), fine_welch=fine)
+                             welch=ExpectedWelch(welch, psd), fine_welch=fine)
         out.append(float(res.f_hz[0]) / fd - 1)
     return np.array(out)
 

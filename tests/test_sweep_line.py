@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 import pytest
+from fakes import ExpectedWelch, ensemble_info
 
 from ldvsig import sweep
 from ldvsig.pipeline import ProcessConfig, _welch, analyse_frames, plan_capture
@@ -22,24 +23,6 @@ from ldvsig.spectrum import expected_psd
 FS, WL, THETA = 20e6, 1.55e-6, 80.0
 N0 = 1.0 / (FS / 2)  # white floor of unit variance
 PS = 0.1  # line power: -10 dB full band
-
-
-class _Info:
-    path, sample_rate_hz, wavelength_m, beam_angle_deg = "<ensemble>", FS, WL, THETA
-    frequency_shift_hz, n_samples, start_time_s, group = 0.0, int(FS), 0.0, None
-
-
-class _Expected:
-    """The pipeline's Welch, returning a given expected PSD."""
-
-    def __init__(self, welch, psd):
-        self._welch, self._psd = welch, psd
-
-    def __getattr__(self, name):
-        return getattr(self._welch, name)
-
-    def __call__(self, x):
-        return np.repeat(self._psd[None, :], x.shape[0], axis=0).astype(np.float32)
 
 
 def _dummy(n):
@@ -64,21 +47,21 @@ def _heave_line(v, phase, delta, *, rel=0.005, amp=0.05, fh=1.5, t_frame=0.02, n
 
 def _analyse(f, p, config=None):
     config = config or ProcessConfig()
-    pl = plan_capture(_Info(), config)
+    pl = plan_capture(ensemble_info(), config)
     welch = _welch(FS, config, pl["frame_len"], pl["band_hz"])
     psd = expected_psd(welch, f, p, line_power=PS, noise_density=N0)
 
     def fine(n):  # the longer-segment Welch of the narrow-line re-estimate
         w = _welch(FS, config.replace(nperseg=n), pl["frame_len"], pl["band_hz"])
-        return _Expected(w, expected_psd(w, f, p, line_power=PS, noise_density=N0))
+        return ExpectedWelch(w, expected_psd(w, f, p, line_power=PS, noise_density=N0))
 
     return analyse_frames(_dummy(pl["frame_len"]), FS, config, band_hz=pl["band_hz"],
-                          welch=_Expected(welch, psd), fine_welch=fine)
+                          welch=ExpectedWelch(welch, psd), fine_welch=fine)
 
 
 def _delta():
     cfg = ProcessConfig()
-    pl = plan_capture(_Info(), cfg)
+    pl = plan_capture(ensemble_info(), cfg)
     return FS / (_welch(FS, cfg, pl["frame_len"], pl["band_hz"]).nfft * 32)
 
 
@@ -165,7 +148,7 @@ def test_noisy_ordinary_frames_at_25_mps_are_unchanged(monkeypatch):
     from ldvsig.simulate import simulate_capture
 
     cfg = ProcessConfig()
-    pl = plan_capture(_Info(), cfg)
+    pl = plan_capture(ensemble_info(), cfg)
     x, _ = simulate_capture(duration_s=0.1, sample_rate_hz=FS, speed_mps=25.0, rel_width=0.01,
                             snr_db=-20.0, seed=5, wavelength_m=WL, beam_angle_deg=THETA)
     x = x.reshape(-1, pl["frame_len"])
