@@ -361,20 +361,23 @@ def plot(path, speeds, curves, mc_tables, mc_speeds):
                              squeeze=False)
     mc_keys = {f"{ProcessConfig().estimator}, nperseg 4096": "defaults",
                "whittle, nperseg 16384": "--estimator whittle --nperseg 16384"}
+    top = 40.0  # the y range follows the data (the +-20 ppm band stays readable)
     for ax, (title, table) in zip(axes[0], curves.items(), strict=True):
         for name, rows in table.items():
             ax.plot(speeds, rows[:, 0] * 1e6, marker=".", label=f"{name} (expected PSD)")
+            top = max(top, 1.15e6 * float(np.nanmax(np.abs(rows[:, 0]))))
         mc = mc_tables.get(mc_keys.get(title, ""), {})
         for k, (name, rows) in enumerate(mc.items()):
             x = np.asarray(mc_speeds) * (1 + 0.04 * (k - 1))
             ax.errorbar(x, rows[:, 0] * 1e6, yerr=2e6 * rows[:, 1], fmt="o", ms=4, capsize=2,
                         label=f"{name}: ldv process, 2 SE")
+            top = max(top, 1.1e6 * float(np.nanmax(np.abs(rows[:, 0]) + 2 * rows[:, 1])))
         ax.axhspan(-20, 20, color="0.9", zorder=0)
         ax.set_xscale("log")
-        ax.set_ylim(-300, 300)
         ax.set_xlabel("speed, m/s")
         ax.set_title(title, fontsize=10)
         ax.grid(True, which="both", alpha=0.3)
+    axes[0, 0].set_ylim(-top, top)
     axes[0, 0].set_ylabel("f_est / f_D - 1, ppm (grey: +-20 ppm)")
     axes[0, -1].legend(fontsize=7, loc="lower right")
     fig.suptitle("Estimated Doppler frequency against speed (20 MS/s, 80 deg, 1550 nm)",
