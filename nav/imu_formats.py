@@ -55,6 +55,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -228,9 +229,16 @@ def _table_fast(lines, ncols, *, start, integers, max_cols):
         return None
     text = "\n".join(lines[r - 1] for r in rows)
     text = _SPLIT.sub(" ", text)
+    if not text.strip():  # only blank lines: loadtxt would warn; the slow path says why
+        return None
     try:
-        arr = np.loadtxt(io.StringIO(text), dtype=np.int64 if integers else float, ndmin=2)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # (no data: handled below)
+            arr = np.loadtxt(io.StringIO(text), dtype=np.int64 if integers else float,
+                             ndmin=2)
     except ValueError:
+        return None
+    if arr.size == 0:
         return None
     if arr.shape[1] < ncols or (max_cols is not None and arr.shape[1] > max_cols):
         return None
