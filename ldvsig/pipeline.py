@@ -420,7 +420,8 @@ def fft_plan_options(fft_plan, nfft):
     patient search takes 8 s at 65536), timed once per machine and shape and rebuilt
     from the wisdom cache by every later run (:func:`ldvsig.wisdom.cached_plan`).
     ``"estimate"``: FFTW's untimed choice (``FFTW_ESTIMATE``), 20-35 % slower on the
-    pipeline's float32 blocks, but no planning and no cache.
+    pipeline's float32 blocks, but no planning and no cache (:func:`process_capture`
+    neither reads nor writes it; wisdom this process already holds is still used).
     """
     if fft_plan == "estimate":
         return {"planner_effort": "FFTW_ESTIMATE"}
@@ -513,7 +514,8 @@ def frame_checks(frames, *, n_sub=64, clip_fraction=1e-3, burst_ratio=5.0):
     L = n // n_sub
     r = x[:, : n_sub * L].reshape(nfr, n_sub, L)
     nrail = None
-    if x.dtype.kind in "iuf" and x.flags.c_contiguous and x.dtype.itemsize <= 8:
+    if x.dtype.kind in "iuf" and x.flags.c_contiguous and x.dtype.itemsize <= 8 \
+            and x.dtype != np.float16:  # (numba has no float16)
         from . import _kernels
 
         mn = np.empty((nfr, n_sub), dtype=x.dtype)
@@ -1324,9 +1326,12 @@ class TrackStepper:
         # span / sqrt(12)) and two bins of resolution widen slow lines
         chirp_hz = config.max_accel_mps2 / plan["scale"] * frame_len / fs
         tr.width_allowance_hz = chirp_hz / math.sqrt(12.0) + 2.0 * welch.df_hz
+        # re-estimates of slow frames get the smeared-line correction of the frame pass
+        smear = (tr.zero_hz, fs / auto_nperseg(fs, frame_len, plan["band_hz"],
+                                               expected_rel_width=config.expected_rel_width))
         self._cap = (float(info.start_time_s), fs, frame_len,
                      _estimate_band(plan["band_hz"], fs, config), welch.line_kwargs(frame_len),
-                     welch)
+                     welch, smear)
 
     def step(self, res):
         """Track a block of analysed frames (:class:`FrameResults`, after the previous one).
@@ -1342,7 +1347,7 @@ class TrackStepper:
         """
         from .spurs import mask_bins
 
-        t0, fs, frame_len, band_est, lkw, welch = self._cap
+        t0, fs, frame_len, band_est, lkw, welch, smear = self._cap
         t = t0 + (res.start_index + 0.5 * frame_len) / fs
         pre = res.reason.copy()
         # spurs seen in recent chunks but missed in this one: a candidate on one
@@ -1360,7 +1365,8 @@ class TrackStepper:
                                width_hz=res.width_hz, snr_db=res.snr_db,
                                detection=res.detection, ok=res.ok, reason=pre)
         dec = self.tracker.update(cand, reestimate=None if self.tone else
-                                  _reestimator(res, fs, self.config, band_est, lkw))
+                                  _reestimator(res, fs, self.config, band_est, lkw,
+                                               smear=smear))
         return t, dec
 
 
@@ -1419,8 +1425,9 @@ def track_attrs(config, infos, plans, *, nperseg, n_averages, spurs_hz=()):
     }
 
 
-def _reestimator(res, fs, config, band_est, lkw):
-    """``reestimate(k, lo, hi)`` for the tracker: the line of frame ``k`` within a band."""
+def _reestimator(res, fs, config, band_est, lkw, smear=None):
+    """``reestimate(k, lo, hi)`` for the tracker: the line of frame ``k`` within a band
+    (``smear``: as in :func:`_line`, the correction of smeared slow lines)."""
     freqs = res.freqs_hz
     df = freqs[1] - freqs[0]
 
@@ -1435,7 +1442,7 @@ def _reestimator(res, fs, config, band_est, lkw):
         j = int(np.clip(np.searchsorted(freqs, 0.5 * (lo + hi)) - res.band_start, 0,
                         prof.shape[1] - 1))
         floor = prof[:, j]
-        est = _line(freqs, psd, floor, np.array([[lo, hi]]), config, lkw)
+        est = _line(freqs, psd, floor, np.array([[lo, hi]]), config, lkw, smear=smear)
         f, w = np.asarray(est.f_hz).reshape(1), np.asarray(est.width_hz).reshape(1)
         det = _detections(f, w, freqs, psd, floor, res.n_averages, lkw["bin_correlation"],
                           profile=(res.band_start, prof))
@@ -1668,7 +1675,10 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
     if config.max_speed_mps is None:            # the default speed range, as it fits
         config = fit_max_speed(config, infos)
     plans = [plan_capture(inf, config) for inf in infos]
-    wisdom = _load_fftw_wisdom()
+    # "estimate": untimed plans, the cache neither read nor written (wisdom read from it
+    # would hand FFTW_ESTIMATE the timed plans)
+    cache = config.fft_plan != "estimate"
+    wisdom = _load_fftw_wisdom() if cache else None
     tone = config.estimator in TONE_ESTIMATORS
     stepper = TrackStepper(config, plans[0]["scale"])
     cols = {k: [] for k in ("t", "f", "sigma", "width", "snr", "valid", "source", "det",
@@ -1770,7 +1780,8 @@ def process_capture(path_or_paths, config=None, *, group=None, progress=False,
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)
 
-    _save_fftw_wisdom(wisdom)
+    if cache:
+        _save_fftw_wisdom(wisdom)
 
     def cat(key, dtype=float):
         return np.concatenate(cols[key]).astype(dtype) if cols[key] else np.zeros(0, dtype)

@@ -31,9 +31,10 @@ centre ``m`` towards the noise-corrected centroid ``c`` of the line,
 ``r`` the fitted width over the expected width and ``(r0, r1)`` =
 :data:`SMEAR_RATIO`: unchanged for a line of the expected width, the centroid from
 ``r1`` on, continuous between (no jump of the estimator with noise in the width).  The
-centroid ``c = sum (k - mu) (P_k - N)`` is taken over a continuous window of
-+-:data:`CENTROID_HALFWIDTH` fitted widths centred on itself (iterated; bins at its
-edges enter with the fraction inside, so it moves continuously), ``N`` the Whittle
+centroid ``c = sum k w_k (P_k - N) / S0``, ``S0 = sum w_k (P_k - N)``, is taken over a
+continuous window of +-:data:`CENTROID_HALFWIDTH` fitted widths centred on itself
+(iterated; bins at its edges enter with the fraction inside, so it moves
+continuously), ``N`` the Whittle
 fit's floor: the window being centred on the centroid, an error of the floor moves it
 only to second order.  This is the spectral-moment (pulse-pair-equivalent) estimator of
 the mean Doppler (Zrnic, IEEE Trans. Geosci. Electron. 17(4) 113-128, 1979), unbiased
@@ -70,7 +71,7 @@ import math
 import numpy as np
 
 __all__ = ["SMEAR_RATIO", "SLOW_LINE_BINS", "CENTROID_HALFWIDTH", "smear_weight",
-           "line_centroid", "correct_smeared"]
+           "line_centroid", "correct_smeared", "correct_line_estimate"]
 
 #: Fitted width over the expected speckle width: from ``SMEAR_RATIO[0]`` on the estimate
 #: moves from the Whittle centre towards the centroid, reaching it at ``SMEAR_RATIO[1]``

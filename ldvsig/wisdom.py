@@ -10,10 +10,12 @@ if it belongs to the user and nobody else may write it.
 
 :func:`cached_plan` makes the pipeline's FFT plans from that cache: a plan FFTW
 chose by timing (``FFTW_PATIENT``, 20-35 % faster than ``FFTW_ESTIMATE`` on the
-pipeline's 4096-point float32 transforms) is timed once per machine and shape,
-under a file lock, and recorded; every later process -- ``ldv process``, ``ldv
-live``, ``ldv batch`` workers on this machine -- then builds exactly that plan
-from the wisdom (``FFTW_WISDOM_ONLY``), so their numbers agree to the last bit.
+pipeline's 4096-point float32 transforms) is timed once per machine, shape and FFTW
+thread count, under a file lock, and recorded; every later process -- ``ldv
+process``, ``ldv live``, ``ldv batch`` workers on this machine -- then builds
+exactly that plan from the wisdom (``FFTW_WISDOM_ONLY``), so their numbers agree to
+the last bit.  Saving merges: under the lock the file's wisdom is imported before
+the union is written, so processes never drop what others recorded.
 """
 
 from __future__ import annotations
@@ -75,55 +77,106 @@ def load_wisdom(path=None):
 
 
 def save_wisdom(previous=None, path=None):
-    """Write FFTW's current wisdom to the cache if it grew (best effort, atomic)."""
+    """Merge FFTW's current wisdom into the cache if it grew (best effort, atomic).
+
+    Under the cache's lock (:func:`_lock`) the file's wisdom is imported first, so
+    that what other processes recorded meanwhile is kept (FFTW's wisdom only
+    accumulates), then the union is written (temporary file and rename).
+    """
     try:
-        from .atomic import atomic_path
         from .spectrum import import_pyfftw
 
         pyfftw = import_pyfftw()
-
-        wisdom = pyfftw.export_wisdom()
-        if wisdom == previous:
+        if pyfftw.export_wisdom() == previous:
             return False
-        text = json.dumps({"format": FORMAT,
-                           "wisdom": [w.decode("ascii") for w in wisdom]})
-        with atomic_path(path or wisdom_path()) as tmp:
-            tmp.write_text(text, encoding="ascii")
-            os.chmod(tmp, 0o600)
+        path = path or wisdom_path()
+        with _lock(path):
+            return _write_merged(path)
     except Exception:  # noqa: BLE001 - caching is optional
         return False
+
+
+def _write_merged(path):
+    """Import the file's wisdom, then write FFTW's (the union) in its place; the caller
+    holds the lock."""
+    from .atomic import atomic_path
+    from .spectrum import import_pyfftw
+
+    pyfftw = import_pyfftw()
+    try:
+        before = _decode(path) if os.path.exists(path) else None
+    except Exception:  # noqa: BLE001 - not a cache file of ours: replaced by one
+        before = None
+    if before is not None:
+        pyfftw.import_wisdom(before)
+    wisdom = pyfftw.export_wisdom()
+    if wisdom == before:
+        return False
+    text = json.dumps({"format": FORMAT, "wisdom": [w.decode("ascii") for w in wisdom]})
+    Path(path).parent.mkdir(mode=0o700, parents=True, exist_ok=True)
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="ascii")
+        os.chmod(tmp, 0o600)
     return True
 
 
-def _lock(path):
-    """An exclusive lock on ``PATH.lock`` (a context manager; no-op where impossible)."""
+#: Longest wait for another process's planning, s: then this one plans without the lock
+LOCK_WAIT_S = 60.0
+
+
+def _lock(path, wait_s=None):
+    """An exclusive lock on ``PATH.lock`` (a context manager).
+
+    The lock file is the user's own (created 0600, not followed if a link, used only
+    if it belongs to the user and nobody else may write it, as the cache itself).  A
+    lock held longer than ``wait_s`` (default :data:`LOCK_WAIT_S`: a stopped or hung
+    process, a lock that is not ours) is given up on: the block then runs without it
+    (planning costs time, never correctness).  Where no lock can be had (no ``fcntl``,
+    a read-only cache) the block runs without one.
+    """
     import contextlib
+    import time
+
+    wait_s = LOCK_WAIT_S if wait_s is None else float(wait_s)
 
     @contextlib.contextmanager
     def held():
-        f = None
+        fd = None
         try:
             import fcntl
 
             lock = Path(str(path) + ".lock")
-            lock.parent.mkdir(parents=True, exist_ok=True)
-            f = open(lock, "a")  # noqa: SIM115 - held for the block
-            fcntl.flock(f.fileno(), fcntl.LOCK_EX)
-        except Exception:  # noqa: BLE001 - no lock (no fcntl, read-only cache): plan anyway
-            if f is not None:
-                f.close()
-            f = None
+            lock.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
+            fd = os.open(lock, os.O_WRONLY | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0)
+                         | getattr(os, "O_NONBLOCK", 0), 0o600)
+            if not _trusted(lock):
+                raise PermissionError(f"{lock} is not the user's own")
+            deadline = time.monotonic() + wait_s
+            while True:
+                try:
+                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                    break
+                except BlockingIOError:
+                    if time.monotonic() > deadline:
+                        raise TimeoutError(f"{lock} held for over {wait_s:g} s") from None
+                    time.sleep(0.05)
+        except Exception:  # noqa: BLE001 - no lock: the block runs without one
+            if fd is not None:
+                os.close(fd)
+            fd = None
         try:
             yield
         finally:
-            if f is not None:
-                f.close()  # closing releases the flock
+            if fd is not None:
+                os.close(fd)  # closing releases the flock
 
     return held()
 
 
 def cached_plan(build, *, effort="FFTW_PATIENT", path=None):
     """An FFTW plan from the wisdom cache, timed and recorded once per machine and shape.
+
+    (Wisdom is per FFTW thread count too: plans of other ``threads`` are other shapes.)
 
     Parameters
     ----------
@@ -163,5 +216,8 @@ def cached_plan(build, *, effort="FFTW_PATIENT", path=None):
         except RuntimeError:
             pass
         plan = build((effort,))
-        save_wisdom(None, path)
+        try:
+            _write_merged(path)
+        except Exception:  # noqa: BLE001 - caching is optional
+            pass
     return plan

@@ -191,3 +191,28 @@ def test_centroid_is_the_mean_of_a_skewed_line_and_its_sigma_is_honest():
         z.append((c - mean) / math.sqrt(var))
     assert abs(np.mean(z)) < 0.1
     assert 0.9 < np.std(z) < 1.1
+
+
+def test_tracker_reestimate_of_a_heave_frame_is_corrected_too():
+    # the tracker re-estimates a frame's line within its gate (pipeline._reestimator): a
+    # slow smeared frame must get the same correction there as in the frame pass
+    from ldvsig.pipeline import _estimate_band, _reestimator, auto_nperseg
+
+    config = ProcessConfig()
+    pl = plan_capture(ensemble_info(), config)
+    frame_len = pl["frame_len"]
+    welch = _welch(FS, config, frame_len, pl["band_hz"])
+    f, p, f_mean = _heave_line(1.0, 0.125, _delta())
+    psd = expected_psd(welch, f, p, line_power=PS, noise_density=N0)
+    res = analyse_frames(_dummy(frame_len), FS, config, band_hz=pl["band_hz"],
+                         welch=ExpectedWelch(welch, psd), keep_psd=True)
+    lkw = welch.line_kwargs(frame_len)
+    band_est = _estimate_band(pl["band_hz"], FS, config)
+    smear = (0.0, FS / auto_nperseg(FS, frame_len, pl["band_hz"],
+                                    expected_rel_width=config.expected_rel_width))
+    lo, hi = f_mean - 20e3, f_mean + 20e3           # (at least 6 bins of 4.9 kHz)
+    got = _reestimator(res, FS, config, band_est, lkw, smear=smear)(0, lo, hi)
+    plain = _reestimator(res, FS, config, band_est, lkw)(0, lo, hi)
+    assert got is not None and got[5]
+    assert got[0] / f_mean - 1 == pytest.approx(0.0, abs=2e-6)
+    assert abs(plain[0] / f_mean - 1) > 1e-5   # the uncorrected fit on this PSD: +24 ppm

@@ -73,12 +73,22 @@ def test_cached_plan_is_timed_once_then_rebuilt_from_the_cache(tmp_path, monkeyp
 
 _PSD_CHILD = """
 import sys, numpy as np
+from ldvsig import wisdom
 from ldvsig.spectrum import Welch
 x = (np.random.default_rng(3).standard_normal((3, 20000)) * 900).astype(np.int16)
 tuned = sys.argv[2] == "tuned"
 w = Welch(1e6, nperseg=512, planner_effort="FFTW_PATIENT" if tuned else "FFTW_ESTIMATE",
           cached_plan=tuned)
+timed = []
+if tuned:  # record whether this process timed a plan or rebuilt it from the cache
+    real = wisdom.cached_plan
+    def spy(build, **kw):
+        return real(lambda flags: (timed.append("FFTW_WISDOM_ONLY" not in flags),
+                                   build(flags))[1], **kw)
+    import ldvsig.wisdom as m
+    m.cached_plan = spy
 np.save(sys.argv[1], w(x))
+print("timed" if any(timed) else "from-cache")
 """
 
 
@@ -89,13 +99,14 @@ def test_tuned_plans_agree_to_the_bit_across_processes(tmp_path):
     import numpy as np
 
     env = dict(os.environ, XDG_CACHE_HOME=str(tmp_path / "cache"))
-    out = {}
+    out, how = {}, {}
     for name, plan in (("a", "tuned"), ("b", "tuned"), ("e", "estimate")):
         f = tmp_path / f"{name}.npy"
-        subprocess.run([sys.executable, "-c", _PSD_CHILD, str(f), plan], env=env,
-                       check=True)
+        how[name] = subprocess.run([sys.executable, "-c", _PSD_CHILD, str(f), plan], env=env,
+                                   check=True, capture_output=True, text=True).stdout.strip()
         out[name] = np.load(f)
     assert (tmp_path / "cache" / "ldv-workbench" / "fftw_wisdom.json").exists()
+    assert how["a"] == "timed" and how["b"] == "from-cache"   # timed once, by the first
     assert np.array_equal(out["a"], out["b"])       # the second process used the first's plan
     np.testing.assert_allclose(out["a"], out["e"], rtol=2e-6)   # same PSD to float32 rounding
 
@@ -111,3 +122,71 @@ def test_fft_plan_setting_is_checked():
     assert fft_plan_options("estimate", 4096) == {"planner_effort": "FFTW_ESTIMATE"}
     assert fft_plan_options("tuned", 4096)["planner_effort"] == "FFTW_PATIENT"
     assert fft_plan_options("tuned", 65536)["planner_effort"] == "FFTW_MEASURE"
+
+
+_SAVER_CHILD = """
+import sys, pyfftw
+from ldvsig import wisdom
+prev = wisdom.load_wisdom()
+a = pyfftw.empty_aligned((4, 300), dtype="float32")
+pyfftw.builders.rfft(a, planner_effort="FFTW_ESTIMATE")     # this run's own wisdom grows
+print("ready", flush=True)
+sys.stdin.readline()                                        # meanwhile another run records
+print(wisdom.save_wisdom(prev), flush=True)                 # the end-of-run save
+"""
+
+_PLAN_CHILD = """
+import sys, pyfftw
+from ldvsig import wisdom
+n, mode = int(sys.argv[1]), sys.argv[2]
+a = pyfftw.empty_aligned((8, n), dtype="float32")
+o = pyfftw.empty_aligned((8, n // 2 + 1), dtype="complex64")
+build = lambda flags: pyfftw.FFTW(a, o, axes=(-1,), flags=tuple(flags) + ("FFTW_DESTROY_INPUT",))
+if mode == "plan":
+    wisdom.cached_plan(build, effort="FFTW_PATIENT")
+else:  # check: the cache alone must hold the timed plan
+    wisdom.load_wisdom()
+    build(("FFTW_WISDOM_ONLY", "FFTW_PATIENT"))
+"""
+
+
+def test_an_end_of_run_save_keeps_what_other_runs_recorded(tmp_path):
+    import subprocess
+    import sys
+
+    env = dict(os.environ, XDG_CACHE_HOME=str(tmp_path / "cache"))
+    subprocess.run([sys.executable, "-c", _PLAN_CHILD, "320", "plan"], env=env, check=True)
+    saver = subprocess.Popen([sys.executable, "-c", _SAVER_CHILD], env=env, text=True,
+                             stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+    assert saver.stdout.readline().strip() == "ready"
+    subprocess.run([sys.executable, "-c", _PLAN_CHILD, "448", "plan"], env=env, check=True)
+    out, _ = saver.communicate("go\n", timeout=60)
+    assert out.strip() == "True"
+    for n in ("320", "448"):   # both timed plans survive the saver's write
+        subprocess.run([sys.executable, "-c", _PLAN_CHILD, n, "check"], env=env, check=True)
+
+
+def test_a_lock_held_elsewhere_is_waited_for_then_given_up(tmp_path, monkeypatch):
+    import fcntl
+    import time
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    path = wisdom.wisdom_path()
+    path.parent.mkdir(parents=True)
+    with open(str(path) + ".lock", "w") as f:
+        os.chmod(f.name, 0o600)
+        fcntl.flock(f.fileno(), fcntl.LOCK_EX)      # a stopped process holding the lock
+        t0 = time.monotonic()
+        with wisdom._lock(path, wait_s=0.3):
+            waited = time.monotonic() - t0
+    assert waited >= 0.3                              # waited, then ran without the lock
+    os.chmod(str(path) + ".lock", 0o666)             # a lock anybody may write: not used
+    tried = []
+    monkeypatch.setattr(fcntl, "flock", lambda *a: tried.append(a))
+    with wisdom._lock(path):
+        pass
+    assert tried == []
+    os.chmod(str(path) + ".lock", 0o600)             # the user's own again: locked
+    with wisdom._lock(path):
+        pass
+    assert len(tried) == 1
