@@ -441,6 +441,14 @@ def _estimate_band(band_hz, fs, config):
             min(hi + m * abs(hi), 0.999 * fs / 2))
 
 
+def _smear_setting(fs, frame_len, band_hz, zero_hz, config):
+    """``smear`` of :func:`_line`: ``(zero_hz, df_hz)``, ``df_hz`` the bin width of the
+    auto-sized Welch (:func:`auto_nperseg`, whatever ``config.nperseg``), in which a frame
+    is slow when its expected line is under a bin (:mod:`ldvsig.sweep`)."""
+    return (zero_hz, fs / auto_nperseg(fs, frame_len, band_hz,
+                                       expected_rel_width=config.expected_rel_width))
+
+
 def _line(freqs, psd, floor, bands, config, lkw, mask=None, method=None, smear=None):
     """Line estimates of PSD rows ``psd`` (n, nbins) in per-row ``bands`` (n, 2), Hz.
 
@@ -457,7 +465,7 @@ def _line(freqs, psd, floor, bands, config, lkw, mask=None, method=None, smear=N
     if smear is not None and method == "whittle":
         from .sweep import correct_line_estimate
 
-        est = correct_line_estimate(est, freqs, psd, bands=bands, zero_hz=smear[0],
+        est = correct_line_estimate(est, freqs, psd, zero_hz=smear[0],
                                     slow_df_hz=smear[1],
                                     expected_rel_width=config.expected_rel_width,
                                     line_kwargs=lkw, mask=mask)
@@ -1028,9 +1036,7 @@ def analyse_frames(block, fs, config, *, band_hz, hole_hz=None, zero_hz=0.0, wel
         ok &= ~onspur
     else:
         psd_safe = np.where(bad[:, None], floor_safe[:, None], psd) if bad.any() else psd
-        # slow frames (ldvsig.sweep): the expected line under a bin of the auto-sized Welch
-        smear = (zero_hz, fs / auto_nperseg(fs, frame_len, band_hz,
-                                            expected_rel_width=config.expected_rel_width))
+        smear = _smear_setting(fs, frame_len, band_hz, zero_hz, config)
         est = _line(freqs, psd_safe, floor_safe, bands, config, lkw,
                     mask=None if keep_all.all() else keep_all, smear=smear)
         cols = {k: np.asarray(getattr(est, k), dtype=np.float64).reshape(nfr)
@@ -1327,8 +1333,7 @@ class TrackStepper:
         chirp_hz = config.max_accel_mps2 / plan["scale"] * frame_len / fs
         tr.width_allowance_hz = chirp_hz / math.sqrt(12.0) + 2.0 * welch.df_hz
         # re-estimates of slow frames get the smeared-line correction of the frame pass
-        smear = (tr.zero_hz, fs / auto_nperseg(fs, frame_len, plan["band_hz"],
-                                               expected_rel_width=config.expected_rel_width))
+        smear = _smear_setting(fs, frame_len, plan["band_hz"], tr.zero_hz, config)
         self._cap = (float(info.start_time_s), fs, frame_len,
                      _estimate_band(plan["band_hz"], fs, config), welch.line_kwargs(frame_len),
                      welch, smear)

@@ -168,8 +168,7 @@ def line_centroid(psd, floor, mu0, s_obs, lo, hi, *, halfwidth=CENTROID_HALFWIDT
 
 
 def correct_smeared(freqs_hz, psd, f_hz, width_hz, sigma_f_hz, floor, ok, expected_hz, *,
-                    n_averages, bin_correlation, kernel_var_hz2, bands=None, mask=None,
-                    slow_df_hz=None):
+                    n_averages, bin_correlation, kernel_var_hz2, mask=None, slow_df_hz=None):
     """Move the estimates of smeared lines in slow frames towards their centroid (in place).
 
     See the module docstring.  ``f_hz`` and ``sigma_f_hz`` are updated where the weight
@@ -193,8 +192,6 @@ def correct_smeared(freqs_hz, psd, f_hz, width_hz, sigma_f_hz, floor, ok, expect
         Expected speckle rms width of each frame's line, Hz.
     n_averages, bin_correlation, kernel_var_hz2 : float
         ``Welch.line_kwargs`` of the PSD.
-    bands : ndarray, shape (nframes, 2), optional
-        Search band per frame, Hz (the window stays inside it).
     mask : ndarray of bool, shape (nbins,), optional
         Bins used (others interpolated across, as the estimators do).
     slow_df_hz : float, optional
@@ -225,12 +222,9 @@ def correct_smeared(freqs_hz, psd, f_hz, width_hz, sigma_f_hz, floor, ok, expect
     for r in rows:
         mu = (f_hz[r] - freqs[0]) / df
         s_obs = math.sqrt((width_hz[r] / df) ** 2 + kv)
-        if bands is None:
-            lo, hi = 1, nb - 2
-        else:
-            lo = int(np.clip(np.ceil((bands[r, 0] - freqs[0]) / df - 1e-9), 1, nb - 2))
-            hi = int(np.clip(np.floor((bands[r, 1] - freqs[0]) / df + 1e-9), 1, nb - 2))
-        got = line_centroid(p_rows[int(r)], float(floor[r]), mu, s_obs, lo, hi)
+        # the window is not held to the search band: that band is centred on the peak,
+        # not on the line's mean, and would truncate a wide line
+        got = line_centroid(p_rows[int(r)], float(floor[r]), mu, s_obs, 1, nb - 2)
         if got is None:
             wgt[r] = 0.0
             continue
@@ -245,8 +239,8 @@ def correct_smeared(freqs_hz, psd, f_hz, width_hz, sigma_f_hz, floor, ok, expect
     return wgt
 
 
-def correct_line_estimate(est, freqs_hz, psd, *, bands, expected_rel_width, zero_hz,
-                          slow_df_hz, line_kwargs, mask=None):
+def correct_line_estimate(est, freqs_hz, psd, *, expected_rel_width, zero_hz, slow_df_hz,
+                          line_kwargs, mask=None):
     """:func:`correct_smeared` applied to a :class:`ldvsig.estimators.LineEstimate` of rows.
 
     Parameters
@@ -255,9 +249,6 @@ def correct_line_estimate(est, freqs_hz, psd, *, bands, expected_rel_width, zero
         Whittle estimates of the PSD rows, shape (nframes,).
     freqs_hz, psd : ndarray
         The bins and PSD rows (nframes, nbins) estimated, Hz and V^2/Hz.
-    bands : ndarray, shape (nframes, 2)
-        Search bands, Hz (not used: the centroid's window may reach beyond the band, which
-        is centred on the peak, not on the line's mean, and would truncate a wide line).
     expected_rel_width : float
         Expected relative rms width of the speckle line (``ProcessConfig``).
     zero_hz : float

@@ -196,7 +196,7 @@ def test_centroid_is_the_mean_of_a_skewed_line_and_its_sigma_is_honest():
 def test_tracker_reestimate_of_a_heave_frame_is_corrected_too():
     # the tracker re-estimates a frame's line within its gate (pipeline._reestimator): a
     # slow smeared frame must get the same correction there as in the frame pass
-    from ldvsig.pipeline import _estimate_band, _reestimator, auto_nperseg
+    from ldvsig.pipeline import _estimate_band, _reestimator, _smear_setting
 
     config = ProcessConfig()
     pl = plan_capture(ensemble_info(), config)
@@ -208,8 +208,7 @@ def test_tracker_reestimate_of_a_heave_frame_is_corrected_too():
                          welch=ExpectedWelch(welch, psd), keep_psd=True)
     lkw = welch.line_kwargs(frame_len)
     band_est = _estimate_band(pl["band_hz"], FS, config)
-    smear = (0.0, FS / auto_nperseg(FS, frame_len, pl["band_hz"],
-                                    expected_rel_width=config.expected_rel_width))
+    smear = _smear_setting(FS, frame_len, pl["band_hz"], 0.0, config)
     lo, hi = f_mean - 20e3, f_mean + 20e3           # (at least 6 bins of 4.9 kHz)
     got = _reestimator(res, FS, config, band_est, lkw, smear=smear)(0, lo, hi)
     plain = _reestimator(res, FS, config, band_est, lkw)(0, lo, hi)
