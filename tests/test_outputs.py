@@ -134,12 +134,20 @@ def _wait_for(pred, proc, timeout=60.0):
         time.sleep(0.05)
 
 
+def _foreground_signals():
+    """In the child: SIGINT as in a foreground terminal.  A test run started in the
+    background by a non-interactive shell (``cmd &``) inherits SIGINT ignored, and a
+    command that starts with SIGINT ignored rightly keeps ignoring it."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_signal_mid_file_leaves_nothing(tmp_path, sig):
     proc = subprocess.Popen([sys.executable, "-m", "nav.cli", "simulate", "capture", "-o",
                              str(tmp_path / "big.h5"), "--duration", "20", "--sample-rate",
                              "1e6", "--speed", "2"], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=ENV)
+                            stderr=subprocess.PIPE, text=True, env=ENV,
+                            preexec_fn=_foreground_signals)
 
     def temp_growing():
         tmps = list(tmp_path.glob(TEMP_PREFIX + "*"))
